@@ -1,0 +1,49 @@
+"""ament_python package unicycle_control (also installable with pip)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "unicycle_control"
+
+# Console scripts: the nodes (the names `ros2 run` uses) and the tools.
+NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim", "bag_recorder", "bag_player")
+TOOLS = {
+    "unicycle-sim": "unicycle_control.sim:main",
+    "unicycle-run": "unicycle_control.launcher:main",
+    "unicycle-analyze": "unicycle_control.analysis.cli:main",
+}
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
+    ],
+    python_requires=">=3.10",
+    # Versions that install together from PyPI on Python 3.11 (see README).
+    install_requires=[
+        "numpy>=1.24,<3",
+        "PyYAML>=6",
+        "matplotlib>=3.7,<4",
+        "mcap>=1.1,<2",
+        "rosbags>=0.10,<0.12",
+    ],
+    extras_require={
+        # The ROS 2 Jazzy runtime from PyPI wheels (a ROS install provides it instead).
+        "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<7.2", "ros-jazzy-common-interfaces>=5.3,<5.4"],
+        "test": ["pytest>=8", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
+    },
+    zip_safe=True,
+    maintainer="unicycle_control maintainers",
+    maintainer_email="maintainers@unicycle-control.invalid",
+    description="Trajectory tracking of unicycle-like robots with adaptive dynamic compensation (ROS 2 Jazzy).",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [f"{n} = unicycle_control.nodes.{n}:main" for n in NODES]
+        + [f"{k} = {v}" for k, v in TOOLS.items()],
+    },
+)

@@ -1,0 +1,1 @@
+"""Analysis of runs: figures (matplotlib) and, from bags, the indexes."""

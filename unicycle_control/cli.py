@@ -1,0 +1,83 @@
+"""Pieces shared by the command-line tools: one-line errors, the experiment
+options of ``unicycle-sim`` and ``unicycle-run``, and their parameters."""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, NoReturn
+
+from . import params as P
+from .core.saturation import SATURATIONS
+from .core.simulation import CASE_MODEL, CASES
+
+
+class UserError(Exception):
+    """A mistake of the user's: reported as one line, exit status 2."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with a one-line error message (no usage dump)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def fail(prog: str, message: str, status: int = 2) -> NoReturn:
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(status)
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value >= 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a non-negative number of seconds, got {text}")
+    return value
+
+
+def add_experiment_args(parser: argparse.ArgumentParser) -> None:
+    """The options ``unicycle-sim`` and ``unicycle-run`` share."""
+    parser.add_argument("--case", type=int, choices=CASES, default=3,
+                        help="paper case: 1 kinematic model only, 2 with dynamics, 3 with adaptive compensation (default 3)")
+    parser.add_argument("--saturation", choices=SATURATIONS, default=None,
+                        help="saturation of eq. 7 and of T(): sinatan (the paper's, default) or tanh ([16])")
+    noise = parser.add_mutually_exclusive_group()
+    noise.add_argument("--noise", dest="noise", action="store_true", default=None,
+                       help="add the reference model's measurement noise (seeded)")
+    noise.add_argument("--no-noise", dest="noise", action="store_false", help="no measurement noise (default)")
+    parser.add_argument("--seed", type=int, default=None, help="noise seed (default 0)")
+    parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default 200)")
+    parser.add_argument("--params", metavar="FILE", default=None,
+                        help="ROS 2 parameters YAML (as under config/); options given here override it")
+    parser.add_argument("--json", action="store_true", help="print exactly one JSON object with the indexes on stdout")
+
+
+def experiment_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """Node parameters for the options: file (or defaults), then the case and
+    the explicit options on top. Raises ParamError for a bad file."""
+    params = P.load_params_file(args.params) if args.params else P.all_defaults()
+    return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration)
+
+
+def apply_case(
+    params: dict[str, dict[str, Any]], case: int, *, saturation: str | None = None, noise: bool | None = None,
+    seed: int | None = None, duration: float | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Set what the case decides (the plant model) and the given overrides."""
+    params = {node: dict(values) for node, values in params.items()}
+    params["robot_sim"]["model"] = CASE_MODEL[case]
+    if saturation is not None:
+        params["kinematic_controller"]["saturation"] = saturation
+        params["dynamic_compensator"]["saturation"] = saturation
+    if noise is not None:
+        params["robot_sim"]["noise"] = noise
+    if seed is not None:
+        if seed < 0:
+            raise P.ParamError(f"seed must not be negative, got {seed}")
+        params["robot_sim"]["noise_seed"] = seed
+    if duration is not None:
+        params["robot_sim"]["duration"] = duration
+        params["reference_trajectory"]["duration"] = duration
+    return params

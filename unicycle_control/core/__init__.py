@@ -1,0 +1,12 @@
+"""Algorithm core of unicycle_control: numpy only, no rclpy, no matplotlib.
+
+Modules:
+    saturation   -- the saturation functions S(x): ``tanh`` and ``sinatan``.
+    model        -- robot parameters (theta, offset a, limits) and the plants.
+    trajectory   -- reference trajectories with analytic derivatives.
+    kinematic    -- the kinematic controller (paper eq. 7).
+    compensator  -- the dynamic compensator (eq. 10/11) and adaptive law (eq. 13).
+    noise        -- seeded measurement noise of the reference model.
+    metrics      -- performance indexes on the distance error.
+    simulation   -- the closed loop of the paper's Cases I, II and III.
+"""

@@ -1,0 +1,172 @@
+"""Dynamic compensator (paper eq. 10/11, "controller 2" of [16]) and the
+robust adaptive law (eq. 13, sigma-modification).
+
+Control law, with th = the current estimate theta_hat::
+
+    s1 = ud' + lu S(ku/lu (ud - u))
+    s2 = wd' + lw S(kw/lw (wd - w))
+    G  = [[s1, 0, -wd w,          ud, 0,    0 ],
+          [0,  s2, ud w - u wd,   0,  u wd, wd]]
+    [u_ref, w_ref]^T = G th
+
+Adaptive law (continuous, discretised by forward Euler at the control period)::
+
+    th' = gamma G^T (vd - v) - gamma Gamma_sigma th
+
+ud', wd' are numerical derivatives of the kinematic controller's outputs, as a
+discrete controller at the sampling time takes them: (vd_k - vd_{k-1}) / T,
+zero at the first step (and after :meth:`DynamicCompensator.reset_derivative`).
+
+The compensator is a system whose state is the estimate (and the previous
+desired velocities); :meth:`DynamicCompensator.step` is its update.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Sequence
+
+from .model import PIONEER_3DX_THETA
+from .saturation import SATURATIONS, get_saturation
+
+#: Adaptation gains of the published model.
+DEFAULT_GAMMA = (1.7, 1.1, 0.5, 0.3, 0.01, 0.5)
+DEFAULT_GAMMA_SIGMA = (0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001)
+#: Initial estimate of the published model: theta / 1.5.
+DEFAULT_THETA_HAT0 = tuple(v / 1.5 for v in PIONEER_3DX_THETA)
+
+
+def _six(name: str, values: Sequence[float], *, positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
+    vals = tuple(float(v) for v in values)
+    if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"{name} must hold 6 finite numbers, got {list(values)!r}")
+    if positive and any(v <= 0.0 for v in vals):
+        raise ValueError(f"{name} must be positive, got {list(vals)!r}")
+    if nonnegative and any(v < 0.0 for v in vals):
+        raise ValueError(f"{name} must not be negative, got {list(vals)!r}")
+    return vals
+
+
+@dataclass(frozen=True)
+class CompensatorGains:
+    """Gains of T() and of the adaptive law."""
+
+    ku: float = 4.0  # [1/s]
+    kw: float = 4.0  # [1/s]
+    lu: float = 1.0  # [m/s^2] saturation level of T()
+    lw: float = 1.0  # [rad/s^2]
+    saturation: str = "sinatan"
+    sat: Callable[[float], float] = field(init=False, repr=False, compare=False)
+    gamma: tuple[float, ...] = DEFAULT_GAMMA
+    gamma_sigma: tuple[float, ...] = DEFAULT_GAMMA_SIGMA
+
+    def __post_init__(self) -> None:
+        for name in ("ku", "kw", "lu", "lw"):
+            value = getattr(self, name)
+            if not (value > 0.0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if self.saturation not in SATURATIONS:
+            raise ValueError(f"unknown saturation {self.saturation!r}: expected one of {', '.join(SATURATIONS)}")
+        # S itself, looked up once (the control laws call it every step).
+        object.__setattr__(self, "sat", get_saturation(self.saturation))
+        object.__setattr__(self, "gamma", _six("gamma", self.gamma, positive=True))
+        object.__setattr__(self, "gamma_sigma", _six("gamma_sigma", self.gamma_sigma, nonnegative=True))
+
+
+
+
+def regressor(
+    gains: CompensatorGains, ud: float, wd: float, dud: float, dwd: float, u: float, w: float
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The two rows of G (eq. 11)."""
+    sat = gains.sat
+    s1 = dud + gains.lu * sat(gains.ku / gains.lu * (ud - u))
+    s2 = dwd + gains.lw * sat(gains.kw / gains.lw * (wd - w))
+    return (s1, 0.0, -wd * w, ud, 0.0, 0.0), (0.0, s2, ud * w - u * wd, 0.0, u * wd, wd)
+
+
+def compensate(theta_hat: Sequence[float], g1: Sequence[float], g2: Sequence[float]) -> tuple[float, float]:
+    """(u_ref, w_ref) = G theta_hat (eq. 11), using the zeros of G."""
+    t1, t2, t3, t4, t5, t6 = theta_hat
+    return (
+        g1[0] * t1 + g1[2] * t3 + g1[3] * t4,
+        g2[1] * t2 + g2[2] * t3 + g2[4] * t5 + g2[5] * t6,
+    )
+
+
+def adaptation_rate(
+    gains: CompensatorGains,
+    theta_hat: Sequence[float],
+    g1: Sequence[float],
+    g2: Sequence[float],
+    eu: float,
+    ew: float,
+) -> tuple[float, ...]:
+    """theta_hat' of eq. 13: gamma G^T (vd - v) - gamma Gamma_sigma theta_hat,
+    with (eu, ew) = vd - v."""
+    gm, gs = gains.gamma, gains.gamma_sigma
+    # G^T (vd - v) written out over the non-zero entries of G (eq. 11).
+    return (
+        gm[0] * (g1[0] * eu - gs[0] * theta_hat[0]),
+        gm[1] * (g2[1] * ew - gs[1] * theta_hat[1]),
+        gm[2] * (g1[2] * eu + g2[2] * ew - gs[2] * theta_hat[2]),
+        gm[3] * (g1[3] * eu - gs[3] * theta_hat[3]),
+        gm[4] * (g2[4] * ew - gs[4] * theta_hat[4]),
+        gm[5] * (g2[5] * ew - gs[5] * theta_hat[5]),
+    )
+
+
+class CompensatorOutput(NamedTuple):
+    u_ref: float  # [m/s] command to the robot
+    w_ref: float  # [rad/s]
+    theta_hat: tuple[float, ...]  # estimate used for this command
+
+
+@dataclass
+class DynamicCompensator:
+    """Adaptive dynamic compensator: state is theta_hat and the previous vd."""
+
+    gains: CompensatorGains = field(default_factory=CompensatorGains)
+    theta_hat: tuple[float, ...] = DEFAULT_THETA_HAT0
+    adapt: bool = True
+    adapt_start: float = 100.0  # [s] adaptation switched on from this time
+    _prev: tuple[float, float, float] | None = field(default=None, repr=False)
+    _dvd: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
+
+    def __post_init__(self) -> None:
+        self.theta_hat = _six("theta_hat", self.theta_hat)
+
+    def reset_derivative(self) -> None:
+        """Forget the previous vd: the next step takes ud' = wd' = 0."""
+        self._prev = None
+        self._dvd = (0.0, 0.0)
+
+    def step(self, t: float, ud: float, wd: float, u: float, w: float, *, adapt_enabled: bool = True) -> CompensatorOutput:
+        """One control step at time ``t`` [s].
+
+        Args:
+            ud, wd: desired velocities from the kinematic controller.
+            u, w: measured robot velocities.
+            adapt_enabled: ``False`` freezes the estimate for this step (e.g.
+                while odometry is stale) without changing the configuration.
+        Returns the command computed with the estimate held before the update;
+        the estimate then moves by one Euler step of eq. 13 over the period
+        since the previous call.
+        """
+        period = 0.0
+        if self._prev is not None:
+            t_prev, ud_prev, wd_prev = self._prev
+            period = t - t_prev
+            if period > 0.0:
+                self._dvd = ((ud - ud_prev) / period, (wd - wd_prev) / period)
+        self._prev = (t, ud, wd)
+        g1, g2 = regressor(self.gains, ud, wd, self._dvd[0], self._dvd[1], u, w)
+        th = self.theta_hat
+        u_ref, w_ref = compensate(th, g1, g2)
+        if self.adapt and adapt_enabled and t >= self.adapt_start and period > 0.0:
+            rate = adaptation_rate(self.gains, th, g1, g2, ud - u, wd - w)
+            self.theta_hat = (
+                th[0] + period * rate[0], th[1] + period * rate[1], th[2] + period * rate[2],
+                th[3] + period * rate[3], th[4] + period * rate[4], th[5] + period * rate[5],
+            )
+        return CompensatorOutput(u_ref, w_ref, th)

@@ -1,0 +1,40 @@
+"""Performance indexes of the reference model on the distance error.
+
+With d_k = |hd(t_k) - h(t_k)| sampled at the control period T, each sample
+standing for [t_k, t_k + T) (rectangle rule, so the split at t_adapt adds up)::
+
+    IAE  = sum |d_k| T        ISE  = sum d_k^2 T
+    ITAE = sum t_k |d_k| T    ITSE = sum t_k d_k^2 T
+    energy = sum (u_k^2 + w_k^2) T    (true robot velocities)
+
+``iae_before_adaptation`` sums t_k < t_adapt, ``iae_after_adaptation`` the rest.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+INDEX_KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
+
+
+def performance_indexes(
+    t: Sequence[float], d: Sequence[float], u: Sequence[float], w: Sequence[float], period: float, t_adapt: float
+) -> dict[str, float]:
+    """The indexes of the module docstring, as a dict keyed by :data:`INDEX_KEYS`."""
+    t = np.asarray(t, dtype=float)
+    d = np.abs(np.asarray(d, dtype=float))
+    u = np.asarray(u, dtype=float)
+    w = np.asarray(w, dtype=float)
+    if not (t.shape == d.shape == u.shape == w.shape):
+        raise ValueError("t, d, u and w must have the same length")
+    before = t < t_adapt
+    return {
+        "iae": float(np.sum(d) * period),
+        "ise": float(np.sum(d * d) * period),
+        "itae": float(np.sum(t * d) * period),
+        "itse": float(np.sum(t * d * d) * period),
+        "energy": float(np.sum(u * u + w * w) * period),
+        "iae_before_adaptation": float(np.sum(d[before]) * period),
+        "iae_after_adaptation": float(np.sum(d[~before]) * period),
+    }

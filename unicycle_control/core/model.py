@@ -1,0 +1,349 @@
+"""Robot model of the seed paper (eq. 1): kinematics of point h plus the
+velocity-based dynamics of reference [16], with the limits of the published
+Simulink model.
+
+State of the plant, all of point h (a metres ahead of the wheel-axis midpoint B)::
+
+    x, y  [m]      position of h in the odom frame
+    psi   [rad]    heading (not wrapped)
+    u     [m/s]    linear velocity
+    w     [rad/s]  angular velocity
+
+Equations (theta = [theta1..theta6])::
+
+    x'   = u cos(psi) - a w sin(psi)
+    y'   = u sin(psi) + a w cos(psi)
+    psi' = w
+    u'   = (theta3/theta1) w^2 - (theta4/theta1) u + u_ref/theta1
+    w'   = -(theta5/theta2) u w - (theta6/theta2) w + w_ref/theta2
+
+Limits, as the reference model applies them: the dynamic block clips the
+accelerations to ``du_max``, ``dw_max`` and integrates with the velocity
+limits ``u_max``, ``w_max`` (a saturating integrator); the kinematic-only plant
+rate-limits and clips the commanded velocities before moving h.
+
+Integration: classic fixed-step RK4 with ``substeps`` steps per control
+period, the command held constant over the period (zero-order hold).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+#: Identified Pioneer 3-DX parameters of reference [16] (published model).
+PIONEER_3DX_THETA = (0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Velocity and acceleration limits of the plant."""
+
+    u_max: float = 0.75  # [m/s]
+    w_max: float = 1.745  # [rad/s] (100 deg/s)
+    du_max: float = 0.3  # [m/s^2]
+    dw_max: float = 1.745  # [rad/s^2]
+
+    def __post_init__(self) -> None:
+        for name in ("u_max", "w_max", "du_max", "dw_max"):
+            value = getattr(self, name)
+            if not (value > 0.0 and math.isfinite(value)):
+                raise ValueError(f"limit {name} must be a positive finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Dynamic parameters theta (6), point offset a and limits of a robot."""
+
+    theta: tuple[float, ...] = PIONEER_3DX_THETA  # [s, s, s*m/rad^2, -, s/m, -]
+    a: float = 0.2  # [m] distance from B to the controlled point h
+    limits: Limits = field(default_factory=Limits)
+
+    def __post_init__(self) -> None:
+        theta = tuple(float(v) for v in self.theta)
+        object.__setattr__(self, "theta", theta)
+        if len(theta) != 6 or not all(math.isfinite(v) for v in theta):
+            raise ValueError(f"theta must hold 6 finite numbers, got {self.theta!r}")
+        for i in (0, 1, 3, 5):
+            if theta[i] <= 0.0:
+                raise ValueError(f"theta{i + 1} must be positive, got {theta[i]!r}")
+        if not (self.a > 0.0 and math.isfinite(self.a)):
+            raise ValueError(f"a must be positive (point h ahead of B), got {self.a!r}")
+
+
+def theta_from_physical(
+    *,
+    m: float,
+    Iz: float,
+    Ra: float,
+    ka: float,
+    kb: float,
+    Be: float,
+    Ie: float,
+    r: float,
+    d: float,
+    b: float,
+    kPT: float,
+    kPR: float,
+    kDT: float = 0.0,
+    kDR: float = 0.0,
+) -> tuple[float, ...]:
+    """theta1..theta6 from physical parameters (the paper's formulas, from [16]).
+
+    Args:
+        m: mass [kg]; Iz: moment of inertia at G [kg m^2]; Ra: motor armature
+        resistance [ohm]; ka: torque constant [N m/A]; kb: electromotive
+        constant [V s/rad]; Be: friction coefficient [N m s/rad]; Ie: wheel
+        moment of inertia [kg m^2]; r: wheel radius [m]; d: wheel separation
+        [m]; b: distance from G to B [m]; kPT, kPR: proportional gains of the
+        servo PD controllers (> 0); kDT, kDR: derivative gains (>= 0).
+    """
+    if kPT <= 0.0 or kPR <= 0.0:
+        raise ValueError("the proportional gains kPT and kPR must be positive")
+    ra_ka = Ra / ka
+    th1 = (ra_ka * (m * r**2 + 2.0 * Ie) + 2.0 * r * kDT) / (2.0 * r * kPT)
+    th2 = (ra_ka * (Ie * d**2 + 2.0 * r**2 * (Iz + m * b**2)) + 2.0 * r * d * kDR) / (2.0 * r * d * kPR)
+    th3 = ra_ka * m * b * r / (2.0 * kPT)
+    th4 = ra_ka * (ka * kb / Ra + Be) / (r * kPT) + 1.0
+    th5 = ra_ka * m * b * r / (d * kPR)
+    th6 = ra_ka * (ka * kb / Ra + Be) * d / (2.0 * r * kPR) + 1.0
+    return (th1, th2, th3, th4, th5, th6)
+
+
+class PlantState(NamedTuple):
+    """State of point h (see the module docstring for units)."""
+
+    x: float
+    y: float
+    psi: float
+    u: float = 0.0
+    w: float = 0.0
+
+
+def _clip(v: float, lim: float) -> float:
+    return lim if v > lim else (-lim if v < -lim else v)
+
+
+def rk4_step(state, h: float, rhs):
+    """One classic RK4 step of length ``h`` for the 5-state ``(x, y, psi, u, w)``.
+
+    ``rhs(psi, u, w)`` returns ``(x', y', psi', u', w')``; works on floats and
+    on numpy arrays (one run per element) alike.
+    """
+    x, y, psi, u, w = state
+    h2 = 0.5 * h
+    a1, b1, c1, d1, e1 = rhs(psi, u, w)
+    a2, b2, c2, d2, e2 = rhs(psi + h2 * c1, u + h2 * d1, w + h2 * e1)
+    a3, b3, c3, d3, e3 = rhs(psi + h2 * c2, u + h2 * d2, w + h2 * e2)
+    a4, b4, c4, d4, e4 = rhs(psi + h * c3, u + h * d3, w + h * e3)
+    h6 = h / 6.0
+    return (
+        x + h6 * (a1 + 2.0 * (a2 + a3) + a4),
+        y + h6 * (b1 + 2.0 * (b2 + b3) + b4),
+        psi + h6 * (c1 + 2.0 * (c2 + c3) + c4),
+        u + h6 * (d1 + 2.0 * (d2 + d3) + d4),
+        w + h6 * (e1 + 2.0 * (e2 + e3) + e4),
+    )
+
+
+class DynamicPlant:
+    """Kinematic + dynamic model (paper eq. 1) with the reference model's limits.
+
+    ``step(u_ref, w_ref, dt)`` advances the state by one control period with
+    the command held and returns the new :class:`PlantState`.
+    """
+
+    def __init__(self, robot: RobotParams, initial: PlantState, substeps: int = 1) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.robot = robot
+        self.substeps = int(substeps)
+        self.state = PlantState(*initial)
+        t1, t2, t3, t4, t5, t6 = robot.theta
+        # Coefficients of u' and w' (precomputed once).
+        self._c = (t3 / t1, t4 / t1, 1.0 / t1, t5 / t2, t6 / t2, 1.0 / t2)
+        lim = robot.limits
+        self._k = (robot.a, lim.u_max, lim.w_max, lim.du_max, lim.dw_max, *self._c)
+
+    def step(self, u_ref: float, w_ref: float, dt: float) -> PlantState:
+        """Integrate one period ``dt`` [s] under the command (u_ref, w_ref).
+
+        This is :func:`rk4_step` written out inline (the hot loop of every
+        simulation); :meth:`step_batch` runs the same scheme on arrays and
+        the tests hold the two equal.
+        """
+        a, umax, wmax, dumax, dwmax, c1, c2, c3, c4, c5, c6 = self._k
+        bu, bw = c3 * u_ref, c6 * w_ref
+        cos, sin = math.cos, math.sin
+        x, y, psi, u, w = self.state
+        h = dt / self.substeps
+        h2, h6 = 0.5 * h, h / 6.0
+        for _ in range(self.substeps):
+            # Stage 1
+            du1 = c1 * w * w - c2 * u + bu
+            dw1 = -c4 * u * w - c5 * w + bw
+            du1 = dumax if du1 > dumax else (-dumax if du1 < -dumax else du1)
+            dw1 = dwmax if dw1 > dwmax else (-dwmax if dw1 < -dwmax else dw1)
+            if (u >= umax and du1 > 0.0) or (u <= -umax and du1 < 0.0):
+                du1 = 0.0
+            if (w >= wmax and dw1 > 0.0) or (w <= -wmax and dw1 < 0.0):
+                dw1 = 0.0
+            c, s = cos(psi), sin(psi)
+            dx1, dy1 = u * c - a * w * s, u * s + a * w * c
+            # Stage 2
+            p2, u2, w2 = psi + h2 * w, u + h2 * du1, w + h2 * dw1
+            du2 = c1 * w2 * w2 - c2 * u2 + bu
+            dw2 = -c4 * u2 * w2 - c5 * w2 + bw
+            du2 = dumax if du2 > dumax else (-dumax if du2 < -dumax else du2)
+            dw2 = dwmax if dw2 > dwmax else (-dwmax if dw2 < -dwmax else dw2)
+            if (u2 >= umax and du2 > 0.0) or (u2 <= -umax and du2 < 0.0):
+                du2 = 0.0
+            if (w2 >= wmax and dw2 > 0.0) or (w2 <= -wmax and dw2 < 0.0):
+                dw2 = 0.0
+            c, s = cos(p2), sin(p2)
+            dx2, dy2 = u2 * c - a * w2 * s, u2 * s + a * w2 * c
+            # Stage 3
+            p3, u3, w3 = psi + h2 * w2, u + h2 * du2, w + h2 * dw2
+            du3 = c1 * w3 * w3 - c2 * u3 + bu
+            dw3 = -c4 * u3 * w3 - c5 * w3 + bw
+            du3 = dumax if du3 > dumax else (-dumax if du3 < -dumax else du3)
+            dw3 = dwmax if dw3 > dwmax else (-dwmax if dw3 < -dwmax else dw3)
+            if (u3 >= umax and du3 > 0.0) or (u3 <= -umax and du3 < 0.0):
+                du3 = 0.0
+            if (w3 >= wmax and dw3 > 0.0) or (w3 <= -wmax and dw3 < 0.0):
+                dw3 = 0.0
+            c, s = cos(p3), sin(p3)
+            dx3, dy3 = u3 * c - a * w3 * s, u3 * s + a * w3 * c
+            # Stage 4
+            p4, u4, w4 = psi + h * w3, u + h * du3, w + h * dw3
+            du4 = c1 * w4 * w4 - c2 * u4 + bu
+            dw4 = -c4 * u4 * w4 - c5 * w4 + bw
+            du4 = dumax if du4 > dumax else (-dumax if du4 < -dumax else du4)
+            dw4 = dwmax if dw4 > dwmax else (-dwmax if dw4 < -dwmax else dw4)
+            if (u4 >= umax and du4 > 0.0) or (u4 <= -umax and du4 < 0.0):
+                du4 = 0.0
+            if (w4 >= wmax and dw4 > 0.0) or (w4 <= -wmax and dw4 < 0.0):
+                dw4 = 0.0
+            c, s = cos(p4), sin(p4)
+            dx4, dy4 = u4 * c - a * w4 * s, u4 * s + a * w4 * c
+            x += h6 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+            y += h6 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+            psi += h6 * (w + 2.0 * (w2 + w3) + w4)
+            u += h6 * (du1 + 2.0 * (du2 + du3) + du4)
+            w += h6 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+            u = umax if u > umax else (-umax if u < -umax else u)
+            w = wmax if w > wmax else (-wmax if w < -wmax else w)
+        self.state = PlantState(x, y, psi, u, w)
+        return self.state
+
+    def step_batch(self, state, u_ref, w_ref, dt: float, theta=None):
+        """:meth:`step` for many robots at once, with the same scheme.
+
+        Args:
+            state: tuple of five arrays (x, y, psi, u, w), one entry per robot.
+            u_ref, w_ref: command arrays of the same shape.
+            theta: optional (N, 6) array of per-robot parameters (default:
+                this plant's theta for all).
+        Returns the new state tuple (this object's own state is untouched).
+        """
+        a, umax, wmax, dumax, dwmax, c1, c2, c3, c4, c5, c6 = self._k
+        if theta is not None:
+            th = np.asarray(theta, dtype=float)
+            c1, c2, c3 = th[:, 2] / th[:, 0], th[:, 3] / th[:, 0], 1.0 / th[:, 0]
+            c4, c5, c6 = th[:, 4] / th[:, 1], th[:, 5] / th[:, 1], 1.0 / th[:, 1]
+        bu, bw = c3 * u_ref, c6 * w_ref
+        mn, mx = np.minimum, np.maximum
+
+        def rhs_free(psi, u, w):
+            du = mn(mx(c1 * w * w - c2 * u + bu, -dumax), dumax)
+            dw = mn(mx(-c4 * u * w - c5 * w + bw, -dwmax), dwmax)
+            c, s = np.cos(psi), np.sin(psi)
+            aw = a * w
+            return u * c - aw * s, u * s + aw * c, w, du, dw
+
+        def rhs_limited(psi, u, w):
+            xd, yd, pd, du, dw = rhs_free(psi, u, w)
+            # Saturating integrator: no acceleration beyond a velocity limit.
+            du = np.where(((u >= umax) & (du > 0.0)) | ((u <= -umax) & (du < 0.0)), 0.0, du)
+            dw = np.where(((w >= wmax) & (dw > 0.0)) | ((w <= -wmax) & (dw < 0.0)), 0.0, dw)
+            return xd, yd, pd, du, dw
+
+        h = dt / self.substeps
+        for _ in range(self.substeps):
+            # Within a substep no stage moves u (w) by more than h*du_max
+            # (h*dw_max): far from the limits the integrator check is a no-op.
+            near = np.abs(state[3]).max() >= umax - h * dumax or np.abs(state[4]).max() >= wmax - h * dwmax
+            x, y, psi, u, w = rk4_step(state, h, rhs_limited if near else rhs_free)
+            state = (x, y, psi, mn(mx(u, -umax), umax), mn(mx(w, -wmax), wmax))
+        return state
+
+
+def _ramp(v0: float, target: float, rate: float, tau: float) -> float:
+    """Value at time ``tau`` of a rate limiter moving from v0 toward target."""
+    dv = target - v0
+    step = rate * tau
+    if dv > step:
+        return v0 + step
+    if dv < -step:
+        return v0 - step
+    return target
+
+
+class KinematicPlant:
+    """Kinematic-only model (paper eq. 2): the robot moves at the commanded
+    velocities, clipped to the velocity limits and rate-limited by the
+    acceleration limits (exact ramps). The period is split where a ramp ends,
+    so that u and w are linear in time on each piece, and h is moved by RK4
+    (``substeps`` steps per piece)."""
+
+    def __init__(self, robot: RobotParams, initial: PlantState, substeps: int = 1) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.robot = robot
+        self.substeps = int(substeps)
+        self.state = PlantState(*initial)
+
+    def step(self, u_cmd: float, w_cmd: float, dt: float) -> PlantState:
+        x, y, psi, u0, w0 = self.state
+        a = self.robot.a
+        lim = self.robot.limits
+        ut, wt = _clip(u_cmd, lim.u_max), _clip(w_cmd, lim.w_max)
+        cos, sin = math.cos, math.sin
+        # Breakpoints where a ramp reaches its target.
+        cuts = sorted({0.0, dt, *(tau for tau in (abs(ut - u0) / lim.du_max, abs(wt - w0) / lim.dw_max) if 0.0 < tau < dt)})
+        state = (x, y, psi, u0, w0)
+        for t0, t1 in zip(cuts[:-1], cuts[1:]):
+            ua, wa = _ramp(u0, ut, lim.du_max, t0), _ramp(w0, wt, lim.dw_max, t0)
+            ub, wb = _ramp(u0, ut, lim.du_max, t1), _ramp(w0, wt, lim.dw_max, t1)
+            span = t1 - t0
+            au, aw_ = (ub - ua) / span, (wb - wa) / span  # constant accelerations on the piece
+
+            def rhs(psi: float, u: float, w: float):
+                c, s = cos(psi), sin(psi)
+                return u * c - a * w * s, u * s + a * w * c, w, au, aw_
+
+            state = (state[0], state[1], state[2], ua, wa)
+            h = span / self.substeps
+            for _ in range(self.substeps):
+                state = rk4_step(state, h, rhs)
+        self.state = PlantState(state[0], state[1], state[2], _ramp(u0, ut, lim.du_max, dt), _ramp(w0, wt, lim.dw_max, dt))
+        return self.state
+
+
+def make_plant(model: str, robot: RobotParams, initial: PlantState, substeps: int = 1):
+    """Build the plant called ``model``: "dynamic" (Cases II, III) or "kinematic" (Case I)."""
+    if model == "dynamic":
+        return DynamicPlant(robot, initial, substeps)
+    if model == "kinematic":
+        return KinematicPlant(robot, initial, substeps)
+    raise ValueError(f"unknown plant model {model!r}: expected 'dynamic' or 'kinematic'")
+
+
+def as_theta(values: Sequence[float]) -> np.ndarray:
+    """theta as a float array of 6, with a clear error otherwise."""
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"theta must hold 6 finite numbers, got {list(values)!r}")
+    return arr

@@ -1,0 +1,310 @@
+"""The parameters of every node, in one place (no rclpy here).
+
+Each node declares exactly the parameters listed for it, with the
+description, unit and range given here; ``unicycle-sim --params`` validates a
+parameters YAML against the same table; the README's parameter table is
+generated from it. Names follow the paper's symbols where it has one.
+
+A parameters file is the standard ROS 2 format::
+
+    kinematic_controller:
+      ros__parameters:
+        kx: 0.1
+    /**:
+      ros__parameters:
+        period: 0.1          # applies to every node that has the parameter
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0
+from .core.model import PIONEER_3DX_THETA
+from .core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY
+from .core.saturation import SATURATIONS
+from .core.trajectory import TRAJECTORIES
+
+#: Parameters every ROS node has and that a file may set for any node.
+ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
+
+
+class ParamError(ValueError):
+    """A parameter value or a parameters file is invalid (message is one line)."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter: name, default (its type), unit, range, description."""
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    choices: tuple[str, ...] = ()
+    length: int | None = None  # arrays only
+
+    @property
+    def type_name(self) -> str:
+        d = self.default
+        if isinstance(d, bool):
+            return "bool"
+        if isinstance(d, int):
+            return "integer"
+        if isinstance(d, float):
+            return "double"
+        if isinstance(d, str):
+            return "string"
+        return "double[]"
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to this parameter's type, or raise ParamError."""
+        kind = self.type_name
+        where = f"parameter {self.name!r}"
+        if kind == "bool":
+            if not isinstance(value, bool):
+                raise ParamError(f"{where} must be true or false, got {value!r}")
+            return value
+        if kind == "string":
+            if not isinstance(value, str):
+                raise ParamError(f"{where} must be a string, got {value!r}")
+            if self.choices and value not in self.choices:
+                raise ParamError(f"{where} must be one of {', '.join(self.choices)}, got {value!r}")
+            return value
+        if kind == "integer":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ParamError(f"{where} must be an integer, got {value!r}")
+            self._check_range(value)
+            return value
+        if kind == "double":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParamError(f"{where} must be a number, got {value!r}")
+            value = float(value)
+            if math.isnan(value):
+                raise ParamError(f"{where} must be a number, got NaN")
+            self._check_range(value)
+            return value
+        # double[]
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+            raise ParamError(f"{where} must be a list of {self.length} numbers, got {value!r}")
+        vals = list(value)
+        if self.length is not None and len(vals) != self.length:
+            raise ParamError(f"{where} must hold {self.length} numbers, got {len(vals)}")
+        out = []
+        for v in vals:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ParamError(f"{where} must hold finite numbers, got {v!r}")
+            out.append(float(v))
+        if self.min is not None and any(v < self.min or (self.min_exclusive and v == self.min) for v in out):
+            raise ParamError(f"{where} entries must be {'>' if self.min_exclusive else '>='} {self.min}, got {out}")
+        return out
+
+    def _check_range(self, value: float) -> None:
+        where = f"parameter {self.name!r}"
+        if self.min is not None:
+            if value < self.min or (self.min_exclusive and value == self.min):
+                raise ParamError(f"{where} must be {'>' if self.min_exclusive else '>='} {self.min}, got {value!r}")
+        if self.max is not None and value > self.max:
+            raise ParamError(f"{where} must be <= {self.max}, got {value!r}")
+        if isinstance(value, float) and math.isinf(value) and self.max is not None:
+            raise ParamError(f"{where} must be finite, got {value!r}")
+
+
+def _p(name, default, description, unit="", **kw) -> ParamSpec:
+    return ParamSpec(name, default, description, unit, **kw)
+
+
+_PERIOD = _p("period", 0.1, "Control period: one step of the loop (the Pioneer 3 sampling time).", "s", min=0.001, max=10.0)
+_DURATION = _p("duration", 200.0, "Length of the experiment; after it the node stops stepping (0 = run forever in real time).", "s", min=0.0, max=1e6)
+_LOCKSTEP = _p("lockstep", True, "Simulated-time lockstep: act on each step's messages (stamped with the step time) instead of a wall-clock timer.")
+_SAT = _p("saturation", "sinatan", "Saturation S(x): 'sinatan' = sin(arctan(x)) (seed paper) or 'tanh' (reference [16]).", choices=SATURATIONS)
+_A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the controlled point h.", "m", min=0.0, min_exclusive=True, max=10.0)
+
+
+def _limits(prefix_desc: str) -> tuple[ParamSpec, ...]:
+    return (
+        _p("u_max", 0.75, f"{prefix_desc} linear velocity limit |u|.", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("w_max", 1.745, f"{prefix_desc} angular velocity limit |w|.", "rad/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("du_max", 0.3, f"{prefix_desc} linear acceleration limit |du/dt|.", "m/s^2", min=0.0, min_exclusive=True, max=1000.0),
+        _p("dw_max", 1.745, f"{prefix_desc} angular acceleration limit |dw/dt|.", "rad/s^2", min=0.0, min_exclusive=True, max=1000.0),
+    )
+
+
+NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
+    "reference_trajectory": (
+        _PERIOD, _DURATION, _LOCKSTEP,
+        _p("trajectory", "figure_eight", "Reference kind.", choices=TRAJECTORIES),
+        _p("radius", 1.0, "r of the figure eight and of the circle.", "m", min=0.0, min_exclusive=True, max=1e4),
+        _p("omega", 0.25, "W, angular frequency of the figure eight and circle.", "rad/s", min=-100.0, max=100.0),
+        _p("start_time", 0.0, "Time at which the trajectory's t = 0 is; before it the reference holds its first point.", "s", min=0.0, max=1e9),
+        _p("offset", [0.0, 0.0], "Shift (x, y) of the whole path in the odom frame.", "m", length=2),
+        _p("radius_step", -0.1, "Circle only: change of the radius every radius_step_period.", "m", min=-1e3, max=1e3),
+        _p("radius_step_period", 60.0, "Circle only: time between radius steps.", "s", min=0.0, min_exclusive=True, max=1e6),
+        _p("line_start", [1.0, 0.0], "Line only: start point (x, y).", "m", length=2),
+        _p("line_velocity", [0.0, 0.25], "Line only: velocity (vx, vy).", "m/s", length=2),
+        _p("point", [1.0, -2.0], "Fixed point only: (x, y).", "m", length=2),
+        _p("frame_id", "odom", "Frame of the reference and of the path."),
+    ),
+    "kinematic_controller": (
+        _PERIOD, _LOCKSTEP, _A, _SAT,
+        _p("kx", 0.1, "Gain k_x of eq. 7 (slope at zero is kx).", "1/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("ky", 0.1, "Gain k_y of eq. 7.", "1/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("lx", 0.1, "Saturation level l_x of eq. 7 (largest correction on x).", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("ly", 0.1, "Saturation level l_y of eq. 7.", "m/s", min=0.0, min_exclusive=True, max=100.0),
+    ),
+    "dynamic_compensator": (
+        _PERIOD, _LOCKSTEP, _SAT,
+        _p("ku", 4.0, "Gain k_u of T().", "1/s", min=0.0, min_exclusive=True, max=1000.0),
+        _p("kw", 4.0, "Gain k_w of T().", "1/s", min=0.0, min_exclusive=True, max=1000.0),
+        _p("lu", 1.0, "Saturation level l_u of T().", "m/s^2", min=0.0, min_exclusive=True, max=1000.0),
+        _p("lw", 1.0, "Saturation level l_w of T().", "rad/s^2", min=0.0, min_exclusive=True, max=1000.0),
+        _p("theta_hat0", [float(v) for v in DEFAULT_THETA_HAT0], "Initial estimate of theta (default: Pioneer 3-DX theta / 1.5).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _p("adapt", True, "Run the adaptive law (eq. 13); false keeps theta_hat0."),
+        _p("adapt_start", 100.0, "Time from which the estimate adapts.", "s", min=0.0, max=1e9),
+        _p("gamma", list(DEFAULT_GAMMA), "Adaptation gains gamma (diagonal, > 0).", "", length=6, min=0.0, min_exclusive=True),
+        _p("gamma_sigma", list(DEFAULT_GAMMA_SIGMA), "Sigma-modification Gamma (diagonal, >= 0).", "", length=6, min=0.0),
+    ),
+    "robot_sim": (
+        _PERIOD, _DURATION, _LOCKSTEP,
+        _p("model", "dynamic", "Plant: 'dynamic' (kinematics + dynamics, Cases II/III) or 'kinematic' (Case I).", choices=("dynamic", "kinematic")),
+        _p("theta", list(PIONEER_3DX_THETA), "True dynamic parameters theta1..theta6 of the simulated robot (default: Pioneer 3-DX).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _A,
+        *_limits("Plant"),
+        _p("x0", 0.2, "Initial x of point h.", "m", min=-1e6, max=1e6),
+        _p("y0", 0.0, "Initial y of point h.", "m", min=-1e6, max=1e6),
+        _p("psi0", 0.0, "Initial heading.", "rad", min=-100.0, max=100.0),
+        _p("substeps", 1, "RK4 substeps per control period (1 = one fixed step per period, as the published model with its 3rd-order solver; 2 or more for more accuracy under acceleration clipping).", "", min=1, max=10000),
+        _p("noise", False, "Add the reference model's measurement noise to odom (never to ground_truth)."),
+        _p("noise_seed", 0, "Seed of the measurement noise.", "", min=0, max=2**63 - 1),
+        _p("noise_std_xy", DEFAULT_STD_XY, "Standard deviation of the noise on the position of h.", "m", min=0.0, max=10.0),
+        _p("noise_std_uw", DEFAULT_STD_UW, "Standard deviation of the noise on u and w.", "m/s, rad/s", min=0.0, max=10.0),
+        _p("odom_frame_id", "odom", "header.frame_id of the odometry."),
+        _p("base_frame_id", "base_link", "child_frame_id of the odometry (point B)."),
+        _p("resend_period", 0.5, "Lockstep: republish the current step if no command arrived within this wall time (discovery, lost messages).", "s", min=0.01, max=60.0),
+    ),
+}
+
+NODES = tuple(NODE_PARAMS)
+
+
+def spec(node: str, name: str) -> ParamSpec:
+    for s in NODE_PARAMS[node]:
+        if s.name == name:
+            return s
+    raise KeyError(name)
+
+
+def defaults(node: str) -> dict[str, Any]:
+    """The default values of a node's parameters (copies of lists)."""
+    return {s.name: (list(s.default) if isinstance(s.default, list) else s.default) for s in NODE_PARAMS[node]}
+
+
+def all_defaults() -> dict[str, dict[str, Any]]:
+    return {node: defaults(node) for node in NODE_PARAMS}
+
+
+def validate(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    """Check ``values`` against the node's table; return them converted."""
+    table = {s.name: s for s in NODE_PARAMS[node]}
+    out: dict[str, Any] = {}
+    for name, value in values.items():
+        if name in ROS_BUILTIN:
+            continue
+        if name not in table:
+            raise ParamError(f"unknown parameter {name!r} for node {node!r} (known: {', '.join(sorted(table))})")
+        try:
+            out[name] = table[name].check(value)
+        except ParamError as exc:
+            raise ParamError(f"{node}: {exc}") from None
+    return out
+
+
+def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameters YAML into ``{node: {name: value}}``, merged over
+    the defaults and validated. ``/**`` blocks apply to every node that has
+    the parameter. Raises ParamError with a one-line message on any problem."""
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ParamError(f"parameters file not found: {path}") from None
+    except OSError as exc:
+        raise ParamError(f"cannot read parameters file {path}: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise ParamError(f"parameters file {path} is not valid YAML{where}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ParamError(f"parameters file {path} must map node names to {{ros__parameters: ...}}")
+    merged = {node: defaults(node) for node in nodes}
+    wildcard: dict[str, Any] = {}
+    for key, block in data.items():
+        name = str(key).lstrip("/")
+        if not isinstance(block, dict) or set(block) != {"ros__parameters"} or not isinstance(block["ros__parameters"], dict):
+            raise ParamError(f"parameters file {path}: section {key!r} must hold exactly one mapping 'ros__parameters'")
+        values = block["ros__parameters"]
+        if name in ("**", "*"):
+            wildcard.update(values)
+            continue
+        if name not in merged:
+            raise ParamError(f"parameters file {path}: unknown node {key!r} (known: {', '.join(nodes)})")
+    for node in nodes:
+        table = {s.name for s in NODE_PARAMS[node]}
+        merged[node].update(validate(node, {k: v for k, v in wildcard.items() if k in table}))
+    unknown_wild = [k for k in wildcard if k not in ROS_BUILTIN and not any(k in {s.name for s in NODE_PARAMS[n]} for n in nodes)]
+    if unknown_wild:
+        raise ParamError(f"parameters file {path}: unknown parameter {unknown_wild[0]!r} under '/**'")
+    for key, block in data.items():
+        name = str(key).lstrip("/")
+        if name in ("**", "*"):
+            continue
+        try:
+            merged[name].update(validate(name, block["ros__parameters"]))
+        except ParamError as exc:
+            raise ParamError(f"parameters file {path}: {exc}") from None
+    return merged
+
+
+def _yaml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return ".nan" if math.isnan(v) else (".inf" if v > 0 else "-.inf")
+        text = repr(v)
+        mantissa, _, exponent = text.partition("e")
+        if "." not in mantissa:
+            mantissa += ".0"
+        return f"{mantissa}e{exponent}" if exponent else mantissa
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return v if v and v.replace("_", "").isalnum() and v not in ("true", "false", "null") else repr(v)
+    return "[" + ", ".join(_yaml_value(float(x)) for x in v) + "]"
+
+
+def render_params_yaml(params: Mapping[str, Mapping[str, Any]], header: str = "") -> str:
+    """A ROS 2 parameters YAML with every parameter of every node given,
+    floats always written as floats (``[1.0, 2.0]``, never ``[1, 2]``)."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    for node, values in params.items():
+        lines.append(f"{node}:")
+        lines.append("  ros__parameters:")
+        for s in NODE_PARAMS[node]:
+            if s.name in values:
+                lines.append(f"    {s.name}: {_yaml_value(values[s.name])}")
+        for name in ROS_BUILTIN:
+            if name in values:
+                lines.append(f"    {name}: {_yaml_value(values[name])}")
+    return "\n".join(lines) + "\n"
