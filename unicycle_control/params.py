@@ -126,6 +126,10 @@ _SAT = _p("saturation", "sinatan", "Saturation S(x): 'sinatan' = sin(arctan(x)) 
 _A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the controlled point h.", "m", min=0.0, min_exclusive=True, max=10.0)
 
 
+_STAMPED = _p("enable_stamped_cmd_vel", True, "Publish cmd_vel as geometry_msgs/TwistStamped (true; Jazzy diff_drive_controller, TurtleBot3) or Twist (false; ros2aria, Create 3). Named as in Nav2.")
+_BASE_FRAME = _p("base_frame_id", "base_link", "header.frame_id of stamped commands.")
+
+
 def _limits(prefix_desc: str) -> tuple[ParamSpec, ...]:
     return (
         _p("u_max", 0.75, f"{prefix_desc} linear velocity limit |u|.", "m/s", min=0.0, min_exclusive=True, max=100.0),
@@ -156,6 +160,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("ky", 0.1, "Gain k_y of eq. 7.", "1/s", min=0.0, min_exclusive=True, max=100.0),
         _p("lx", 0.1, "Saturation level l_x of eq. 7 (largest correction on x).", "m/s", min=0.0, min_exclusive=True, max=100.0),
         _p("ly", 0.1, "Saturation level l_y of eq. 7.", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _STAMPED,
+        _BASE_FRAME,
     ),
     "dynamic_compensator": (
         _PERIOD, _LOCKSTEP, _SAT,
@@ -168,6 +174,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("adapt_start", 100.0, "Time from which the estimate adapts.", "s", min=0.0, max=1e9),
         _p("gamma", list(DEFAULT_GAMMA), "Adaptation gains gamma (diagonal, > 0).", "", length=6, min=0.0, min_exclusive=True),
         _p("gamma_sigma", list(DEFAULT_GAMMA_SIGMA), "Sigma-modification Gamma (diagonal, >= 0).", "", length=6, min=0.0),
+        _STAMPED,
+        _BASE_FRAME,
     ),
     "robot_sim": (
         _PERIOD, _DURATION, _LOCKSTEP,
@@ -185,6 +193,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("noise_std_uw", DEFAULT_STD_UW, "Standard deviation of the noise on u and w.", "m/s, rad/s", min=0.0, max=10.0),
         _p("odom_frame_id", "odom", "header.frame_id of the odometry."),
         _p("base_frame_id", "base_link", "child_frame_id of the odometry (point B)."),
+        _p("enable_stamped_cmd_vel", True, "Subscribe cmd_vel as geometry_msgs/TwistStamped (true, required in lockstep) or Twist (false)."),
+        _p("wait_for_subscribers", 0, "Lockstep: do not start step 0 before odom has this many subscribers (the launcher sets it).", "", min=0, max=1000),
         _p("resend_period", 0.5, "Lockstep: republish the current step if no command arrived within this wall time (discovery, lost messages).", "s", min=0.01, max=60.0),
     ),
 }

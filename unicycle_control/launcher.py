@@ -1,0 +1,296 @@
+"""``unicycle-run``: the experiment as a ROS 2 graph of separate processes.
+
+Starts the nodes of :mod:`unicycle_control.graph` (the same nodes and
+remappings as ``launch/tracking.launch.py``) with a generated parameters
+file, watches what crosses the topics, stops the nodes cleanly (SIGINT, then
+a timeout) when the experiment is over, and prints the indexes.
+
+    unicycle-run --case 3 --json
+    unicycle-run --case 1 --realtime --duration 20
+
+Lockstep (default): the plant is the clock; the run is deterministic and
+reproduces ``unicycle-sim`` with the same options. ``--realtime``: wall
+clock, as on a robot.
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import params as P
+from .cli import ArgumentParser, add_experiment_args, experiment_params, fail
+from .core.geometry import ns_to_seconds, period_ns
+from .graph import NodeSpec, graph_nodes, odom_subscribers
+
+STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
+STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
+START_TIMEOUT = 60.0  # [s] for the graph to connect
+
+
+def ros_environment(base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment for the nodes: everything the ROS wheels need is
+    inherited; ROS_DOMAIN_ID and the discovery range are set unless the user
+    set them, so concurrent runs on one machine never see each other."""
+    env = dict(os.environ if base is None else base)
+    if "ROS_DOMAIN_ID" not in env:
+        env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    return env
+
+
+def node_command(spec: NodeSpec, params_file: Path, extra: dict[str, Any] | None = None) -> list[str]:
+    cmd = [sys.executable, "-m", f"unicycle_control.nodes.{spec.executable}", "--ros-args",
+           "--params-file", str(params_file)]
+    for src, dst in spec.remappings:
+        cmd += ["-r", f"{src}:={dst}"]
+    for name, value in (extra or {}).items():
+        cmd += ["-p", f"{name}:={P._yaml_value(value)}"]
+    return cmd
+
+
+@dataclass
+class Child:
+    spec: NodeSpec
+    proc: subprocess.Popen
+    log: Path
+
+
+@dataclass
+class Monitor:
+    """What crossed the topics, collected by a node in this process."""
+
+    truths: list = field(default_factory=list)
+    references: list = field(default_factory=list)
+    thetas: list = field(default_factory=list)
+    steps: int = 0
+
+
+def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
+              progress: bool) -> tuple[int, Monitor, list[Child]]:
+    """Start the graph, wait for the end of the experiment, stop it."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from .nodes.common import RELIABLE_DEEP, make_executor
+    from .nodes.conversions import odom_from_msg, reference_from_msg
+
+    case = args.case
+    nodes = graph_nodes(case)
+    if realtime:
+        for values in params.values():
+            values["use_sim_time"] = False
+            if "lockstep" in values:
+                values["lockstep"] = False
+    else:
+        for values in params.values():
+            values["use_sim_time"] = True
+    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1  # + this monitor
+    params_file = run_dir / "params.yaml"
+    params_file.write_text(P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
+                                                header="Parameters of this run, written by unicycle-run."))
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    monitor = Monitor()
+    node = rclpy.create_node("unicycle_run_monitor", context=context)
+
+    def on_truth(msg):
+        o = odom_from_msg(msg)
+        monitor.truths.append((o.stamp_ns, o.xb, o.yb, o.psi, o.u, o.w))
+        monitor.steps += 1
+
+    def on_ref(msg):
+        stamp, ref = reference_from_msg(msg)
+        monitor.references.append((stamp, ref.xd, ref.yd))
+
+    node.create_subscription(Odometry, "ground_truth", on_truth, RELIABLE_DEEP)
+    node.create_subscription(Odometry, "odom", lambda msg: None, RELIABLE_DEEP)
+    ref_sub = node.create_subscription(MultiDOFJointTrajectory, "reference", on_ref, RELIABLE_DEEP)
+    theta_sub = None
+    if case == 3:
+        theta_sub = node.create_subscription(Float64MultiArray, "theta_hat",
+                                             lambda msg: monitor.thetas.append(tuple(msg.data)), RELIABLE_DEEP)
+    executor = make_executor(context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+
+    children: list[Child] = []
+    status = 0
+    try:
+        for spec in nodes:
+            if spec.executable == "robot_sim":
+                # Everyone else must be listening before the plant starts the clock.
+                _wait(lambda: ref_sub.get_publisher_count() >= 1 and (theta_sub is None or theta_sub.get_publisher_count() >= 1),
+                      START_TIMEOUT, "the reference (and compensator) to connect", children)
+            log = run_dir / f"{spec.name}.log"
+            fh = open(log, "w")
+            proc = subprocess.Popen(node_command(spec, params_file), stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                    start_new_session=True)
+            children.append(Child(spec, proc, log))
+        print(f"unicycle-run: started {', '.join(c.spec.name for c in children)} "
+              f"(ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}); logs in {run_dir}", file=sys.stderr)
+        duration = params["robot_sim"]["duration"]
+        steps = int(round(duration / params["robot_sim"]["period"]))
+        t_start = time.monotonic()
+        last_steps, last_change = 0, time.monotonic()
+        while True:
+            failed = [c for c in children if c.proc.poll() is not None]
+            if failed:
+                c = failed[0]
+                raise RuntimeError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
+            now = time.monotonic()
+            if realtime:
+                if monitor.steps and now - t_start >= duration:
+                    break
+            else:
+                if monitor.steps >= steps + 1 and len(monitor.references) >= steps and (theta_sub is None or len(monitor.thetas) >= steps):
+                    break
+                if monitor.steps != last_steps:
+                    last_steps, last_change = monitor.steps, now
+                elif now - last_change > (START_TIMEOUT if last_steps == 0 else STALL_TIMEOUT):
+                    raise RuntimeError(f"lockstep stalled at step {last_steps} (see the logs in {run_dir})")
+            if progress:
+                t_sim = max(0, monitor.steps - 1) * params["robot_sim"]["period"]
+                wall = now - t_start
+                print(f"\r  t = {t_sim:7.1f} / {duration:g} s  ({t_sim / wall if wall > 0 else 0:5.1f}x real time)",
+                      end="", file=sys.stderr, flush=True)
+            time.sleep(0.02)
+        if progress:
+            print(file=sys.stderr)
+        wall = time.monotonic() - t_start
+        print(f"unicycle-run: {monitor.steps - 1} steps in {wall:.2f} s wall", file=sys.stderr)
+    except RuntimeError as exc:
+        print(f"\nunicycle-run: error: {exc}", file=sys.stderr)
+        status = 1
+    except KeyboardInterrupt:
+        print("\nunicycle-run: interrupted, stopping the nodes", file=sys.stderr)
+        status = 130
+    finally:
+        codes = stop_children(children)
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    for child, code in zip(children, codes):
+        if code not in (0, None) and status == 0:
+            print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {_tail(child.log)}", file=sys.stderr)
+            status = 1
+    return status, monitor, children
+
+
+def _wait(condition, timeout: float, what: str, children: list[Child]) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        for c in children:
+            if c.proc.poll() is not None:
+                raise RuntimeError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.01)
+
+
+def stop_children(children: list[Child], timeout: float = STOP_TIMEOUT) -> list[int | None]:
+    """SIGINT to every child (plant first), then SIGKILL after ``timeout``."""
+    for c in reversed(children):
+        if c.proc.poll() is None:
+            c.proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    codes = []
+    for c in children:
+        try:
+            codes.append(c.proc.wait(max(0.1, deadline - time.monotonic())))
+        except subprocess.TimeoutExpired:
+            os.killpg(c.proc.pid, signal.SIGKILL)
+            codes.append(c.proc.wait())
+            print(f"unicycle-run: warning: {c.spec.name} ignored SIGINT for {timeout:g} s and was killed", file=sys.stderr)
+    return codes
+
+
+def _tail(path: Path, lines: int = 3) -> str:
+    try:
+        text = path.read_text().strip().splitlines()
+    except OSError:
+        return "(no log)"
+    return " | ".join(text[-lines:]) if text else "(empty log)"
+
+
+def summarize(monitor: Monitor, params: dict[str, dict[str, Any]], case: int, *, realtime: bool) -> dict[str, Any]:
+    from .analysis.series import series_indexes, tracking_series
+
+    sim = params["robot_sim"]
+    series = tracking_series(monitor.references, monitor.truths, a=sim["a"], duration=sim["duration"],
+                             exact=not realtime)
+    indexes = series_indexes(series, params["dynamic_compensator"]["adapt_start"],
+                             None if realtime else sim["period"])
+    theta = list(monitor.thetas[min(len(monitor.thetas), len(series["t"])) - 1]) if (case == 3 and monitor.thetas) \
+        else list(params["dynamic_compensator"]["theta_hat0"])
+    out: dict[str, Any] = dict(indexes)
+    out.update(theta_hat_final=theta, case=case, saturation=params["kinematic_controller"]["saturation"],
+               noise=sim["noise"], duration=sim["duration"], steps=len(series["t"]),
+               mode="realtime" if realtime else "lockstep")
+    return out
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(prog="unicycle-run", description=__doc__.split("\n\n")[0])
+    add_experiment_args(parser)
+    parser.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep simulated time")
+    rec = parser.add_mutually_exclusive_group()
+    rec.add_argument("--no-record", action="store_true", help="do not record a bag")
+    rec.add_argument("--bag", metavar="PATH", default=None, help="bag directory (default bags/<timestamp>)")
+    parser.add_argument("--log-dir", metavar="DIR", default=None, help="where the nodes' logs and params go (default: a new temporary directory)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        params = experiment_params(args)
+        from .core.simulation import Experiment
+
+        Experiment.from_params(args.case, params)  # the same validation as unicycle-sim
+    except (P.ParamError, ValueError) as exc:
+        fail(parser.prog, str(exc))
+    if args.realtime and params["robot_sim"]["duration"] <= 0:
+        fail(parser.prog, "--realtime needs a positive --duration")
+    run_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="unicycle-run-"))
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        fail(parser.prog, f"cannot create log directory {run_dir}: {exc.strerror}")
+    env = ros_environment()
+    status, monitor, _ = run_graph(args, params, run_dir, env, realtime=args.realtime,
+                                   progress=sys.stderr.isatty() and not args.json)
+    if status != 0:
+        return status
+    try:
+        summary = summarize(monitor, params, args.case, realtime=args.realtime)
+    except ValueError as exc:
+        fail(parser.prog, f"cannot compute the indexes: {exc}", status=1)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        from .sim import print_table
+
+        print_table(summary)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,244 @@
+"""What every node of the package shares: parameters declared from the table
+in :mod:`unicycle_control.params` (with descriptors, validated on every set),
+QoS profiles, and the Jazzy-style ``main()`` with clean SIGINT/SIGTERM
+shutdown and one-line errors for a bad configuration."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+from typing import Any, Callable
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from .. import params as P
+
+SIGNAL_POLL = 0.1  # [s] longest wait before a signal is handled
+
+#: Lockstep and internal topics: nothing may be lost.
+RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Latched (transient local) topics such as the reference path.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ConfigError(Exception):
+    """The node cannot start with its configuration (message is one line)."""
+
+
+def descriptor(spec: P.ParamSpec, read_only: bool = False) -> ParameterDescriptor:
+    desc = spec.description + (f" [{spec.unit}]" if spec.unit else "")
+    if spec.choices:
+        desc += f" One of: {', '.join(spec.choices)}."
+    d = ParameterDescriptor(description=desc, read_only=read_only)
+    kind = spec.type_name
+    if kind == "double" and spec.min is not None and spec.max is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.min), to_value=float(spec.max), step=0.0)]
+    elif kind == "integer" and spec.min is not None and spec.max is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.min), to_value=int(spec.max), step=0)]
+    return d
+
+
+class ParameterizedNode(Node):
+    """A node whose parameters are its entry of :data:`params.NODE_PARAMS`.
+
+    Subclasses set ``TABLE`` (the node's key in the table) and ``READ_ONLY``
+    (names that cannot change at runtime), read ``self.p`` (a dict of the
+    current values) and override :meth:`on_parameters` to rebuild what
+    depends on them. Values are validated against the table at start-up and
+    in the set-parameters callback: an invalid value is refused with the
+    reason and the old value kept.
+    """
+
+    TABLE = ""
+    READ_ONLY: frozenset[str] = frozenset()
+
+    def __init__(self, node_name: str | None = None, **kwargs: Any) -> None:
+        super().__init__(node_name or self.TABLE, **kwargs)
+        table = P.NODE_PARAMS[self.TABLE]
+        overrides = dict(getattr(self, "_parameter_overrides", {}) or {})
+        unknown = sorted(n for n in overrides if n not in {s.name for s in table} and n not in P.ROS_BUILTIN
+                         and not n.startswith("qos_overrides."))
+        if unknown:
+            raise ConfigError(f"unknown parameter {unknown[0]!r} for node {self.get_name()!r} "
+                              f"(known: {', '.join(sorted(s.name for s in table))})")
+        self.p: dict[str, Any] = {}
+        for spec in table:
+            if spec.name in overrides:
+                try:
+                    value = spec.check(_plain(overrides[spec.name].value))
+                except P.ParamError as exc:
+                    raise ConfigError(str(exc)) from None
+            else:
+                value = spec.default
+            try:
+                self.declare_parameter(spec.name, value, descriptor(spec, spec.name in self.READ_ONLY))
+            except Exception as exc:  # rclpy's own range/type checks
+                hint = " (write floats with a decimal point, e.g. 1.0)" if "INTEGER" in str(exc) else ""
+                raise ConfigError(f"parameter {spec.name!r}: {_one_line(exc).rsplit(':', 1)[0]}{hint}") from None
+            self.p[spec.name] = value
+        self._check_all(self.p)
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+
+    # -- parameter handling ---------------------------------------------------
+    def check_parameters(self, values: dict[str, Any]) -> None:
+        """Cross-parameter checks of a subclass; raise ParamError to refuse."""
+
+    def _check_all(self, values: dict[str, Any]) -> None:
+        try:
+            self.check_parameters(values)
+        except (P.ParamError, ValueError) as exc:
+            raise ConfigError(str(exc)) from None
+
+    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
+        table = {s.name: s for s in P.NODE_PARAMS[self.TABLE]}
+        candidate = dict(self.p)
+        for param in parameters:
+            spec = table.get(param.name)
+            if spec is None:
+                continue  # not ours (use_sim_time, ...): let rclpy handle it
+            try:
+                candidate[param.name] = spec.check(_plain(param.value))
+            except P.ParamError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        try:
+            self.check_parameters(candidate)
+        except (P.ParamError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        table = {s.name: s for s in P.NODE_PARAMS[self.TABLE]}
+        changed = []
+        for param in parameters:
+            if param.name in table:
+                self.p[param.name] = table[param.name].check(_plain(param.value))
+                changed.append(param.name)
+        if changed:
+            self.on_parameters(changed)
+
+    def on_parameters(self, changed: list[str]) -> None:
+        """Called after valid parameters were set (names in ``changed``)."""
+
+    def on_shutdown(self) -> None:
+        """Called once before the node is destroyed (e.g. publish a zero command)."""
+
+
+def _plain(value: Any) -> Any:
+    """rclpy gives arrays as array.array or numpy; the table checks lists."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    try:
+        return [v for v in value]
+    except TypeError:
+        return value
+
+
+def make_executor(context=None):
+    """The executor every node spins: rclpy's C++ EventsExecutor (about 1.6x
+    the message rate of the Python SingleThreadedExecutor here), or the
+    SingleThreadedExecutor when UNICYCLE_EXECUTOR=single or the events
+    executor is not available."""
+    if os.environ.get("UNICYCLE_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor(context=context)
+        except ImportError:
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
+def _raise_keyboard_interrupt(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
+def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None, prog: str | None = None) -> int:
+    """Jazzy-style main: init, spin, clean shutdown on SIGINT/SIGTERM.
+
+    A bad configuration ends with one line on stderr and exit status 2.
+    """
+    prog = prog or (sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node")
+    problem = params_file_problem(sys.argv if args is None else args)
+    if problem:
+        print(f"{prog}: error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # e.g. a params file rcl cannot parse
+        print(f"{prog}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGINT, _raise_keyboard_interrupt)
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    node = None
+    status = 0
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        # spin_once with a timeout, not spin(): the wait must return now and
+        # then so that the Python signal handlers (SIGINT, SIGTERM) can run
+        # while the context is still valid (on_shutdown publishes a stop).
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SIGNAL_POLL)
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            try:
+                node.on_shutdown()
+            except Exception as exc:  # shutting down anyway: report, don't mask
+                print(f"{prog}: warning: during shutdown: {_one_line(exc)}", file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+def params_file_problem(argv: list[str]) -> str | None:
+    """Check each ``--params-file`` of the ROS arguments before rcl parses it,
+    so a missing or malformed file gets one clear line (rcl's own message is
+    several lines of parser internals)."""
+    import yaml
+
+    for i, arg in enumerate(argv[:-1]):
+        if arg == "--params-file":
+            path = argv[i + 1]
+            try:
+                with open(path) as fh:
+                    data = yaml.safe_load(fh)
+            except FileNotFoundError:
+                return f"parameters file not found: {path}"
+            except OSError as exc:
+                return f"cannot read parameters file {path}: {exc.strerror}"
+            except yaml.YAMLError as exc:
+                mark = getattr(exc, "problem_mark", None)
+                return f"parameters file {path} is not valid YAML" + (f" (line {mark.line + 1})" if mark else "")
+            if data is not None and not isinstance(data, dict):
+                return f"parameters file {path} must map node names to {{ros__parameters: ...}}"
+    return None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) < 400 else text[:397] + "..."
+
+
+def seconds(ns: int) -> float:
+    return ns / 1e9
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,114 @@
+"""Message conversions between the ROS interfaces (docs/interfaces.md) and the
+core's plain floats. No control math here."""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Transform, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from ..core.geometry import quaternion_is_unit, quaternion_to_yaw, yaw_to_quaternion
+from ..core.trajectory import RefSample
+
+
+def stamp_ns(stamp: Time) -> int:
+    """Integer nanoseconds of a header stamp."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class OdomState(NamedTuple):
+    """Pose of base_link (point B) and body twist from an Odometry message."""
+
+    stamp_ns: int
+    xb: float  # [m]
+    yb: float  # [m]
+    psi: float  # [rad]
+    u: float  # [m/s]
+    w: float  # [rad/s]
+
+
+class InvalidMessage(ValueError):
+    """A message with NaN/inf or an invalid quaternion."""
+
+
+def odom_from_msg(msg: Odometry) -> OdomState:
+    """Decode odometry; raise InvalidMessage for non-finite values or a
+    quaternion that is not unit."""
+    p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+    values = (p.x, p.y, tw.linear.x, tw.angular.z)
+    if not all(math.isfinite(v) for v in values):
+        raise InvalidMessage("odometry holds NaN or inf")
+    if not quaternion_is_unit(q.x, q.y, q.z, q.w):
+        raise InvalidMessage(f"odometry orientation is not a unit quaternion ({q.x}, {q.y}, {q.z}, {q.w})")
+    return OdomState(stamp_ns(msg.header.stamp), p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w), tw.linear.x, tw.angular.z)
+
+
+def odom_to_msg(stamp: int, frame_id: str, child_frame_id: str, xb: float, yb: float, psi: float, u: float, w: float) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = ns_stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = xb
+    msg.pose.pose.position.y = yb
+    qx, qy, qz, qw = yaw_to_quaternion(psi)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    msg.twist.twist.linear.x = u
+    msg.twist.twist.angular.z = w
+    return msg
+
+
+def reference_to_msg(stamp: int, frame_id: str, tau: float, ref: RefSample) -> MultiDOFJointTrajectory:
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.joint_names = ["h"]
+    point = MultiDOFJointTrajectoryPoint()
+    tf = Transform()
+    tf.translation.x, tf.translation.y = ref.xd, ref.yd
+    tf.rotation.w = 1.0
+    vel, acc = Twist(), Twist()
+    vel.linear.x, vel.linear.y = ref.vxd, ref.vyd
+    acc.linear.x, acc.linear.y = ref.axd, ref.ayd
+    point.transforms, point.velocities, point.accelerations = [tf], [vel], [acc]
+    tau_ns = max(0, int(round(tau * 1e9)))
+    point.time_from_start = Duration(sec=tau_ns // 1_000_000_000, nanosec=tau_ns % 1_000_000_000)
+    msg.points = [point]
+    return msg
+
+
+def reference_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, RefSample]:
+    """(stamp [ns], reference sample); InvalidMessage if it has no usable point."""
+    if not msg.points or not msg.points[0].transforms:
+        raise InvalidMessage("reference has no point with a transform")
+    point = msg.points[0]
+    tr = point.transforms[0].translation
+    vel = point.velocities[0].linear if point.velocities else None
+    acc = point.accelerations[0].linear if point.accelerations else None
+    ref = RefSample(tr.x, tr.y, vel.x if vel else 0.0, vel.y if vel else 0.0, acc.x if acc else 0.0, acc.y if acc else 0.0)
+    if not all(math.isfinite(v) for v in ref):
+        raise InvalidMessage("reference holds NaN or inf")
+    return stamp_ns(msg.header.stamp), ref
+
+
+def twist_stamped(stamp: int, frame_id: str, u: float, w: float) -> TwistStamped:
+    msg = TwistStamped()
+    msg.header.stamp = ns_stamp(stamp)
+    msg.header.frame_id = frame_id
+    msg.twist.linear.x = u
+    msg.twist.angular.z = w
+    return msg
+
+
+def twist(u: float, w: float) -> Twist:
+    msg = Twist()
+    msg.linear.x = u
+    msg.angular.z = w
+    return msg

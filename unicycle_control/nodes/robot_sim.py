@@ -1,0 +1,160 @@
+"""``robot_sim``: the simulated robot plant of the core.
+
+Subscribes ``cmd_vel`` (geometry_msgs/TwistStamped; Twist with
+``enable_stamped_cmd_vel: false``), publishes ``odom`` (measured: with the
+reference model's noise when ``noise`` is on), ``ground_truth`` (the true
+state) and, in lockstep, ``/clock``.
+
+Lockstep (``lockstep: true``, use with ``use_sim_time``): the plant advances
+one period only when the command stamped with the current step time has
+arrived; if none comes within ``resend_period`` of wall time the step is
+republished unchanged. Real time (``lockstep: false``): a wall-clock timer at
+``period`` integrates with the latest command (zero when none, or when the
+last one is older than 0.5 s).
+"""
+from __future__ import annotations
+
+import time
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+
+from ..core.geometry import base_from_h, ns_to_seconds, period_ns
+from ..core.model import Limits, PlantState, RobotParams, make_plant
+from ..core.noise import MeasurementNoise
+from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
+from .conversions import ns_stamp, odom_to_msg, stamp_ns
+
+COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
+
+
+class RobotSim(ParameterizedNode):
+    TABLE = "robot_sim"
+    READ_ONLY = frozenset({"lockstep", "period", "model", "noise", "noise_seed", "x0", "y0", "psi0", "enable_stamped_cmd_vel"})
+
+    def __init__(self) -> None:
+        super().__init__()
+        p = self.p
+        if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
+            raise ConfigError("robot_sim: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
+        self._period_ns = period_ns(p["period"])
+        self._build_plant(PlantState(p["x0"], p["y0"], p["psi0"]))
+        self._noise = MeasurementNoise(p["noise_seed"], p["noise_std_xy"], p["noise_std_uw"], enabled=p["noise"])
+        self._k = 0
+        self._steps = int(round(p["duration"] / p["period"])) if p["duration"] > 0 else None
+        self._finished = False
+        self._cmd = (0.0, 0.0)
+        self._cmd_wall = None
+        self._pending: tuple[Clock, Odometry, Odometry] | None = None
+        self._last_sent = 0.0
+        self.pub_odom = self.create_publisher(Odometry, "odom", RELIABLE_DEEP)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", RELIABLE_DEEP)
+        cmd_type = TwistStamped if p["enable_stamped_cmd_vel"] else Twist
+        self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, RELIABLE_DEEP)
+        if p["lockstep"]:
+            self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE_DEEP)
+            self._min_subs = p["wait_for_subscribers"]
+            self.create_timer(min(0.05, p["resend_period"] / 2), self._lockstep_watchdog, clock=self._wall_clock())
+            self.get_logger().info(
+                f"lockstep: {self._steps} steps of {p['period']} s, {p['model']} model; "
+                f"waiting for {self._min_subs} odom subscriber(s) before step 0")
+        else:
+            self.create_timer(p["period"], self._realtime_step)
+            self.get_logger().info(f"real time: stepping every {p['period']} s, {p['model']} model")
+
+    def _wall_clock(self):
+        from rclpy.clock import Clock as RosClock, ClockType
+
+        return RosClock(clock_type=ClockType.STEADY_TIME)
+
+    def _build_plant(self, state: PlantState) -> None:
+        p = self.p
+        robot = RobotParams(theta=tuple(p["theta"]), a=p["a"], limits=Limits(p["u_max"], p["w_max"], p["du_max"], p["dw_max"]))
+        self._plant = make_plant(p["model"], robot, state, p["substeps"])
+
+    def check_parameters(self, values) -> None:
+        RobotParams(theta=tuple(values["theta"]), a=values["a"],
+                    limits=Limits(values["u_max"], values["w_max"], values["du_max"], values["dw_max"]))
+
+    def on_parameters(self, changed) -> None:
+        if set(changed) & {"theta", "a", "u_max", "w_max", "du_max", "dw_max", "substeps"}:
+            self._build_plant(self._plant.state)
+        if "duration" in changed:
+            self._steps = int(round(self.p["duration"] / self.p["period"])) if self.p["duration"] > 0 else None
+
+    # -- messages of one step ---------------------------------------------------
+    def _messages(self, stamp: int) -> tuple[Clock, Odometry, Odometry]:
+        p = self.p
+        x, y, psi, u, w = self._plant.state
+        nx, ny, nu, nw = self._noise.draw()
+        a = p["a"]
+        xb, yb = base_from_h(x + nx, y + ny, psi, a)
+        odom = odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xb, yb, psi, u + nu, w + nw)
+        xt, yt = base_from_h(x, y, psi, a)
+        truth = odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xt, yt, psi, u, w)
+        return Clock(clock=ns_stamp(stamp)), odom, truth
+
+    def _send(self, msgs: tuple[Clock, Odometry, Odometry]) -> None:
+        clock, odom, truth = msgs
+        if self.p["lockstep"]:
+            self.pub_clock.publish(clock)
+        self.pub_truth.publish(truth)
+        self.pub_odom.publish(odom)
+        self._last_sent = time.monotonic()
+
+    # -- lockstep -----------------------------------------------------------------
+    def _lockstep_watchdog(self) -> None:
+        if self._finished:
+            return
+        if self._pending is None:
+            if self.pub_odom.get_subscription_count() < self._min_subs:
+                return
+            self.get_logger().info("all subscribers matched: starting step 0")
+            self._pending = self._messages(0)
+            self._send(self._pending)
+        elif time.monotonic() - self._last_sent > self.p["resend_period"]:
+            self.get_logger().debug(f"no command for step {self._k} yet: republishing it")
+            self._send(self._pending)
+
+    def _on_cmd(self, msg) -> None:
+        if not self.p["lockstep"]:
+            tw = msg.twist if isinstance(msg, TwistStamped) else msg
+            self._cmd = (tw.linear.x, tw.angular.z)
+            self._cmd_wall = time.monotonic()
+            return
+        if self._pending is None or self._finished:
+            return
+        if stamp_ns(msg.header.stamp) != self._k * self._period_ns:
+            return  # an answer to an older (resent) step
+        self._plant.step(msg.twist.linear.x, msg.twist.angular.z, self.p["period"])
+        self._k += 1
+        self._pending = self._messages(self._k * self._period_ns)
+        self._send(self._pending)
+        if self._steps is not None and self._k >= self._steps:
+            self._finished = True
+            self.get_logger().info(f"experiment finished at t = {ns_to_seconds(self._k * self._period_ns):g} s "
+                                   f"({self._k} steps)")
+
+    # -- real time --------------------------------------------------------------
+    def _realtime_step(self) -> None:
+        if self._finished:
+            return
+        fresh = self._cmd_wall is not None and time.monotonic() - self._cmd_wall <= COMMAND_TIMEOUT
+        u_ref, w_ref = self._cmd if fresh else (0.0, 0.0)
+        stamp = self.get_clock().now().nanoseconds
+        if self._k > 0:
+            self._plant.step(u_ref, w_ref, self.p["period"])
+        self._send(self._messages(stamp))
+        self._k += 1
+        if self._steps is not None and self._k > self._steps:
+            self._finished = True
+            self.get_logger().info("experiment finished (duration reached)")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(RobotSim, args, prog="robot_sim")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
