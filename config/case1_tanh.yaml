@@ -19,6 +19,8 @@ reference_trajectory:
     line_velocity: [0.0, 0.25]
     point: [1.0, -2.0]
     frame_id: odom
+    wait_for_subscribers: 0
+    time_origin: 0.0
     use_sim_time: true
 kinematic_controller:
   ros__parameters:
@@ -30,6 +32,21 @@ kinematic_controller:
     ky: 0.1
     lx: 0.1
     ly: 0.1
+    enable_stamped_cmd_vel: true
+    base_frame_id: ''
+    trigger: odom
+    autostart: true
+    odom_timeout: 0.5
+    reference_timeout: 0.5
+    u_max: 0.75
+    w_max: 1.745
+    du_max: 0.3
+    dw_max: 1.745
+    odom_qos_reliability: best_effort
+    odom_qos_depth: 10
+    cmd_vel_qos_reliability: reliable
+    cmd_vel_qos_depth: 10
+    report_period: 10.0
     use_sim_time: true
 dynamic_compensator:
   ros__parameters:
@@ -45,6 +62,21 @@ dynamic_compensator:
     adapt_start: 100.0
     gamma: [1.7, 1.1, 0.5, 0.3, 0.01, 0.5]
     gamma_sigma: [0.0005, 0.001, 0.001, 6.0e-05, 0.001, 0.001]
+    enable_stamped_cmd_vel: true
+    base_frame_id: ''
+    odom_timeout: 0.5
+    desired_timeout: 0.5
+    time_origin: 0.0
+    u_max: 0.75
+    w_max: 1.745
+    du_max: 0.3
+    dw_max: 1.745
+    odom_qos_reliability: best_effort
+    odom_qos_depth: 10
+    cmd_vel_qos_reliability: reliable
+    cmd_vel_qos_depth: 10
+    cmd_vel_desired_qos_reliability: reliable
+    report_period: 10.0
     use_sim_time: true
 robot_sim:
   ros__parameters:
@@ -68,5 +100,25 @@ robot_sim:
     noise_std_uw: 0.01414213562373095
     odom_frame_id: odom
     base_frame_id: base_link
+    enable_stamped_cmd_vel: true
+    wait_for_subscribers: 0
     resend_period: 0.5
+    use_sim_time: true
+bag_recorder:
+  ros__parameters:
+    bag: ''
+    topics: 'reference:trajectory_msgs/msg/MultiDOFJointTrajectory reference_path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray /clock:rosgraph_msgs/msg/Clock'
+    depth: 1000
+    discovery_period: 0.2
+    log_time: receive
+    use_sim_time: true
+bag_player:
+  ros__parameters:
+    bag: ''
+    rate: 1.0
+    topics: ''
+    clock: true
+    depth: 1000
+    wait_for_subscribers: 0
+    wait_timeout: 30.0
     use_sim_time: true

@@ -85,7 +85,9 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from .nodes.common import RELIABLE_DEEP, make_executor
+    from rclpy.executors import SingleThreadedExecutor
+
+    from .nodes.common import RELIABLE_DEEP
     from .nodes.conversions import odom_from_msg, reference_from_msg
 
     case = args.case
@@ -99,6 +101,9 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
         for values in params.values():
             values["use_sim_time"] = True
     params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1  # + this monitor
+    if realtime:
+        params["reference_trajectory"]["wait_for_subscribers"] = 2  # the controller and this monitor
+        params["robot_sim"]["duration"] = 0.0  # runs until stopped: this launcher times the experiment
     params_file = run_dir / "params.yaml"
     params_file.write_text(P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
                                                 header="Parameters of this run, written by unicycle-run."))
@@ -124,7 +129,9 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     if case == 3:
         theta_sub = node.create_subscription(Float64MultiArray, "theta_hat",
                                              lambda msg: monitor.thetas.append(tuple(msg.data)), RELIABLE_DEEP)
-    executor = make_executor(context)
+    # The Python executor: rclpy's events executor does not deliver here
+    # when spun from a background thread with its own context.
+    executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
@@ -132,11 +139,19 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     children: list[Child] = []
     status = 0
     try:
+        if realtime:
+            # The plant first (it waits for its subscribers, then stands still
+            # on zero commands), the reference last: its t = 0 is then the
+            # robot's start too, as the lockstep run has it.
+            nodes = [n for n in nodes if n.executable != "reference_trajectory"] + \
+                    [n for n in nodes if n.executable == "reference_trajectory"]
         for spec in nodes:
-            if spec.executable == "robot_sim":
+            if spec.executable == "robot_sim" and not realtime:
                 # Everyone else must be listening before the plant starts the clock.
                 _wait(lambda: ref_sub.get_publisher_count() >= 1 and (theta_sub is None or theta_sub.get_publisher_count() >= 1),
                       START_TIMEOUT, "the reference (and compensator) to connect", children)
+            if spec.executable == "reference_trajectory" and realtime:
+                _wait(lambda: monitor.steps > 0, START_TIMEOUT, "the plant to start", children)
             log = run_dir / f"{spec.name}.log"
             fh = open(log, "w")
             proc = subprocess.Popen(node_command(spec, params_file), stdout=fh, stderr=subprocess.STDOUT, env=env,
@@ -144,7 +159,7 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
             children.append(Child(spec, proc, log))
         print(f"unicycle-run: started {', '.join(c.spec.name for c in children)} "
               f"(ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}); logs in {run_dir}", file=sys.stderr)
-        duration = params["robot_sim"]["duration"]
+        duration = params["reference_trajectory"]["duration"]
         steps = int(round(duration / params["robot_sim"]["period"]))
         t_start = time.monotonic()
         last_steps, last_change = 0, time.monotonic()
@@ -155,10 +170,17 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
                 raise RuntimeError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
             now = time.monotonic()
             if realtime:
-                if monitor.steps and now - t_start >= duration:
+                # The experiment spans ``duration`` of the plant's own stamps.
+                # (with a wall-clock bound: early messages may be missed
+                # while discovery completes, and the plant stops at the end).
+                first = monitor.references[0][0] if monitor.references else None
+                span = (monitor.truths[-1][0] - first) / 1e9 if first is not None and monitor.truths else 0.0
+                if span >= duration - 1e-9 or (monitor.steps and now - t_start > duration + 5.0):
                     break
+                if not monitor.references:
+                    t_start = now
             else:
-                if monitor.steps >= steps + 1 and len(monitor.references) >= steps and (theta_sub is None or len(monitor.thetas) >= steps):
+                if monitor.steps >= steps + 1 and len(monitor.references) >= steps and (theta_sub is None or len(monitor.thetas) >= steps + 1):
                     break
                 if monitor.steps != last_steps:
                     last_steps, last_change = monitor.steps, now
@@ -233,15 +255,19 @@ def summarize(monitor: Monitor, params: dict[str, dict[str, Any]], case: int, *,
     from .analysis.series import series_indexes, tracking_series
 
     sim = params["robot_sim"]
-    series = tracking_series(monitor.references, monitor.truths, a=sim["a"], duration=sim["duration"],
-                             exact=not realtime)
+    series = tracking_series(monitor.references, monitor.truths, a=sim["a"], duration=params["reference_trajectory"]["duration"],
+                             exact=not realtime,
+                             start_ns=min(r[0] for r in monitor.references) if realtime and monitor.references else None)
     indexes = series_indexes(series, params["dynamic_compensator"]["adapt_start"],
                              None if realtime else sim["period"])
-    theta = list(monitor.thetas[min(len(monitor.thetas), len(series["t"])) - 1]) if (case == 3 and monitor.thetas) \
+    # theta_hat of step k is the estimate used for that step's command; the
+    # estimate after the last step's update is the one sent with step N.
+    steps = len(series["t"])
+    theta = list(monitor.thetas[min(len(monitor.thetas) - 1, steps)]) if (case == 3 and monitor.thetas) \
         else list(params["dynamic_compensator"]["theta_hat0"])
     out: dict[str, Any] = dict(indexes)
     out.update(theta_hat_final=theta, case=case, saturation=params["kinematic_controller"]["saturation"],
-               noise=sim["noise"], duration=sim["duration"], steps=len(series["t"]),
+               noise=sim["noise"], duration=params["reference_trajectory"]["duration"], steps=len(series["t"]),
                mode="realtime" if realtime else "lockstep")
     return out
 

@@ -127,7 +127,31 @@ _A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the co
 
 
 _STAMPED = _p("enable_stamped_cmd_vel", True, "Publish cmd_vel as geometry_msgs/TwistStamped (true; Jazzy diff_drive_controller, TurtleBot3) or Twist (false; ros2aria, Create 3). Named as in Nav2.")
-_BASE_FRAME = _p("base_frame_id", "base_link", "header.frame_id of stamped commands.")
+_BASE_FRAME = _p("base_frame_id", "", "header.frame_id of stamped commands; empty = the child_frame_id of the odometry (the base frame, REP-105).")
+
+# Real-time mode only (lockstep ignores these: every topic is reliable, depth 1000, and the plant limits itself).
+_QOS = ("best_effort", "reliable")
+_ODOM_TIMEOUT = _p("odom_timeout", 0.5, "Real time: odometry that has not arrived for this long stops the robot (one zero command) until it returns.", "s", min=0.0, min_exclusive=True, max=60.0)
+_ODOM_QOS = (
+    _p("odom_qos_reliability", "best_effort", "Real time: reliability of the odom subscription (best_effort accepts reliable and best-effort publishers; lockstep: reliable).", choices=_QOS),
+    _p("odom_qos_depth", 10, "Real time: history depth (keep last) of the odom subscription.", "", min=1, max=1000),
+)
+_CMD_QOS = (
+    _p("cmd_vel_qos_reliability", "reliable", "Real time: reliability of the cmd_vel publisher (reliable reaches reliable and best-effort subscribers; lockstep: reliable).", choices=_QOS),
+    _p("cmd_vel_qos_depth", 10, "Real time: history depth (keep last) of the cmd_vel publisher.", "", min=1, max=1000),
+)
+_REPORT = _p("report_period", 10.0, "Real time: interval of the loop-timing report (info log and /diagnostics); 0 = no report.", "s", min=0.0, max=3600.0)
+_TIME_ORIGIN = _p("time_origin", 0.0, "Real time: node-clock time (seconds since the epoch) that counts as t = 0; 0 = start now (first tick or first command). Give reference_trajectory and dynamic_compensator the same value (a /** block) so they agree on t = 0.", "s", min=0.0, max=1e11)
+
+
+def _output_limits() -> tuple[ParamSpec, ...]:
+    where = "Real time: limit on the output, applied after the control law (lockstep: not applied, the plant limits itself)"
+    return (
+        _p("u_max", 0.75, f"{where}: linear velocity |u|.", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("w_max", 1.745, f"{where}: angular velocity |w|.", "rad/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("du_max", 0.3, f"{where}: linear acceleration |du/dt|.", "m/s^2", min=0.0, min_exclusive=True, max=1000.0),
+        _p("dw_max", 1.745, f"{where}: angular acceleration |dw/dt|.", "rad/s^2", min=0.0, min_exclusive=True, max=1000.0),
+    )
 
 
 def _limits(prefix_desc: str) -> tuple[ParamSpec, ...]:
@@ -153,6 +177,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("line_velocity", [0.0, 0.25], "Line only: velocity (vx, vy).", "m/s", length=2),
         _p("point", [1.0, -2.0], "Fixed point only: (x, y).", "m", length=2),
         _p("frame_id", "odom", "Frame of the reference and of the path."),
+        _p("wait_for_subscribers", 0, "Real time without time_origin: t = 0 is the first tick at which reference has this many subscribers (the launcher sets it).", "", min=0, max=1000),
+        _TIME_ORIGIN,
     ),
     "kinematic_controller": (
         _PERIOD, _LOCKSTEP, _A, _SAT,
@@ -162,6 +188,14 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("ly", 0.1, "Saturation level l_y of eq. 7.", "m/s", min=0.0, min_exclusive=True, max=100.0),
         _STAMPED,
         _BASE_FRAME,
+        _p("trigger", "odom", "Real time: 'odom' steps when odometry arrives (at most once per period; lowest latency) or 'timer' steps on a wall-clock timer at period with the latest odometry.", choices=("odom", "timer")),
+        _p("autostart", True, "Real time: track from start-up; false waits for the ~/enable service (std_srvs/SetBool)."),
+        _ODOM_TIMEOUT,
+        _p("reference_timeout", 0.5, "Real time: a reference that has not arrived for this long (ended or lost) stops the robot at the last point (one zero command, no extrapolation).", "s", min=0.0, min_exclusive=True, max=60.0),
+        *_output_limits(),
+        *_ODOM_QOS,
+        *_CMD_QOS,
+        _REPORT,
     ),
     "dynamic_compensator": (
         _PERIOD, _LOCKSTEP, _SAT,
@@ -176,6 +210,14 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("gamma_sigma", list(DEFAULT_GAMMA_SIGMA), "Sigma-modification Gamma (diagonal, >= 0).", "", length=6, min=0.0),
         _STAMPED,
         _BASE_FRAME,
+        _ODOM_TIMEOUT,
+        _p("desired_timeout", 0.5, "Real time: desired velocities (cmd_vel_desired) that have not arrived for this long stop the robot (one zero command).", "s", min=0.0, min_exclusive=True, max=60.0),
+        _TIME_ORIGIN,
+        *_output_limits(),
+        *_ODOM_QOS,
+        *_CMD_QOS,
+        _p("cmd_vel_desired_qos_reliability", "reliable", "Real time: reliability of the cmd_vel_desired subscription (reliable keeps the upstream's single stop command; best_effort also accepts best-effort publishers).", choices=_QOS),
+        _REPORT,
     ),
     "robot_sim": (
         _PERIOD, _DURATION, _LOCKSTEP,
@@ -194,8 +236,25 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("odom_frame_id", "odom", "header.frame_id of the odometry."),
         _p("base_frame_id", "base_link", "child_frame_id of the odometry (point B)."),
         _p("enable_stamped_cmd_vel", True, "Subscribe cmd_vel as geometry_msgs/TwistStamped (true, required in lockstep) or Twist (false)."),
-        _p("wait_for_subscribers", 0, "Lockstep: do not start step 0 before odom has this many subscribers (the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_subscribers", 0, "Do not start (step 0) before odom has this many subscribers (the launcher sets it).", "", min=0, max=1000),
         _p("resend_period", 0.5, "Lockstep: republish the current step if no command arrived within this wall time (discovery, lost messages).", "s", min=0.01, max=60.0),
+    ),
+    "bag_recorder": (
+        _p("bag", "", "Bag directory to create (rosbag2: metadata.yaml + one MCAP file); empty = bags/<local date-time>. An existing path is never overwritten."),
+        _p("topics", "reference:trajectory_msgs/msg/MultiDOFJointTrajectory reference_path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray /clock:rosgraph_msgs/msg/Clock",
+           "Topics to record, separated by spaces or commas. 'name:type' is subscribed at once (reliable); a bare name once a publisher shows its type in the graph (with the publishers' reliability and durability). Relative names follow the node's namespace and remappings."),
+        _p("depth", 1000, "Queue depth (keep last) of each subscription.", "", min=1, max=100000),
+        _p("discovery_period", 0.2, "How often the graph is checked for publishers of the topics (new topics, new types).", "s", min=0.01, max=60.0),
+        _p("log_time", "receive", "Log time of a message in the bag: 'receive' = receive time on the node clock (strictly increasing, as rosbag2) or 'header' = its header stamp (/clock: its time; messages without a header: receive time), the step time in lockstep.", choices=("receive", "header")),
+    ),
+    "bag_player": (
+        _p("bag", "", "Bag to play: a rosbag2 directory (or its .mcap file). Required."),
+        _p("rate", 1.0, "Playback rate factor: 2.0 plays twice as fast as recorded.", "", min=0.0, min_exclusive=True, max=1000.0),
+        _p("topics", "", "Topics to play (names as recorded), separated by spaces or commas; empty = all. Rename with ROS remapping (-r /odom:=/odom_replayed)."),
+        _p("clock", True, "Also republish the bag's recorded /clock (the run's sim time, for nodes with use_sim_time)."),
+        _p("depth", 1000, "Queue depth (keep last) of each publisher.", "", min=1, max=100000),
+        _p("wait_for_subscribers", 0, "Start playing once every played topic has at least this many matched subscriptions (0 = start at once).", "", min=0, max=1000),
+        _p("wait_timeout", 30.0, "Longest wait for wait_for_subscribers; then the player fails (exit status 1).", "s", min=0.0, min_exclusive=True, max=3600.0),
     ),
 }
 

@@ -247,36 +247,189 @@ class DynamicPlant:
             theta: optional (N, 6) array of per-robot parameters (default:
                 this plant's theta for all).
         Returns the new state tuple (this object's own state is untouched).
+        For many periods in a row, :class:`BatchStepper` keeps its buffers
+        and the stacked state between calls (this method builds one per call).
         """
-        a, umax, wmax, dumax, dwmax, c1, c2, c3, c4, c5, c6 = self._k
+        stacked = np.array(np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in state)), dtype=float)
+        shape = stacked.shape[1:]
+        stepper = BatchStepper(self, stacked[0].size, theta)
+        stepper.state[...] = stacked.reshape(5, -1)
+        stepper.step(np.asarray(u_ref, dtype=float).reshape(-1), np.asarray(w_ref, dtype=float).reshape(-1), dt)
+        return tuple(row.reshape(shape).copy() for row in stepper.state)
+
+
+class BatchStepper:
+    """:meth:`DynamicPlant.step` for N robots at once, on a stacked state.
+
+    ``self.state`` is one (5, N) array, rows (x, y, psi, u, w), advanced in
+    place by :meth:`step`. At N ~ 1000 the cost of a numpy call is its
+    overhead, not its arithmetic, so the code is flat: every intermediate
+    lives in a buffer allocated once, every call writes into one, and the
+    constants are 0-d (or per-robot) arrays, the cheapest operands numpy
+    has. The scheme is :meth:`DynamicPlant.step`'s (RK4 with ``substeps``
+    steps per period, accelerations clipped, saturating integrator,
+    velocities clipped after each step) with the operations in another
+    order: results agree with the scalar plant to rounding (the tests hold
+    them within 1e-9 relative), not bit for bit.
+    """
+
+    def __init__(self, plant: DynamicPlant, count: int, theta=None) -> None:
+        n = int(count)
+        self.substeps = plant.substeps
+        a, self.u_max, self.w_max, self.du_max, self.dw_max, *coef = plant._k
         if theta is not None:
-            th = np.asarray(theta, dtype=float)
-            c1, c2, c3 = th[:, 2] / th[:, 0], th[:, 3] / th[:, 0], 1.0 / th[:, 0]
-            c4, c5, c6 = th[:, 4] / th[:, 1], th[:, 5] / th[:, 1], 1.0 / th[:, 1]
-        bu, bw = c3 * u_ref, c6 * w_ref
-        mn, mx = np.minimum, np.maximum
+            th = np.asarray(theta, dtype=float).reshape(n, 6)
+            t1, t2 = th[:, 0], th[:, 1]
+            coef = [th[:, 2] / t1, th[:, 3] / t1, 1.0 / t1, th[:, 4] / t2, th[:, 5] / t2, 1.0 / t2]
+        self._c3, self._c6 = np.array(coef[2], dtype=float), np.array(coef[5], dtype=float)
+        self._a = np.array(a)
+        self.state = np.zeros((5, n))
+        # Variable-major buffers, so that each variable over the 4 RK4 stages
+        # is one contiguous (4, N) block (strided operands cost numpy more).
+        self._stages = np.empty((3, 4, n))  # (psi, u, w) of the stages
+        self._derivs = np.empty((5, 4, n))  # (x', y', psi', u', w') of the stages
+        self._trig = np.empty((2, 4, n))  # (cos psi, sin psi) of the stages
+        #: cos and sin of the current heading; :meth:`step` with ``trig_ready`` takes them as they are.
+        self.cos_sin = self._trig[:, 0]
+        self._sum = np.empty((5, 1, n))
+        self._t4, self._aw4 = np.empty((4, n)), np.empty((4, n))
+        self._bu, self._bw = np.empty(n), np.empty(n)
+        self._abs = np.empty((2, n))
+        self._lims = tuple(np.array(v) for v in (self.u_max, -self.u_max, self.w_max, -self.w_max))
+        self._steps: dict[float, tuple] = {}
+        self._accel = self._make_accel(coef)
+        # Views made once (a view costs numpy about as much as a small operation).
+        self._views = (
+            self.state, self._accel, tuple(self.state), self.state[3:5],
+            tuple(tuple(row) for row in self._stages), tuple(tuple(row) for row in self._trig),
+            tuple(self._derivs[:3]) + tuple(tuple(row) for row in self._derivs[3:]),
+            (self._stages[1], self._stages[2], self._trig[0], self._trig[1]),
+            self._aw4, self._t4, self._sum.reshape(self.state.shape), self._lims,
+            self._c3, self._c6, self._bu, self._bw, self._abs,
+        )
 
-        def rhs_free(psi, u, w):
-            du = mn(mx(c1 * w * w - c2 * u + bu, -dumax), dumax)
-            dw = mn(mx(-c4 * u * w - c5 * w + bw, -dwmax), dwmax)
-            c, s = np.cos(psi), np.sin(psi)
-            aw = a * w
-            return u * c - aw * s, u * s + aw * c, w, du, dw
+    def _make_accel(self, coef):
+        """(u', w') of one RK4 stage as a closure over its buffers."""
+        mul, add, sub, vmin, vmax = np.multiply, np.add, np.subtract, np.minimum, np.maximum
+        ge, le = np.greater_equal, np.less_equal
+        c1, c2, _, c4, c5, _ = (np.array(v, dtype=float) for v in coef)
+        du_hi, du_lo, dw_hi, dw_lo = (np.array(v) for v in (self.du_max, -self.du_max, self.dw_max, -self.dw_max))
+        u_hi, u_lo, w_hi, w_lo = self._lims
+        zero = np.array(0.0)
+        n = self.state.shape[1]
+        bu, bw = self._bu, self._bw
+        tmp = np.empty(n)
+        mask = np.empty(n, dtype=bool)
 
-        def rhs_limited(psi, u, w):
-            xd, yd, pd, du, dw = rhs_free(psi, u, w)
-            # Saturating integrator: no acceleration beyond a velocity limit.
-            du = np.where(((u >= umax) & (du > 0.0)) | ((u <= -umax) & (du < 0.0)), 0.0, du)
-            dw = np.where(((w >= wmax) & (dw > 0.0)) | ((w <= -wmax) & (dw < 0.0)), 0.0, dw)
-            return xd, yd, pd, du, dw
+        def accel(du, dw, u, w, near: bool) -> None:
+            """u' into ``du`` and w' into ``dw`` at the stage velocities (u, w)."""
+            # u' = c1 w^2 - c2 u + c3 u_ref, clipped to du_max
+            mul(w, w, du)
+            mul(du, c1, du)
+            mul(u, c2, tmp)
+            sub(du, tmp, du)
+            add(du, bu, du)
+            vmin(du, du_hi, out=du)
+            vmax(du, du_lo, out=du)
+            # w' = -c4 u w - c5 w + c6 w_ref, clipped to dw_max
+            mul(u, c4, tmp)
+            add(tmp, c5, tmp)
+            mul(tmp, w, tmp)
+            sub(bw, tmp, dw)
+            vmin(dw, dw_hi, out=dw)
+            vmax(dw, dw_lo, out=dw)
+            if near:
+                # Saturating integrator: no acceleration beyond a velocity limit.
+                for v, acc, hi, lo in ((u, du, u_hi, u_lo), (w, dw, w_hi, w_lo)):
+                    ge(v, hi, mask)
+                    vmin(acc, zero, out=acc, where=mask)
+                    le(v, lo, mask)
+                    vmax(acc, zero, out=acc, where=mask)
 
+        return accel
+
+    def _step_constants(self, h: float) -> tuple:
+        """0-d constants of a substep ``h``: h/2, h and the (1, 4) RK4 weights."""
+        if h not in self._steps:
+            self._steps[h] = (np.array(0.5 * h), np.array(h), np.array([[h / 6.0, h / 3.0, h / 3.0, h / 6.0]]))
+        return self._steps[h]
+
+    def step(self, u_ref, w_ref, dt: float, trig_ready: bool = False) -> np.ndarray:
+        """Advance ``self.state`` by one period ``dt`` [s] under the commands
+        (arrays of N); ``trig_ready``: ``self.cos_sin`` already holds cos and
+        sin of the current heading. Returns ``self.state``."""
+        mul, add, sub, vmin, vmax, cos, sin = np.multiply, np.add, np.subtract, np.minimum, np.maximum, np.cos, np.sin
+        (state, accel, (_, _, psi, u, w), vel, stages, trig, derivs, all4, aw, t4, total, lims,
+         k_u, k_w, bu, bw, absbuf) = self._views
+        mul(k_u, u_ref, bu)  # c3 u_ref
+        mul(k_w, w_ref, bw)  # c6 w_ref
         h = dt / self.substeps
-        for _ in range(self.substeps):
+        h2, h1, weights = self._step_constants(h)
+        near_u, near_w = self.u_max - h * self.du_max, self.w_max - h * self.dw_max
+        (p1, p2, p3, p4), (u1, u2, u3, u4), (w1, w2, w3, w4) = stages
+        (c1, c2, c3, c4), (s1, s2, s3, s4) = trig
+        dx, dy, dp, (du1, du2, du3, du4), (dw1, dw2, dw3, dw4) = derivs
+        u_all, w_all, cos_all, sin_all = all4
+        u_hi, u_lo, w_hi, w_lo = lims
+        a0 = self._a
+        for i in range(self.substeps):
             # Within a substep no stage moves u (w) by more than h*du_max
             # (h*dw_max): far from the limits the integrator check is a no-op.
-            near = np.abs(state[3]).max() >= umax - h * dumax or np.abs(state[4]).max() >= wmax - h * dwmax
-            x, y, psi, u, w = rk4_step(state, h, rhs_limited if near else rhs_free)
-            state = (x, y, psi, mn(mx(u, -umax), umax), mn(mx(w, -wmax), wmax))
+            top = np.abs(vel, absbuf).max(axis=1)
+            near = bool(top[0] >= near_u or top[1] >= near_w)
+            # Stage 1: the state itself.
+            u1[...] = u
+            w1[...] = w
+            if i > 0 or not trig_ready:
+                cos(psi, c1)
+                sin(psi, s1)
+            accel(du1, dw1, u1, w1, near)
+            # Stage 2: state + h/2 k1.
+            mul(w1, h2, p2)
+            add(p2, psi, p2)
+            mul(du1, h2, u2)
+            add(u2, u, u2)
+            mul(dw1, h2, w2)
+            add(w2, w, w2)
+            cos(p2, c2)
+            sin(p2, s2)
+            accel(du2, dw2, u2, w2, near)
+            # Stage 3: state + h/2 k2.
+            mul(du2, h2, u3)
+            add(u3, u, u3)
+            mul(dw2, h2, w3)
+            add(w3, w, w3)
+            mul(w2, h2, p3)
+            add(p3, psi, p3)
+            cos(p3, c3)
+            sin(p3, s3)
+            accel(du3, dw3, u3, w3, near)
+            # Stage 4: state + h k3.
+            mul(w3, h1, p4)
+            add(p4, psi, p4)
+            mul(du3, h1, u4)
+            add(u4, u, u4)
+            mul(dw3, h1, w4)
+            add(w4, w, w4)
+            cos(p4, c4)
+            sin(p4, s4)
+            accel(du4, dw4, u4, w4, near)
+            # psi' = w,  x' = u cos psi - a w sin psi,  y' = u sin psi + a w cos psi  (all stages)
+            dp[...] = w_all
+            mul(w_all, a0, aw)
+            mul(u_all, cos_all, dx)
+            mul(aw, sin_all, t4)
+            sub(dx, t4, dx)
+            mul(u_all, sin_all, dy)
+            mul(aw, cos_all, t4)
+            add(dy, t4, dy)
+            # state += h/6 (k1 + 2 k2 + 2 k3 + k4), then the velocity limits
+            np.matmul(weights, self._derivs, self._sum)
+            add(state, total, state)
+            vmin(u, u_hi, out=u)
+            vmax(u, u_lo, out=u)
+            vmin(w, w_hi, out=w)
+            vmax(w, w_lo, out=w)
         return state
 
 

@@ -25,7 +25,7 @@ from .compensator import CompensatorGains, DynamicCompensator
 from .geometry import base_from_h, h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
 from .kinematic import KinematicGains, kinematic_control
 from .metrics import performance_indexes
-from .model import Limits, PlantState, RobotParams, make_plant
+from .model import BatchStepper, Limits, PlantState, RobotParams, make_plant
 from .noise import MeasurementNoise
 from .trajectory import Trajectory
 
@@ -203,6 +203,15 @@ def simulate_batch(exp: Experiment, seeds=None, thetas=None) -> BatchResult:
         thetas: (N, 6) true plant parameters, one set per run (Monte Carlo
             over robots); default: ``exp.robot.theta`` for all.
     Only the dynamic-model cases (II, III) are batched.
+
+    The loop is :func:`simulate`'s, with every per-robot quantity one row of
+    N (the state one (5, N) array, see :class:`BatchStepper`): the same
+    equations (eq. 7, 10/11, 13, the plant), the operations in another
+    order, so the runs agree with :func:`simulate` to rounding (the tests
+    hold them within 1e-9 relative), not bit for bit. At N ~ 1000 a numpy
+    call costs its overhead more than its arithmetic, so the loop writes
+    every result into a buffer allocated once, with contiguous operands
+    (constants as 0-d arrays or full rows) and no views made per step.
     """
     if exp.case == 1:
         raise ValueError("simulate_batch runs Cases II and III (the kinematic-only plant is not batched)")
@@ -211,53 +220,232 @@ def simulate_batch(exp: Experiment, seeds=None, thetas=None) -> BatchResult:
     count = len(seeds) if seeds is not None else len(thetas)
     if seeds is not None and thetas is not None and len(thetas) != count:
         raise ValueError("seeds and thetas must have the same length")
+    if count < 1:
+        raise ValueError("simulate_batch needs at least one run")
     if thetas is not None:
         thetas = np.asarray(thetas, dtype=float).reshape(count, 6)
     seeds = list(seeds) if seeds is not None else [exp.noise_seed] * count
     n = exp.steps
-    noise = np.zeros((n, count, 4))
-    if exp.noise:
-        scale = np.array([exp.noise_std_xy, exp.noise_std_xy, exp.noise_std_uw, exp.noise_std_uw])
-        for i, s in enumerate(seeds):  # the same rows MeasurementNoise(s) hands out
-            noise[:, i, :] = np.random.default_rng(s).standard_normal((n, 4)) * scale
+    period = exp.period
     plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps)
-    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start)
-    comp.theta_hat = tuple(np.full(count, v) for v in exp.theta_hat0)
-    state = tuple(np.full(count, float(v)) for v in exp.initial)
-    a_plant, a_ctrl = exp.robot.a, exp.kinematic.a
+    stepper = BatchStepper(plant, count, thetas)
+    kin, comp = exp.kinematic, exp.compensator
+    case3 = exp.case == 3
+    adapt, adapt_start = exp.adapt, exp.adapt_start
+
+    mul, add, sub, div, cos, sin, sqrt = np.multiply, np.add, np.subtract, np.divide, np.cos, np.sin, np.sqrt
+    c0 = np.array  # 0-d constants: the cheapest scalar operands for numpy
+
+    def rows(*values: float) -> np.ndarray:
+        """A (len(values), N) constant: row i all values[i] (contiguous, unlike a broadcast column)."""
+        return np.repeat(np.asarray(values, dtype=float)[:, None], count, axis=1)
+
+    one, a_ctrl, dt_ = c0(1.0), c0(kin.a), c0(0.0)
+    kin_slope, kin_level = rows(kin.kx / kin.lx, kin.ky / kin.ly), rows(kin.lx, kin.ly)
+    comp_slope, comp_level = rows(comp.ku / comp.lu, comp.kw / comp.lw), rows(comp.lu, comp.lw)
+    gamma, gamma_sigma = rows(*comp.gamma), rows(*comp.gamma_sigma)
+    offset = c0(kin.a - exp.robot.a)  # measure(): h -> B with the plant's a, B -> h with the controller's
+
+    def saturation(name: str):
+        """S(x) into ``out`` (core.saturation: tanh, or sin(arctan x) = x / sqrt(1 + x^2))."""
+        if name == "tanh":
+            return lambda x, out, tmp: np.tanh(x, out)
+
+        def sinatan(x, out, tmp):
+            mul(x, x, tmp)
+            add(tmp, one, tmp)
+            sqrt(tmp, tmp)
+            div(x, tmp, out)
+
+        return sinatan
+
+    sat_kin, sat_comp = saturation(kin.saturation), saturation(comp.saturation)
+
+    state = stepper.state
+    state[:] = np.asarray(exp.initial, dtype=float)[:, None]
+    pos, psi, vel = state[0:2], state[2], state[3:5]
+    theta_hat = rows(*exp.theta_hat0)
+    th12, (_, _, th3, th4, th5, th6) = theta_hat[0:2], theta_hat
     d = np.empty((n, count))
-    u_hist = np.empty((n, count))
-    w_hist = np.empty((n, count))
-    times = np.array([ns_to_seconds(step_time_ns(k, exp.period)) for k in range(n)])
+    vel_hist = np.empty((n, 2, count))
+
+    cs = stepper.cos_sin  # cos, sin of the true heading (also the plant's first stage)
+    c, s = cs
+    pos_ref, vel_ref = np.empty((2, count)), np.empty((2, count))  # (xd, yd), (xd', yd') on every row
+    (xd_row, yd_row), (vxd_row, vyd_row) = pos_ref, vel_ref
+    hm = np.empty((2, count))  # measured h
+    vm = np.empty((2, count))  # measured (u, w)
+    err, sat_out, tmp2, vxy = (np.empty((2, count)) for _ in range(4))
+    sq0, sq1 = tmp2
+    vx, vy = vxy
+    vd = np.empty((2, count))  # (ud, wd)
+    ud, wd = vd
+    vd_prev = np.empty((2, count))
+    dvd = np.zeros((2, count))  # (ud', wd')
+    ev = np.empty((2, count))  # vd - v (measured)
+    eu, ew = ev
+    sig = np.empty((2, count))  # (s1, s2)
+    vref = np.empty((2, count))  # (u_ref, w_ref)
+    u_ref, w_ref = vref
+    p1, q, p2, g23, tmp = (np.empty(count) for _ in range(5))
+    rate = np.empty((6, count))
+    rate12, (_, _, rate3, rate4, rate5, rate6) = rate[0:2], rate
+    tmp6 = np.empty((6, count))
+
+    noise = _NoiseBlocks(seeds, exp, n) if exp.noise else None
+    h_meas = hm if noise is not None or offset != 0.0 else pos
+    v_meas = vm if noise is not None else vel
+    um, wm = v_meas
+    times = [ns_to_seconds(step_time_ns(k, period)) for k in range(n)]
+    sample = exp.trajectory.sample
+    t_prev = None
     for k in range(n):
-        t = float(times[k])
-        xd, yd, vxd, vyd, _, _ = exp.trajectory.sample(t)
-        x, y, psi, u, w = state
-        nz = noise[k]
-        # measure(): noise on h, then B and back with the controller's a
-        # (the quaternion round trip leaves psi as it is, up to rounding).
-        c, s = np.cos(psi), np.sin(psi)
-        xh = x + nz[:, 0] + (a_ctrl - a_plant) * c
-        yh = y + nz[:, 1] + (a_ctrl - a_plant) * s
-        ud, wd = kinematic_control(exp.kinematic, xd, yd, vxd, vyd, xh, yh, psi, cos_sin=(c, s))
-        if exp.case == 3:
-            u_ref, w_ref, _ = comp.step(t, ud, wd, u + nz[:, 2], w + nz[:, 3])
+        t = times[k]
+        xd, yd, vxd, vyd, _, _ = sample(t)
+        xd_row.fill(xd)
+        yd_row.fill(yd)
+        vxd_row.fill(vxd)
+        vyd_row.fill(vyd)
+        # What the controllers see (measure()); the quaternion round trip
+        # leaves psi as it is, up to rounding.
+        cos(psi, c)
+        sin(psi, s)
+        if noise is not None:
+            nxy, nuw = noise.row(k)
+            add(pos, nxy, hm)
+            add(vel, nuw, vm)
+        if offset != 0.0:
+            if noise is None:
+                hm[...] = pos
+            mul(cs, offset, tmp2)
+            add(hm, tmp2, hm)
+        # Kinematic controller, eq. 7 (kinematic_control), both rows at once:
+        # (vx, vy) = (xd', yd') + l S(k/l (hd - h)).
+        sub(pos_ref, h_meas, err)
+        mul(err, kin_slope, err)
+        sat_kin(err, sat_out, tmp2)
+        mul(sat_out, kin_level, vxy)
+        add(vxy, vel_ref, vxy)
+        # (ud, wd) = A^-1(psi) (vx, vy)
+        mul(c, vx, ud)
+        mul(s, vy, tmp)
+        add(ud, tmp, ud)
+        mul(c, vy, wd)
+        mul(s, vx, tmp)
+        sub(wd, tmp, wd)
+        div(wd, a_ctrl, wd)
+        if case3:
+            # Dynamic compensator, eq. 10/11 (DynamicCompensator.step).
+            dt_k = 0.0
+            if t_prev is not None:
+                dt_k = t - t_prev
+                if dt_k > 0.0:
+                    dt_[()] = dt_k
+                    sub(vd, vd_prev, dvd)
+                    div(dvd, dt_, dvd)
+            t_prev = t
+            vd_prev[...] = vd
+            sub(vd, v_meas, ev)
+            # (s1, s2) = (ud', wd') + l S(k/l (vd - v))
+            mul(ev, comp_slope, err)
+            sat_comp(err, sat_out, tmp2)
+            mul(sat_out, comp_level, sig)
+            add(sig, dvd, sig)
+            # G = [[s1, 0, -wd w, ud, 0, 0], [0, s2, ud w - u wd, 0, u wd, wd]]
+            mul(wd, wm, p1)  # -G[0, 2]
+            mul(ud, wm, q)
+            mul(um, wd, p2)  # G[1, 4]
+            sub(q, p2, g23)  # G[1, 2]
+            # (u_ref, w_ref) = G theta_hat
+            mul(sig, th12, vref)
+            mul(p1, th3, tmp)
+            sub(u_ref, tmp, u_ref)
+            mul(ud, th4, tmp)
+            add(u_ref, tmp, u_ref)
+            mul(g23, th3, tmp)
+            add(w_ref, tmp, w_ref)
+            mul(p2, th5, tmp)
+            add(w_ref, tmp, w_ref)
+            mul(wd, th6, tmp)
+            add(w_ref, tmp, w_ref)
+            if adapt and t >= adapt_start and dt_k > 0.0:
+                # Adaptive law, eq. 13, one Euler step:
+                # theta_hat += T gamma (G^T (vd - v) - Gamma_sigma theta_hat).
+                mul(sig, ev, rate12)
+                mul(g23, ew, rate3)
+                mul(p1, eu, tmp)
+                sub(rate3, tmp, rate3)
+                mul(ud, eu, rate4)
+                mul(p2, ew, rate5)
+                mul(wd, ew, rate6)
+                mul(gamma_sigma, theta_hat, tmp6)
+                sub(rate, tmp6, rate)
+                mul(rate, gamma, rate)
+                mul(rate, dt_, rate)
+                add(theta_hat, rate, theta_hat)
+            command = vref
         else:
-            u_ref, w_ref = ud, wd
-        d[k] = np.hypot(xd - x, yd - y)
-        u_hist[k], w_hist[k] = u, w
-        state = plant.step_batch(state, u_ref, w_ref, exp.period, thetas)
-    p, ta = exp.period, exp.adapt_start
-    before = times < ta
-    tcol = times[:, None]
+            command = vd
+        # Distance error of the true h, and the true velocities (indexes).
+        dk = d[k]
+        sub(pos_ref, pos, tmp2)
+        mul(tmp2, tmp2, tmp2)
+        add(sq0, sq1, dk)
+        sqrt(dk, dk)
+        vel_hist[k] = vel
+        stepper.step(command[0], command[1], period, trig_ready=True)
+    p, ta = period, adapt_start
+    times_arr = np.asarray(times, dtype=float)
+    before = times_arr < ta
+    tcol = times_arr[:, None]
     indexes = {
         "iae": d.sum(axis=0) * p,
         "ise": (d * d).sum(axis=0) * p,
         "itae": (tcol * d).sum(axis=0) * p,
         "itse": (tcol * d * d).sum(axis=0) * p,
-        "energy": (u_hist**2 + w_hist**2).sum(axis=0) * p,
+        "energy": (vel_hist * vel_hist).sum(axis=1).sum(axis=0) * p,
         "iae_before_adaptation": d[before].sum(axis=0) * p,
         "iae_after_adaptation": d[~before].sum(axis=0) * p,
     }
-    final = np.stack(comp.theta_hat, axis=1) if exp.case == 3 else np.tile(np.asarray(exp.theta_hat0), (count, 1))
+    final = theta_hat.T.copy() if case3 else np.tile(np.asarray(exp.theta_hat0, dtype=float), (count, 1))
     return BatchResult(indexes, final, d)
+
+
+class _NoiseBlocks:
+    """The rows MeasurementNoise(seed) hands out, for N seeds at once.
+
+    Each run keeps its own generator and draws its rows a block of steps at a
+    time (the sequence does not depend on how the draws are split, see the
+    noise tests); the block is then transposed to (steps, 4, N) in one pass.
+    The raw rows of consecutive runs are padded apart to an odd number of
+    cache lines (a power-of-two stride made the transpose several times
+    slower).
+    """
+
+    VALUES_PER_BLOCK = 1_000_000  # about 8 MB for each of the two buffers
+
+    def __init__(self, seeds, exp: Experiment, steps: int) -> None:
+        self._gens = [np.random.default_rng(s) for s in seeds]
+        count = len(self._gens)
+        self._steps = steps
+        self.block = max(16, min(500, self.VALUES_PER_BLOCK // (4 * count)))  # [steps]
+        self._scale = np.array([exp.noise_std_xy, exp.noise_std_xy, exp.noise_std_uw, exp.noise_std_uw])[:, None]
+        width = 4 * self.block
+        width += (8 - width) % 16  # row stride = 8 doubles mod 16 = an odd number of 64-byte lines
+        self._raw = np.empty((count, width))
+        self._rows = np.empty((self.block, 4, count))
+        self._pairs = self._rows.reshape(self.block, 2, 2, count)
+        self._start = 0  # first step of the block in self._rows
+        self._next = 0  # first step not drawn yet
+
+    def row(self, k: int) -> np.ndarray:
+        """(2, 2, N): noise ((nx, ny), (nu, nw)) of step ``k`` (steps in order)."""
+        if k >= self._next:
+            size = min(self.block, self._steps - k)
+            raw = self._raw[:, : 4 * size]
+            for j, gen in enumerate(self._gens):
+                gen.standard_normal(out=raw[j])
+            # The same product as MeasurementNoise: standard normal times the std.
+            np.multiply(raw.reshape(-1, size, 4).transpose(1, 2, 0), self._scale, out=self._rows[:size])
+            self._start, self._next = k, k + size
+        return self._pairs[k - self._start]

@@ -157,8 +157,16 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def _raise_keyboard_interrupt(signum, frame):  # noqa: ARG001
-    raise KeyboardInterrupt
+class _StopRequest:
+    """Set by SIGINT/SIGTERM; the spin loop checks it between waits. (An
+    exception raised from a signal handler would land inside whatever
+    callback runs, and the events executor swallows callback exceptions.)"""
+
+    signum: int | None = None
+
+    @classmethod
+    def handler(cls, signum, frame):  # noqa: ARG003
+        cls.signum = signum
 
 
 def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None, prog: str | None = None) -> int:
@@ -176,8 +184,9 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     except Exception as exc:  # e.g. a params file rcl cannot parse
         print(f"{prog}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGINT, _raise_keyboard_interrupt)
-    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    _StopRequest.signum = None
+    signal.signal(signal.SIGINT, _StopRequest.handler)
+    signal.signal(signal.SIGTERM, _StopRequest.handler)
     node = None
     status = 0
     try:
@@ -187,7 +196,7 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
         # spin_once with a timeout, not spin(): the wait must return now and
         # then so that the Python signal handlers (SIGINT, SIGTERM) can run
         # while the context is still valid (on_shutdown publishes a stop).
-        while rclpy.ok():
+        while rclpy.ok() and _StopRequest.signum is None:
             executor.spin_once(timeout_sec=SIGNAL_POLL)
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -2,15 +2,32 @@
 with the robust adaptive law of eq. 13.
 
 Subscribes the kinematic controller's desired velocities
-(``cmd_vel_desired``) and ``odom`` (measured u, w), publishes the
-compensated command ``cmd_vel`` (u_ref, w_ref) and the estimate in use,
-``theta_hat`` (std_msgs/Float64MultiArray, 6 values), once per step.
+(``cmd_vel_desired``) and ``odom`` (measured u, w: the twist in the
+odometry's ``child_frame_id``), publishes the compensated command ``cmd_vel``
+(u_ref, w_ref) and the estimate in use, ``theta_hat``
+(std_msgs/Float64MultiArray, 6 values), once per step.
 
 Lockstep: computes once it holds a desired command and odom with the same
-stamp. Real time: computes on each desired command with the latest odom.
-Time for ``adapt_start`` counts from the first command received.
+stamp (docs/interfaces.md); nothing else below applies.
+
+Real time (``lockstep: false``): computes on each desired command with the
+latest odometry; t is the desired command's stamp (the node clock's time for
+an unstamped Twist) counted from ``time_origin`` (0: from the first command),
+so ``adapt_start`` is relative to it. The command is limited after the
+control law (``u_max``, ``w_max``, ``du_max``, ``dw_max``) and stamped with
+the node clock and the base frame. The robot is stopped -- one zero command,
+then nothing -- when odometry is older than ``odom_timeout``, desired
+commands are older than ``desired_timeout``, a message is rejected (NaN/inf,
+quaternion not unit), or the desired command is exactly zero (the upstream
+controller stopped: a zero is passed on, not compensated). While stopped the
+estimate is frozen (no step runs) and the numerical derivative of the
+desired velocities is reset, so on resuming no stale derivative is used; the
+estimate also holds in any step that follows a command the limits changed
+(the velocity error is then the limiter's, not a parameter error).
 """
 from __future__ import annotations
+
+import math
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -19,6 +36,11 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from ..core.compensator import CompensatorGains, DynamicCompensator
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import InvalidMessage, odom_from_msg, stamp_ns, twist, twist_stamped
+from .realtime import CommandOutput, LoopReport, limits_from, make_cmd_publisher, monotonic_ns, qos_from
+
+STALE_LOG_PERIOD = 2.0  # [s]
+DESIRED_QOS_DEPTH = 10
+WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
 
 
 def gains_from(p) -> CompensatorGains:
@@ -35,7 +57,9 @@ def theta_msg(theta) -> Float64MultiArray:
 
 class DynamicCompensatorNode(ParameterizedNode):
     TABLE = "dynamic_compensator"
-    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0"})
+    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "odom_qos_reliability",
+                           "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
+                           "cmd_vel_desired_qos_reliability", "report_period"})
 
     def __init__(self) -> None:
         super().__init__("dynamic_compensator")
@@ -45,49 +69,54 @@ class DynamicCompensatorNode(ParameterizedNode):
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
         self._comp = DynamicCompensator(gains_from(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"])
         msg_type = TwistStamped if stamped else Twist
-        self.pub = self.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP)
-        self.pub_theta = self.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
-        self.create_subscription(msg_type, "cmd_vel_desired", self._on_desired, RELIABLE_DEEP)
-        self.create_subscription(Odometry, "odom", self._on_odom, RELIABLE_DEEP)
-        self._desired: dict[int, tuple[float, float]] = {}
-        self._odom: dict[int, object] = {}
-        self._latest_odom = None
+        self._child_frame = "base_link"
         self._origin_ns: int | None = None
-        self._last_stamp = -1
-        self._last_out = None
+        if p["lockstep"]:
+            self.pub = self.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP)
+            self.pub_theta = self.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
+            self.create_subscription(msg_type, "cmd_vel_desired", self._on_desired, RELIABLE_DEEP)
+            self.create_subscription(Odometry, "odom", self._on_odom, RELIABLE_DEEP)
+            self._desired: dict[int, tuple[float, float]] = {}
+            self._odom: dict[int, object] = {}
+            self._last_stamp = -1
+            self._last_out = None
+            mode = "lockstep"
+        else:
+            mode = self._setup_realtime(stamped, msg_type)
         self.get_logger().info(
-            f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.pub.topic_name}; "
-            f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}")
+            f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.pub.topic_name} "
+            f"({'geometry_msgs/TwistStamped' if stamped else 'geometry_msgs/Twist'}); "
+            f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}; {mode}")
 
     def check_parameters(self, values) -> None:
         gains_from(values)
+        limits_from(values)
 
     def on_parameters(self, changed) -> None:
         self._comp.gains = gains_from(self.p)
         self._comp.adapt = self.p["adapt"]
         self._comp.adapt_start = self.p["adapt_start"]
+        if not self.p["lockstep"]:
+            self._out.limits = limits_from(self.p)
+            if "time_origin" in changed:
+                self._origin_ns = int(round(self.p["time_origin"] * 1e9)) if self.p["time_origin"] > 0 else None
 
+    def _frame(self) -> str:
+        return self.p["base_frame_id"] or self._child_frame
+
+    # -- lockstep -----------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
         try:
             odom = odom_from_msg(msg)
         except InvalidMessage as exc:
             self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        if self.p["lockstep"]:
-            self._offer(odom.stamp_ns, self._odom, odom)
-        else:
-            self._latest_odom = odom
+        self._child_frame = msg.child_frame_id or self._child_frame
+        self._offer(odom.stamp_ns, self._odom, odom)
 
     def _on_desired(self, msg) -> None:
-        tw = msg.twist if isinstance(msg, TwistStamped) else msg
-        vd = (tw.linear.x, tw.angular.z)
-        if self.p["lockstep"]:
-            self._offer(stamp_ns(msg.header.stamp), self._desired, vd)
-            return
-        if self._latest_odom is None:
-            return
-        stamp = stamp_ns(msg.header.stamp) if isinstance(msg, TwistStamped) else self.get_clock().now().nanoseconds
-        self._publish(*self._compute(stamp, vd, self._latest_odom))
+        tw = msg.twist
+        self._offer(stamp_ns(msg.header.stamp), self._desired, (tw.linear.x, tw.angular.z))
 
     def _offer(self, stamp: int, store: dict, value) -> None:
         if stamp == self._last_stamp:
@@ -110,7 +139,7 @@ class DynamicCompensatorNode(ParameterizedNode):
         t = (stamp - self._origin_ns) / 1e9
         out = self._comp.step(t, vd[0], vd[1], odom.u, odom.w)
         if self.p["enable_stamped_cmd_vel"]:
-            cmd = twist_stamped(stamp, self.p["base_frame_id"], out.u_ref, out.w_ref)
+            cmd = twist_stamped(stamp, self._frame(), out.u_ref, out.w_ref)
         else:
             cmd = twist(out.u_ref, out.w_ref)
         return cmd, theta_msg(out.theta_hat)
@@ -118,6 +147,109 @@ class DynamicCompensatorNode(ParameterizedNode):
     def _publish(self, cmd, theta) -> None:
         self.pub.publish(cmd)
         self.pub_theta.publish(theta)
+
+    # -- real time ----------------------------------------------------------------
+    def _setup_realtime(self, stamped: bool, msg_type) -> str:
+        p = self.p
+        self.pub = make_cmd_publisher(self, stamped, p)
+        self.pub_theta = self.create_publisher(Float64MultiArray, "theta_hat", qos_from("reliable", DESIRED_QOS_DEPTH))
+        self._out = CommandOutput(self, self.pub, stamped=stamped, limits=limits_from(p), period=p["period"])
+        self._report = LoopReport(self, p["report_period"])
+        if p["time_origin"] > 0:
+            self._origin_ns = int(round(p["time_origin"] * 1e9))
+        self._latest_odom = None
+        self._odom_arrival = 0  # [ns, monotonic]
+        self._desired_arrival: int | None = None
+        self._stopped_reason: str | None = "waiting for input"
+        self.create_subscription(msg_type, "cmd_vel_desired", self._rt_on_desired,
+                                 qos_from(p["cmd_vel_desired_qos_reliability"], DESIRED_QOS_DEPTH))
+        self.create_subscription(Odometry, "odom", self._rt_on_odom,
+                                 qos_from(p["odom_qos_reliability"], p["odom_qos_depth"]))
+        self.create_timer(max(p["period"], 1.0 / WATCHDOG_RATE), self._rt_watchdog)
+        return (f"real time; odom {p['odom_qos_reliability']}, cmd_vel {p['cmd_vel_qos_reliability']}; limits "
+                f"u {p['u_max']:g} m/s, w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2")
+
+    def _rt_on_odom(self, msg: Odometry) -> None:
+        arrival = monotonic_ns()
+        try:
+            odom = odom_from_msg(msg)
+        except InvalidMessage as exc:
+            self._latest_odom = None
+            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self._stop(f"invalid odometry: {exc}", fault=True)
+            return
+        self._latest_odom, self._odom_arrival = odom, arrival
+        self._child_frame = msg.child_frame_id or self._child_frame
+
+    def _rt_on_desired(self, msg) -> None:
+        arrival = monotonic_ns()
+        self._desired_arrival = arrival
+        stamped = isinstance(msg, TwistStamped)
+        tw = msg.twist if stamped else msg
+        ud, wd = tw.linear.x, tw.angular.z
+        if not (math.isfinite(ud) and math.isfinite(wd)):
+            self.get_logger().warning("desired velocity rejected: NaN or inf", throttle_duration_sec=1.0)
+            self._stop("invalid desired velocity", fault=True)
+            return
+        if ud == 0.0 and wd == 0.0:
+            self._stop("the desired velocity is zero (upstream stopped)", fault=False)
+            return
+        blocked = self._blocked(arrival)
+        if blocked is not None:
+            self._stop(*blocked)
+            return
+        stamp = stamp_ns(msg.header.stamp) if stamped else 0
+        if stamp <= 0:
+            stamp = self.get_clock().now().nanoseconds
+        if self._origin_ns is None:
+            self._origin_ns = stamp
+        t = (stamp - self._origin_ns) / 1e9
+        odom = self._latest_odom
+        # Anti-windup: the velocity error after a limited command is the limiter's, not a parameter error.
+        out = self._comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=not self._out.last_bound)
+        was_active = self._out.active
+        self._out.send(out.u_ref, out.w_ref, self._frame(), arrival, (odom.u, odom.w))
+        self.pub_theta.publish(theta_msg(out.theta_hat))
+        self._report.stats.record(arrival, monotonic_ns(), bool(self._out.last_bound))
+        if not was_active:
+            self._stopped_reason = None
+            self._report.set_state("compensating")
+            self.get_logger().info("compensating")
+
+    def _blocked(self, now: int) -> tuple[str, bool] | None:
+        if self._latest_odom is None:
+            return "no valid odometry yet", True
+        age = (now - self._odom_arrival) / 1e9
+        if age > self.p["odom_timeout"]:
+            return f"odometry stale: none for {age:.2f} s > odom_timeout {self.p['odom_timeout']:g} s", True
+        return None
+
+    def _rt_watchdog(self) -> None:
+        now = monotonic_ns()
+        if self._desired_arrival is None:
+            return  # nothing to compensate yet
+        blocked = self._blocked(now)
+        if blocked is not None:
+            self._stop(*blocked)
+            return
+        age = (now - self._desired_arrival) / 1e9
+        if age > self.p["desired_timeout"]:
+            self._stop(f"no desired velocity for {age:.2f} s > desired_timeout {self.p['desired_timeout']:g} s", False)
+
+    def _stop(self, reason: str, fault: bool) -> None:
+        """One zero command (if active), the estimate frozen, the derivative forgotten."""
+        sent = self._out.stop(reason, warn=fault)
+        if self._stopped_reason is None:
+            self._comp.reset_derivative()
+        self._stopped_reason = reason
+        self._report.set_state(f"stopped: {reason}", fault)
+        self._report.stats.break_sequence()
+        if fault and not sent:
+            self.get_logger().warning(f"robot stopped: {reason}", throttle_duration_sec=STALE_LOG_PERIOD)
+
+    def on_shutdown(self) -> None:
+        if not self.p["lockstep"]:
+            self._out.stop_at_shutdown()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -4,8 +4,12 @@ with one point) and the whole path (``reference_path``, nav_msgs/Path,
 latched) for RViz or Foxglove.
 
 Lockstep: answers each ``/clock`` message with the reference at that time
-(stamped with it). Real time: a timer at ``period``; trajectory time 0 is the
-first tick (plus ``start_time``).
+(stamped with it). Real time: a timer at ``period``; t = 0 is the first tick,
+or the node-clock time ``time_origin`` when set (so several nodes agree on
+t = 0); the trajectory starts at t = ``start_time`` (before it: the first
+point, held). With ``duration`` > 0 the reference ends at t = start_time +
+duration: the last point is published once more (held, zero velocity) and
+then nothing, so a controller stops at the last point (it never extrapolates).
 """
 from __future__ import annotations
 
@@ -40,7 +44,8 @@ class ReferenceTrajectory(ParameterizedNode):
         self._traj = trajectory_from(self.p)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", RELIABLE_DEEP)
         self.pub_path = self.create_publisher(Path, "reference_path", LATCHED)
-        self._origin_ns: int | None = None
+        self._origin_ns: int | None = self._time_origin_ns()
+        self._ended = False
         self._last_ns = -1  # newest /clock seen
         self._published_ns = -1  # newest reference stamp published
         self._period_ns = period_ns(self.p["period"])
@@ -54,9 +59,16 @@ class ReferenceTrajectory(ParameterizedNode):
     def check_parameters(self, values) -> None:
         trajectory_from(values)
 
+    def _time_origin_ns(self) -> int | None:
+        return int(round(self.p["time_origin"] * 1e9)) if self.p["time_origin"] > 0 else None
+
     def on_parameters(self, changed) -> None:
         self._traj = trajectory_from(self.p)
         self._publish_path()
+        if not self.p["lockstep"] and set(changed) & {"time_origin", "start_time", "duration"}:
+            if self.p["time_origin"] > 0:
+                self._origin_ns = self._time_origin_ns()
+            self._ended = False  # re-evaluated at the next tick
 
     def _publish_path(self) -> None:
         p = self.p
@@ -93,10 +105,19 @@ class ReferenceTrajectory(ParameterizedNode):
         self._last_ns = max(self._last_ns, stamp)
 
     def _on_timer(self) -> None:
+        if self._ended:
+            return
         now = self.get_clock().now().nanoseconds
         if self._origin_ns is None:
+            if self.pub.get_subscription_count() < self.p["wait_for_subscribers"]:
+                return  # t = 0 is when the controller listens (see wait_for_subscribers)
             self._origin_ns = now
-        self._publish(now, ns_to_seconds(now - self._origin_ns))
+            self.get_logger().info("trajectory time 0: publishing the reference")
+        t = ns_to_seconds(now - self._origin_ns)
+        self._publish(now, t)
+        if self.p["duration"] > 0 and t > self._traj.end_time:
+            self._ended = True
+            self.get_logger().info(f"trajectory ended at t = {t:.2f} s: last point published, now quiet")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -52,9 +52,9 @@ class RobotSim(ParameterizedNode):
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", RELIABLE_DEEP)
         cmd_type = TwistStamped if p["enable_stamped_cmd_vel"] else Twist
         self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, RELIABLE_DEEP)
+        self._min_subs = p["wait_for_subscribers"]
         if p["lockstep"]:
             self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE_DEEP)
-            self._min_subs = p["wait_for_subscribers"]
             self.create_timer(min(0.05, p["resend_period"] / 2), self._lockstep_watchdog, clock=self._wall_clock())
             self.get_logger().info(
                 f"lockstep: {self._steps} steps of {p['period']} s, {p['model']} model; "
@@ -140,6 +140,8 @@ class RobotSim(ParameterizedNode):
     def _realtime_step(self) -> None:
         if self._finished:
             return
+        if self._k == 0 and self.pub_odom.get_subscription_count() < self._min_subs:
+            return  # not everyone is listening yet: the experiment has not started
         fresh = self._cmd_wall is not None and time.monotonic() - self._cmd_wall <= COMMAND_TIMEOUT
         u_ref, w_ref = self._cmd if fresh else (0.0, 0.0)
         stamp = self.get_clock().now().nanoseconds

@@ -1,0 +1,70 @@
+"""Helpers for tests that start real node processes (no mocks of rclpy).
+
+Every child inherits os.environ (the ROS wheels re-exec Python with their
+library path set; a cleaned environment cannot import rclpy), including the
+session's ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE from conftest.py.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, what: str, interval: float = 0.02) -> None:
+    """Poll ``condition`` until true; fail the test naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(interval)
+
+
+def start_node(executable: str, *ros_args: str, log: Path | None = None) -> subprocess.Popen:
+    """Start ``unicycle_control.nodes.<executable>`` as a process."""
+    cmd = [sys.executable, "-m", f"unicycle_control.nodes.{executable}"]
+    if ros_args:
+        cmd += ["--ros-args", *ros_args]
+    out = open(log, "w") if log else subprocess.PIPE
+    return subprocess.Popen(cmd, cwd=ROOT, env=os.environ.copy(), stdout=out, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+    """SIGINT, then SIGKILL of the process group after ``timeout``; the exit status."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise AssertionError(f"{proc.args} ignored SIGINT for {timeout:g} s")
+    return proc.returncode
+
+
+def run_tool(tool: str, *args: str, timeout: float = 180.0) -> subprocess.CompletedProcess:
+    """Run ``python -m unicycle_control.<tool>`` to completion."""
+    return subprocess.run([sys.executable, "-m", f"unicycle_control.{tool}", *args], cwd=ROOT, env=os.environ.copy(),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def processes_mentioning(text: str) -> list[int]:
+    """PIDs whose command line contains ``text`` (orphan check)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if text in cmdline and int(entry.name) != os.getpid():
+            pids.append(int(entry.name))
+    return pids

@@ -1,0 +1,104 @@
+"""The ROS route: ``colcon build`` of this package in a fresh workspace
+installs what ``ros2 run`` and ``ros2 launch`` look for, and the installed
+tools run from the install space."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = "unicycle_control"
+EXECUTABLES = (
+    "reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim",
+    "bag_recorder", "bag_player", "unicycle-sim", "unicycle-run", "unicycle-analyze",
+)
+# Not part of the package source: environments, build products, caches, recordings.
+IGNORE = shutil.ignore_patterns(".venv", "venv", "build", "install", "log", ".git", "__pycache__", "*.egg-info",
+                                ".pytest_cache", "out", "*.mcap", "*.db3", "figures")
+
+
+def colcon_command() -> list[str] | None:
+    if importlib.util.find_spec("colcon_core") is None:
+        return None
+    beside = Path(sys.executable).with_name("colcon")
+    if beside.exists():
+        return [str(beside)]
+    found = shutil.which("colcon")
+    return [found] if found else None
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    colcon = colcon_command()
+    if colcon is None:
+        pytest.skip("colcon is not installed (pip install colcon-common-extensions 'setuptools<80')")
+    import setuptools
+
+    if int(setuptools.__version__.split(".")[0]) >= 80:
+        pytest.skip(f"colcon-core needs setuptools < 80, found {setuptools.__version__}")
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    shutil.copytree(ROOT, ws / "src" / PKG, ignore=IGNORE)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    proc = subprocess.run([*colcon, "build", "--event-handlers", "console_direct-"], cwd=ws, env=env,
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, f"colcon build failed:\n{proc.stdout}\n{proc.stderr}"
+    return ws
+
+
+def test_executables_are_installed_where_ros2_run_looks(workspace):
+    lib = workspace / "install" / PKG / "lib" / PKG
+    for name in EXECUTABLES:
+        exe = lib / name
+        assert exe.is_file(), f"{name} missing from {lib}"
+        assert os.access(exe, os.X_OK), f"{name} is not executable"
+
+
+def test_ament_index_marker_and_package_xml_are_installed(workspace):
+    prefix = workspace / "install" / PKG
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / PKG).is_file()
+    assert (prefix / "share" / PKG / "package.xml").read_text() == (ROOT / "package.xml").read_text()
+
+
+@pytest.mark.parametrize("folder, pattern", [("config", "*.yaml"), ("launch", "*.launch.py")])
+def test_config_and_launch_files_are_installed_in_share(workspace, folder, pattern):
+    source = sorted(p.name for p in (ROOT / folder).glob(pattern))
+    installed = sorted(p.name for p in (workspace / "install" / PKG / "share" / PKG / folder).glob(pattern))
+    assert installed == source
+    if folder == "config":
+        assert installed, "the parameters files of the cases"
+
+
+def in_sourced_workspace(workspace: Path, *command: str) -> str:
+    """Run ``command`` in a shell that has sourced ``install/setup.bash``; its stdout."""
+    bash = shutil.which("bash")
+    if bash is None:
+        pytest.skip("bash is needed to source install/setup.bash")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH")}
+    proc = subprocess.run([bash, "-c", 'set -e; source install/setup.bash; exec "$@"', "bash", *command],
+                          cwd=workspace, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_installed_unicycle_sim_runs_from_the_install_space(workspace):
+    """As a ROS user would: source the workspace, find the package prefix
+    through the ament index (what ``ros2 run`` does), run the executable."""
+    where = in_sourced_workspace(workspace, sys.executable, "-c", (
+        "import unicycle_control, ament_index_python.packages as index; "
+        f"print(unicycle_control.__file__); print(index.get_package_prefix({PKG!r}))"))
+    module_file, prefix = where.split()
+    install = (workspace / "install").resolve()
+    assert Path(module_file).resolve().is_relative_to(install), f"imported {module_file}, not the installed package"
+    assert Path(prefix).resolve() == install / PKG
+    output = in_sourced_workspace(workspace, f"{prefix}/lib/{PKG}/unicycle-sim", "--case", "3", "--duration", "5", "--json")
+    data = json.loads(output)
+    assert data["steps"] == 50 and data["case"] == 3
+    assert len(data["theta_hat_final"]) == 6

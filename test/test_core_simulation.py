@@ -1,0 +1,248 @@
+"""The paper's three cases in closed loop: what its claims come to with the
+facts-sheet setup, determinism, accuracy of the integration, the batch."""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from unicycle_control import params as P
+from unicycle_control.core.compensator import CompensatorGains
+from unicycle_control.core.kinematic import KinematicGains
+from unicycle_control.core.metrics import INDEX_KEYS
+from unicycle_control.core.model import PIONEER_3DX_THETA, PlantState
+from unicycle_control.core.simulation import Experiment, simulate, simulate_batch, with_overrides
+from unicycle_control.core.trajectory import Trajectory
+
+
+def experiment(case: int, saturation: str = "sinatan", **changes) -> Experiment:
+    exp = Experiment(case=case, kinematic=KinematicGains(saturation=saturation),
+                     compensator=CompensatorGains(saturation=saturation))
+    return replace(exp, **changes)
+
+
+@functools.lru_cache(maxsize=None)
+def run(case: int, saturation: str = "sinatan", **changes):
+    return simulate(experiment(case, saturation, **changes))
+
+
+def mean_error(result, t0: float, t1: float = math.inf) -> float:
+    t, d = result.series["t"], result.series["d"]
+    return float(d[(t >= t0) & (t < t1)].mean())
+
+
+def max_relative_difference(a: dict, b: dict) -> float:
+    return max(abs(a[k] - b[k]) / abs(b[k]) for k in INDEX_KEYS)
+
+
+# --- set-up -----------------------------------------------------------------
+
+def test_default_experiment_is_the_facts_sheet_setup():
+    exp = Experiment()
+    assert (exp.case, exp.period, exp.duration, exp.adapt_start, exp.steps) == (3, 0.1, 200.0, 100.0, 2000)
+    assert exp.initial == PlantState(0.2, 0.0, 0.0, 0.0, 0.0)
+    assert exp.theta_hat0 == pytest.approx(tuple(v / 1.5 for v in PIONEER_3DX_THETA))
+    assert exp.trajectory == Trajectory() and exp.noise is False
+    assert Experiment.from_params(3, P.all_defaults()) == exp, "the default parameters are this experiment"
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        (dict(case=4), "unknown case 4"),
+        (dict(case=0), "unknown case"),
+        (dict(duration=-1.0), "duration"),
+        (dict(duration=math.nan), "duration"),
+        (dict(duration=math.inf), "duration"),
+        (dict(period=0.0), "period"),
+        (dict(period=-0.1), "period"),
+    ],
+)
+def test_bad_experiment_is_refused(kwargs, needle):
+    with pytest.raises(ValueError, match=needle):
+        Experiment(**kwargs)
+
+
+def test_bad_gains_or_robot_are_refused_before_running():
+    with pytest.raises(ValueError, match="kx"):
+        with_overrides(Experiment(), kinematic=KinematicGains(kx=-0.1))
+    with pytest.raises(ValueError, match="a must be positive"):
+        from unicycle_control.core.model import RobotParams
+
+        RobotParams(a=0.0)
+
+
+def test_initial_distance_error_is_the_offset_of_the_start():
+    for case in (1, 2, 3):
+        assert run(case).series["d"][0] == pytest.approx(0.2)
+
+
+def test_summary_holds_every_index_and_theta_hat_final():
+    result = run(2)
+    summary = result.summary()
+    for key in INDEX_KEYS:
+        assert summary[key] == result.indexes[key]
+    assert summary["theta_hat_final"] == list(result.experiment.theta_hat0), "Case II adapts nothing"
+    assert summary["iae"] == pytest.approx(summary["iae_before_adaptation"] + summary["iae_after_adaptation"])
+
+
+# --- Case I: kinematic controller on the kinematic model ------------------------
+
+def test_case1_mean_error_after_30s_is_well_below_the_initial_error():
+    """Holds: the mean distance error after 30 s is below a fifth of the initial
+    0.2 m (about 0.026 m at T = 0.1 s). The paper's 'reaches zero in about 3 s'
+    does not hold at the published gains (k = 0.1 /s, see docs/results.md)."""
+    for saturation in ("sinatan", "tanh"):
+        result = run(1, saturation)
+        assert mean_error(result, 30.0) < 0.2 / 5, saturation
+        assert np.max(result.series["d"][result.series["t"] >= 30.0]) < 0.06, saturation
+
+
+def test_case1_residual_error_is_a_sampling_effect_proportional_to_the_period():
+    """The command is held over each period (zero-order hold) while the reference
+    moves, so the error does not go to zero: it halves when the period halves.
+    (The mean after 30 s is about 0.026 m at 0.1 s and 0.013 m at 0.05 s.)"""
+    e10 = mean_error(run(1, period=0.1), 30.0)
+    e05 = mean_error(run(1, period=0.05), 30.0)
+    e025 = mean_error(run(1, period=0.025), 30.0)
+    assert 0.02 < e10 < 0.03
+    assert e05 / e10 == pytest.approx(0.5, abs=0.05)
+    assert e025 / e05 == pytest.approx(0.5, abs=0.05)
+
+
+# --- Case II: on the kinematic + dynamic model, no compensation ------------------
+
+def test_case2_error_stays_bounded_and_well_above_case1():
+    """Holds: with the dynamics the error does not settle (mean about 0.11 m,
+    above the paper's 0.05 m) and is several times Case I's."""
+    for saturation in ("sinatan", "tanh"):
+        e2 = mean_error(run(2, saturation), 30.0)
+        assert 3.0 * mean_error(run(1, saturation), 30.0) < e2 < 0.2, saturation
+        assert np.max(run(2, saturation).series["d"]) < 0.3
+
+
+# --- Case III: adaptive dynamic compensation -------------------------------------
+
+@pytest.mark.parametrize("saturation", ["sinatan", "tanh"])
+def test_case3_error_after_adaptation_is_well_below_the_error_before(saturation):
+    result = run(3, saturation)
+    ix = result.indexes
+    assert ix["iae_after_adaptation"] < 0.5 * ix["iae_before_adaptation"]
+    assert mean_error(result, 150.0) < mean_error(result, 30.0, 100.0) / 3.0
+
+
+def test_case3_estimate_is_held_before_adapt_start_then_moves():
+    result = run(3)
+    t, th = result.series["t"], result.series["theta_hat"]
+    np.testing.assert_array_equal(th[t < 100.0], np.tile(result.experiment.theta_hat0, (int(np.sum(t < 100.0)), 1)))
+    assert np.all(th[-1] != th[0])
+
+
+def test_case3_dominant_estimates_move_toward_the_true_theta_and_all_stay_bounded():
+    """theta_hat starts at theta / 1.5 (relative error 1/3 each). What holds:
+    theta2, theta4, theta6 end closer to the truth; theta1, theta3, theta5 do
+    not converge (no persistent excitation, and sigma-modification biases), but
+    every estimate stays bounded."""
+    final = np.array(run(3).theta_hat_final)
+    theta = np.array(PIONEER_3DX_THETA)
+    rel = np.abs(final - theta) / np.abs(theta)
+    for i in (1, 3, 5):
+        assert rel[i] < 1.0 / 3.0, f"theta{i + 1}: {final[i]} vs {theta[i]}"
+    assert rel[3] < 0.15 and rel[5] < 0.05
+    assert np.all(np.isfinite(final)) and np.all(np.abs(final) < 2.0 * np.max(np.abs(theta)))
+
+
+# --- determinism --------------------------------------------------------------------
+
+def test_a_seed_gives_the_same_run_and_another_seed_another():
+    a = simulate(experiment(3, duration=30.0, noise=True, noise_seed=4))
+    b = simulate(experiment(3, duration=30.0, noise=True, noise_seed=4))
+    c = simulate(experiment(3, duration=30.0, noise=True, noise_seed=5))
+    for key, values in a.series.items():
+        np.testing.assert_array_equal(values, b.series[key])
+    assert a.indexes == b.indexes
+    assert a.indexes["iae"] != c.indexes["iae"]
+
+
+def test_without_noise_the_seed_does_not_matter():
+    a = simulate(experiment(3, duration=20.0, noise_seed=1))
+    b = simulate(experiment(3, duration=20.0, noise_seed=2))
+    assert a.indexes == b.indexes
+
+
+def test_noise_reaches_the_controllers_but_not_the_indexes_state():
+    noisy = simulate(experiment(2, duration=5.0, noise=True, noise_seed=0))
+    assert noisy.series["d"][0] == pytest.approx(0.2), "d uses the true position"
+    assert noisy.series["ud"][0] != run(2).series["ud"][0], "the controller sees the noise"
+
+
+# --- accuracy of the integration -------------------------------------------------------
+
+@pytest.mark.parametrize(
+    "case, saturation, substeps, bound",
+    [
+        (1, "sinatan", 1, 1e-6),  # measured ~8e-8: the kinematic plant's pieces are polynomial in t
+        (2, "sinatan", 1, 2e-3),  # measured ~8e-4: acceleration clipping makes the RHS kinked
+        (2, "sinatan", 4, 1e-4),  # measured ~2e-5
+        (3, "sinatan", 1, 1e-4),  # measured ~3e-5: the issue's accuracy target
+        (3, "tanh", 1, 1e-4),  # measured ~4e-5
+    ],
+)
+def test_indexes_at_few_substeps_are_close_to_100_rk4_substeps(case, saturation, substeps, bound):
+    fine = run(case, saturation, substeps=100).indexes
+    coarse = run(case, saturation, substeps=substeps).indexes
+    assert max_relative_difference(coarse, fine) < bound
+
+
+# --- the batch ---------------------------------------------------------------------------
+
+def assert_batch_equals_scalar(batch, runs):
+    for i, result in enumerate(runs):
+        for key in INDEX_KEYS:
+            assert batch.indexes[key][i] == pytest.approx(result.indexes[key], rel=1e-9, abs=1e-12), (i, key)
+        np.testing.assert_allclose(batch.theta_hat_final[i], result.theta_hat_final, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(batch.d[:, i], result.series["d"], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("case, saturation, substeps", [(3, "sinatan", 1), (3, "tanh", 2), (2, "sinatan", 1)])
+def test_batch_run_i_equals_simulate_with_noise_seed_i(case, saturation, substeps):
+    exp = experiment(case, saturation, duration=120.0, noise=True, substeps=substeps)
+    seeds = [0, 1, 2, 7]
+    batch = simulate_batch(exp, seeds=seeds)
+    assert_batch_equals_scalar(batch, [simulate(replace(exp, noise_seed=s)) for s in seeds])
+
+
+@pytest.mark.parametrize("case", [2, 3])
+def test_batch_with_per_run_thetas_equals_simulate_with_those_robots(case):
+    exp = experiment(case, duration=120.0, noise=True, noise_seed=3)
+    thetas = np.array(PIONEER_3DX_THETA) * np.array([[1.0], [0.7], [1.3], [1.1]])
+    batch = simulate_batch(exp, thetas=thetas)
+    runs = [simulate(replace(exp, robot=replace(exp.robot, theta=tuple(th)))) for th in thetas]
+    assert_batch_equals_scalar(batch, runs)
+
+
+@pytest.mark.parametrize("case, omega, at_limit", [(3, 0.5, ("w",)), (2, 0.5, ("u", "w"))])
+def test_batch_equals_simulate_where_the_velocity_limits_are_reached(case, omega, at_limit):
+    """Faster figure eights drive the robot into its velocity limits (the
+    saturating integrator); the controller's a differs from the robot's."""
+    exp = experiment(case, duration=60.0, noise=True, trajectory=Trajectory(omega=omega),
+                     kinematic=KinematicGains(a=0.25))
+    runs = [simulate(replace(exp, noise_seed=s)) for s in (0, 1)]
+    limits = {"u": exp.robot.limits.u_max, "w": exp.robot.limits.w_max}
+    for key in at_limit:
+        assert np.max(np.abs(runs[0].series[key])) == limits[key], key
+    assert_batch_equals_scalar(simulate_batch(exp, seeds=[0, 1]), runs)
+
+
+def test_batch_input_errors():
+    with pytest.raises(ValueError, match="Cases II and III"):
+        simulate_batch(Experiment(case=1), seeds=[0])
+    with pytest.raises(ValueError, match="seeds or thetas"):
+        simulate_batch(Experiment())
+    with pytest.raises(ValueError, match="same length"):
+        simulate_batch(Experiment(), seeds=[0, 1], thetas=[PIONEER_3DX_THETA])
+    with pytest.raises(ValueError, match="at least one"):
+        simulate_batch(Experiment(), seeds=[])

@@ -1,0 +1,506 @@
+"""``bag_recorder``: records topics of the graph into a rosbag2 bag (MCAP).
+
+The bag is a rosbag2 directory, ``metadata.yaml`` (version 9, as rosbag2
+Jazzy writes it) plus one ``.mcap`` file with ``ros2msg`` schemas and the CDR
+payloads exactly as they arrived (raw subscriptions, no re-encoding). So
+``ros2 bag info``/``play``, rosbags, the mcap library and Foxglove open it.
+
+Topics (parameter ``topics``): ``name:type`` entries are subscribed at once,
+so the recorder can start before their publishers and miss nothing once
+they connect; a bare name is subscribed when a publisher shows its type in
+the graph (checked every ``discovery_period``), with the publishers'
+reliability and durability (a latched topic is then still caught). A type
+that shows up later on a recorded topic (e.g. ``cmd_vel`` as Twist) is
+added as a second connection.
+
+Log time (parameter ``log_time``): ``receive`` (default, as rosbag2) logs
+each message at its receive time on the node's clock -- the rmw receive
+time, or under ``use_sim_time`` the sim time when the recorder took it --
+made strictly increasing, so that every reader sees the messages in the
+order they arrived (one received at the same sim time as the one before is
+logged 1 ns later). In lockstep the recorder takes messages some steps after
+they were sent, so ``header`` is the better choice there: messages with a
+header (and /clock) are logged at their stamp, the step they belong to, and
+read back step by step; the others (theta_hat) at their receive time. The
+analysis needs neither: it uses the stamps in the payloads.
+
+Speed: the Python executor dispatches about 2,600 callbacks/s here, so each
+callback takes every message waiting on its subscription (up to ``depth``)
+before it returns; this records 20,000+ Odometry messages/s without loss.
+
+Stop with SIGINT or SIGTERM at any time: the handlers only set a flag, so a
+write is never cut in half; the recorder then takes what is still queued,
+closes the MCAP (index, summary) and writes ``metadata.yaml``.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import signal
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from .common import ConfigError, ParameterizedNode, _one_line, params_file_problem
+
+PROG = "bag_recorder"
+SIGNAL_POLL = 0.1  # [s] longest wait before a stop request is seen
+DRAIN_QUIET = 0.1  # [s] on stop: take queued messages until none came for this long
+DRAIN_LIMIT = 3.0  # [s] ... but at most this long
+ROS_DISTRO = "jazzy"
+
+_LE_STAMP = struct.Struct("<iI")
+_BE_STAMP = struct.Struct(">iI")
+_TYPE_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*/(msg/)?[A-Za-z][A-Za-z0-9_]*$")
+
+
+def default_bag_path() -> Path:
+    return Path("bags") / time.strftime("%Y%m%d-%H%M%S")
+
+
+def normalize_type(msgtype: str) -> str:
+    """``pkg/Name`` or ``pkg/msg/Name`` -> ``pkg/msg/Name``; ValueError if neither."""
+    if not _TYPE_RE.match(msgtype):
+        raise ValueError(f"not a message type: {msgtype!r} (expected package/msg/Name)")
+    pkg, *_, name = msgtype.split("/")
+    return f"{pkg}/msg/{name}"
+
+
+def parse_topics(text: str) -> list[tuple[str, str | None]]:
+    """``"odom:nav_msgs/msg/Odometry, cmd_vel"`` -> [(name, type or None), ...]."""
+    out: list[tuple[str, str | None]] = []
+    for item in re.split(r"[\s,]+", text.strip()):
+        if not item:
+            continue
+        name, sep, msgtype = item.partition(":")
+        if not name:
+            raise ValueError(f"topic entry {item!r} has no name")
+        out.append((name, normalize_type(msgtype) if sep else None))
+    return out
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of ``pkg/msg/Name`` (ImportError/AttributeError if not installed)."""
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def ros_qos_to_rosbags(qos):
+    """rclpy QoSProfile -> rosbags Qos (the enums share the rmw numbering)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    def t(d) -> QosTime:
+        ns = d.nanoseconds
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return Qos(QosHistory(int(qos.history)), int(qos.depth), QosReliability(int(qos.reliability)),
+               QosDurability(int(qos.durability)), t(qos.deadline), t(qos.lifespan),
+               QosLiveliness(int(qos.liveliness)), t(qos.liveliness_lease_duration),
+               bool(qos.avoid_ros_namespace_conventions))
+
+
+class TypeDefinitions:
+    """Message definitions (ros2msg text) and RIHS01 hashes for the bag's schemas:
+    the rosbags Jazzy type store, extended from the installed ``.msg`` files
+    for types it does not know."""
+
+    def __init__(self) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.store = get_typestore(Stores.ROS2_JAZZY)
+
+    def definition(self, msgtype: str) -> tuple[str, str]:
+        """(message definition, RIHS01 hash); LookupError if the type is unknown."""
+        if msgtype not in self.store.fielddefs:
+            self._load(msgtype)
+        msgdef, _ = self.store.generate_msgdef(msgtype, ros_version=2)
+        return msgdef, self.store.hash_rihs01(msgtype)
+
+    def stamped(self, msgtype: str) -> bool:
+        """True if the type's first field is a std_msgs/Header or a builtin_interfaces/Time."""
+        from rosbags.interfaces import Nodetype
+
+        fields = self.store.fielddefs[msgtype][1]
+        return bool(fields) and fields[0][1] in ((Nodetype.NAME, "std_msgs/msg/Header"),
+                                                 (Nodetype.NAME, "builtin_interfaces/msg/Time"))
+
+    def _load(self, msgtype: str, seen: set[str] | None = None) -> None:
+        from rosbags.typesys import get_types_from_msg
+
+        seen = set() if seen is None else seen
+        if msgtype in seen or msgtype in self.store.fielddefs:
+            return
+        seen.add(msgtype)
+        text = msg_file_text(msgtype)
+        types = get_types_from_msg(text, msgtype)
+        for _, fields in types.values():
+            for _, desc in fields:
+                for ref in _referenced_types(desc):
+                    self._load(normalize_type(ref), seen)
+        self.store.register(types)
+
+
+def msg_file_text(msgtype: str) -> str:
+    """The installed ``share/<pkg>/msg/<Name>.msg`` (AMENT_PREFIX_PATH, then this
+    Python's prefix, where the PyPI wheels put them); LookupError if none."""
+    import os
+
+    pkg, _, name = msgtype.split("/")
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    for prefix in prefixes:
+        path = Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
+        if path.is_file():
+            return path.read_text()
+    raise LookupError(f"no definition of {msgtype}: not in the rosbags type store and no {pkg}/msg/{name}.msg installed")
+
+
+def _referenced_types(desc) -> list[str]:
+    """Message types a rosbags field description refers to."""
+    from rosbags.interfaces import Nodetype
+
+    kind, ref = desc
+    if kind == Nodetype.NAME:
+        return [ref]
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return _referenced_types(ref[0])
+    return []
+
+
+@dataclass
+class Recorded:
+    """One (topic, type) being recorded."""
+
+    topic: str
+    msgtype: str
+    msg_class: Any
+    qos: QoSProfile
+    stamped: bool = False  # starts with a std_msgs/Header or builtin_interfaces/Time
+    subscription: Any = None
+    connection: Any = None
+    count: int = 0
+
+
+@dataclass
+class _Stats:
+    received: int = 0
+    last_stamp: int = 0
+    problems: list[str] = field(default_factory=list)
+
+
+def bag_qos(depth: int, publishers: list | None = None) -> QoSProfile:
+    """Reliable, keep last ``depth``, volatile -- unless every publisher offers
+    best effort (then best effort, or nothing would match) or transient local
+    (then transient local, to receive the latched history), as rosbag2 does."""
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+    if publishers:
+        if all(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers):
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        if all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers):
+            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
+
+
+class BagRecorder(ParameterizedNode):
+    """Subscribes the configured topics raw and writes every message to the bag."""
+
+    TABLE = "bag_recorder"
+    READ_ONLY = frozenset({"bag", "topics", "depth"})
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        p = self.p
+        try:
+            wanted = parse_topics(p["topics"])
+        except ValueError as exc:
+            raise ConfigError(f"parameter 'topics': {exc}") from None
+        if not wanted:
+            raise ConfigError("parameter 'topics' names no topic")
+        self._wanted: dict[str, list[str]] = {}
+        for name, msgtype in wanted:
+            try:
+                resolved = self.resolve_topic_name(name)
+            except Exception as exc:
+                raise ConfigError(f"parameter 'topics': invalid topic name {name!r} ({_one_line(exc)})") from None
+            types = self._wanted.setdefault(resolved, [])
+            if msgtype and msgtype not in types:
+                types.append(msgtype)
+        self.path = Path(p["bag"]) if p["bag"] else default_bag_path()
+        if self.path.exists() or self.path.is_symlink():
+            raise ConfigError(f"{self.path} exists already; not overwriting it (choose another path with -p bag:=...)")
+        self._types = TypeDefinitions()
+        self._recorded: dict[tuple[str, str], Recorded] = {}
+        self._skipped: set[tuple[str, str]] = set()
+        self._stats = _Stats()
+        self._ros_clock = self.get_clock()
+        self._cutoff: int | None = None  # set by drain(): wall-clock ns of the stop request
+        self._past_cutoff = False
+        self.error: str | None = None
+
+        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+
+        writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.set_custom_data("unicycle_control.recorder", "bag_recorder (raw CDR as received; log time = receive time)")
+        try:
+            writer.open()
+        except (WriterError, OSError) as exc:
+            raise ConfigError(f"cannot create bag {self.path}: {_one_line(exc)}") from None
+        self.writer = writer
+        for topic, types in self._wanted.items():
+            for msgtype in types:
+                self._subscribe(topic, msgtype, None)
+        self._discovery = self.create_timer(p["discovery_period"], self._discover,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._discover()
+        subscribed = sorted({r.topic for r in self._recorded.values()})
+        waiting = sorted(set(self._wanted) - set(subscribed))
+        self.get_logger().info(
+            f"recording to {self.path}: subscribed {', '.join(subscribed) or 'nothing yet'}"
+            + (f"; waiting for publishers of {', '.join(waiting)}" if waiting else ""))
+
+    # -- subscriptions ----------------------------------------------------------
+    def _discover(self) -> None:
+        """Subscribe every (wanted topic, type) that a publisher now offers."""
+        if self.writer is None:
+            return
+        for topic in self._wanted:
+            try:
+                publishers = self.get_publishers_info_by_topic(topic)
+            except Exception:  # graph not ready (shutting down)
+                return
+            for msgtype in sorted({p.topic_type for p in publishers}):
+                key = (topic, msgtype)
+                if key in self._recorded or key in self._skipped:
+                    continue
+                self._subscribe(topic, msgtype, [p for p in publishers if p.topic_type == msgtype])
+
+    def _subscribe(self, topic: str, msgtype: str, publishers: list | None) -> None:
+        key = (topic, msgtype)
+        try:
+            msg_class = message_class(msgtype)
+            self._types.definition(msgtype)
+        except (ImportError, AttributeError, LookupError, ValueError) as exc:
+            self._skipped.add(key)
+            self.get_logger().warning(f"not recording {topic} ({msgtype}): {_one_line(exc)}")
+            return
+        rec = Recorded(topic, msgtype, msg_class, bag_qos(self.p["depth"], publishers), self._types.stamped(msgtype))
+        rec.subscription = self.create_subscription(msg_class, topic, self._callback(rec), rec.qos, raw=True)
+        self._recorded[key] = rec
+        if publishers is not None:
+            self.get_logger().info(f"subscribed {topic} ({msgtype})")
+
+    def _callback(self, rec: Recorded):
+        handle = None  # the subscription exists only after create_subscription returns
+        clock, stats, depth, msg_class = self._ros_clock, self._stats, self.p["depth"], rec.msg_class
+        by_header = self.p["log_time"] == "header" and rec.stamped
+
+        def on_message(data: bytes, info: dict) -> None:
+            nonlocal handle
+            writer = self.writer
+            if writer is None or self.error is not None:
+                return
+            if handle is None:
+                handle = rec.subscription.handle
+            take = handle.take_message
+            # Sim time only moves in the /clock callback, so one reading serves
+            # the batch; in real time each message has its rmw receive time.
+            sim_now = clock.now().nanoseconds if clock.ros_time_is_active else None
+            cutoff = self._cutoff
+            last, written = stats.last_stamp, 0
+            try:
+                conn = rec.connection
+                if conn is None:
+                    conn = rec.connection = self._add_connection(rec)
+                write, item = writer.write, (data, info)
+                # This message and whatever else is already queued on the
+                # subscription (see the module docstring).
+                while item is not None:
+                    received = item[1].get("received_timestamp") or 0
+                    if cutoff is not None and received > cutoff:
+                        self._past_cutoff = True  # arrived after the stop request: not ours
+                        break
+                    buf = item[0]
+                    if by_header:  # header.stamp (Clock.clock): the first 8 bytes of the data
+                        sec, nsec = (_LE_STAMP if buf[1] == 1 else _BE_STAMP).unpack_from(buf, 4)
+                        write(conn, sec * 1_000_000_000 + nsec, buf)
+                    else:
+                        stamp = sim_now if sim_now is not None else received
+                        if stamp <= last:
+                            stamp = last + 1
+                        write(conn, stamp, buf)
+                        last = stamp
+                    written += 1
+                    if written > depth:
+                        break
+                    # (no ``with handle``: 5% of the time per message; the
+                    # subscription is only destroyed in close(), after spinning)
+                    item = take(msg_class, True)
+            except Exception as exc:  # disk full, ...: stop recording, keep what is written
+                self.error = f"cannot write to {self.path}: {_one_line(exc)}"
+                self.get_logger().error(self.error)
+            finally:
+                stats.last_stamp = last
+                rec.count += written
+                stats.received += written
+
+        return on_message
+
+    def _add_connection(self, rec: Recorded):
+        msgdef, rihs01 = self._types.definition(rec.msgtype)
+        try:
+            offered = [ros_qos_to_rosbags(p.qos_profile) for p in self.get_publishers_info_by_topic(rec.topic)
+                       if p.topic_type == rec.msgtype]
+        except Exception:
+            offered = []
+        return self.writer.add_connection(rec.topic, rec.msgtype, msgdef=msgdef, rihs01=rihs01,
+                                          offered_qos_profiles=offered)
+
+    # -- shutdown ---------------------------------------------------------------
+    @property
+    def received(self) -> int:
+        return self._stats.received
+
+    def drain(self, executor) -> None:
+        """Take what had arrived when the stop was requested and is still queued:
+        spin until a message received later shows up, or nothing comes for
+        DRAIN_QUIET (at most DRAIN_LIMIT)."""
+        self._cutoff = time.time_ns()  # the clock of the rmw receive time stamps
+        self._discovery.cancel()
+        deadline = time.monotonic() + DRAIN_LIMIT
+        while (time.monotonic() < deadline and self.writer is not None and self.error is None
+               and not self._past_cutoff):
+            before = self.received
+            t0 = time.monotonic()
+            executor.spin_once(timeout_sec=DRAIN_QUIET)
+            if self.received == before and time.monotonic() - t0 >= 0.9 * DRAIN_QUIET:
+                break
+
+    def close(self) -> None:
+        """Finish the bag (MCAP summary, metadata.yaml); safe to call twice."""
+        writer, self.writer = getattr(self, "writer", None), None
+        if writer is None:
+            return
+        for rec in self._recorded.values():
+            if rec.subscription is not None:
+                self.destroy_subscription(rec.subscription)
+                rec.subscription = None
+        writer.close()
+        rewrite_metadata(self.path / "metadata.yaml", ROS_DISTRO)
+        counts = {}
+        for rec in self._recorded.values():
+            if rec.count:
+                counts[rec.topic] = counts.get(rec.topic, 0) + rec.count
+        silent = sorted(set(self._wanted) - set(counts))
+        self.get_logger().info(
+            f"wrote {self.received} messages on {len(counts)} topics to {self.path}"
+            + (f"; nothing received on {', '.join(silent)}" if silent else ""))
+
+
+_ORDER = ("version", "storage_identifier", "duration", "starting_time", "message_count", "topics_with_message_count",
+          "compression_format", "compression_mode", "relative_file_paths", "files", "custom_data", "ros_distro")
+_TOPIC_ORDER = ("name", "type", "serialization_format", "offered_qos_profiles", "type_description_hash")
+_QOS_ORDER = ("history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
+              "liveliness_lease_duration", "avoid_ros_namespace_conventions")
+_TIME_ORDER = ("sec", "nsec")
+_FILE_ORDER = ("path", "starting_time", "duration", "message_count")
+
+
+def _ordered(d: dict, order: tuple[str, ...]) -> dict:
+    return {**{k: d[k] for k in order if k in d}, **{k: v for k, v in d.items() if k not in order}}
+
+
+def rewrite_metadata(metadata: Path, distro: str) -> None:
+    """Write ``metadata.yaml`` as rosbag2 Jazzy does: its key order, one value
+    per line, and ``ros_distro`` set to the distro (rosbags writes ``rosbags``)."""
+    import yaml
+
+    info = yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]
+    info["ros_distro"] = distro
+    topics = []
+    for entry in info.get("topics_with_message_count") or []:
+        meta = _ordered(entry["topic_metadata"], _TOPIC_ORDER)
+        qos = meta.get("offered_qos_profiles")
+        if isinstance(qos, list):
+            meta["offered_qos_profiles"] = [
+                {k: (_ordered(v, _TIME_ORDER) if isinstance(v, dict) else v) for k, v in _ordered(q, _QOS_ORDER).items()}
+                for q in qos]
+        topics.append({"topic_metadata": meta, "message_count": entry["message_count"]})
+    info["topics_with_message_count"] = topics
+    info["files"] = [_ordered(f, _FILE_ORDER) for f in info.get("files") or []]
+    text = yaml.safe_dump({"rosbag2_bagfile_information": _ordered(info, _ORDER)}, sort_keys=False, width=1 << 20,
+                          default_flow_style=False)
+    tmp = metadata.with_suffix(".yaml.tmp")
+    tmp.write_text(text)
+    tmp.replace(metadata)
+
+
+class _StopRequest:
+    """SIGINT/SIGTERM handler that only records the request (never raises
+    inside a write)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __call__(self, signum, frame) -> None:  # noqa: ARG002
+        if self.signum is None:
+            self.signum = signum
+
+    def install(self) -> None:
+        signal.signal(signal.SIGINT, self)
+        signal.signal(signal.SIGTERM, self)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Jazzy-style main (init, spin, destroy, try_shutdown), with the bag
+    closed in the shutdown path whatever ends the spin."""
+    stop = _StopRequest()
+    stop.install()
+    problem = params_file_problem(sys.argv if args is None else args)
+    if problem:
+        print(f"{PROG}: error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:
+        print(f"{PROG}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    recorder: BagRecorder | None = None
+    status = 0
+    try:
+        if stop.signum is None:
+            recorder = BagRecorder()
+            executor = SingleThreadedExecutor()
+            executor.add_node(recorder)
+            while stop.signum is None and recorder.error is None and rclpy.ok():
+                executor.spin_once(timeout_sec=SIGNAL_POLL)
+            recorder.drain(executor)
+    except ConfigError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if recorder is not None:
+            try:
+                recorder.close()
+            except Exception as exc:
+                print(f"{PROG}: error: cannot finish the bag {recorder.path}: {_one_line(exc)}", file=sys.stderr)
+                status = 1
+            if recorder.error:
+                status = 1
+            recorder.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
