@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from unicycle_control.core.simulation import Experiment, simulate, simulate_batch  # noqa: E402
+from unicycle_control.core.simulation import Experiment, _NoiseBlocks, simulate, simulate_batch  # noqa: E402
 
 TARGET_SPEEDUP = 4000.0  # simulated seconds per wall second, one run
 TARGET_BATCH_RATIO = 20.0  # 1000 batched runs / one run
@@ -58,22 +58,34 @@ def main(argv: list[str] | None = None) -> int:
         simulate(e)  # warm-up (imports, caches)
         wall, cpu = best_of(args.repeat, lambda: simulate(e))
         speed = e.duration / wall
-        verdict = "meets" if speed >= TARGET_SPEEDUP else "misses"
-        print(f"  simulate, substeps={substeps}: {wall * 1e3:7.1f} ms wall ({cpu * 1e3:.1f} ms cpu), "
-              f"{speed:8.0f}x real time ({verdict} the {TARGET_SPEEDUP:.0f}x target)")
-        if one is None:
+        if one is None:  # the target is for the default substeps
             one = wall
+            note = f"{'meets' if speed >= TARGET_SPEEDUP else 'misses'} the {TARGET_SPEEDUP:.0f}x target"
+        else:
+            note = "for information"
+        print(f"  simulate, substeps={substeps}: {wall * 1e3:7.1f} ms wall ({cpu * 1e3:.1f} ms cpu), "
+              f"{speed:8.0f}x real time ({note})")
     noisy = replace(exp, noise=True)
-    wall_noisy, _ = best_of(args.repeat, lambda: simulate(noisy))
-    print(f"  simulate with noise (seed 0):  {wall_noisy * 1e3:7.1f} ms wall")
+    wall_noisy, cpu_noisy = best_of(args.repeat, lambda: simulate(noisy))
+    print(f"  simulate with noise (seed 0):  {wall_noisy * 1e3:7.1f} ms wall ({cpu_noisy * 1e3:.1f} ms cpu)")
     seeds = list(range(args.runs))
     simulate_batch(noisy, seeds=seeds[:10])  # warm-up
-    wall, cpu = best_of(max(1, args.repeat // 2), lambda: simulate_batch(noisy, seeds=seeds))
+    wall, cpu = best_of(args.repeat, lambda: simulate_batch(noisy, seeds=seeds))
     ratio = wall / wall_noisy
     verdict = "meets" if ratio < TARGET_BATCH_RATIO else "misses"
     print(f"  simulate_batch, {args.runs} noise seeds: {wall:6.3f} s wall ({cpu:.3f} s cpu), "
-          f"{wall / args.runs * 1e3:.2f} ms per run, {ratio:.1f}x one run with noise "
-          f"({verdict} the < {TARGET_BATCH_RATIO:.0f}x target)")
+          f"{wall / args.runs * 1e3:.2f} ms per run")
+    print(f"    = {ratio:.1f}x one run with noise, wall ({verdict} the < {TARGET_BATCH_RATIO:.0f}x target); "
+          f"{cpu / cpu_noisy:.1f}x in cpu time; {wall / one:.1f}x the noise-free run")
+
+    def noise_only():
+        blocks = _NoiseBlocks(seeds, noisy, noisy.steps)
+        for k in range(noisy.steps):
+            blocks.row(k)
+
+    wall_noise, _ = best_of(max(1, args.repeat // 2), noise_only)
+    print(f"    of which drawing the {args.runs} runs' noise (the normals MeasurementNoise draws): "
+          f"{wall_noise:.3f} s = {wall_noise / wall_noisy:.1f}x one run")
     return 0
 
 

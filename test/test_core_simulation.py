@@ -13,7 +13,7 @@ from unicycle_control import params as P
 from unicycle_control.core.compensator import CompensatorGains
 from unicycle_control.core.kinematic import KinematicGains
 from unicycle_control.core.metrics import INDEX_KEYS
-from unicycle_control.core.model import PIONEER_3DX_THETA, PlantState
+from unicycle_control.core.model import PIONEER_3DX_THETA, PlantState, RobotParams
 from unicycle_control.core.simulation import Experiment, simulate, simulate_batch, with_overrides
 from unicycle_control.core.trajectory import Trajectory
 
@@ -70,9 +70,9 @@ def test_bad_gains_or_robot_are_refused_before_running():
     with pytest.raises(ValueError, match="kx"):
         with_overrides(Experiment(), kinematic=KinematicGains(kx=-0.1))
     with pytest.raises(ValueError, match="a must be positive"):
-        from unicycle_control.core.model import RobotParams
-
-        RobotParams(a=0.0)
+        with_overrides(Experiment(), robot=RobotParams(a=0.0))
+    with pytest.raises(ValueError, match="unknown case"):
+        with_overrides(Experiment(), case=5)
 
 
 def test_initial_distance_error_is_the_offset_of_the_start():

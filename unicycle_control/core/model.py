@@ -269,8 +269,10 @@ class BatchStepper:
     has. The scheme is :meth:`DynamicPlant.step`'s (RK4 with ``substeps``
     steps per period, accelerations clipped, saturating integrator,
     velocities clipped after each step) with the operations in another
-    order: results agree with the scalar plant to rounding (the tests hold
-    them within 1e-9 relative), not bit for bit.
+    order, and cos/sin of stage 3's heading obtained from stage 2's by a
+    rotation through their tiny difference (:attr:`TURN_MAX`): results agree
+    with the scalar plant to rounding (the tests hold them within 1e-9
+    relative), not bit for bit.
     """
 
     def __init__(self, plant: DynamicPlant, count: int, theta=None) -> None:
@@ -296,6 +298,8 @@ class BatchStepper:
         self._bu, self._bw = np.empty(n), np.empty(n)
         self._abs = np.empty((2, n))
         self._lims = tuple(np.array(v) for v in (self.u_max, -self.u_max, self.w_max, -self.w_max))
+        self._turn = (*(np.empty(n) for _ in range(5)),
+                      *(np.array(v) for v in (1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0)))
         self._steps: dict[float, tuple] = {}
         self._accel = self._make_accel(coef)
         # Views made once (a view costs numpy about as much as a small operation).
@@ -348,10 +352,16 @@ class BatchStepper:
 
         return accel
 
+    #: Largest angle [rad] between the headings of stages 2 and 3 that is turned by
+    #: series instead of two more np.cos/np.sin (the first terms left out, e^6/720
+    #: and e^7/5040, are below 3e-17 there); about a tenth of a period's cost.
+    TURN_MAX = 0.005
+
     def _step_constants(self, h: float) -> tuple:
-        """0-d constants of a substep ``h``: h/2, h and the (1, 4) RK4 weights."""
+        """0-d constants of a substep ``h``: h/2, h, (h/2)^2 and the (1, 4) RK4 weights."""
         if h not in self._steps:
-            self._steps[h] = (np.array(0.5 * h), np.array(h), np.array([[h / 6.0, h / 3.0, h / 3.0, h / 6.0]]))
+            self._steps[h] = (np.array(0.5 * h), np.array(h), np.array(0.25 * h * h),
+                              np.array([[h / 6.0, h / 3.0, h / 3.0, h / 6.0]]))
         return self._steps[h]
 
     def step(self, u_ref, w_ref, dt: float, trig_ready: bool = False) -> np.ndarray:
@@ -364,7 +374,9 @@ class BatchStepper:
         mul(k_u, u_ref, bu)  # c3 u_ref
         mul(k_w, w_ref, bw)  # c6 w_ref
         h = dt / self.substeps
-        h2, h1, weights = self._step_constants(h)
+        h2, h1, h2sq, weights = self._step_constants(h)
+        # Stage 3's heading differs from stage 2's by (h/2)^2 w'1, at most (h/2)^2 dw_max.
+        turn = self._turn if float(h2sq) * self.dw_max <= self.TURN_MAX else None
         near_u, near_w = self.u_max - h * self.du_max, self.w_max - h * self.dw_max
         (p1, p2, p3, p4), (u1, u2, u3, u4), (w1, w2, w3, w4) = stages
         (c1, c2, c3, c4), (s1, s2, s3, s4) = trig
@@ -399,10 +411,32 @@ class BatchStepper:
             add(u3, u, u3)
             mul(dw2, h2, w3)
             add(w3, w, w3)
-            mul(w2, h2, p3)
-            add(p3, psi, p3)
-            cos(p3, c3)
-            sin(p3, s3)
+            if turn is None:
+                mul(w2, h2, p3)
+                add(p3, psi, p3)
+                cos(p3, c3)
+                sin(p3, s3)
+            else:
+                # psi3 - psi2 = (h/2)^2 w'1 =: e, tiny: (cos, sin) of stage 3 are those of
+                # stage 2 turned by e, with the series of cos e and sin e (exact to rounding).
+                eps, e2, ce, se, t, one, half, sixth, k24, k120 = turn
+                mul(dw1, h2sq, eps)
+                mul(eps, eps, e2)
+                mul(e2, k24, t)  # cos e = 1 - e^2 (1/2 - e^2/24)
+                sub(half, t, t)
+                mul(t, e2, t)
+                sub(one, t, ce)
+                mul(e2, k120, t)  # sin e = e (1 - e^2 (1/6 - e^2/120))
+                sub(sixth, t, t)
+                mul(t, e2, t)
+                sub(one, t, t)
+                mul(t, eps, se)
+                mul(c2, ce, c3)
+                mul(s2, se, t)
+                sub(c3, t, c3)
+                mul(s2, ce, s3)
+                mul(c2, se, t)
+                add(s3, t, s3)
             accel(du3, dw3, u3, w3, near)
             # Stage 4: state + h k3.
             mul(w3, h1, p4)

@@ -27,8 +27,11 @@ def tanh(x):
 
 
 def sinatan(x):
-    """sin(arctan(x)) computed as x / (1 + x^2)^0.5 (the seed paper)."""
-    return x / (1.0 + x * x) ** 0.5
+    """sin(arctan(x)) computed as x / hypot(1, x) (the seed paper): no
+    overflow for any finite x (inputs are finite: the nodes reject NaN/inf)."""
+    if x.__class__ is float:
+        return x / math.hypot(1.0, x)
+    return x / np.hypot(1.0, x)
 
 
 def get_saturation(name: str) -> Saturation:
