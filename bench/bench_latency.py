@@ -24,6 +24,13 @@ Each command is matched to the newest odometry sent before it arrived (at
 100 Hz a command comes back well within the 10 ms to the next odometry).
 The first second of each run is warm-up and not counted.
 
+Both cases run twice: with normal scheduling (the default), and with every
+thread of the node processes and of this process under SCHED_FIFO
+(``thread_priority``, ``--priority``), as a control loop on a robot runs.
+On a shared machine the tail of the first round is the other processes'
+(the process is preempted during a step); the second round shows what the
+code itself costs.
+
 Targets (issue 5): p99 under 2 ms for the kinematic controller alone and
 under 5 ms for the chain, on this machine.
 """
@@ -77,7 +84,7 @@ def stop(procs) -> None:
             p.wait()
 
 
-def run_case(name: str, chain: bool, seconds: float, rate: float, log_dir: Path) -> dict:
+def run_case(name: str, chain: bool, seconds: float, rate: float, log_dir: Path, priority: int) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
@@ -89,15 +96,16 @@ def run_case(name: str, chain: bool, seconds: float, rate: float, log_dir: Path)
 
     period = 1.0 / rate
     common = {"lockstep": False, "use_sim_time": False, "period": period, "report_period": 1.0,
-              "odom_timeout": 0.5}
-    procs = [start("reference_trajectory", log_dir / f"{name[:3]}_reference.log",
+              "odom_timeout": 0.5, "thread_priority": priority}
+    tag = f"{'chain' if chain else 'alone'}_prio{priority}"
+    procs = [start("reference_trajectory", log_dir / f"{tag}_reference.log",
                    {"lockstep": False, "use_sim_time": False, "duration": 0.0})]
     if chain:
-        procs.append(start("kinematic_controller", log_dir / "chain_kinematic.log", {**common, "trigger": "odom"},
+        procs.append(start("kinematic_controller", log_dir / f"{tag}_kinematic.log", {**common, "trigger": "odom"},
                            remap=[("cmd_vel", "cmd_vel_desired")]))
-        procs.append(start("dynamic_compensator", log_dir / "chain_compensator.log", common))
+        procs.append(start("dynamic_compensator", log_dir / f"{tag}_compensator.log", common))
     else:
-        procs.append(start("kinematic_controller", log_dir / "alone_kinematic.log", {**common, "trigger": "odom"}))
+        procs.append(start("kinematic_controller", log_dir / f"{tag}_kinematic.log", {**common, "trigger": "odom"}))
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -138,6 +146,12 @@ def run_case(name: str, chain: bool, seconds: float, rate: float, log_dir: Path)
 
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
+    if priority:  # this process plays the base driver: as real-time as the controllers
+        from unicycle_control.nodes.realtime import set_thread_priority
+
+        problem = set_thread_priority(priority)
+        if problem:
+            print(f"  (this process stays at normal scheduling: {problem})")
     try:
         deadline = time.monotonic() + 60.0
         while odom_pub.get_subscription_count() < (2 if chain else 1) or not samples_possible(node, chain):
@@ -180,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="measured seconds per case (default 10)")
     parser.add_argument("--rate", type=float, default=100.0, help="control loop and odometry rate [Hz] (default 100)")
+    parser.add_argument("--priority", type=int, default=40,
+                        help="SCHED_FIFO priority of the second round (nodes' thread_priority and this process; default 40)")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -189,9 +205,13 @@ def main(argv: list[str] | None = None) -> int:
           f"rmw {os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)')}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}")
     print(f"real time, loop and odometry at {args.rate:g} Hz (trigger: odom), {args.seconds:g} s measured per case; "
           f"node logs in {log_dir}")
-    for name, chain in (("kinematic controller alone", False), ("kinematic controller -> dynamic compensator", True)):
-        r = run_case(name, chain, args.seconds, args.rate, log_dir)
-        print(f"\n{name}: {r['commands']} commands for {r['odom_sent']} odometry messages")
+    cases = [(name, chain, prio) for prio in (0, args.priority)
+             for name, chain in (("kinematic controller alone", False), ("kinematic controller -> dynamic compensator", True))]
+    for name, chain, prio in cases:
+        r = run_case(name, chain, args.seconds, args.rate, log_dir, prio)
+        sched = f"SCHED_FIFO {prio} (thread_priority: {prio}, and this process)" if prio else "normal scheduling (thread_priority: 0, the default)"
+        print(f"\n{name}, {sched}: {r['commands']} commands for {r['odom_sent']} odometry messages "
+              f"(load average {os.getloadavg()[0]:.2f})")
         if not r["round_trip"]:
             print("  no commands measured")
             continue

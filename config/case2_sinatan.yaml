@@ -47,6 +47,7 @@ kinematic_controller:
     cmd_vel_qos_reliability: reliable
     cmd_vel_qos_depth: 10
     report_period: 10.0
+    thread_priority: 0
     use_sim_time: true
 dynamic_compensator:
   ros__parameters:
@@ -77,6 +78,7 @@ dynamic_compensator:
     cmd_vel_qos_depth: 10
     cmd_vel_desired_qos_reliability: reliable
     report_period: 10.0
+    thread_priority: 0
     use_sim_time: true
 robot_sim:
   ros__parameters:

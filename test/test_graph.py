@@ -144,3 +144,16 @@ def test_each_executable_starts_and_stops_cleanly_on_sigint(tmp_path):
     finally:
         codes = {name: stop(p) for name, p in procs.items()}
     assert codes == {name: 0 for name in NODES}
+
+
+def test_wildcard_block_may_hold_parameters_of_other_nodes(tmp_path):
+    """One `/**:` block serves many nodes (Nav2's too): a parameter another
+    node owns is no error there; a misspelt one under the node's name is."""
+    shared = tmp_path / "shared.yaml"
+    shared.write_text("/**:\n  ros__parameters:\n    enable_stamped_cmd_vel: false\n    use_sim_time: false\n"
+                      "    controller_frequency: 20.0\n")
+    proc = start_node("reference_trajectory", "--params-file", str(shared), log=tmp_path / "ref.log")
+    try:
+        wait_for(lambda: "[INFO]" in (tmp_path / "ref.log").read_text(), 30.0, "the node to start")
+    finally:
+        assert stop(proc) == 0, (tmp_path / "ref.log").read_text()

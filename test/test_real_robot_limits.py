@@ -44,15 +44,16 @@ def test_zero_dt_is_refused():
         limit_command(L, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("u, w, u_prev, w_prev, dt", list(itertools.product(
-    (-5.0, -0.5, 0.0, 0.2, 5.0), (-9.0, -0.3, 0.0, 1.0, 9.0), (-0.75, 0.0, 0.5), (-1.745, 0.0, 1.0), (0.01, 0.1, 1.0))))
-def test_the_output_is_always_within_both_limits(u, w, u_prev, w_prev, dt):
-    out = limit_command(L, u, w, u_prev, w_prev, dt)
-    case = f"u={u} w={w} prev=({u_prev}, {w_prev}) dt={dt}"
-    assert abs(out.u) <= L.u_max + 1e-12 and abs(out.w) <= L.w_max + 1e-12, case
-    assert abs(out.u - u_prev) <= L.du_max * dt + 1e-12, case
-    assert abs(out.w - w_prev) <= L.dw_max * dt + 1e-12, case
-    assert bool(out.bound) == ((out.u, out.w) != (u, w)), case
+def test_the_output_is_always_within_both_limits():
+    grid = itertools.product((-5.0, -0.5, 0.0, 0.2, 5.0), (-9.0, -0.3, 0.0, 1.0, 9.0), (-0.75, 0.0, 0.5),
+                             (-1.745, 0.0, 1.0), (0.01, 0.1, 1.0))
+    for u, w, u_prev, w_prev, dt in grid:
+        out = limit_command(L, u, w, u_prev, w_prev, dt)
+        case = f"u={u} w={w} prev=({u_prev}, {w_prev}) dt={dt}"
+        assert abs(out.u) <= L.u_max + 1e-12 and abs(out.w) <= L.w_max + 1e-12, case
+        assert abs(out.u - u_prev) <= L.du_max * dt + 1e-12, case
+        assert abs(out.w - w_prev) <= L.dw_max * dt + 1e-12, case
+        assert bool(out.bound) == ((out.u, out.w) != (u, w)), case
 
 
 def test_clip_velocity_only_clips():
@@ -74,7 +75,8 @@ def test_rate_gate_decimates_fast_events_to_the_rate():
     ms = 1_000_000
     taken = steps(RateGate(100 * ms), range(0, 2000 * ms, 20 * ms))  # 50 Hz events, 10 Hz rate
     assert len(taken) == 21  # 0, 60, 160, ..., 1960 ms
-    assert all(b - a >= 80 * ms for a, b in zip(taken, taken[1:]))
+    assert taken[1] - taken[0] >= 50 * ms  # the first due event: half a period of tolerance
+    assert all(b - a == 100 * ms for a, b in zip(taken[1:], taken[2:]))
 
 
 def test_rate_gate_never_steps_twice_within_a_quarter_period():

@@ -78,8 +78,9 @@ class Monitor:
 
 
 def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
-              progress: bool) -> tuple[int, Monitor, list[Child]]:
-    """Start the graph, wait for the end of the experiment, stop it."""
+              progress: bool, bag: Path | None = None) -> tuple[int, Monitor, list[Child]]:
+    """Start the graph (and the recorder when ``bag`` is given), wait for the
+    end of the experiment, stop it."""
     import rclpy
     from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64MultiArray
@@ -100,7 +101,9 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     else:
         for values in params.values():
             values["use_sim_time"] = True
-    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1  # + this monitor
+    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1 + (bag is not None)  # + monitor, recorder
+    if bag is not None:
+        params["bag_recorder"]["bag"] = str(bag)
     if realtime:
         params["reference_trajectory"]["wait_for_subscribers"] = 2  # the controller and this monitor
         params["robot_sim"]["duration"] = 0.0  # runs until stopped: this launcher times the experiment
@@ -139,6 +142,8 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     children: list[Child] = []
     status = 0
     try:
+        if bag is not None:
+            nodes = [NodeSpec("bag_recorder")] + nodes  # first up, last down
         if realtime:
             # The plant first (it waits for its subscribers, then stands still
             # on zero commands), the reference last: its t = 0 is then the
@@ -162,7 +167,7 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
         duration = params["reference_trajectory"]["duration"]
         steps = int(round(duration / params["robot_sim"]["period"]))
         t_start = time.monotonic()
-        last_steps, last_change = 0, time.monotonic()
+        newest_seen, last_change = -1, time.monotonic()
         while True:
             failed = [c for c in children if c.proc.poll() is not None]
             if failed:
@@ -182,10 +187,13 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
             else:
                 if monitor.steps >= steps + 1 and len(monitor.references) >= steps and (theta_sub is None or len(monitor.thetas) >= steps + 1):
                     break
-                if monitor.steps != last_steps:
-                    last_steps, last_change = monitor.steps, now
-                elif now - last_change > (START_TIMEOUT if last_steps == 0 else STALL_TIMEOUT):
-                    raise RuntimeError(f"lockstep stalled at step {last_steps} (see the logs in {run_dir})")
+                # Progress is a new step time (a republished step is no progress).
+                newest = monitor.truths[-1][0] if monitor.truths else -1
+                if newest != newest_seen:
+                    newest_seen, last_change = newest, now
+                elif now - last_change > (START_TIMEOUT if newest_seen < 0 else STALL_TIMEOUT):
+                    step = int(round(newest_seen / 1e9 / params["robot_sim"]["period"])) if newest_seen >= 0 else 0
+                    raise RuntimeError(f"lockstep stalled at step {step} (see the logs in {run_dir})")
             if progress:
                 t_sim = max(0, monitor.steps - 1) * params["robot_sim"]["period"]
                 wall = now - t_start
@@ -203,7 +211,13 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
         print("\nunicycle-run: interrupted, stopping the nodes", file=sys.stderr)
         status = 130
     finally:
-        codes = stop_children(children)
+        # The recorder last, once every publisher has stopped (it drains its
+        # queues and closes the bag on SIGINT).
+        recorders = [c for c in children if c.spec.executable == "bag_recorder"]
+        others = [c for c in children if c not in recorders]
+        codes_by = dict(zip(map(id, others), stop_children(others)))
+        codes_by.update(zip(map(id, recorders), stop_children(recorders)))
+        codes = [codes_by[id(c)] for c in children]
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
         node.destroy_node()
@@ -300,9 +314,22 @@ def main(argv: list[str] | None = None) -> int:
         run_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         fail(parser.prog, f"cannot create log directory {run_dir}: {exc.strerror}")
+    bag = None
+    if not args.no_record:
+        bag = Path(args.bag) if args.bag else Path("bags") / time.strftime("%Y%m%d-%H%M%S")
+        if bag.exists():
+            fail(parser.prog, f"bag {bag} already exists: choose another --bag (nothing is overwritten)")
+        try:
+            bag.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            fail(parser.prog, f"cannot create {bag.parent}: {exc.strerror}")
+        bag = bag.resolve()
     env = ros_environment()
     status, monitor, _ = run_graph(args, params, run_dir, env, realtime=args.realtime,
-                                   progress=sys.stderr.isatty() and not args.json)
+                                   progress=sys.stderr.isatty() and not args.json, bag=bag)
+    if bag is not None and bag.is_dir():
+        (bag / "params.yaml").write_text((run_dir / "params.yaml").read_text())
+        print(f"unicycle-run: recorded {bag}", file=sys.stderr)
     if status != 0:
         return status
     try:

@@ -140,8 +140,9 @@ _CMD_QOS = (
     _p("cmd_vel_qos_reliability", "reliable", "Real time: reliability of the cmd_vel publisher (reliable reaches reliable and best-effort subscribers; lockstep: reliable).", choices=_QOS),
     _p("cmd_vel_qos_depth", 10, "Real time: history depth (keep last) of the cmd_vel publisher.", "", min=1, max=1000),
 )
+_PRIORITY = _p("thread_priority", 0, "Real time: SCHED_FIFO priority (1-99) of every thread of the node's process, as ros2_control's controller_manager does (needs root, CAP_SYS_NICE or an rtprio limit; a warning if refused); 0 = normal scheduling.", "", min=0, max=99)
 _REPORT = _p("report_period", 10.0, "Real time: interval of the loop-timing report (info log and /diagnostics); 0 = no report.", "s", min=0.0, max=3600.0)
-_TIME_ORIGIN = _p("time_origin", 0.0, "Real time: node-clock time (seconds since the epoch) that counts as t = 0; 0 = start now (first tick or first command). Give reference_trajectory and dynamic_compensator the same value (a /** block) so they agree on t = 0.", "s", min=0.0, max=1e11)
+_TIME_ORIGIN = _p("time_origin", 0.0, "Real time: node-clock time (seconds since the epoch) that counts as t = 0; 0 = start now (first tick or first command). Give reference_trajectory and dynamic_compensator the same value so they agree on t = 0.", "s", min=0.0, max=1e11)
 
 
 def _output_limits() -> tuple[ParamSpec, ...]:
@@ -196,6 +197,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         *_ODOM_QOS,
         *_CMD_QOS,
         _REPORT,
+        _PRIORITY,
     ),
     "dynamic_compensator": (
         _PERIOD, _LOCKSTEP, _SAT,
@@ -218,6 +220,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         *_CMD_QOS,
         _p("cmd_vel_desired_qos_reliability", "reliable", "Real time: reliability of the cmd_vel_desired subscription (reliable keeps the upstream's single stop command; best_effort also accepts best-effort publishers).", choices=_QOS),
         _REPORT,
+        _PRIORITY,
     ),
     "robot_sim": (
         _PERIOD, _DURATION, _LOCKSTEP,

@@ -10,7 +10,9 @@ with the same conventions:
   resend) counted once;
 * point h = B + a (cos psi, sin psi) from the pose of base_link
   (:func:`~unicycle_control.core.geometry.h_from_base`, ``a`` of the plant);
-* d_k = |hd(t_k) - h(t_k)|, hd the reference with the same header stamp;
+* d_k = |hd(t_k) - h(t_k)|, hd the reference with the same header stamp
+  (a real-time run, stamped with wall clocks: the latest reference stamped
+  at or before t_k, and the commands sent during the step);
 * energy from the true u, w (the twist of ``ground_truth``);
 * indexes by :func:`~unicycle_control.core.metrics.performance_indexes`.
 
@@ -26,6 +28,7 @@ core's compensator from the recorded inputs.
 """
 from __future__ import annotations
 
+import bisect
 import math
 import struct
 from dataclasses import dataclass, field
@@ -275,8 +278,11 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     odom = truth if source == "odom" else _first_by_stamp(decode(topics.get("odom", []), "odometry", typestore))
 
     stamps = np.array(sorted(truth), dtype=np.int64)
-    # Lockstep stamps are sim time from 0; real-time ones wall clock: count from the first.
-    origin = 0 if int(stamps[0]) < _SIM_TIME_LIMIT_NS else int(stamps[0])
+    # Lockstep stamps are sim time from 0 and shared by the messages of a step;
+    # real-time stamps are wall clock (t counts from the first odometry) and
+    # each node stamps with its own clock, so messages are matched in time.
+    lockstep = int(stamps[0]) < _SIM_TIME_LIMIT_NS
+    origin = 0 if lockstep else int(stamps[0])
     if run_params is not None and sim["duration"] > 0:
         # simulate()'s N = round(duration / period) steps at t_k = k T
         duration = float(sim["duration"])
@@ -290,24 +296,26 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     if window is not None:
         t_rows = (rows - origin) / 1e9
         rows = rows[(t_rows >= window[0]) & (t_rows < window[1])]
-    missing = [int(s) for s in rows if int(s) not in refs]
-    if missing:
-        notes.append(f"{len(missing)} of {len(rows)} steps have no reference with their stamp (first at "
-                     f"t = {ns_to_seconds(missing[0] - origin):g} s): left out")
-        rows = np.array([s for s in rows if int(s) in refs], dtype=np.int64)
-    if len(rows) == 0:
-        raise BagError(f"bag {path}: no step has both {source} and reference with the same stamp"
-                       + (" in the window" if window else ""))
-
-    n = len(rows)
     keys = [int(s) for s in rows]
+    ref_of = _match(refs, keys, lockstep, within_step=False)
+    missing = [k for k, r in zip(keys, ref_of) if r is None]
+    if missing:
+        notes.append(f"{len(missing)} of {len(keys)} steps have no reference "
+                     f"{'with their stamp' if lockstep else 'before them'} (first at "
+                     f"t = {ns_to_seconds(missing[0] - origin):g} s): left out")
+        keys, ref_of = [k for k, r in zip(keys, ref_of) if r is not None], [r for r in ref_of if r is not None]
+    if not keys:
+        raise BagError(f"bag {path}: no step has both {source} and reference "
+                       f"{'with the same stamp' if lockstep else 'before it'}" + (" in the window" if window else ""))
+
+    n = len(keys)
     gt = np.array([truth[k] for k in keys], dtype=float).reshape(n, 8)
     xb, yb, qx, qy, qz, qw, u, w = (gt[:, i].copy() for i in range(8))
     psi = np.array([quaternion_to_yaw(*q) for q in zip(qx.tolist(), qy.tolist(), qz.tolist(), qw.tolist())])
     h = [h_from_base(x_, y_, p_, a) for x_, y_, p_ in zip(xb.tolist(), yb.tolist(), psi.tolist())]
     hx = np.array([v[0] for v in h])
     hy = np.array([v[1] for v in h])
-    ref = np.array([refs[k] for k in keys], dtype=float).reshape(n, 2)
+    ref = np.array(ref_of, dtype=float).reshape(n, 2)
     xd, yd = ref[:, 0].copy(), ref[:, 1].copy()
     hypot = math.hypot
     d = np.array([hypot(xd_ - x_, yd_ - y_) for xd_, yd_, x_, y_ in zip(xd.tolist(), yd.tolist(), hx.tolist(), hy.tolist())])
@@ -322,19 +330,24 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     kin_cmd = desired if desired else cmd
     if topics.get("cmd_vel") and not cmd:
         notes.append("cmd_vel is not stamped (Twist): u_ref, w_ref left empty")
-    period = float(sim["period"]) if run_params is not None else _period(stamps)
+    period = float(sim["period"]) if run_params is not None and lockstep else _period(np.array(keys))
+    kin_of, cmd_of = _match(kin_cmd, keys, lockstep), _match(cmd, keys, lockstep)
     series: dict[str, np.ndarray] = {
         "t": t, "x": hx, "y": hy, "psi": psi, "u": u, "w": w, "xd": xd, "yd": yd,
-        "ud": _column(kin_cmd, keys, 0), "wd": _column(kin_cmd, keys, 1),
-        "u_ref": _column(cmd, keys, 0), "w_ref": _column(cmd, keys, 1), "d": d,
+        "ud": _column(kin_of, 0), "wd": _column(kin_of, 1), "u_ref": _column(cmd_of, 0), "w_ref": _column(cmd_of, 1),
+        "d": d,
     }
     theta_final: tuple[float, ...] = tuple(float(v) for v in comp["theta_hat0"])
     if case3:
         theta_by_stamp = _theta_by_stamp(thetas, [s_ for s_, _ in cmd_list], notes)
         if theta_by_stamp is not None:
             nan6 = (math.nan,) * 6
-            series["theta_hat"] = np.array([theta_by_stamp.get(k, nan6) for k in keys], dtype=float).reshape(n, 6)
-            theta_final = _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp, adapt_start, notes)
+            series["theta_hat"] = np.array([v if v is not None else nan6 for v in _match(theta_by_stamp, keys, lockstep)],
+                                           dtype=float).reshape(n, 6)
+            if lockstep:
+                theta_final = _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp, adapt_start, notes)
+            else:
+                theta_final = thetas[-1]
         elif thetas:
             theta_final = thetas[-1]
 
@@ -355,9 +368,28 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     return BagRun(path, series, summary, notes, adapt_start, case)
 
 
-def _column(values: Mapping[int, tuple[float, float]], keys: Sequence[int], i: int) -> np.ndarray:
-    nan = (math.nan, math.nan)
-    return np.array([values.get(k, nan)[i] for k in keys], dtype=float)
+def _match(values: Mapping[int, Any], keys: Sequence[int], exact: bool, within_step: bool = True) -> list:
+    """The value for each row stamp, or None. Lockstep (``exact``): the value
+    with that stamp. Real time: the latest value stamped at or before the row
+    (the reference in force), or with ``within_step`` the latest stamped in
+    [this row, next row) -- what a node sent in answer to that step."""
+    if exact:
+        return [values.get(k) for k in keys]
+    stamps = sorted(values)
+    out = []
+    for i, k in enumerate(keys):
+        if within_step:
+            end = keys[i + 1] if i + 1 < len(keys) else None
+            j = (bisect.bisect_left(stamps, end) if end is not None else len(stamps)) - 1
+            out.append(values[stamps[j]] if j >= 0 and stamps[j] >= k else None)
+        else:
+            j = bisect.bisect_right(stamps, k) - 1
+            out.append(values[stamps[j]] if j >= 0 else None)
+    return out
+
+
+def _column(values: Sequence[tuple[float, float] | None], i: int) -> np.ndarray:
+    return np.array([v[i] if v is not None else math.nan for v in values], dtype=float)
 
 
 def _theta_by_stamp(thetas: list[tuple[float, ...]], cmd_stamps: list[int], notes: list[str]) -> dict[int, tuple[float, ...]] | None:

@@ -26,11 +26,18 @@ analysis needs neither: it uses the stamps in the payloads.
 
 Speed: the Python executor dispatches about 2,600 callbacks/s here, so each
 callback takes every message waiting on its subscription (up to ``depth``)
-before it returns; this records 20,000+ Odometry messages/s without loss.
+before it returns; the recorder then costs about 30 us of CPU per message
+and records 20,000 Odometry messages/s without loss (bench/bench_bag.py).
+
+Each change in the number of publishers matched on a recorded topic is
+logged (``matched N publisher(s) on /topic (type)``): a message sent before
+the recorder matched its publisher cannot be recorded, so a launcher that
+must miss nothing waits for these lines before it starts the run.
 
 Stop with SIGINT or SIGTERM at any time: the handlers only set a flag, so a
-write is never cut in half; the recorder then takes what is still queued,
-closes the MCAP (index, summary) and writes ``metadata.yaml``.
+write is never cut in half; the recorder then takes what had arrived before
+the signal and is still queued, closes the MCAP (index, summary) and writes
+``metadata.yaml``.
 """
 from __future__ import annotations
 
@@ -40,7 +47,7 @@ import signal
 import struct
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -187,13 +194,13 @@ class Recorded:
     subscription: Any = None
     connection: Any = None
     count: int = 0
+    matched: int = 0  # publishers matched, as last logged
 
 
 @dataclass
 class _Stats:
-    received: int = 0
-    last_stamp: int = 0
-    problems: list[str] = field(default_factory=list)
+    received: int = 0  # messages written
+    last_stamp: int = 0  # [ns] last receive-time log stamp (kept strictly increasing)
 
 
 def bag_qos(depth: int, publishers: list | None = None) -> QoSProfile:
@@ -282,6 +289,13 @@ class BagRecorder(ParameterizedNode):
                 if key in self._recorded or key in self._skipped:
                     continue
                 self._subscribe(topic, msgtype, [p for p in publishers if p.topic_type == msgtype])
+        for rec in self._recorded.values():
+            # Log when the set of matched publishers changes: a launcher can
+            # wait for "matched" before it lets the run start.
+            count = rec.subscription.get_publisher_count() if rec.subscription is not None else 0
+            if count != rec.matched:
+                rec.matched = count
+                self.get_logger().info(f"matched {count} publisher(s) on {rec.topic} ({rec.msgtype})")
 
     def _subscribe(self, topic: str, msgtype: str, publishers: list | None) -> None:
         key = (topic, msgtype)

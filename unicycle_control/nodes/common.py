@@ -64,8 +64,9 @@ class ParameterizedNode(Node):
         super().__init__(node_name or self.TABLE, **kwargs)
         table = P.NODE_PARAMS[self.TABLE]
         overrides = dict(getattr(self, "_parameter_overrides", {}) or {})
-        unknown = sorted(n for n in overrides if n not in {s.name for s in table} and n not in P.ROS_BUILTIN
-                         and not n.startswith("qos_overrides."))
+        known = {s.name for s in table}
+        unknown = sorted(n for n in own_parameter_names(sys.argv, self.get_name(), self.get_namespace())
+                         if n not in known and n not in P.ROS_BUILTIN and not n.startswith("qos_overrides."))
         if unknown:
             raise ConfigError(f"unknown parameter {unknown[0]!r} for node {self.get_name()!r} "
                               f"(known: {', '.join(sorted(s.name for s in table))})")
@@ -214,6 +215,47 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def own_parameter_names(argv: list[str], name: str, namespace: str = "/") -> set[str]:
+    """Parameter names given to this node by name: ``-p NAME:=VALUE`` and the
+    sections of ``--params-file`` files that name the node. Names from ``/**``
+    sections are left out: such a block serves many nodes (Nav2's among
+    them), so a parameter another node owns is no mistake there."""
+    import yaml
+
+    full = (namespace.rstrip("/") + "/" + name).lstrip("/")
+    names: set[str] = set()
+    in_ros_args = False
+    for i, arg in enumerate(argv):
+        if arg == "--ros-args":
+            in_ros_args = True
+        elif arg == "--":
+            in_ros_args = False
+        elif in_ros_args and arg in ("-p", "--param") and i + 1 < len(argv) and ":=" in argv[i + 1]:
+            names.add(argv[i + 1].split(":=", 1)[0])
+        elif in_ros_args and arg == "--params-file" and i + 1 < len(argv):
+            try:
+                with open(argv[i + 1]) as fh:
+                    data = yaml.safe_load(fh) or {}
+            except (OSError, yaml.YAMLError):
+                continue
+            for key, block in data.items() if isinstance(data, dict) else ():
+                if str(key).lstrip("/") in (name, full) and isinstance(block, dict):
+                    values = block.get("ros__parameters")
+                    if isinstance(values, dict):
+                        names.update(_flatten(values))
+    return names
+
+
+def _flatten(values: dict, prefix: str = "") -> set[str]:
+    out: set[str] = set()
+    for key, value in values.items():
+        if isinstance(value, dict):
+            out |= _flatten(value, f"{prefix}{key}.")
+        else:
+            out.add(f"{prefix}{key}")
+    return out
 
 
 def params_file_problem(argv: list[str]) -> str | None:

@@ -22,8 +22,9 @@ quaternion not unit), or the desired command is exactly zero (the upstream
 controller stopped: a zero is passed on, not compensated). While stopped the
 estimate is frozen (no step runs) and the numerical derivative of the
 desired velocities is reset, so on resuming no stale derivative is used; the
-estimate also holds in any step that follows a command the limits changed
-(the velocity error is then the limiter's, not a parameter error).
+estimate also holds in any step that follows a command the velocity limits
+clipped (anti-windup: the velocity error is then the limiter's, not a
+parameter error).
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from ..core.compensator import CompensatorGains, DynamicCompensator
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import InvalidMessage, odom_from_msg, stamp_ns, twist, twist_stamped
-from .realtime import CommandOutput, LoopReport, limits_from, make_cmd_publisher, monotonic_ns, qos_from
+from .realtime import CommandOutput, LoopReport, apply_thread_priority, limits_from, make_cmd_publisher, monotonic_ns, qos_from
 
 STALE_LOG_PERIOD = 2.0  # [s]
 DESIRED_QOS_DEPTH = 10
@@ -59,7 +60,7 @@ class DynamicCompensatorNode(ParameterizedNode):
     TABLE = "dynamic_compensator"
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
-                           "cmd_vel_desired_qos_reliability", "report_period"})
+                           "cmd_vel_desired_qos_reliability", "report_period", "thread_priority"})
 
     def __init__(self) -> None:
         super().__init__("dynamic_compensator")
@@ -100,6 +101,7 @@ class DynamicCompensatorNode(ParameterizedNode):
             self._out.limits = limits_from(self.p)
             if "time_origin" in changed:
                 self._origin_ns = int(round(self.p["time_origin"] * 1e9)) if self.p["time_origin"] > 0 else None
+                self._comp.reset_derivative()  # t jumps: no derivative or Euler step across the jump
 
     def _frame(self) -> str:
         return self.p["base_frame_id"] or self._child_frame
@@ -160,12 +162,14 @@ class DynamicCompensatorNode(ParameterizedNode):
         self._latest_odom = None
         self._odom_arrival = 0  # [ns, monotonic]
         self._desired_arrival: int | None = None
+        self._last_t: float | None = None  # [s] t of the last step
         self._stopped_reason: str | None = "waiting for input"
         self.create_subscription(msg_type, "cmd_vel_desired", self._rt_on_desired,
                                  qos_from(p["cmd_vel_desired_qos_reliability"], DESIRED_QOS_DEPTH))
         self.create_subscription(Odometry, "odom", self._rt_on_odom,
                                  qos_from(p["odom_qos_reliability"], p["odom_qos_depth"]))
         self.create_timer(max(p["period"], 1.0 / WATCHDOG_RATE), self._rt_watchdog)
+        apply_thread_priority(self, p["thread_priority"])
         return (f"real time; odom {p['odom_qos_reliability']}, cmd_vel {p['cmd_vel_qos_reliability']}; limits "
                 f"u {p['u_max']:g} m/s, w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2")
 
@@ -204,9 +208,15 @@ class DynamicCompensatorNode(ParameterizedNode):
         if self._origin_ns is None:
             self._origin_ns = stamp
         t = (stamp - self._origin_ns) / 1e9
+        if self._last_t is not None and not 0.0 < t - self._last_t <= self.p["desired_timeout"]:
+            # Stamps out of order or far apart (an upstream clock jump): no derivative, no Euler step across it.
+            self._comp.reset_derivative()
+        self._last_t = t
         odom = self._latest_odom
-        # Anti-windup: the velocity error after a limited command is the limiter's, not a parameter error.
-        out = self._comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=not self._out.last_bound)
+        # Anti-windup: after a command the velocity limits clipped, the velocity error is the limiter's,
+        # not a parameter error (acceleration-limit steps adapt: noise alone makes them bind often).
+        saturated = "u_max" in self._out.last_bound or "w_max" in self._out.last_bound
+        out = self._comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=not saturated)
         was_active = self._out.active
         self._out.send(out.u_ref, out.w_ref, self._frame(), arrival, (odom.u, odom.w))
         self.pub_theta.publish(theta_msg(out.theta_hat))

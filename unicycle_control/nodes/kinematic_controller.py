@@ -38,7 +38,7 @@ from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, odom_from_msg, reference_from_msg, twist, twist_stamped
-from .realtime import CommandOutput, LoopReport, limits_from, make_cmd_publisher, monotonic_ns, qos_from
+from .realtime import CommandOutput, LoopReport, apply_thread_priority, limits_from, make_cmd_publisher, monotonic_ns, qos_from
 
 STALE_LOG_PERIOD = 2.0  # [s] throttle of the warnings while stopped by a fault
 REFERENCE_QOS_DEPTH = 10
@@ -52,7 +52,7 @@ def gains_from(p) -> KinematicGains:
 class KinematicController(ParameterizedNode):
     TABLE = "kinematic_controller"
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "trigger", "odom_qos_reliability",
-                           "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth", "report_period"})
+                           "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth", "report_period", "thread_priority"})
 
     def __init__(self) -> None:
         super().__init__()
@@ -152,6 +152,7 @@ class KinematicController(ParameterizedNode):
                           self._rt_on_timer)
         if not self._enabled:
             self._report.set_state("disabled (call ~/enable)")
+        apply_thread_priority(self, p["thread_priority"])
         return (f"real time at {1.0 / p['period']:g} Hz on {p['trigger']}; odom {p['odom_qos_reliability']}, "
                 f"cmd_vel {p['cmd_vel_qos_reliability']}; limits u {p['u_max']:g} m/s, w {p['w_max']:g} rad/s, "
                 f"du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2; "

@@ -9,6 +9,7 @@ the offline simulation does.
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
@@ -40,6 +41,32 @@ def limits_from(p: dict[str, Any]) -> OutputLimits:
 
 def monotonic_ns() -> int:
     return time.monotonic_ns()
+
+
+def set_thread_priority(priority: int) -> str | None:
+    """Put every thread of this process (the executor's and the middleware's;
+    threads started later inherit it) under SCHED_FIFO at ``priority``.
+    Returns None when done (or ``priority`` is 0), else why it was refused."""
+    if priority <= 0:
+        return None
+    try:
+        param = os.sched_param(priority)
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+    except (OSError, AttributeError) as exc:
+        return f"{exc} (needs root, CAP_SYS_NICE or an rtprio limit)"
+    return None
+
+
+def apply_thread_priority(node, priority: int) -> None:
+    """:func:`set_thread_priority` with the outcome in the node's log."""
+    problem = set_thread_priority(priority)
+    if priority <= 0:
+        return
+    if problem is None:
+        node.get_logger().info(f"threads run at SCHED_FIFO priority {priority}")
+    else:
+        node.get_logger().warning(f"thread_priority {priority} refused: {problem}; normal scheduling")
 
 
 class CommandOutput:

@@ -1,0 +1,57 @@
+"""Test helper: subscribe topics raw and log every message to a file.
+
+    python echo_subscriber.py OUT TOPIC:TYPE [TOPIC:TYPE ...]
+
+Writes one line per message to OUT: ``<topic> <monotonic receive time [s]>
+<payload hex>``, flushed per message; prints "subscribed" once the
+subscriptions exist. Runs until SIGINT/SIGTERM.
+"""
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+
+def main() -> int:
+    out_path, specs = sys.argv[1], sys.argv[2:]
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(1))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("echo_subscriber")
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    out = open(out_path, "w")
+
+    def callback(topic):
+        def on_message(data: bytes) -> None:
+            out.write(f"{topic} {time.monotonic():.6f} {data.hex()}\n")
+            out.flush()
+        return on_message
+
+    for spec in specs:
+        topic, msgtype = spec.split(":")
+        pkg, _, name = msgtype.split("/")
+        cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+        node.create_subscription(cls, topic, callback(topic), qos, raw=True)
+    print("subscribed", flush=True)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        out.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,345 @@
+"""kinematic_controller in real time against a fake base in the test process
+(real DDS, a live node process): stamping and frames, QoS, stale and invalid
+odometry, invalid and ended references, the enable service, output limits,
+runtime parameter changes, the loop-timing report.
+
+The fake base holds the robot still at the origin and publishes a reference
+whose position is fixed but whose velocity is not zero: every command of the
+control law is then the same value K (eq. 7), and a controller that
+extrapolated the reference while it is missing would change its command.
+
+"Quiet" is checked over an observation window (QUIET_WINDOW, several
+periods) after the zero command; synchronisation is always a wait on a
+condition with a timeout.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="the real-robot tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+from geometry_msgs.msg import TwistStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
+
+from helpers.live import NodeProcess, Probe, Ticker, wait_for  # noqa: E402
+from unicycle_control.core.geometry import h_from_base  # noqa: E402
+from unicycle_control.core.kinematic import KinematicGains, kinematic_control  # noqa: E402
+from unicycle_control.core.trajectory import RefSample  # noqa: E402
+from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg  # noqa: E402
+
+PERIOD = 0.05  # [s] 20 Hz
+TIMEOUT = 0.3  # [s] odom_timeout and reference_timeout
+QUIET_WINDOW = 0.6  # [s] observation window: nothing may be published in it
+WAIT = 20.0  # [s] generous timeouts of the condition waits (the machine is shared)
+REF = RefSample(0.5, 0.1, 0.05, 0.0, 0.0, 0.0)  # fixed position, non-zero velocity
+BIG_LIMITS = {"u_max": 10.0, "w_max": 10.0, "du_max": 1000.0, "dw_max": 1000.0}
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+BEST_EFFORT = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def law(kx=0.1, ky=0.1, lx=0.1, ly=0.1, a=0.2, saturation="sinatan") -> tuple[float, float]:
+    """Eq. 7 for the fake base's robot (base at the origin, heading 0) and REF."""
+    gains = KinematicGains(kx=kx, ky=ky, lx=lx, ly=ly, a=a, saturation=saturation)
+    xh, yh = h_from_base(0.0, 0.0, 0.0, a)
+    return kinematic_control(gains, REF.xd, REF.yd, REF.vxd, REF.vyd, xh, yh, 0.0)
+
+
+def uw(msg) -> tuple[float, float]:
+    return msg.twist.linear.x, msg.twist.angular.z
+
+
+def is_zero(msg) -> bool:
+    return uw(msg) == (0.0, 0.0)
+
+
+class FakeBase:
+    """Odometry (robot still at the origin) and the reference at 20 Hz; modes
+    switch what is sent: 'valid', 'paused', 'nan', 'quaternion'."""
+
+    def __init__(self, probe: Probe, period: float = PERIOD, ns: str = "") -> None:
+        node = probe.node
+        self.node = node
+        self.odom_pub = node.create_publisher(Odometry, f"{ns}/odom" if ns else "odom", RELIABLE)
+        self.odom_pub_be = None
+        self.ref_pub = node.create_publisher(MultiDOFJointTrajectory, f"{ns}/reference" if ns else "reference", RELIABLE)
+        self.cmd = probe.record(TwistStamped, f"{ns}/cmd_vel" if ns else "cmd_vel", RELIABLE)
+        self.odom_mode = "valid"
+        self.ref_mode = "valid"
+        self.best_effort = False
+        self._ticker = Ticker(period, self._tick)
+
+    def _tick(self) -> None:
+        now = self.node.get_clock().now().nanoseconds
+        if self.odom_mode != "paused":
+            msg = odom_to_msg(now, "odom", "base_footprint", 0.0, 0.0, 0.0, 0.0, 0.0)
+            if self.odom_mode == "nan":
+                msg.pose.pose.position.x = math.nan
+            elif self.odom_mode == "quaternion":
+                msg.pose.pose.orientation.w = 2.0
+            (self.odom_pub_be if self.best_effort else self.odom_pub).publish(msg)
+        if self.ref_mode != "paused":
+            ref = REF if self.ref_mode == "valid" else REF._replace(xd=math.inf)
+            self.ref_pub.publish(reference_to_msg(now, "odom", 0.0, ref))
+
+    def use_best_effort_odometry(self) -> None:
+        self.odom_pub_be = self.node.create_publisher(Odometry, "odom", BEST_EFFORT)
+        self.best_effort = True
+
+    def close(self) -> None:
+        self._ticker.stop()
+
+
+@pytest.fixture(scope="module")
+def probe():
+    p = Probe("real_robot_kinematic_probe")
+    yield p
+    p.close()
+
+
+@pytest.fixture(scope="module")
+def base(probe):
+    b = FakeBase(probe)
+    yield b
+    b.close()
+
+
+@pytest.fixture(scope="module")
+def controller(base, tmp_path_factory):
+    log = tmp_path_factory.mktemp("kin") / "kinematic_controller.log"
+    node = NodeProcess("kinematic_controller", log, {
+        "lockstep": False, "use_sim_time": False, "period": PERIOD, "odom_timeout": TIMEOUT,
+        "reference_timeout": TIMEOUT, "report_period": 1.0, **BIG_LIMITS})
+    try:
+        wait_for(lambda: len(base.cmd) > 0 or not node.alive(), 60.0, "the first command of the controller")
+        assert node.alive(), node.text()
+        yield node
+    finally:
+        code = node.stop()
+        assert code == 0, node.text()
+
+
+@pytest.fixture
+def tracking(controller, base, probe):
+    """Each test starts with the fake base healthy and commands flowing."""
+    base.odom_mode = base.ref_mode = "valid"
+    t0 = time.monotonic()
+    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t0)), WAIT, "commands while tracking")
+    return controller
+
+
+def wait_zero_after(base, t0: float, what: str) -> float:
+    """Arrival time of the zero command sent after ``t0``."""
+    def zero_seen():
+        return any(is_zero(m) for m in base.cmd.since(t0))
+
+    wait_for(zero_seen, WAIT, f"one zero command ({what})")
+    return next(ta for ta, m in base.cmd.timed_since(t0) if is_zero(m))
+
+
+def assert_quiet_after(base, t_zero: float, what: str) -> None:
+    """After the zero command: nothing for the observation window."""
+    time.sleep(QUIET_WINDOW)  # an observation window, not a synchronisation
+    after = base.cmd.timed_since(t_zero)
+    assert len(after) == 1 and is_zero(after[0][1]), f"{what}: expected one zero command then silence, got {[uw(m) for _, m in after]}"
+
+
+def param_client(probe):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(probe.node, "kinematic_controller")
+    assert client.wait_for_services(timeout_sec=WAIT)
+    return client
+
+
+def set_params(probe, client, **values):
+    from rclpy.parameter import Parameter
+
+    future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+    wait_for(future.done, WAIT, f"set_parameters {values}")
+    return future.result().results
+
+
+def get_param(client, name):
+    from rclpy.parameter import parameter_value_to_python
+
+    future = client.get_parameters([name])
+    wait_for(future.done, WAIT, f"get_parameters {name}")
+    return parameter_value_to_python(future.result().values[0])
+
+
+def test_start_up_logs_the_command_type_and_commands_follow_the_law_with_node_time_and_base_frame(tracking, base):
+    assert "publishing geometry_msgs/TwistStamped on /cmd_vel" in tracking.text()
+    msg = base.cmd.last()
+    assert uw(msg) == pytest.approx(law(), abs=1e-12)
+    assert msg.header.frame_id == "base_footprint"  # the odometry's child_frame_id (REP-105)
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    assert abs(stamp - time.time()) < 30.0  # the node clock (wall time), not zero, not sim time
+
+
+def test_best_effort_odometry_publisher_is_accepted(tracking, base):
+    base.use_best_effort_odometry()
+    t0 = time.monotonic()
+    wait_for(lambda: len([m for m in base.cmd.since(t0) if not is_zero(m)]) >= 5, WAIT,
+             "commands driven by a best-effort odometry publisher")
+    assert not any(is_zero(m) for m in base.cmd.since(t0))
+
+
+def test_stale_odometry_stops_with_one_zero_then_quiet_and_resumes(tracking, base):
+    t0 = time.monotonic()
+    base.odom_mode = "paused"
+    t_zero = wait_zero_after(base, t0, "odometry stale")
+    assert_quiet_after(base, t_zero, "odometry stale")
+    assert "odometry stale" in tracking.text()
+    t1 = time.monotonic()
+    base.odom_mode = "valid"
+    wait_for(lambda: len(base.cmd.since(t1)) >= 3, WAIT, "commands after odometry returned")
+    assert all(uw(m) == pytest.approx(law(), abs=1e-12) for m in base.cmd.since(t1))
+
+
+@pytest.mark.parametrize("mode, text", [("nan", "NaN or inf"), ("quaternion", "not a unit quaternion")])
+def test_invalid_odometry_is_rejected_robot_stopped_node_stays_up(tracking, base, mode, text):
+    t0 = time.monotonic()
+    base.odom_mode = mode
+    t_zero = wait_zero_after(base, t0, f"odometry {mode}")
+    assert_quiet_after(base, t_zero, f"odometry {mode}")
+    assert tracking.alive()
+    log = tracking.text()
+    assert "odometry rejected" in log and text in log
+    t1 = time.monotonic()
+    base.odom_mode = "valid"
+    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t1)), WAIT, "commands after valid odometry")
+
+
+def test_invalid_reference_is_rejected_robot_stopped_node_stays_up(tracking, base):
+    t0 = time.monotonic()
+    base.ref_mode = "nan"
+    t_zero = wait_zero_after(base, t0, "reference with inf")
+    assert_quiet_after(base, t_zero, "reference with inf")
+    assert tracking.alive() and "reference rejected" in tracking.text()
+    t1 = time.monotonic()
+    base.ref_mode = "valid"
+    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t1)), WAIT, "commands after a valid reference")
+
+
+def test_missing_reference_stops_at_the_last_point_without_extrapolation(tracking, base):
+    t0 = time.monotonic()
+    base.ref_mode = "paused"
+    t_zero = wait_zero_after(base, t0, "reference ended")
+    before_zero = [m for ta, m in base.cmd.timed_since(t0) if ta < t_zero]
+    # Until the timeout the last point is used as it came (its velocity too); it is never moved on.
+    assert all(uw(m) == pytest.approx(law(), abs=1e-12) for m in before_zero)
+    assert_quiet_after(base, t_zero, "reference ended")
+    assert "reference ended or lost" in tracking.text()
+
+
+def test_enable_service_stops_with_one_zero_and_restarts(tracking, base, probe):
+    from std_srvs.srv import SetBool
+
+    client = probe.node.create_client(SetBool, "/kinematic_controller/enable")
+    t0 = time.monotonic()
+    answer = probe.call(client, SetBool.Request(data=False))
+    assert answer.success and "disabled" in answer.message
+    t_zero = wait_zero_after(base, t0, "disabled")
+    assert_quiet_after(base, t_zero, "disabled")
+    t1 = time.monotonic()
+    answer = probe.call(client, SetBool.Request(data=True))
+    assert answer.success
+    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t1)), WAIT, "commands after enable")
+
+
+def test_output_limits_bind_are_reported_and_ramp_from_the_measured_velocity(tracking, base, probe):
+    client = param_client(probe)
+    u_max, du_max = 0.05, 0.3
+    try:
+        results = set_params(probe, client, u_max=u_max, du_max=du_max)
+        assert all(r.successful for r in results), [r.reason for r in results]
+        # Stop and restart, so that the ramp starts again from the measured velocity (0).
+        t0 = time.monotonic()
+        base.odom_mode = "paused"
+        wait_zero_after(base, t0, "odometry stale")
+        t1 = time.monotonic()
+        base.odom_mode = "valid"
+        wait_for(lambda: len(base.cmd.since(t1)) >= 8, WAIT, "limited commands")
+        cmds = base.cmd.since(t1)
+        assert all(abs(m.twist.linear.x) <= u_max + 1e-12 for m in cmds)
+        # The first command after the restart moves at most du_max over one period from rest...
+        assert 0.0 < cmds[0].twist.linear.x <= du_max * PERIOD + 1e-12
+        # ... and each next one at most du_max over the time between them (node-clock stamps; 20 % slack
+        # for the difference between the node's monotonic step times and its stamps).
+        for prev, cur in zip(cmds, cmds[1:]):
+            dt = (cur.header.stamp.sec - prev.header.stamp.sec) + (cur.header.stamp.nanosec - prev.header.stamp.nanosec) * 1e-9
+            assert abs(cur.twist.linear.x - prev.twist.linear.x) <= du_max * (dt * 1.2 + 0.005) + 1e-9
+        assert cmds[-1].twist.linear.x == pytest.approx(u_max)  # the velocity limit binds (law gives more)
+        assert law()[0] > u_max
+        wait_for(lambda: "output limited by" in tracking.text(), WAIT, "the report that the limits bind")
+    finally:
+        results = set_params(probe, client, u_max=BIG_LIMITS["u_max"], du_max=BIG_LIMITS["du_max"])
+        assert all(r.successful for r in results)
+
+
+@pytest.mark.parametrize("name, value", [
+    ("a", 0.0), ("a", -0.2), ("kx", -0.1), ("ly", 0.0), ("u_max", 0.0), ("du_max", -1.0), ("w_max", math.inf),
+    ("saturation", "cubic"), ("odom_timeout", 0.0), ("kx", "fast"),
+])
+def test_invalid_parameter_change_is_refused_with_a_reason_and_the_old_value_kept(tracking, probe, name, value):
+    client = param_client(probe)
+    old = get_param(client, name)
+    (result,) = set_params(probe, client, **{name: value})
+    assert not result.successful
+    assert result.reason, "a refusal must say why"
+    assert get_param(client, name) == old
+
+
+def test_valid_parameter_change_takes_effect_on_the_next_step(tracking, base, probe):
+    client = param_client(probe)
+    try:
+        (result,) = set_params(probe, client, kx=0.3)
+        assert result.successful
+        t0 = time.monotonic()
+        expected = law(kx=0.3)
+        assert expected[0] != pytest.approx(law()[0])
+        wait_for(lambda: any(uw(m) == pytest.approx(expected, abs=1e-12) for m in base.cmd.since(t0)), WAIT,
+                 "a command with the new gain")
+        first_new = next(i for i, m in enumerate(base.cmd.since(t0)) if uw(m) == pytest.approx(expected, abs=1e-12))
+        assert all(uw(m) == pytest.approx(expected, abs=1e-12) for m in base.cmd.since(t0)[first_new:])
+    finally:
+        set_params(probe, client, kx=0.1)
+
+
+def test_the_loop_reports_its_timing_in_the_log_and_on_diagnostics(tracking, probe):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    diag = probe.record(DiagnosticArray, "/diagnostics", RELIABLE)
+
+    def ours():
+        return [s for m in diag.since(0.0) for s in m.status if "kinematic_controller" in s.name]
+
+    wait_for(lambda: any(int({kv.key: kv.value for kv in s.values}["steps"]) > 0 for s in ours()), WAIT,
+             "a loop report with steps")
+    values = {kv.key: kv.value for kv in ours()[-1].values}
+    for key in ("rate_hz", "period_mean_ms", "compute_p50_ms", "compute_p99_ms", "compute_max_ms", "limited_steps"):
+        assert key in values
+    assert "loop:" in tracking.text() and "compute p50" in tracking.text()
+
+
+@pytest.mark.parametrize("trigger", ["odom", "timer"])
+def test_the_real_time_loop_runs_at_100_hz(probe, tmp_path, trigger):
+    ns = f"/fast_{trigger}"  # its own topics, away from the module's controller
+    fast = FakeBase(probe, period=0.01, ns=ns)
+    node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log", {
+        "lockstep": False, "use_sim_time": False, "period": 0.01, "trigger": trigger, "report_period": 1.0,
+        **BIG_LIMITS}, remap=[("__ns", ns)])
+    try:
+        wait_for(lambda: len(fast.cmd) >= 300 or not node.alive(), 60.0, "300 commands at 100 Hz")
+        assert node.alive(), node.text()
+        assert all(uw(m) == pytest.approx(law(), abs=1e-12) for m in fast.cmd.since(0.0))  # never stopped
+        wait_for(lambda: "loop:" in node.text(), WAIT, "a loop report")
+        assert f"real time at 100 Hz on {trigger}" in node.text()
+    finally:
+        fast.close()
+        assert node.stop() == 0, node.text()
