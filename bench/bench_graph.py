@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_once(record: bool) -> tuple[float, float, dict]:
+def run_once(record: bool) -> tuple[float, float, float, dict]:
     env = os.environ.copy()
     env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -35,9 +35,9 @@ def run_once(record: bool) -> tuple[float, float, dict]:
         total = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"unicycle-run failed: {proc.stderr.strip()}")
-    match = re.search(r"(\d+) steps in ([0-9.]+) s wall", proc.stderr)
-    run = float(match.group(2))
-    return total, run, json.loads(proc.stdout)
+    match = re.search(r"(\d+) steps in ([0-9.]+) s wall.*start-up ([0-9.]+) s", proc.stderr)
+    run, startup = float(match.group(2)), float(match.group(3))
+    return total, run, startup, json.loads(proc.stdout)
 
 
 def main() -> int:
@@ -53,10 +53,10 @@ def main() -> int:
     for record in (False, True):
         runs = [run_once(record) for _ in range(args.repeat)]
         best = min(runs, key=lambda r: r[1])
-        total, run, _ = best
+        total, run, startup, _ = best
         label = "with bag_recorder" if record else "no recording     "
         print(f"graph lockstep {label}: run {run:.2f} s ({200.0 / run:.0f}x real time), "
-              f"start-up + shutdown {total - run:.2f} s, whole command {total:.2f} s "
+              f"start-up {startup:.2f} s, whole command {total:.2f} s "
               f"(best of {args.repeat}; runs: {', '.join(f'{r[1]:.2f}' for r in runs)})")
     print("target: run under 4 s (50x real time)")
     return 0

@@ -104,6 +104,8 @@ robot_sim:
     base_frame_id: base_link
     enable_stamped_cmd_vel: true
     wait_for_subscribers: 0
+    wait_for_clock_subscribers: 0
+    wait_for_truth_subscribers: 0
     resend_period: 0.5
     use_sim_time: true
 bag_recorder:

@@ -1,5 +1,5 @@
 """The generated parameter table (python -m unicycle_control.docs_table)
-and docs/real_robot.md hold every parameter of the controllers."""
+and the README hold every parameter of the controllers."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,7 +9,7 @@ import pytest
 from unicycle_control import params as P
 from unicycle_control.docs_table import main, node_table, range_text, render
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "real_robot.md"
+DOC = Path(__file__).resolve().parents[1] / "README.md"  # section "On a real robot"
 
 
 @pytest.mark.parametrize("node", P.NODES)

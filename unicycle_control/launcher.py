@@ -18,6 +18,7 @@ import json
 import os
 import random
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -67,14 +68,50 @@ class Child:
     log: Path
 
 
+def _stamp_of(cdr: bytes) -> int:
+    """Header stamp [ns] of a serialized message whose first field is a
+    std_msgs/Header (CDR: 4-byte encapsulation, int32 sec, uint32 nanosec)."""
+    sec, nanosec = struct.unpack_from("<iI", cdr, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 @dataclass
 class Monitor:
-    """What crossed the topics, collected by a node in this process."""
+    """What crossed the topics, collected by a node in this process as the
+    serialized bytes (raw subscriptions: nothing is decoded while the run
+    goes, so the monitor costs the graph little); :meth:`decode` after it."""
 
+    raw_truths: list = field(default_factory=list)
+    raw_references: list = field(default_factory=list)
+    raw_thetas: list = field(default_factory=list)
     truths: list = field(default_factory=list)
     references: list = field(default_factory=list)
     thetas: list = field(default_factory=list)
-    steps: int = 0
+
+    @property
+    def steps(self) -> int:
+        return len(self.raw_truths)
+
+    def newest_truth(self) -> int:
+        return _stamp_of(self.raw_truths[-1]) if self.raw_truths else -1
+
+    def first_reference(self) -> int | None:
+        return _stamp_of(self.raw_references[0]) if self.raw_references else None
+
+    def decode(self) -> None:
+        from nav_msgs.msg import Odometry
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from .nodes.conversions import odom_from_msg, reference_from_msg
+
+        self.truths = [tuple(odom_from_msg(deserialize_message(b, Odometry))) for b in self.raw_truths]
+        self.references = []
+        for b in self.raw_references:
+            stamp, ref = reference_from_msg(deserialize_message(b, MultiDOFJointTrajectory))
+            self.references.append((stamp, ref.xd, ref.yd))
+        self.thetas = [tuple(deserialize_message(b, Float64MultiArray).data) for b in self.raw_thetas]
 
 
 def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
@@ -89,7 +126,6 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     from rclpy.executors import SingleThreadedExecutor
 
     from .nodes.common import RELIABLE_DEEP
-    from .nodes.conversions import odom_from_msg, reference_from_msg
 
     case = args.case
     nodes = graph_nodes(case)
@@ -101,9 +137,17 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     else:
         for values in params.values():
             values["use_sim_time"] = True
-    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1 + (bag is not None)  # + monitor, recorder
+    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + (bag is not None)  # + the recorder
+    params["robot_sim"]["wait_for_truth_subscribers"] = 1 + (bag is not None)  # this monitor, the recorder
+    if not realtime:
+        # /clock: the time source of every node (all use sim time), plus the
+        # reference's own subscription and the recorder's.
+        params["robot_sim"]["wait_for_clock_subscribers"] = len(nodes) + (bag is not None) + 1 + (bag is not None)
     if bag is not None:
         params["bag_recorder"]["bag"] = str(bag)
+        # Lockstep: log each message at its step time (receive times on sim
+        # time lag a few steps behind).
+        params["bag_recorder"]["log_time"] = "receive" if realtime else "header"
     if realtime:
         params["reference_trajectory"]["wait_for_subscribers"] = 2  # the controller and this monitor
         params["robot_sim"]["duration"] = 0.0  # runs until stopped: this launcher times the experiment
@@ -116,22 +160,13 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
     monitor = Monitor()
     node = rclpy.create_node("unicycle_run_monitor", context=context)
 
-    def on_truth(msg):
-        o = odom_from_msg(msg)
-        monitor.truths.append((o.stamp_ns, o.xb, o.yb, o.psi, o.u, o.w))
-        monitor.steps += 1
-
-    def on_ref(msg):
-        stamp, ref = reference_from_msg(msg)
-        monitor.references.append((stamp, ref.xd, ref.yd))
-
-    node.create_subscription(Odometry, "ground_truth", on_truth, RELIABLE_DEEP)
-    node.create_subscription(Odometry, "odom", lambda msg: None, RELIABLE_DEEP)
-    ref_sub = node.create_subscription(MultiDOFJointTrajectory, "reference", on_ref, RELIABLE_DEEP)
+    node.create_subscription(Odometry, "ground_truth", monitor.raw_truths.append, RELIABLE_DEEP, raw=True)
+    ref_sub = node.create_subscription(MultiDOFJointTrajectory, "reference", monitor.raw_references.append,
+                                       RELIABLE_DEEP, raw=True)
     theta_sub = None
     if case == 3:
-        theta_sub = node.create_subscription(Float64MultiArray, "theta_hat",
-                                             lambda msg: monitor.thetas.append(tuple(msg.data)), RELIABLE_DEEP)
+        theta_sub = node.create_subscription(Float64MultiArray, "theta_hat", monitor.raw_thetas.append,
+                                             RELIABLE_DEEP, raw=True)
     # The Python executor: rclpy's events executor does not deliver here
     # when spun from a background thread with its own context.
     executor = SingleThreadedExecutor(context=context)
@@ -141,6 +176,7 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
 
     children: list[Child] = []
     status = 0
+    t_launch = time.monotonic()
     try:
         if bag is not None:
             nodes = [NodeSpec("bag_recorder")] + nodes  # first up, last down
@@ -155,6 +191,11 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
                 # Everyone else must be listening before the plant starts the clock.
                 _wait(lambda: ref_sub.get_publisher_count() >= 1 and (theta_sub is None or theta_sub.get_publisher_count() >= 1),
                       START_TIMEOUT, "the reference (and compensator) to connect", children)
+                if bag is not None:  # ... the recorder too, to the controllers' topics
+                    topics = ["/reference", "/cmd_vel"] + (["/cmd_vel_desired", "/theta_hat"] if case == 3 else [])
+                    rec_log = children[0].log
+                    _wait(lambda: all(f"matched 1 publisher(s) on {t} " in rec_log.read_text() for t in topics),
+                          START_TIMEOUT, "the recorder to match the controllers", children)
             if spec.executable == "reference_trajectory" and realtime:
                 _wait(lambda: monitor.steps > 0, START_TIMEOUT, "the plant to start", children)
             log = run_dir / f"{spec.name}.log"
@@ -178,17 +219,19 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
                 # The experiment spans ``duration`` of the plant's own stamps.
                 # (with a wall-clock bound: early messages may be missed
                 # while discovery completes, and the plant stops at the end).
-                first = monitor.references[0][0] if monitor.references else None
-                span = (monitor.truths[-1][0] - first) / 1e9 if first is not None and monitor.truths else 0.0
+                first = monitor.first_reference()
+                span = (monitor.newest_truth() - first) / 1e9 if first is not None and monitor.steps else 0.0
                 if span >= duration - 1e-9 or (monitor.steps and now - t_start > duration + 5.0):
                     break
-                if not monitor.references:
+                if not monitor.raw_references:
                     t_start = now
             else:
-                if monitor.steps >= steps + 1 and len(monitor.references) >= steps and (theta_sub is None or len(monitor.thetas) >= steps + 1):
+                if not monitor.steps:
+                    t_start = now  # the run starts with step 0; before it, start-up
+                if monitor.steps >= steps + 1 and len(monitor.raw_references) >= steps and (theta_sub is None or len(monitor.raw_thetas) >= steps + 1):
                     break
                 # Progress is a new step time (a republished step is no progress).
-                newest = monitor.truths[-1][0] if monitor.truths else -1
+                newest = monitor.newest_truth()
                 if newest != newest_seen:
                     newest_seen, last_change = newest, now
                 elif now - last_change > (START_TIMEOUT if newest_seen < 0 else STALL_TIMEOUT):
@@ -203,7 +246,16 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
         if progress:
             print(file=sys.stderr)
         wall = time.monotonic() - t_start
-        print(f"unicycle-run: {monitor.steps - 1} steps in {wall:.2f} s wall", file=sys.stderr)
+        if realtime:
+            print(f"unicycle-run: {duration:g} s of experiment in {wall:.2f} s wall", file=sys.stderr)
+        else:
+            print(f"unicycle-run: {steps} steps in {wall:.2f} s wall ({steps * params['robot_sim']['period'] / wall:.0f}x "
+                  f"real time; start-up {t_start - t_launch:.2f} s)", file=sys.stderr)
+            # The reference's last message (one step ahead of the final state)
+            # is still on its way: let it land before the nodes stop.
+            end = time.monotonic() + 2.0
+            while len(monitor.raw_references) < steps + 2 and time.monotonic() < end:
+                time.sleep(0.01)
     except RuntimeError as exc:
         print(f"\nunicycle-run: error: {exc}", file=sys.stderr)
         status = 1
@@ -333,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
     if status != 0:
         return status
     try:
+        monitor.decode()
         summary = summarize(monitor, params, args.case, realtime=args.realtime)
     except ValueError as exc:
         fail(parser.prog, f"cannot compute the indexes: {exc}", status=1)

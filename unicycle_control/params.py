@@ -240,6 +240,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("base_frame_id", "base_link", "child_frame_id of the odometry (point B)."),
         _p("enable_stamped_cmd_vel", True, "Subscribe cmd_vel as geometry_msgs/TwistStamped (true, required in lockstep) or Twist (false)."),
         _p("wait_for_subscribers", 0, "Do not start (step 0) before odom has this many subscribers (the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_clock_subscribers", 0, "Lockstep: do not start (step 0) before /clock has this many subscriptions (every node with use_sim_time has one; the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_truth_subscribers", 0, "Do not start (step 0) before ground_truth has this many subscribers (the launcher sets it).", "", min=0, max=1000),
         _p("resend_period", 0.5, "Lockstep: republish the current step if no command arrived within this wall time (discovery, lost messages).", "s", min=0.01, max=60.0),
     ),
     "bag_recorder": (

@@ -34,13 +34,18 @@ def main() -> int:
     parser.add_argument("--subscribers", type=int, default=1)
     parser.add_argument("--report", type=int, default=100)
     parser.add_argument("--timeout", type=float, default=30.0)
+    parser.add_argument("--keep-all", action="store_true",
+                        help="publisher history keep-all: a sample is never overwritten before every reader has it")
     args = parser.parse_args()
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(1))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("publish_odometry")
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    if args.keep_all:
+        qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    else:
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Odometry, args.topic, qos)
     try:
         deadline = time.monotonic() + args.timeout

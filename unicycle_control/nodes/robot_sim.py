@@ -53,12 +53,14 @@ class RobotSim(ParameterizedNode):
         cmd_type = TwistStamped if p["enable_stamped_cmd_vel"] else Twist
         self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, RELIABLE_DEEP)
         self._min_subs = p["wait_for_subscribers"]
+        self._min_truth_subs = p["wait_for_truth_subscribers"]
+        self._min_clock_subs = p["wait_for_clock_subscribers"]
         if p["lockstep"]:
             self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE_DEEP)
             self.create_timer(min(0.05, p["resend_period"] / 2), self._lockstep_watchdog, clock=self._wall_clock())
             self.get_logger().info(
                 f"lockstep: {self._steps} steps of {p['period']} s, {p['model']} model; "
-                f"waiting for {self._min_subs} odom subscriber(s) before step 0")
+                f"waiting for {self._min_subs} odom and {self._min_truth_subs} ground_truth subscriber(s) before step 0")
         else:
             self.create_timer(p["period"], self._realtime_step)
             self.get_logger().info(f"real time: stepping every {p['period']} s, {p['model']} model")
@@ -82,6 +84,12 @@ class RobotSim(ParameterizedNode):
             self._build_plant(self._plant.state)
         if "duration" in changed:
             self._steps = int(round(self.p["duration"] / self.p["period"])) if self.p["duration"] > 0 else None
+
+    def _listened(self) -> bool:
+        """Everyone the run waits for is subscribed (wait_for_*subscribers)."""
+        return (self.pub_odom.get_subscription_count() >= self._min_subs
+                and self.pub_truth.get_subscription_count() >= self._min_truth_subs
+                and (not self.p["lockstep"] or self.pub_clock.get_subscription_count() >= self._min_clock_subs))
 
     # -- messages of one step ---------------------------------------------------
     def _messages(self, stamp: int) -> tuple[Clock, Odometry, Odometry]:
@@ -108,9 +116,11 @@ class RobotSim(ParameterizedNode):
         if self._finished:
             return
         if self._pending is None:
-            if self.pub_odom.get_subscription_count() < self._min_subs:
+            if not self._listened():
                 return
-            self.get_logger().info("all subscribers matched: starting step 0")
+            self.get_logger().info(
+                f"all subscribers matched (odom {self.pub_odom.get_subscription_count()}, ground_truth "
+                f"{self.pub_truth.get_subscription_count()}, /clock {self.pub_clock.get_subscription_count()}): starting step 0")
             self._pending = self._messages(0)
             self._send(self._pending)
         elif time.monotonic() - self._last_sent > self.p["resend_period"]:
@@ -140,7 +150,7 @@ class RobotSim(ParameterizedNode):
     def _realtime_step(self) -> None:
         if self._finished:
             return
-        if self._k == 0 and self.pub_odom.get_subscription_count() < self._min_subs:
+        if self._k == 0 and not self._listened():
             return  # not everyone is listening yet: the experiment has not started
         fresh = self._cmd_wall is not None and time.monotonic() - self._cmd_wall <= COMMAND_TIMEOUT
         u_ref, w_ref = self._cmd if fresh else (0.0, 0.0)

@@ -1,0 +1,348 @@
+"""unicycle-analyze on bags written from offline runs in the layout of
+docs/interfaces.md: the same indexes as simulate() / unicycle-sim, figures,
+comparison, and one-line errors for what is not a usable bag."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from unicycle_control import params as P
+from unicycle_control.analysis import bag as B
+from unicycle_control.cli import apply_case
+from unicycle_control.core.metrics import INDEX_KEYS, performance_indexes
+from unicycle_control.core.simulation import Experiment, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+SUMMARY_KEYS = (*INDEX_KEYS, "theta_hat_final", "case", "saturation", "noise", "duration", "steps")
+
+
+def run_params(case: int, duration: float, **kw) -> dict:
+    params = apply_case(P.all_defaults(), case, duration=duration, saturation=kw.pop("saturation", None),
+                        noise=kw.pop("noise", None), seed=kw.pop("seed", None))
+    for key, value in kw.items():  # node.name=value
+        node, name = key.split("__")
+        params[node][name] = value
+    return params
+
+
+def sim_bag(tmp_path: Path, name: str, case: int, duration: float, **kw):
+    params = run_params(case, duration, **kw)
+    result = simulate(Experiment.from_params(case, params))
+    path = B.write_simulation_bag(tmp_path / name, result, params)
+    return path, result
+
+
+def analyze_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "unicycle_control.analysis.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120, env=os.environ.copy())
+
+
+def assert_same_summary(got: dict, want: dict, tol: float = 1e-9) -> None:
+    for key in SUMMARY_KEYS:
+        a, b = got[key], want[key]
+        if isinstance(b, float):
+            assert a == pytest.approx(b, rel=tol, abs=tol), key
+        elif isinstance(b, list):
+            assert np.allclose(a, b, rtol=tol, atol=tol), (key, a, b)
+        else:
+            assert a == b, key
+
+
+@pytest.mark.parametrize(
+    "case, kw",
+    [(1, {}), (2, {"saturation": "tanh"}), (3, {}), (3, {"noise": True, "seed": 7})],
+    ids=["case1", "case2-tanh", "case3", "case3-noise"],
+)
+def test_indexes_from_the_bag_equal_the_offline_run(tmp_path, case, kw):
+    """30 s with adaptation from 15 s, so both index halves and the final
+    estimate (one adaptive step after the last published one) are checked."""
+    path, result = sim_bag(tmp_path, "run", case, 30.0, dynamic_compensator__adapt_start=15.0, **kw)
+    run = B.analyze(path)
+    assert_same_summary(run.summary, result.summary())
+    for key in ("t", "x", "y", "psi", "u", "w", "xd", "yd", "ud", "wd", "u_ref", "w_ref", "d"):
+        assert np.allclose(run.series[key], result.series[key], rtol=1e-12, atol=1e-12), key
+    if case == 3:
+        assert np.allclose(run.series["theta_hat"], result.series["theta_hat"], rtol=0, atol=1e-15)
+    assert run.summary["source"] == "ground_truth" and run.notes == []
+
+
+def test_cli_json_matches_unicycle_sim_json(tmp_path):
+    """Both tools as a user runs them: same keys, same values."""
+    params = run_params(3, 20.0)
+    path = B.write_simulation_bag(tmp_path / "run", simulate(Experiment.from_params(3, params)), params)
+    proc = analyze_cli(str(path), "--json")
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    sim = subprocess.run([sys.executable, "-m", "unicycle_control.sim", "--case", "3", "--duration", "20", "--json"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120, env=os.environ.copy())
+    want = json.loads(sim.stdout)
+    assert set(want) <= set(got)
+    assert_same_summary(got, want)
+
+
+def test_resent_steps_count_once(tmp_path):
+    """Lockstep resends repeat a step's messages; the analysis takes each stamp once."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    path, result = sim_bag(tmp_path, "run", 3, 10.0)
+    dup = tmp_path / "dup"
+    with AnyReader([path]) as reader, Writer(dup, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=reader.typestore) for c in reader.connections}
+        stamp_of_step = 0
+        for c, t, raw in reader.messages():
+            writer.write(conns[c.id], t, raw)
+            step = t // 100_000_000
+            if step in (3, 40) and c.topic != "/clock":  # step 3 and 40 sent twice, in full
+                writer.write(conns[c.id], t + 50, raw)
+            stamp_of_step = step
+    shutil.copy(path / B.PARAMS_FILE, dup / B.PARAMS_FILE)
+    assert stamp_of_step == 99
+    assert_same_summary(B.analyze(dup).summary, result.summary())
+
+
+def test_window_sums_only_its_steps(tmp_path):
+    path, result = sim_bag(tmp_path, "run", 3, 30.0, dynamic_compensator__adapt_start=15.0)
+    run = B.analyze(path, window=(5.0, 20.0))
+    s = result.series
+    keep = (s["t"] >= 5.0) & (s["t"] < 20.0)
+    want = performance_indexes(s["t"][keep], s["d"][keep], s["u"][keep], s["w"][keep], 0.1, 15.0)
+    for key in INDEX_KEYS:
+        assert run.summary[key] == pytest.approx(want[key], rel=1e-12), key
+    assert run.summary["steps"] == int(keep.sum()) == 150
+
+
+def test_without_ground_truth_odom_stands_in_and_says_so(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    path, result = sim_bag(tmp_path, "run", 2, 10.0)
+    cut = tmp_path / "no_truth"
+    with AnyReader([path]) as reader, Writer(cut, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        keep = [c for c in reader.connections if c.topic != "/ground_truth"]
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=reader.typestore) for c in keep}
+        for c, t, raw in reader.messages(connections=keep):
+            writer.write(conns[c.id], t, raw)
+    shutil.copy(path / B.PARAMS_FILE, cut / B.PARAMS_FILE)
+    proc = analyze_cli(str(cut), "--json")
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    assert got["source"] == "odom"
+    assert "no ground_truth" in proc.stderr and "odom" in proc.stderr
+    assert_same_summary(got, result.summary())  # no noise: odom is the truth
+
+
+def test_options_override_the_params_file_and_defaults_apply_without_one(tmp_path):
+    path, result = sim_bag(tmp_path, "run", 3, 20.0, dynamic_compensator__adapt_start=8.0)
+    base = B.analyze(path)
+    assert base.summary["iae_before_adaptation"] == pytest.approx(result.summary()["iae_before_adaptation"])
+    moved = B.analyze(path, adapt_start=12.0)
+    s = result.series
+    assert moved.summary["iae_before_adaptation"] == pytest.approx(float(np.sum(s["d"][s["t"] < 12.0]) * 0.1))
+    assert moved.summary["iae"] == pytest.approx(base.summary["iae"])
+    other_a = B.analyze(path, a=0.3)
+    assert other_a.summary["iae"] != pytest.approx(base.summary["iae"])
+    (path / B.PARAMS_FILE).unlink()
+    bare = B.analyze(path, adapt_start=8.0)
+    assert any("params.yaml" in n for n in bare.notes)
+    assert bare.summary["case"] == 3 and bare.summary["saturation"] is None
+    assert bare.summary["steps"] == 199  # no duration known: the last state (t = 19.9 s) is taken as t_N
+    for key in ("iae", "energy"):
+        assert bare.summary[key] == pytest.approx(result.summary()[key], rel=0.02)
+
+
+def test_several_bags_give_one_table_and_overlay_plots(tmp_path):
+    a, ra = sim_bag(tmp_path, "tanh", 3, 15.0, saturation="tanh")
+    b, rb = sim_bag(tmp_path, "sinatan", 3, 15.0, saturation="sinatan")
+    plots = tmp_path / "plots"
+    proc = analyze_cli(str(a), str(b), "--plots", str(plots))
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0].startswith("| bag | case | saturation") and len(lines) == 4
+    assert lines[2].startswith("| tanh | 3 | tanh") and lines[3].startswith("| sinatan | 3 | sinatan")
+    for name in ("compare_distance_error.png", "compare_path.png", "tanh/path.png", "tanh/parameters.png",
+                 "sinatan/distance_error.png", "sinatan/series.csv"):
+        assert (plots / name).is_file(), name
+    for png in plots.rglob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    proc = analyze_cli(str(a), str(b), "--json")
+    data = json.loads(proc.stdout)
+    assert isinstance(data, list) and len(data) == 2
+    assert_same_summary(data[0], ra.summary())
+    assert_same_summary(data[1], rb.summary())
+
+
+def test_plots_of_one_bag_are_the_papers_figures(tmp_path):
+    path, _ = sim_bag(tmp_path, "run", 3, 12.0)
+    proc = analyze_cli(str(path), "--plots", str(tmp_path / "fig"))
+    assert proc.returncode == 0, proc.stderr
+    names = {p.name for p in (tmp_path / "fig").iterdir()}
+    assert {"path.png", "distance_error.png", "xy_tracking.png", "velocities.png", "parameters.png", "series.csv"} <= names
+    assert "theta_hat_final" in proc.stdout
+
+
+def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+
+
+def test_bad_input_gets_one_line_naming_what_is_wrong(tmp_path):
+    path, _ = sim_bag(tmp_path, "good", 3, 5.0)
+    (tmp_path / "empty_dir").mkdir()
+    (tmp_path / "junk.mcap").write_bytes(b"this is not an mcap file at all" * 10)
+    truncated = tmp_path / "truncated"
+    shutil.copytree(path, truncated)
+    (mcap,) = truncated.glob("*.mcap")
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 2])
+    _one_line_error(analyze_cli(str(tmp_path / "nope")), "no such bag", "nope")
+    _one_line_error(analyze_cli(str(tmp_path / "empty_dir")), "not a bag", "metadata.yaml")
+    _one_line_error(analyze_cli(str(tmp_path / "junk.mcap")), "cannot read bag", "junk.mcap")
+    _one_line_error(analyze_cli(str(truncated)), "cannot read bag", "truncated")
+    _one_line_error(analyze_cli(str(path), "--window", "3", "1"), "--window")
+    _one_line_error(analyze_cli(str(path), "--a", "-1"), "--a")
+
+
+def test_a_bag_without_the_needed_topics_names_them(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    only_clock = tmp_path / "only_clock"
+    with Writer(only_clock, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/clock", "rosgraph_msgs/msg/Clock", typestore=ts)
+        for k in range(3):
+            msg = ts.types["rosgraph_msgs/msg/Clock"](clock=Time(sec=k, nanosec=0))
+            writer.write(conn, k, ts.serialize_cdr(msg, msg.__msgtype__))
+    _one_line_error(analyze_cli(str(only_clock)), "no messages on reference", "/clock")
+
+    path, _ = sim_bag(tmp_path, "run", 1, 5.0)
+    no_odom = tmp_path / "no_odom"
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader, Writer(no_odom, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        keep = [c for c in reader.connections if c.topic not in ("/ground_truth", "/odom")]
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=reader.typestore) for c in keep}
+        for c, t, raw in reader.messages(connections=keep):
+            writer.write(conns[c.id], t, raw)
+    _one_line_error(analyze_cli(str(no_odom)), "ground_truth or odom")
+
+
+def test_fast_cdr_decoding_agrees_with_rosbags():
+    """The analysis reads its fields straight from the CDR bytes; check that
+    against the rosbags decoder on messages with odd string and array sizes."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    rnd = random.Random(3)
+    V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Twist = T["geometry_msgs/msg/Twist"]
+
+    def f() -> float:
+        return rnd.uniform(-1e3, 1e3)
+
+    def header():
+        return Header(stamp=Time(sec=rnd.randint(0, 2**31 - 1), nanosec=rnd.randint(0, 999_999_999)),
+                      frame_id="x" * rnd.randint(0, 9))
+
+    def twist():
+        return Twist(linear=V3(x=f(), y=f(), z=f()), angular=V3(x=f(), y=f(), z=f()))
+
+    for _ in range(40):
+        odom = T["nav_msgs/msg/Odometry"](
+            header=header(), child_frame_id="b" * rnd.randint(0, 7),
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=f(), y=f(), z=f()),
+                                                 orientation=Q(x=f(), y=f(), z=f(), w=f())),
+                covariance=np.array([f() for _ in range(36)])),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist(), covariance=np.array([f() for _ in range(36)])))
+        tw = T["geometry_msgs/msg/TwistStamped"](header=header(), twist=twist())
+        points = [T["trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"](
+            transforms=[T["geometry_msgs/msg/Transform"](translation=V3(x=f(), y=f(), z=f()), rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0))
+                        for _ in range(rnd.randint(1, 2))],
+            velocities=[], accelerations=[], time_from_start=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=2))
+            for _ in range(rnd.randint(0, 2))]
+        ref = T["trajectory_msgs/msg/MultiDOFJointTrajectory"](
+            header=header(), joint_names=["j" * rnd.randint(0, 5) for _ in range(rnd.randint(0, 3))], points=points)
+        arr = T["std_msgs/msg/Float64MultiArray"](
+            layout=T["std_msgs/msg/MultiArrayLayout"](
+                dim=[T["std_msgs/msg/MultiArrayDimension"](label="l" * rnd.randint(0, 6), size=6, stride=6)
+                     for _ in range(rnd.randint(0, 2))], data_offset=rnd.randint(0, 3)),
+            data=np.array([f() for _ in range(rnd.randint(0, 8))]))
+        for msg, kind in ((odom, "odometry"), (tw, "twist_stamped"), (ref, "reference"), (arr, "float64_array")):
+            raw = ts.serialize_cdr(msg, msg.__msgtype__)
+            fast = B._FAST[kind](raw)
+            slow = B._slow(ts, msg.__msgtype__, raw, kind)
+            assert _same(fast, slow), (kind, fast, slow)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def test_simulation_bag_reads_with_the_mcap_library_too(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    path, result = sim_bag(tmp_path, "run", 3, 3.0)
+    (mcap,) = path.glob("*.mcap")
+    with open(mcap, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        truth = [m for _, ch, _, m in reader.iter_decoded_messages(topics=["/ground_truth"])]
+    assert len(truth) == 30
+    assert truth[5].header.stamp.nanosec == 500_000_000 and truth[5].child_frame_id == "base_link"
+
+
+def test_real_time_bag_matches_by_time_not_by_equal_stamps(tmp_path):
+    """Real time: wall-clock stamps, each node its own. The reference in force
+    (stamped before the odometry) and the commands sent during the step are
+    taken; the indexes are those of the same run."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    path, result = sim_bag(tmp_path, "run", 3, 10.0, dynamic_compensator__adapt_start=5.0)
+    epoch = 1_700_000_000 * 10**9
+    skew = {"/reference": -3_000_000, "/cmd_vel_desired": 4_000_000, "/cmd_vel": 5_000_000}
+    wall = tmp_path / "wall"
+    with AnyReader([path]) as reader, Writer(wall, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        ts = reader.typestore
+        keep = [c for c in reader.connections if c.topic != "/clock"]
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in keep}
+        for c, t, raw in reader.messages(connections=keep):
+            if c.topic != "/theta_hat":
+                msg = ts.deserialize_cdr(raw, c.msgtype)
+                ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec + epoch + skew.get(c.topic, 0)
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+                raw = ts.serialize_cdr(msg, c.msgtype)
+            writer.write(conns[c.id], t + epoch, raw)
+    params = run_params(3, 10.0, dynamic_compensator__adapt_start=5.0)
+    for values in params.values():
+        values["lockstep"] = False
+    (wall / B.PARAMS_FILE).write_text(P.render_params_yaml(params))
+    run = B.analyze(wall)
+    want = result.summary()
+    for key in INDEX_KEYS:
+        assert run.summary[key] == pytest.approx(want[key], rel=1e-9), key
+    assert run.summary["steps"] == 100 and run.summary["period"] == pytest.approx(0.1)
+    for key in ("t", "xd", "ud", "wd", "u_ref", "w_ref"):
+        assert np.allclose(run.series[key], result.series[key], rtol=1e-12, atol=1e-12), key
+    assert np.allclose(run.series["theta_hat"], result.series["theta_hat"])
