@@ -6,7 +6,6 @@ import signal
 import subprocess
 import sys
 import os
-import time
 
 import pytest
 

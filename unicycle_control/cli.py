@@ -81,3 +81,29 @@ def apply_case(
         params["robot_sim"]["duration"] = duration
         params["reference_trajectory"]["duration"] = duration
     return params
+
+
+def load_experiment(parser: argparse.ArgumentParser, args: argparse.Namespace):
+    """(params, Experiment) for the options, or a one-line error and exit 2."""
+    from .core.simulation import Experiment
+
+    try:
+        params = experiment_params(args)
+        return params, Experiment.from_params(args.case, params)
+    except (P.ParamError, ValueError) as exc:
+        fail(parser.prog, str(exc))
+
+
+def print_summary(summary: dict[str, Any], as_json: bool, file=None) -> None:
+    """The result of a run: one JSON object (``--json``) or a table."""
+    import json
+
+    file = file or sys.stdout
+    if as_json:
+        print(json.dumps(summary), file=file)
+        return
+    print(f"Case {summary['case']}, saturation {summary['saturation']}, "
+          f"{'noise' if summary['noise'] else 'no noise'}, {summary['duration']:g} s", file=file)
+    for key in ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation"):
+        print(f"  {key:24s} {summary[key]:12.6f}", file=file)
+    print("  theta_hat_final          " + ", ".join(f"{v:.5f}" for v in summary["theta_hat_final"]), file=file)

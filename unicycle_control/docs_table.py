@@ -33,7 +33,7 @@ def default_text(spec: P.ParamSpec) -> str:
     if isinstance(d, str):
         return f"`{d}`" if d else '`""`'
     if isinstance(d, float):
-        return P._yaml_value(d)
+        return P.yaml_value(d)
     if isinstance(d, int):
         return str(d)
     return "[" + ", ".join(f"{float(v):.6g}" for v in d) + "]"

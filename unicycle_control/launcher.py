@@ -14,7 +14,6 @@ clock, as on a robot.
 """
 from __future__ import annotations
 
-import json
 import os
 import random
 import signal
@@ -29,8 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from . import params as P
-from .cli import ArgumentParser, add_experiment_args, experiment_params, fail
-from .core.geometry import ns_to_seconds, period_ns
+from .cli import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 from .graph import NodeSpec, graph_nodes, odom_subscribers
 
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
@@ -57,7 +55,7 @@ def node_command(spec: NodeSpec, params_file: Path, extra: dict[str, Any] | None
     for src, dst in spec.remappings:
         cmd += ["-r", f"{src}:={dst}"]
     for name, value in (extra or {}).items():
-        cmd += ["-p", f"{name}:={P._yaml_value(value)}"]
+        cmd += ["-p", f"{name}:={P.yaml_value(value)}"]
     return cmd
 
 
@@ -352,13 +350,7 @@ def build_parser() -> ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        params = experiment_params(args)
-        from .core.simulation import Experiment
-
-        Experiment.from_params(args.case, params)  # the same validation as unicycle-sim
-    except (P.ParamError, ValueError) as exc:
-        fail(parser.prog, str(exc))
+    params, _ = load_experiment(parser, args)  # the same validation as unicycle-sim
     if args.realtime and params["robot_sim"]["duration"] <= 0:
         fail(parser.prog, "--realtime needs a positive --duration")
     run_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="unicycle-run-"))
@@ -389,12 +381,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = summarize(monitor, params, args.case, realtime=args.realtime)
     except ValueError as exc:
         fail(parser.prog, f"cannot compute the indexes: {exc}", status=1)
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        from .sim import print_table
-
-        print_table(summary)
+    print_summary(summary, args.json)
     return 0
 
 

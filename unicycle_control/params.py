@@ -350,7 +350,7 @@ def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[s
     return merged
 
 
-def _yaml_value(v: Any) -> str:
+def yaml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
@@ -365,7 +365,7 @@ def _yaml_value(v: Any) -> str:
         return str(v)
     if isinstance(v, str):
         return v if v and v.replace("_", "").isalnum() and v not in ("true", "false", "null") else repr(v)
-    return "[" + ", ".join(_yaml_value(float(x)) for x in v) + "]"
+    return "[" + ", ".join(yaml_value(float(x)) for x in v) + "]"
 
 
 def render_params_yaml(params: Mapping[str, Mapping[str, Any]], header: str = "") -> str:
@@ -377,8 +377,8 @@ def render_params_yaml(params: Mapping[str, Mapping[str, Any]], header: str = ""
         lines.append("  ros__parameters:")
         for s in NODE_PARAMS[node]:
             if s.name in values:
-                lines.append(f"    {s.name}: {_yaml_value(values[s.name])}")
+                lines.append(f"    {s.name}: {yaml_value(values[s.name])}")
         for name in ROS_BUILTIN:
             if name in values:
-                lines.append(f"    {name}: {_yaml_value(values[name])}")
+                lines.append(f"    {name}: {yaml_value(values[name])}")
     return "\n".join(lines) + "\n"

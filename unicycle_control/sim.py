@@ -5,13 +5,11 @@
 """
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
-from . import params as P
-from .cli import ArgumentParser, add_experiment_args, experiment_params, fail
-from .core.simulation import Experiment, simulate
+from .cli import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
+from .core.simulation import simulate
 
 
 def build_parser() -> ArgumentParser:
@@ -22,22 +20,10 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
-def print_table(summary: dict, file=sys.stdout) -> None:
-    print(f"Case {summary['case']}, saturation {summary['saturation']}, "
-          f"{'noise' if summary['noise'] else 'no noise'}, {summary['duration']:g} s", file=file)
-    for key in ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation"):
-        print(f"  {key:24s} {summary[key]:12.6f}", file=file)
-    print("  theta_hat_final          " + ", ".join(f"{v:.5f}" for v in summary["theta_hat_final"]), file=file)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        params = experiment_params(args)
-        exp = Experiment.from_params(args.case, params)
-    except (P.ParamError, ValueError) as exc:
-        fail(parser.prog, str(exc))
+    _, exp = load_experiment(parser, args)
     result = simulate(exp)
     summary = result.summary()
     if args.out:
@@ -48,10 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as exc:
             fail(parser.prog, f"cannot write to {args.out}: {exc.strerror}")
         print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print_table(summary)
+    print_summary(summary, args.json)
     return 0
 
 

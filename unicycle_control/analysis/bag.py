@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import params as P
 from ..core.geometry import h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns
-from ..core.metrics import INDEX_KEYS, performance_indexes
+from ..core.metrics import performance_indexes
 
 PARAMS_FILE = "params.yaml"
 TOPICS = ("reference", "ground_truth", "odom", "cmd_vel_desired", "cmd_vel", "theta_hat")
