@@ -67,7 +67,7 @@ def start(executable: str, log: Path, params: dict, remap=()) -> subprocess.Pope
     for src, dst in remap:
         cmd += ["-r", f"{src}:={dst}"]
     for k, v in params.items():
-        cmd += ["-p", f"{k}:={P._yaml_value(v)}"]
+        cmd += ["-p", f"{k}:={P.yaml_value(v)}"]
     return subprocess.Popen(cmd, env=os.environ.copy(), stdout=open(log, "w"), stderr=subprocess.STDOUT,
                             start_new_session=True)
 

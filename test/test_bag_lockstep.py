@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from helpers.procs import Processes, wait_for
+from unicycle_control.core.metrics import INDEX_KEYS
 from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
 from unicycle_control.cli import apply_case
@@ -114,7 +115,7 @@ def test_every_step_of_a_lockstep_run_is_in_the_bag(procs, tmp_path, probe):
 
     offline = simulate(Experiment.from_params(3, params)).summary()
     got = B.analyze(bag).summary
-    for key in (*B.INDEX_KEYS, "steps", "duration"):
+    for key in (*INDEX_KEYS, "steps", "duration"):
         assert got[key] == pytest.approx(offline[key], rel=1e-9, abs=1e-12), key
     assert got["theta_hat_final"] == pytest.approx(offline["theta_hat_final"], rel=1e-9, abs=1e-12)
 

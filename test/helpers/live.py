@@ -35,7 +35,7 @@ def param_args(params: dict[str, Any]) -> list[str]:
 
     out: list[str] = []
     for name, value in params.items():
-        out += ["-p", f"{name}:={P._yaml_value(value)}"]
+        out += ["-p", f"{name}:={P.yaml_value(value)}"]
     return out
 
 

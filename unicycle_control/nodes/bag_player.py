@@ -24,18 +24,15 @@ what it does::
 from __future__ import annotations
 
 import re
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
 
-import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from .bag_recorder import _StopRequest, message_class
-from .common import ConfigError, ParameterizedNode, _one_line, params_file_problem
+from .bag_recorder import message_class
+from .common import ConfigError, ParameterizedNode, _one_line, run
 
 PROG = "bag_player"
 SLEEP_SLICE = 0.05  # [s] longest sleep between checks for a stop request
@@ -154,6 +151,9 @@ class BagPlayer(ParameterizedNode):
                 self.get_logger().warning(f"{pub.topic_name}: not every message was acknowledged "
                                           f"within {self.p['wait_timeout']:g} s")
 
+    def on_shutdown(self) -> None:
+        self.close()
+
     def close(self) -> None:
         reader, self.reader = getattr(self, "reader", None), None
         if reader is not None:
@@ -161,34 +161,8 @@ class BagPlayer(ParameterizedNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Jazzy-style main: init, play, destroy, try_shutdown; SIGINT/SIGTERM stop the playback."""
-    stop = _StopRequest()
-    stop.install()
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem:
-        print(f"{PROG}: error: {problem}", file=sys.stderr)
-        return 2
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:
-        print(f"{PROG}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    player: BagPlayer | None = None
-    status = 0
-    try:
-        player = BagPlayer()
-        player.play(lambda: stop.signum is not None)
-    except ConfigError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        status = 2 if player is None else 1
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if player is not None:
-            player.close()
-            player.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    """Jazzy-style main (common.run): play once; SIGINT/SIGTERM stop the playback."""
+    return run(BagPlayer, args, prog=PROG, body=lambda player, stopping: player.play(stopping))
 
 
 if __name__ == "__main__":

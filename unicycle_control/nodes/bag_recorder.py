@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import importlib
 import re
-import signal
 import struct
 import sys
 import time
@@ -53,14 +52,12 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from .common import ConfigError, ParameterizedNode, _one_line, params_file_problem
+from .common import SIGNAL_POLL, ConfigError, ParameterizedNode, _one_line, run
 
 PROG = "bag_recorder"
-SIGNAL_POLL = 0.1  # [s] longest wait before a stop request is seen
 DRAIN_QUIET = 0.1  # [s] on stop: take queued messages until none came for this long
 DRAIN_LIMIT = 3.0  # [s] ... but at most this long
 ROS_DISTRO = "jazzy"
@@ -398,6 +395,14 @@ class BagRecorder(ParameterizedNode):
             if self.received == before and time.monotonic() - t0 >= 0.9 * DRAIN_QUIET:
                 break
 
+    def on_shutdown(self) -> int | None:
+        try:
+            self.close()
+        except Exception as exc:
+            print(f"{PROG}: error: cannot finish the bag {self.path}: {_one_line(exc)}", file=sys.stderr)
+            return 1
+        return 1 if self.error else None
+
     def close(self) -> None:
         """Finish the bag (MCAP summary, metadata.yaml); safe to call twice."""
         writer, self.writer = getattr(self, "writer", None), None
@@ -457,63 +462,21 @@ def rewrite_metadata(metadata: Path, distro: str) -> None:
     tmp.replace(metadata)
 
 
-class _StopRequest:
-    """SIGINT/SIGTERM handler that only records the request (never raises
-    inside a write)."""
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-
-    def __call__(self, signum, frame) -> None:  # noqa: ARG002
-        if self.signum is None:
-            self.signum = signum
-
-    def install(self) -> None:
-        signal.signal(signal.SIGINT, self)
-        signal.signal(signal.SIGTERM, self)
+def _record(recorder: BagRecorder, stopping) -> int:
+    """Spin the recorder until SIGINT/SIGTERM or a write error, then take
+    what had arrived before the signal (the bag is closed in on_shutdown)."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(recorder)
+    while not stopping() and recorder.error is None and rclpy.ok():
+        executor.spin_once(timeout_sec=SIGNAL_POLL)
+    recorder.drain(executor)
+    return 1 if recorder.error else 0
 
 
 def main(args: list[str] | None = None) -> int:
-    """Jazzy-style main (init, spin, destroy, try_shutdown), with the bag
-    closed in the shutdown path whatever ends the spin."""
-    stop = _StopRequest()
-    stop.install()
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem:
-        print(f"{PROG}: error: {problem}", file=sys.stderr)
-        return 2
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:
-        print(f"{PROG}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    recorder: BagRecorder | None = None
-    status = 0
-    try:
-        if stop.signum is None:
-            recorder = BagRecorder()
-            executor = SingleThreadedExecutor()
-            executor.add_node(recorder)
-            while stop.signum is None and recorder.error is None and rclpy.ok():
-                executor.spin_once(timeout_sec=SIGNAL_POLL)
-            recorder.drain(executor)
-    except ConfigError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if recorder is not None:
-            try:
-                recorder.close()
-            except Exception as exc:
-                print(f"{PROG}: error: cannot finish the bag {recorder.path}: {_one_line(exc)}", file=sys.stderr)
-                status = 1
-            if recorder.error:
-                status = 1
-            recorder.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    """Jazzy-style main (common.run), with the bag closed in the shutdown
+    path whatever ends the recording."""
+    return run(BagRecorder, args, prog=PROG, body=_record)
 
 
 if __name__ == "__main__":

@@ -129,8 +129,9 @@ class ParameterizedNode(Node):
     def on_parameters(self, changed: list[str]) -> None:
         """Called after valid parameters were set (names in ``changed``)."""
 
-    def on_shutdown(self) -> None:
-        """Called once before the node is destroyed (e.g. publish a zero command)."""
+    def on_shutdown(self) -> int | None:
+        """Called once before the node is destroyed (e.g. publish a zero
+        command); a non-None result is the process's exit status."""
 
 
 def _plain(value: Any) -> Any:
@@ -170,12 +171,34 @@ class _StopRequest:
         cls.signum = signum
 
 
-def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None, prog: str | None = None) -> int:
-    """Jazzy-style main: init, spin, clean shutdown on SIGINT/SIGTERM.
+def spin_until_stopped(node: ParameterizedNode, stopping: Callable[[], bool]) -> int:
+    """The default body of :func:`run`: spin the node until SIGINT/SIGTERM.
 
-    A bad configuration ends with one line on stderr and exit status 2.
+    spin_once with a timeout, not spin(): the wait must return now and then
+    so that the Python signal handlers can run while the context is still
+    valid (on_shutdown publishes a stop)."""
+    executor = make_executor()
+    executor.add_node(node)
+    while rclpy.ok() and not stopping():
+        executor.spin_once(timeout_sec=SIGNAL_POLL)
+    return 0
+
+
+def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None, prog: str | None = None,
+        body: Callable[[ParameterizedNode, Callable[[], bool]], int | None] | None = None) -> int:
+    """Jazzy-style main: init, run the node, clean shutdown on SIGINT/SIGTERM.
+
+    ``body(node, stopping)`` runs the node (default :func:`spin_until_stopped`)
+    and may return an exit status; ``stopping()`` turns true on SIGINT or
+    SIGTERM (the handlers only set a flag: nothing is cut in half). Then, in
+    every case, ``node.on_shutdown()`` (a non-None result is the exit status
+    unless one was set), destroy, try_shutdown. A bad configuration ends with
+    one line on stderr and exit status 2.
     """
     prog = prog or (sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node")
+    _StopRequest.signum = None
+    signal.signal(signal.SIGINT, _StopRequest.handler)
+    signal.signal(signal.SIGTERM, _StopRequest.handler)
     problem = params_file_problem(sys.argv if args is None else args)
     if problem:
         print(f"{prog}: error: {problem}", file=sys.stderr)
@@ -185,23 +208,15 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     except Exception as exc:  # e.g. a params file rcl cannot parse
         print(f"{prog}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
         return 2
-    _StopRequest.signum = None
-    signal.signal(signal.SIGINT, _StopRequest.handler)
-    signal.signal(signal.SIGTERM, _StopRequest.handler)
     node = None
     status = 0
     try:
-        node = factory()
-        executor = make_executor()
-        executor.add_node(node)
-        # spin_once with a timeout, not spin(): the wait must return now and
-        # then so that the Python signal handlers (SIGINT, SIGTERM) can run
-        # while the context is still valid (on_shutdown publishes a stop).
-        while rclpy.ok() and _StopRequest.signum is None:
-            executor.spin_once(timeout_sec=SIGNAL_POLL)
+        if _StopRequest.signum is None:
+            node = factory()
+            status = (body or spin_until_stopped)(node, lambda: _StopRequest.signum is not None) or 0
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
-        status = 2
+        status = 2 if node is None else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -209,9 +224,12 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
             try:
-                node.on_shutdown()
+                code = node.on_shutdown()
             except Exception as exc:  # shutting down anyway: report, don't mask
                 print(f"{prog}: warning: during shutdown: {_one_line(exc)}", file=sys.stderr)
+                code = None
+            if code is not None and status == 0:
+                status = code
             node.destroy_node()
         rclpy.try_shutdown()
     return status
