@@ -16,17 +16,9 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-ROOT = Path(__file__).resolve().parents[2]
+from .procs import ROOT, wait_for  # noqa: F401 (re-exported for the tests)
+
 STOP_TIMEOUT = 15.0  # [s] after SIGINT, before SIGKILL
-
-
-def wait_for(condition: Callable[[], bool], timeout: float, what: str, interval: float = 0.01) -> None:
-    """Poll ``condition`` until true; fail naming ``what`` after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(interval)
 
 
 def param_args(params: dict[str, Any]) -> list[str]:

@@ -37,9 +37,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from ..core.compensator import CompensatorGains, DynamicCompensator
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import InvalidMessage, odom_from_msg, stamp_ns, twist, twist_stamped
-from .realtime import CommandOutput, LoopReport, apply_thread_priority, limits_from, make_cmd_publisher, monotonic_ns, qos_from
+from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
+                       make_cmd_publisher, monotonic_ns, qos_from)
 
-STALE_LOG_PERIOD = 2.0  # [s]
 DESIRED_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
 
@@ -56,7 +56,7 @@ def theta_msg(theta) -> Float64MultiArray:
     return msg
 
 
-class DynamicCompensatorNode(ParameterizedNode):
+class DynamicCompensatorNode(RealtimeCommander, ParameterizedNode):
     TABLE = "dynamic_compensator"
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
@@ -174,16 +174,7 @@ class DynamicCompensatorNode(ParameterizedNode):
                 f"u {p['u_max']:g} m/s, w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2")
 
     def _rt_on_odom(self, msg: Odometry) -> None:
-        arrival = monotonic_ns()
-        try:
-            odom = odom_from_msg(msg)
-        except InvalidMessage as exc:
-            self._latest_odom = None
-            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
-            self._stop(f"invalid odometry: {exc}", fault=True)
-            return
-        self._latest_odom, self._odom_arrival = odom, arrival
-        self._child_frame = msg.child_frame_id or self._child_frame
+        self._accept_odom(msg)
 
     def _rt_on_desired(self, msg) -> None:
         arrival = monotonic_ns()
@@ -248,18 +239,10 @@ class DynamicCompensatorNode(ParameterizedNode):
 
     def _stop(self, reason: str, fault: bool) -> None:
         """One zero command (if active), the estimate frozen, the derivative forgotten."""
-        sent = self._out.stop(reason, warn=fault)
         if self._stopped_reason is None:
             self._comp.reset_derivative()
         self._stopped_reason = reason
-        self._report.set_state(f"stopped: {reason}", fault)
-        self._report.stats.break_sequence()
-        if fault and not sent:
-            self.get_logger().warning(f"robot stopped: {reason}", throttle_duration_sec=STALE_LOG_PERIOD)
-
-    def on_shutdown(self) -> None:
-        if not self.p["lockstep"]:
-            self._out.stop_at_shutdown()
+        self._stop_output(reason, fault)
 
 
 def main(args: list[str] | None = None) -> int:

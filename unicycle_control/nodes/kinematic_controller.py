@@ -38,9 +38,9 @@ from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, odom_from_msg, reference_from_msg, twist, twist_stamped
-from .realtime import CommandOutput, LoopReport, apply_thread_priority, limits_from, make_cmd_publisher, monotonic_ns, qos_from
+from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
+                       make_cmd_publisher, monotonic_ns, qos_from)
 
-STALE_LOG_PERIOD = 2.0  # [s] throttle of the warnings while stopped by a fault
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
 
@@ -49,7 +49,7 @@ def gains_from(p) -> KinematicGains:
     return KinematicGains(kx=p["kx"], ky=p["ky"], lx=p["lx"], ly=p["ly"], a=p["a"], saturation=p["saturation"])
 
 
-class KinematicController(ParameterizedNode):
+class KinematicController(RealtimeCommander, ParameterizedNode):
     TABLE = "kinematic_controller"
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "trigger", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth", "report_period", "thread_priority"})
@@ -159,19 +159,11 @@ class KinematicController(ParameterizedNode):
                 f"tracking {'enabled' if self._enabled else 'disabled until ~/enable'}")
 
     def _rt_on_odom(self, msg: Odometry) -> None:
-        arrival = monotonic_ns()
-        try:
-            odom = odom_from_msg(msg)
-        except InvalidMessage as exc:
-            self._latest_odom = None
-            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
-            self._stop(f"invalid odometry: {exc}", fault=True)
+        if self._accept_odom(msg) is None:
             return
-        self._latest_odom, self._odom_arrival = odom, arrival
         self._odom_frame = msg.header.frame_id
-        self._child_frame = msg.child_frame_id or self._child_frame
-        if self.p["trigger"] == "odom" and self._gate.due(arrival):
-            self._step(arrival)
+        if self.p["trigger"] == "odom" and self._gate.due(self._odom_arrival):
+            self._step(self._odom_arrival)
 
     def _rt_on_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -210,12 +202,8 @@ class KinematicController(ParameterizedNode):
         return None
 
     def _stop(self, reason: str, fault: bool) -> None:
-        sent = self._out.stop(reason, warn=fault)
-        self._report.set_state(f"stopped: {reason}", fault)
-        self._report.stats.break_sequence()
         self._gate.reset()
-        if fault and not sent:
-            self.get_logger().warning(f"robot stopped: {reason}", throttle_duration_sec=STALE_LOG_PERIOD)
+        self._stop_output(reason, fault)
 
     def _step(self, arrival: int) -> None:
         blocked = self._blocked(arrival)
@@ -248,10 +236,6 @@ class KinematicController(ParameterizedNode):
         self.get_logger().info(response.message)
         response.success = True
         return response
-
-    def on_shutdown(self) -> None:
-        if not self.p["lockstep"]:
-            self._out.stop_at_shutdown()
 
 
 def main(args: list[str] | None = None) -> int:

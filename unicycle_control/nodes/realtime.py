@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..core.limits import OutputLimits, clip_velocity, limit_command
 from ..core.timing import LoopStats
-from .conversions import twist, twist_stamped
+from .conversions import InvalidMessage, odom_from_msg, twist, twist_stamped
 
 RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 STOP_ACK_TIMEOUT = 0.5  # [s] at shutdown: wait this long for the zero command to be acknowledged
@@ -200,3 +200,44 @@ def make_cmd_publisher(node, stamped: bool, p: dict[str, Any]):
     """The real-time cmd_vel publisher with the QoS parameters."""
     return node.create_publisher(TwistStamped if stamped else Twist, "cmd_vel",
                                  qos_from(p["cmd_vel_qos_reliability"], p["cmd_vel_qos_depth"]))
+
+
+STALE_LOG_PERIOD = 2.0  # [s] throttle of the warnings while stopped by a fault
+
+
+class RealtimeCommander:
+    """What the two controllers share in real time (a mixin for their
+    ParameterizedNode): taking odometry (rejecting invalid messages with a
+    stop), stopping the output (one zero command, then quiet; state on the
+    loop report), and the zero command at shutdown. A node using it has
+    ``_out`` (CommandOutput), ``_report`` (LoopReport) and a ``_stop(reason,
+    fault)`` that calls :meth:`_stop_output`."""
+
+    _latest_odom = None
+    _odom_arrival = 0
+    _child_frame = ""
+
+    def _accept_odom(self, msg):
+        """The decoded odometry, or None after rejecting it (robot stopped)."""
+        arrival = monotonic_ns()
+        try:
+            odom = odom_from_msg(msg)
+        except InvalidMessage as exc:
+            self._latest_odom = None
+            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self._stop(f"invalid odometry: {exc}", fault=True)
+            return None
+        self._latest_odom, self._odom_arrival = odom, arrival
+        self._child_frame = msg.child_frame_id or self._child_frame
+        return odom
+
+    def _stop_output(self, reason: str, fault: bool) -> None:
+        sent = self._out.stop(reason, warn=fault)
+        self._report.set_state(f"stopped: {reason}", fault)
+        self._report.stats.break_sequence()
+        if fault and not sent:
+            self.get_logger().warning(f"robot stopped: {reason}", throttle_duration_sec=STALE_LOG_PERIOD)
+
+    def on_shutdown(self) -> None:
+        if not self.p["lockstep"]:
+            self._out.stop_at_shutdown()
