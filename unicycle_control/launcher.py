@@ -337,7 +337,7 @@ def summarize(monitor: Monitor, params: dict[str, dict[str, Any]], case: int, *,
 
 
 def build_parser() -> ArgumentParser:
-    parser = ArgumentParser(prog="unicycle-run", description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="unicycle-run", description=__doc__.split("\n\n")[0].replace("``", ""))
     add_experiment_args(parser)
     parser.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep simulated time")
     rec = parser.add_mutually_exclusive_group()

@@ -13,7 +13,7 @@ from .core.simulation import simulate
 
 
 def build_parser() -> ArgumentParser:
-    parser = ArgumentParser(prog="unicycle-sim", description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="unicycle-sim", description=__doc__.split("\n\n")[0].replace("``", ""))
     add_experiment_args(parser)
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="write the time series (CSV) and the paper's figures (PNG) here")
