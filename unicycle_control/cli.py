@@ -11,10 +11,6 @@ from .core.saturation import SATURATIONS
 from .core.simulation import CASE_MODEL, CASES
 
 
-class UserError(Exception):
-    """A mistake of the user's: reported as one line, exit status 2."""
-
-
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with a one-line error message (no usage dump)."""
 

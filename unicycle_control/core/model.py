@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -526,11 +526,3 @@ def make_plant(model: str, robot: RobotParams, initial: PlantState, substeps: in
     if model == "kinematic":
         return KinematicPlant(robot, initial, substeps)
     raise ValueError(f"unknown plant model {model!r}: expected 'dynamic' or 'kinematic'")
-
-
-def as_theta(values: Sequence[float]) -> np.ndarray:
-    """theta as a float array of 6, with a clear error otherwise."""
-    arr = np.asarray(values, dtype=float)
-    if arr.shape != (6,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"theta must hold 6 finite numbers, got {list(values)!r}")
-    return arr

@@ -4,7 +4,6 @@ QoS profiles, and the Jazzy-style ``main()`` with clean SIGINT/SIGTERM
 shutdown and one-line errors for a bad configuration."""
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -303,11 +302,3 @@ def params_file_problem(argv: list[str]) -> str | None:
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return text if len(text) < 400 else text[:397] + "..."
-
-
-def seconds(ns: int) -> float:
-    return ns / 1e9
-
-
-def finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
