@@ -8,9 +8,9 @@ package_name = "unicycle_control"
 # Console scripts: the nodes (the names `ros2 run` uses) and the tools.
 NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim", "bag_recorder", "bag_player")
 TOOLS = {
-    "unicycle-sim": "unicycle_control.sim:main",
-    "unicycle-run": "unicycle_control.launcher:main",
-    "unicycle-analyze": "unicycle_control.analysis.cli:main",
+    "unicycle-sim": "unicycle_control.tools.simulate:main",
+    "unicycle-run": "unicycle_control.tools.run_graph:main",
+    "unicycle-analyze": "unicycle_control.tools.analyze:main",
 }
 
 setup(

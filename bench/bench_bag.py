@@ -134,7 +134,7 @@ def bench_writer(repeat: int, workdir: Path) -> None:
 def bench_analysis(repeat: int, workdir: Path) -> None:
     from unicycle_control import params as P
     from unicycle_control.analysis.bag import analyze, write_simulation_bag
-    from unicycle_control.cli import apply_case
+    from unicycle_control.tools.options import apply_case
     from unicycle_control.core.simulation import Experiment, simulate
 
     params = apply_case(P.all_defaults(), 3, duration=200.0)
@@ -148,7 +148,7 @@ def bench_analysis(repeat: int, workdir: Path) -> None:
     walls = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "unicycle_control.analysis.cli", str(bag), "--json"], cwd=ROOT,
+        proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.analyze", str(bag), "--json"], cwd=ROOT,
                               capture_output=True, text=True, env=os.environ.copy())
         walls.append(time.perf_counter() - t0)
         if proc.returncode != 0:

@@ -28,7 +28,7 @@ def run_once(record: bool) -> tuple[float, float, float, dict]:
     env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "unicycle_control.launcher", "--case", "3", "--json"]
+        cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--json"]
         cmd += ["--bag", str(Path(tmp) / "bag")] if record else ["--no-record"]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)

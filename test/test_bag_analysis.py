@@ -17,7 +17,7 @@ import pytest
 
 from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
-from unicycle_control.cli import apply_case
+from unicycle_control.tools.options import apply_case
 from unicycle_control.core.metrics import INDEX_KEYS, performance_indexes
 from unicycle_control.core.simulation import Experiment, simulate
 
@@ -42,7 +42,7 @@ def sim_bag(tmp_path: Path, name: str, case: int, duration: float, **kw):
 
 
 def analyze_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unicycle_control.analysis.cli", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "unicycle_control.tools.analyze", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=120, env=os.environ.copy())
 
 
@@ -82,7 +82,7 @@ def test_cli_json_matches_unicycle_sim_json(tmp_path):
     proc = analyze_cli(str(path), "--json")
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout)
-    sim = subprocess.run([sys.executable, "-m", "unicycle_control.sim", "--case", "3", "--duration", "20", "--json"],
+    sim = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--case", "3", "--duration", "20", "--json"],
                          cwd=ROOT, capture_output=True, text=True, timeout=120, env=os.environ.copy())
     want = json.loads(sim.stdout)
     assert set(want) <= set(got)

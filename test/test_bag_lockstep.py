@@ -13,7 +13,7 @@ from helpers.procs import Processes, wait_for
 from unicycle_control.core.metrics import INDEX_KEYS
 from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
-from unicycle_control.cli import apply_case
+from unicycle_control.tools.options import apply_case
 from unicycle_control.core.simulation import Experiment, simulate
 
 if importlib.util.find_spec("unicycle_control.nodes.robot_sim") is None:

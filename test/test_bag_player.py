@@ -9,7 +9,7 @@ import pytest
 from helpers.procs import Processes
 from unicycle_control import params as P
 from unicycle_control.analysis.bag import write_simulation_bag
-from unicycle_control.cli import apply_case
+from unicycle_control.tools.options import apply_case
 from unicycle_control.core.simulation import Experiment, simulate
 
 TYPES = {"/odom": "nav_msgs/msg/Odometry", "/reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from unicycle_control import params as P
-from unicycle_control.configs import config_name, render_case
+from unicycle_control.tools.generate_configs import config_name, render_case
 from unicycle_control.core.saturation import SATURATIONS
 from unicycle_control.core.simulation import CASES
 
@@ -18,7 +18,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 @pytest.mark.parametrize("saturation", SATURATIONS)
 def test_checked_in_config_matches_the_table(case, saturation):
     path = CONFIG / config_name(case, saturation)
-    assert path.read_text() == render_case(case, saturation), f"regenerate with python -m unicycle_control.configs ({path.name})"
+    assert path.read_text() == render_case(case, saturation), f"regenerate with python -m unicycle_control.tools.generate_configs ({path.name})"
 
 
 @pytest.mark.parametrize("path", sorted(CONFIG.glob("*.yaml")), ids=lambda p: p.name)

@@ -69,9 +69,9 @@ def test_graph_has_the_topics_and_types_of_the_interface(ros_node, tmp_path):
 
 def test_lockstep_case3_with_noise_reproduces_the_offline_simulation_and_adaptation_helps():
     args = ("--case", "3", "--noise", "--seed", "7", "--json")
-    graph = run_tool("launcher", *args, "--no-record")
+    graph = run_tool("tools.run_graph", *args, "--no-record")
     assert graph.returncode == 0, graph.stderr
-    offline = run_tool("sim", *args)
+    offline = run_tool("tools.simulate", *args)
     g, o = json.loads(graph.stdout), json.loads(offline.stdout)
     assert g["steps"] == o["steps"] == 2000
     assert_same_indexes(g, o)
@@ -81,13 +81,13 @@ def test_lockstep_case3_with_noise_reproduces_the_offline_simulation_and_adaptat
 @pytest.mark.parametrize("case, saturation", [(1, "sinatan"), (2, "tanh"), (3, "tanh")])
 def test_lockstep_equals_offline_for_each_case(case, saturation):
     args = ("--case", str(case), "--saturation", saturation, "--duration", "30", "--json")
-    graph = run_tool("launcher", *args, "--no-record")
+    graph = run_tool("tools.run_graph", *args, "--no-record")
     assert graph.returncode == 0, graph.stderr
-    assert_same_indexes(json.loads(graph.stdout), json.loads(run_tool("sim", *args).stdout))
+    assert_same_indexes(json.loads(graph.stdout), json.loads(run_tool("tools.simulate", *args).stdout))
 
 
 def test_realtime_run_tracks_the_reference():
-    proc = run_tool("launcher", "--case", "1", "--realtime", "--duration", "6", "--json", "--no-record")
+    proc = run_tool("tools.run_graph", "--case", "1", "--realtime", "--duration", "6", "--json", "--no-record")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["mode"] == "realtime"
@@ -117,7 +117,7 @@ def test_node_with_unknown_parameter_names_it(tmp_path):
 
 def test_sigint_to_the_launcher_stops_every_node_and_leaves_no_orphans(tmp_path):
     log_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.launcher", "--case", "3", "--realtime",
+    proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--realtime",
                              "--duration", "120", "--no-record", "--log-dir", str(log_dir)],
                             cwd=ROOT, env=os.environ.copy(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

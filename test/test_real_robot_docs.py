@@ -1,4 +1,4 @@
-"""The generated parameter table (python -m unicycle_control.docs_table)
+"""The generated parameter table (python -m unicycle_control.tools.docs_tables)
 and the README hold every parameter of the controllers."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from unicycle_control import params as P
-from unicycle_control.docs_table import main, node_table, range_text, render
+from unicycle_control.tools.docs_tables import main, node_table, range_text, render
 
 DOC = Path(__file__).resolve().parents[1] / "README.md"  # section "On a real robot"
 
@@ -36,4 +36,4 @@ def test_cli_prints_the_chosen_nodes_and_refuses_unknown_ones(capsys):
 def test_real_robot_doc_holds_the_generated_table_of_the_controllers():
     text = DOC.read_text()
     assert render(("kinematic_controller", "dynamic_compensator"), "####") in text, \
-        "regenerate: python -m unicycle_control.docs_table --heading '####' kinematic_controller dynamic_compensator"
+        "regenerate: python -m unicycle_control.tools.docs_tables --heading '####' kinematic_controller dynamic_compensator"

@@ -14,7 +14,7 @@ KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_af
 
 
 def run_sim(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unicycle_control.sim", *args], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout, env=os.environ.copy())
 
 

@@ -1,9 +1,9 @@
 """The parameter table in Markdown, generated from :data:`params.NODE_PARAMS`
 (the table every node declares), for the README and docs/:
 
-    python -m unicycle_control.docs_table                     # every node
-    python -m unicycle_control.docs_table kinematic_controller dynamic_compensator
-    python -m unicycle_control.docs_table --heading '####' robot_sim
+    python -m unicycle_control.tools.docs_tables                     # every node
+    python -m unicycle_control.tools.docs_tables kinematic_controller dynamic_compensator
+    python -m unicycle_control.tools.docs_tables --heading '####' robot_sim
 
 One section per node: name, type, default, range (or the allowed values),
 unit, description.
@@ -15,7 +15,7 @@ import math
 import sys
 from typing import Iterable
 
-from . import params as P
+from .. import params as P
 
 
 def _number(v: float) -> str:
@@ -76,7 +76,7 @@ def render(nodes: Iterable[str] = P.NODES, heading: str = "###") -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m unicycle_control.docs_table", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m unicycle_control.tools.docs_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("nodes", nargs="*", help=f"nodes to list (default: all: {', '.join(P.NODES)})")
     parser.add_argument("--heading", default="###", help="Markdown heading of each node's section (default ###)")
     args = parser.parse_args(argv)

@@ -12,8 +12,8 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..cli import ArgumentParser, fail
 from ..core.metrics import INDEX_KEYS
+from .options import ArgumentParser, fail, print_summary
 
 PROG = "unicycle-analyze"
 _ROMAN = {1: "I", 2: "II", 3: "III"}
@@ -77,18 +77,6 @@ def _title(run, label: str) -> str:
     return ", ".join(parts)
 
 
-def print_summary(summary: dict[str, Any], file=sys.stdout) -> None:
-    """One run, as unicycle-sim prints it."""
-    case = f"Case {summary['case']}" if summary.get("case") else "Case ?"
-    sat = f"saturation {summary['saturation']}" if summary.get("saturation") else "saturation ?"
-    noise = {True: "noise", False: "no noise"}.get(summary.get("noise"), "noise ?")
-    print(f"{summary['bag']}: {case}, {sat}, {noise}, {summary['duration']:g} s "
-          f"({summary['steps']} steps, h from {summary['source']})", file=file)
-    for key in INDEX_KEYS:
-        print(f"  {key:24s} {summary[key]:12.6f}", file=file)
-    print("  theta_hat_final          " + ", ".join(f"{v:.5f}" for v in summary["theta_hat_final"]), file=file)
-
-
 def markdown_table(summaries: Sequence[dict[str, Any]], labels: Sequence[str]) -> str:
     """The comparison table of several runs."""
     head = ["bag", "case", "saturation", "noise", "steps", *INDEX_KEYS]
@@ -105,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _check_args(parser, args)
-    from .bag import BagError, analyze
+    from ..analysis.bag import BagError, analyze
 
     runs = []
     for bag in args.bags:
@@ -132,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _plots(runs, labels: list[str], out: Path) -> list[Path]:
-    from .plots import plot_overlay, plot_run, write_csv
+    from ..analysis.plots import plot_overlay, plot_run, write_csv
 
     written: list[Path] = []
     try:

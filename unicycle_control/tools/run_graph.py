@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import params as P
-from .cli import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
-from .graph import NodeSpec, graph_nodes, odom_subscribers
+from .. import params as P
+from ..graph import NodeSpec, graph_nodes, odom_subscribers
+from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
@@ -102,7 +102,7 @@ class Monitor:
         from std_msgs.msg import Float64MultiArray
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-        from .nodes.conversions import odom_from_msg, reference_from_msg
+        from ..nodes.conversions import odom_from_msg, reference_from_msg
 
         self.truths = [tuple(odom_from_msg(deserialize_message(b, Odometry))) for b in self.raw_truths]
         self.references = []
@@ -123,7 +123,7 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
 
     from rclpy.executors import SingleThreadedExecutor
 
-    from .nodes.common import RELIABLE_DEEP
+    from ..nodes.common import RELIABLE_DEEP
 
     case = args.case
     nodes = graph_nodes(case)
@@ -316,7 +316,7 @@ def _tail(path: Path, lines: int = 3) -> str:
 
 
 def summarize(monitor: Monitor, params: dict[str, dict[str, Any]], case: int, *, realtime: bool) -> dict[str, Any]:
-    from .analysis.series import series_indexes, tracking_series
+    from ..analysis.series import series_indexes, tracking_series
 
     sim = params["robot_sim"]
     series = tracking_series(monitor.references, monitor.truths, a=sim["a"], duration=params["reference_trajectory"]["duration"],

@@ -6,9 +6,9 @@ import argparse
 import sys
 from typing import Any, NoReturn
 
-from . import params as P
-from .core.saturation import SATURATIONS
-from .core.simulation import CASE_MODEL, CASES
+from .. import params as P
+from ..core.saturation import SATURATIONS
+from ..core.simulation import CASE_MODEL, CASES
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -81,7 +81,7 @@ def apply_case(
 
 def load_experiment(parser: argparse.ArgumentParser, args: argparse.Namespace):
     """(params, Experiment) for the options, or a one-line error and exit 2."""
-    from .core.simulation import Experiment
+    from ..core.simulation import Experiment
 
     try:
         params = experiment_params(args)
@@ -90,16 +90,25 @@ def load_experiment(parser: argparse.ArgumentParser, args: argparse.Namespace):
         fail(parser.prog, str(exc))
 
 
-def print_summary(summary: dict[str, Any], as_json: bool, file=None) -> None:
-    """The result of a run: one JSON object (``--json``) or a table."""
+def print_summary(summary: dict[str, Any], as_json: bool = False, file=None) -> None:
+    """The result of one run, for every tool: one JSON object (``--json``)
+    or a table (a bag's summary also names the bag, its steps and the source
+    of h)."""
     import json
+
+    from ..core.metrics import INDEX_KEYS
 
     file = file or sys.stdout
     if as_json:
         print(json.dumps(summary), file=file)
         return
-    print(f"Case {summary['case']}, saturation {summary['saturation']}, "
-          f"{'noise' if summary['noise'] else 'no noise'}, {summary['duration']:g} s", file=file)
-    for key in ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation"):
+    case = f"Case {summary['case']}" if summary.get("case") else "Case ?"
+    sat = f"saturation {summary['saturation']}" if summary.get("saturation") else "saturation ?"
+    noise = {True: "noise", False: "no noise"}.get(summary.get("noise"), "noise ?")
+    head = f"{case}, {sat}, {noise}, {summary['duration']:g} s"
+    if "bag" in summary:
+        head = f"{summary['bag']}: {head} ({summary['steps']} steps, h from {summary['source']})"
+    print(head, file=file)
+    for key in INDEX_KEYS:
         print(f"  {key:24s} {summary[key]:12.6f}", file=file)
     print("  theta_hat_final          " + ", ".join(f"{v:.5f}" for v in summary["theta_hat_final"]), file=file)

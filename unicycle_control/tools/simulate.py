@@ -8,8 +8,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .cli import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
-from .core.simulation import simulate
+from ..core.simulation import simulate
+from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 
 def build_parser() -> ArgumentParser:
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     result = simulate(exp)
     summary = result.summary()
     if args.out:
-        from .analysis.plots import write_outputs
+        from ..analysis.plots import write_outputs
 
         try:
             written = write_outputs(result.series, Path(args.out), case=args.case, adapt_start=exp.adapt_start)
