@@ -74,8 +74,7 @@ def test_every_step_of_a_lockstep_run_is_in_the_bag(procs, tmp_path, probe):
 
     log_time = "header"
     params = apply_case(P.all_defaults(), 3, duration=DURATION)
-    for values in params.values():
-        values["use_sim_time"] = True
+    P.set_lockstep(params, True)
     # kinematic_controller, dynamic_compensator, the recorder, and the probe of this test
     params["robot_sim"]["wait_for_subscribers"] = 4
     params_file = tmp_path / "params.yaml"
@@ -128,8 +127,7 @@ def test_a_controller_rerun_against_a_replayed_bag_repeats_its_commands(procs, t
     params = apply_case(P.all_defaults(), 3, duration=DURATION)
     result = simulate(Experiment.from_params(3, params))
     run = B.write_simulation_bag(tmp_path / "run", result, params)
-    for values in params.values():
-        values["use_sim_time"] = True
+    P.set_lockstep(params, True)
     params_file = tmp_path / "rerun.yaml"
     params_file.write_text(P.render_params_yaml(params))
     rerun = tmp_path / "rerun"

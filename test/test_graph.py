@@ -135,14 +135,34 @@ def test_sigint_to_the_launcher_stops_every_node_and_leaves_no_orphans(tmp_path)
     wait_for(lambda: not processes_mentioning(str(log_dir)), 10.0, "no process of the run left")
 
 
-def test_each_executable_starts_and_stops_cleanly_on_sigint(tmp_path):
+def test_each_executable_starts_in_real_time_by_default_and_stops_cleanly_on_sigint(tmp_path):
     procs = {name: start_node(name, log=tmp_path / f"{name}.log") for name in NODES}
     try:
         for name in NODES:
-            wait_for(lambda: "[INFO]" in (tmp_path / f"{name}.log").read_text(), 30.0, f"{name} to log its start")
+            wait_for(lambda: "real time" in (tmp_path / f"{name}.log").read_text(), 30.0,
+                     f"{name} to log that it runs in real time")
     finally:
         codes = {name: stop(p) for name, p in procs.items()}
     assert codes == {name: 0 for name in NODES}
+    for name in NODES:
+        assert "lockstep" not in (tmp_path / f"{name}.log").read_text(), name
+
+
+def test_a_node_in_lockstep_says_what_it_waits_for(tmp_path):
+    """Lockstep waits for simulated steps: the node says so, and how a real base gets real time."""
+    waits = {"reference_trajectory": "/clock", "kinematic_controller": "/odom and /reference",
+             "dynamic_compensator": "/cmd_vel_desired and /odom"}
+    procs = {name: start_node(name, "-p", "lockstep:=true", "-p", "use_sim_time:=true", log=tmp_path / f"{name}.log")
+             for name in waits}
+    try:
+        for name, what in waits.items():
+            wait_for(lambda: "lockstep: waiting for" in (tmp_path / f"{name}.log").read_text(), 30.0,
+                     f"{name} to say what it waits for")
+            line = next(l for l in (tmp_path / f"{name}.log").read_text().splitlines() if "lockstep: waiting for" in l)
+            assert what in line and "set lockstep:=false" in line, line
+    finally:
+        codes = {name: stop(p) for name, p in procs.items()}
+    assert codes == {name: 0 for name in waits}
 
 
 def test_wildcard_block_may_hold_parameters_of_other_nodes(tmp_path):

@@ -327,6 +327,30 @@ def test_the_loop_reports_its_timing_in_the_log_and_on_diagnostics(tracking, pro
     assert "loop:" in tracking.text() and "compute p50" in tracking.text()
 
 
+def test_remappings_alone_drive_a_base_in_real_time(probe, tmp_path):
+    """`kinematic_controller --ros-args -r odom:=... -r cmd_vel:=...` with no
+    parameters (and a plain reference_trajectory): real time is the default."""
+    ns = "/plain"  # the two nodes' own namespace, away from the module's controller and fake base
+    base = FakeBase(probe, ns="/plain_base")
+    base.ref_mode = "paused"  # the reference comes from reference_trajectory
+    ref = NodeProcess("reference_trajectory", tmp_path / "reference_trajectory.log", remap=[("__ns", ns)])
+    node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log",
+                       remap=[("__ns", ns), ("odom", "/plain_base/odom"), ("cmd_vel", "/plain_base/cmd_vel")])
+    try:
+        wait_for(lambda: len([m for m in base.cmd.since(0.0) if not is_zero(m)]) >= 10 or not node.alive(), 60.0,
+                 "ten commands on the base's cmd_vel")
+        assert node.alive(), node.text()
+        cmds = [uw(m) for m in base.cmd.since(0.0)]
+        assert all(math.isfinite(u) and math.isfinite(w) and abs(u) <= 0.75 and abs(w) <= 1.745 for u, w in cmds), cmds
+        stamp = base.cmd.last().header.stamp
+        assert abs(stamp.sec + stamp.nanosec * 1e-9 - time.time()) < 30.0  # wall time, not sim time
+        assert "real time at 10 Hz" in node.text() and "real time" in ref.text()
+    finally:
+        base.close()
+        codes = node.stop(), ref.stop()
+    assert codes == (0, 0), node.text() + ref.text()
+
+
 @pytest.mark.parametrize("trigger", ["odom", "timer"])
 def test_the_real_time_loop_runs_at_100_hz(probe, tmp_path, trigger):
     ns = f"/fast_{trigger}"  # its own topics, away from the module's controller

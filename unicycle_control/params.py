@@ -121,7 +121,7 @@ def _p(name, default, description, unit="", **kw) -> ParamSpec:
 
 _PERIOD = _p("period", 0.1, "Control period: one step of the loop (the Pioneer 3 sampling time).", "s", min=0.001, max=10.0)
 _DURATION = _p("duration", 200.0, "Length of the experiment; after it the node stops stepping (0 = run forever in real time).", "s", min=0.0, max=1e6)
-_LOCKSTEP = _p("lockstep", True, "Simulated-time lockstep: act on each step's messages (stamped with the step time) instead of a wall-clock timer.")
+_LOCKSTEP = _p("lockstep", False, "Simulated-time lockstep: act on each step's messages (stamped with the step time, with use_sim_time: true) instead of the wall clock. false (default) = real time, for a real base; the simulation's config files and unicycle-run set true.")
 _SAT = _p("saturation", "sinatan", "Saturation S(x): 'sinatan' = sin(arctan(x)) (seed paper) or 'tanh' (reference [16]).", choices=SATURATIONS)
 _A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the controlled point h.", "m", min=0.0, min_exclusive=True, max=10.0)
 
@@ -280,6 +280,18 @@ def defaults(node: str) -> dict[str, Any]:
 
 def all_defaults() -> dict[str, dict[str, Any]]:
     return {node: defaults(node) for node in NODE_PARAMS}
+
+
+def set_lockstep(params: dict[str, dict[str, Any]], lockstep: bool) -> dict[str, dict[str, Any]]:
+    """Put every node of ``params`` (``{node: {name: value}}``, changed in
+    place and returned) in one time mode: lockstep on simulated time
+    (``lockstep: true``, ``use_sim_time: true``: the simulation) or real time
+    on the wall clock (both false: the nodes' defaults, for a real base)."""
+    for node, values in params.items():
+        if any(s.name == "lockstep" for s in NODE_PARAMS.get(node, ())):
+            values["lockstep"] = lockstep
+        values["use_sim_time"] = lockstep
+    return params
 
 
 def validate(node: str, values: Mapping[str, Any]) -> dict[str, Any]:

@@ -133,6 +133,13 @@ class ParameterizedNode(Node):
         command); a non-None result is the process's exit status."""
 
 
+def announce_lockstep(node: Node, waits_for: str) -> None:
+    """The start-up line of a node in lockstep: what it waits for, and how a
+    real base gets real time (a node that silently waits for simulated time
+    looks broken)."""
+    node.get_logger().info(f"lockstep: waiting for {waits_for}; for a real base set lockstep:=false")
+
+
 def _plain(value: Any) -> Any:
     """rclpy gives arrays as array.array or numpy; the table checks lists."""
     if isinstance(value, (str, bytes, bool, int, float)) or value is None:

@@ -35,7 +35,7 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core.compensator import CompensatorGains, DynamicCompensator
-from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
+from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, odom_from_msg, stamp_ns, twist, twist_stamped
 from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
                        make_cmd_publisher, monotonic_ns, qos_from)
@@ -82,6 +82,8 @@ class DynamicCompensatorNode(RealtimeCommander, ParameterizedNode):
             self._last_stamp = -1
             self._last_out = None
             mode = "lockstep"
+            announce_lockstep(self, f"{self.resolve_topic_name('cmd_vel_desired')} and {self.resolve_topic_name('odom')} "
+                                    "stamped with the same simulated step (from kinematic_controller and robot_sim)")
         else:
             mode = self._setup_realtime(stamped, msg_type)
         self.get_logger().info(

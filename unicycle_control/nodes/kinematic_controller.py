@@ -36,7 +36,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.geometry import h_from_base
 from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
-from .common import RELIABLE_DEEP, ParameterizedNode, run
+from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, odom_from_msg, reference_from_msg, twist, twist_stamped
 from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
                        make_cmd_publisher, monotonic_ns, qos_from)
@@ -68,6 +68,8 @@ class KinematicController(RealtimeCommander, ParameterizedNode):
             self._last_stamp = -1
             self._last_msg = None
             mode = "lockstep"
+            announce_lockstep(self, f"{self.resolve_topic_name('odom')} and {self.resolve_topic_name('reference')} "
+                                    "stamped with the same simulated step (from robot_sim and reference_trajectory)")
         else:
             mode = self._setup_realtime(stamped)
         self.get_logger().info(

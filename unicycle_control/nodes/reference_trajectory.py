@@ -20,7 +20,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.geometry import ns_to_seconds, period_ns
 from ..core.trajectory import Trajectory
-from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
+from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import reference_to_msg, stamp_ns
 
 PATH_POINTS_MAX = 5000
@@ -51,6 +51,7 @@ class ReferenceTrajectory(ParameterizedNode):
         self._period_ns = period_ns(self.p["period"])
         if self.p["lockstep"]:
             self.create_subscription(Clock, "/clock", self._on_clock, RELIABLE_DEEP)
+            announce_lockstep(self, "/clock from robot_sim (one reference per simulated step)")
         else:
             self.create_timer(self.p["period"], self._on_timer)
         self._publish_path()

@@ -27,11 +27,9 @@ def config_name(case: int, saturation: str) -> str:
 
 def case_params(case: int, saturation: str) -> dict[str, dict[str, Any]]:
     """All node parameters of a case: the facts-sheet defaults, the case's
-    plant model, the saturation, and ``use_sim_time: true`` (lockstep)."""
-    params = apply_case(P.all_defaults(), case, saturation=saturation)
-    for values in params.values():
-        values["use_sim_time"] = True
-    return params
+    plant model, the saturation, and lockstep on simulated time
+    (``lockstep: true``, ``use_sim_time: true``; the nodes default to real time)."""
+    return P.set_lockstep(apply_case(P.all_defaults(), case, saturation=saturation), True)
 
 
 def render_case(case: int, saturation: str) -> str:

@@ -127,14 +127,7 @@ def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[
 
     case = args.case
     nodes = graph_nodes(case)
-    if realtime:
-        for values in params.values():
-            values["use_sim_time"] = False
-            if "lockstep" in values:
-                values["lockstep"] = False
-    else:
-        for values in params.values():
-            values["use_sim_time"] = True
+    P.set_lockstep(params, not realtime)  # explicit: the nodes default to real time
     params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + (bag is not None)  # + the recorder
     params["robot_sim"]["wait_for_truth_subscribers"] = 1 + (bag is not None)  # this monitor, the recorder
     if not realtime:
