@@ -31,6 +31,8 @@ setup(
         "matplotlib>=3.7,<4",
         "mcap>=1.1,<2",
         "rosbags>=0.10,<0.12",
+        # The physics plant (core/physics.py): rigid bodies, wheel contact, servo loops.
+        "mujoco>=3.1,<5",
     ],
     extras_require={
         # The ROS 2 Jazzy runtime from PyPI wheels (a ROS install provides it instead).

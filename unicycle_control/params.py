@@ -24,8 +24,11 @@ from typing import Any, Mapping
 from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0
 from .core.model import PIONEER_3DX_THETA
 from .core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY
+from .core.physics import PRESETS as _PHYSICS_PRESETS
 from .core.saturation import SATURATIONS
 from .core.trajectory import TRAJECTORIES
+
+PHYSICS_PRESETS = tuple(_PHYSICS_PRESETS)
 
 #: Parameters every ROS node has and that a file may set for any node.
 ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
@@ -224,7 +227,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
     ),
     "robot_sim": (
         _PERIOD, _DURATION, _LOCKSTEP,
-        _p("model", "dynamic", "Plant: 'dynamic' (kinematics + dynamics, Cases II/III) or 'kinematic' (Case I).", choices=("dynamic", "kinematic")),
+        _p("model", "dynamic", "Plant: 'dynamic' (kinematics + dynamics, Cases II/III), 'kinematic' (Case I) or 'physics' (a MuJoCo differential-drive base with wheel servos and wheel odometry, physics_preset; theta, du_max and dw_max do not apply).", choices=("dynamic", "kinematic", "physics")),
+        _p("physics_preset", "light", "Physics base (model: physics): 'light' (Pioneer-like, wheel servo ~0.05 s), 'heavy' (2x chassis mass, quarter torque) or 'slow_servo' (~0.22 s, like the Pioneer's).", choices=PHYSICS_PRESETS),
         _p("theta", list(PIONEER_3DX_THETA), "True dynamic parameters theta1..theta6 of the simulated robot (default: Pioneer 3-DX).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _A,
         *_limits("Plant"),

@@ -148,7 +148,18 @@ def rk4_step(state, h: float, rhs):
     )
 
 
-class DynamicPlant:
+class _ExactSensing:
+    """The model plants' sensors: ``measured`` is the true state (the caller
+    adds the noise); the physics plant's is its odometry instead."""
+
+    state: PlantState
+
+    @property
+    def measured(self) -> PlantState:
+        return self.state
+
+
+class DynamicPlant(_ExactSensing):
     """Kinematic + dynamic model (paper eq. 1) with the reference model's limits.
 
     ``step(u_ref, w_ref, dt)`` advances the state by one control period with
@@ -478,7 +489,7 @@ def _ramp(v0: float, target: float, rate: float, tau: float) -> float:
     return target
 
 
-class KinematicPlant:
+class KinematicPlant(_ExactSensing):
     """Kinematic-only model (paper eq. 2): the robot moves at the commanded
     velocities, clipped to the velocity limits and rate-limited by the
     acceleration limits (exact ramps). The period is split where a ramp ends,
@@ -519,10 +530,15 @@ class KinematicPlant:
         return self.state
 
 
-def make_plant(model: str, robot: RobotParams, initial: PlantState, substeps: int = 1):
-    """Build the plant called ``model``: "dynamic" (Cases II, III) or "kinematic" (Case I)."""
+def make_plant(model: str, robot: RobotParams, initial: PlantState, substeps: int = 1, physics=None):
+    """Build the plant called ``model``: "dynamic" (Cases II, III), "kinematic"
+    (Case I) or "physics" (core.physics, with the PhysicsParams ``physics``)."""
+    if model == "physics":
+        from .physics import PhysicsPlant
+
+        return PhysicsPlant(robot, initial, physics)
     if model == "dynamic":
         return DynamicPlant(robot, initial, substeps)
     if model == "kinematic":
         return KinematicPlant(robot, initial, substeps)
-    raise ValueError(f"unknown plant model {model!r}: expected 'dynamic' or 'kinematic'")
+    raise ValueError(f"unknown plant model {model!r}: expected 'dynamic', 'kinematic' or 'physics'")

@@ -3,15 +3,17 @@
 Per control step k (t_k = k T, T = ``period``)::
 
     reference  hd, hd'   = trajectory(t_k)
-    measure    h~, psi~, v~  = true state + noise, through the same pose
-                             conversions the ROS graph applies (odom of B)
+    measure    h~, psi~, v~  = the plant's sensors (the true state; the
+                             physics plant's wheel odometry) + noise, through
+                             the same pose conversions the ROS graph applies (odom of B)
     kinematic  vd = eq. 7 (h~, psi~)
     dynamic    Case III: v_ref = compensator(vd, v~) (eq. 10/11, adapts by
                eq. 13 from adapt_start); Cases I, II: v_ref = vd
     plant      state_{k+1} = plant(state_k, v_ref) over T
 
 The indexes use the true position of h. Case I uses the kinematic-only
-plant, Cases II and III the kinematic + dynamic one.
+plant, Cases II and III the kinematic + dynamic one; with ``physics`` set,
+every case runs on the MuJoCo base of core.physics instead.
 """
 from __future__ import annotations
 
@@ -53,6 +55,8 @@ class Experiment:
     noise_seed: int = 0
     noise_std_xy: float = 0.01  # [m]
     noise_std_uw: float = math.sqrt(2e-4)
+    #: core.physics.PhysicsParams: run on the MuJoCo base instead of the case's model (None: the model).
+    physics: Any = None
 
     def __post_init__(self) -> None:
         if self.case not in CASES:
@@ -64,7 +68,7 @@ class Experiment:
 
     @property
     def model(self) -> str:
-        return CASE_MODEL[self.case]
+        return "physics" if self.physics is not None else CASE_MODEL[self.case]
 
     @property
     def steps(self) -> int:
@@ -104,7 +108,17 @@ class Experiment:
             noise_seed=sim["noise_seed"],
             noise_std_xy=sim["noise_std_xy"],
             noise_std_uw=sim["noise_std_uw"],
+            physics=physics_params(sim),
         )
+
+
+def physics_params(sim: Mapping[str, Any]):
+    """The PhysicsParams of robot_sim's parameters when its model is "physics", else None."""
+    if sim["model"] != "physics":
+        return None
+    from .physics import preset
+
+    return preset(sim["physics_preset"])
 
 
 @dataclass
@@ -146,7 +160,7 @@ def measure(
 
 def simulate(exp: Experiment) -> SimResult:
     """Run one experiment and compute its indexes."""
-    plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps)
+    plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps, exp.physics)
     noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
     comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start)
     n = exp.steps
@@ -162,7 +176,7 @@ def simulate(exp: Experiment) -> SimResult:
     hypot = math.hypot
     for t in times:
         xd, yd, vxd, vyd, _, _ = sample(t)
-        xh, yh, psi, um, wm = measure(state, draw(), a_plant, a_ctrl)
+        xh, yh, psi, um, wm = measure(plant.measured, draw(), a_plant, a_ctrl)
         ud, wd = kinematic_control(kin, xd, yd, vxd, vyd, xh, yh, psi)
         if case3:
             u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
@@ -213,8 +227,8 @@ def simulate_batch(exp: Experiment, seeds=None, thetas=None) -> BatchResult:
     every result into a buffer allocated once, with contiguous operands
     (constants as 0-d arrays or full rows) and no views made per step.
     """
-    if exp.case == 1:
-        raise ValueError("simulate_batch runs Cases II and III (the kinematic-only plant is not batched)")
+    if exp.case == 1 or exp.physics is not None:
+        raise ValueError("simulate_batch runs Cases II and III on the model (the kinematic-only and physics plants are not batched)")
     if seeds is None and thetas is None:
         raise ValueError("simulate_batch needs seeds or thetas to say how many runs")
     count = len(seeds) if seeds is not None else len(thetas)

@@ -3,7 +3,11 @@
 Subscribes ``cmd_vel`` (geometry_msgs/TwistStamped; Twist with
 ``enable_stamped_cmd_vel: false``), publishes ``odom`` (measured: with the
 reference model's noise when ``noise`` is on), ``ground_truth`` (the true
-state) and, in lockstep, ``/clock``.
+state) and, in lockstep, ``/clock``. ``model: physics`` simulates a MuJoCo
+base (core.physics, ``physics_preset``): wheel servos inside the physics
+steps, ``odom`` from its wheel-encoder dead reckoning, ``ground_truth`` from
+the physics; in real time set ``period: 0.02`` for the 50 Hz odometry of a
+diff_drive_controller.
 
 Lockstep (``lockstep: true``, use with ``use_sim_time``): the plant advances
 one period only when the command stamped with the current step time has
@@ -23,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from ..core.geometry import base_from_h, ns_to_seconds, period_ns
 from ..core.model import Limits, PlantState, RobotParams, make_plant
 from ..core.noise import MeasurementNoise
+from ..core.simulation import physics_params
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import ns_stamp, odom_to_msg, stamp_ns
 
@@ -31,7 +36,7 @@ COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
 
 class RobotSim(ParameterizedNode):
     TABLE = "robot_sim"
-    READ_ONLY = frozenset({"lockstep", "period", "model", "noise", "noise_seed", "x0", "y0", "psi0", "enable_stamped_cmd_vel"})
+    READ_ONLY = frozenset({"lockstep", "period", "model", "physics_preset", "noise", "noise_seed", "x0", "y0", "psi0", "enable_stamped_cmd_vel"})
 
     def __init__(self) -> None:
         super().__init__()
@@ -70,10 +75,13 @@ class RobotSim(ParameterizedNode):
 
         return RosClock(clock_type=ClockType.STEADY_TIME)
 
+    def _robot(self) -> RobotParams:
+        p = self.p
+        return RobotParams(theta=tuple(p["theta"]), a=p["a"], limits=Limits(p["u_max"], p["w_max"], p["du_max"], p["dw_max"]))
+
     def _build_plant(self, state: PlantState) -> None:
         p = self.p
-        robot = RobotParams(theta=tuple(p["theta"]), a=p["a"], limits=Limits(p["u_max"], p["w_max"], p["du_max"], p["dw_max"]))
-        self._plant = make_plant(p["model"], robot, state, p["substeps"])
+        self._plant = make_plant(p["model"], self._robot(), state, p["substeps"], physics_params(p))
 
     def check_parameters(self, values) -> None:
         RobotParams(theta=tuple(values["theta"]), a=values["a"],
@@ -81,7 +89,10 @@ class RobotSim(ParameterizedNode):
 
     def on_parameters(self, changed) -> None:
         if set(changed) & {"theta", "a", "u_max", "w_max", "du_max", "dw_max", "substeps"}:
-            self._build_plant(self._plant.state)
+            if self.p["model"] == "physics":
+                self._plant.robot = self._robot()  # a and the limits apply from the next step; the bodies keep moving
+            else:
+                self._build_plant(self._plant.state)
         if "duration" in changed:
             self._steps = int(round(self.p["duration"] / self.p["period"])) if self.p["duration"] > 0 else None
 
@@ -94,11 +105,12 @@ class RobotSim(ParameterizedNode):
     # -- messages of one step ---------------------------------------------------
     def _messages(self, stamp: int) -> tuple[Clock, Odometry, Odometry]:
         p = self.p
-        x, y, psi, u, w = self._plant.state
+        x, y, psi, u, w = self._plant.measured
         nx, ny, nu, nw = self._noise.draw()
         a = p["a"]
         xb, yb = base_from_h(x + nx, y + ny, psi, a)
         odom = odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xb, yb, psi, u + nu, w + nw)
+        x, y, psi, u, w = self._plant.state
         xt, yt = base_from_h(x, y, psi, a)
         truth = odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xt, yt, psi, u, w)
         return Clock(clock=ns_stamp(stamp)), odom, truth

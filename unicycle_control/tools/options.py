@@ -45,6 +45,10 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
     noise.add_argument("--no-noise", dest="noise", action="store_false", help="no measurement noise (default)")
     parser.add_argument("--seed", type=int, default=None, help="noise seed (default 0)")
     parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default 200)")
+    parser.add_argument("--plant", choices=("model", "physics"), default=None,
+                        help="plant: the paper's model of the case (default) or the MuJoCo base (physics)")
+    parser.add_argument("--physics-preset", choices=P.PHYSICS_PRESETS, default=None,
+                        help="physics base: light (default), heavy or slow_servo (implies --plant physics)")
     parser.add_argument("--params", metavar="FILE", default=None,
                         help="ROS 2 parameters YAML (as under config/); options given here override it")
     parser.add_argument("--json", action="store_true", help="print exactly one JSON object with the indexes on stdout")
@@ -54,16 +58,29 @@ def experiment_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """Node parameters for the options: file (or defaults), then the case and
     the explicit options on top. Raises ParamError for a bad file."""
     params = P.load_params_file(args.params) if args.params else P.all_defaults()
-    return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration)
+    return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration,
+                      plant=args.plant, physics_preset=args.physics_preset)
 
 
 def apply_case(
     params: dict[str, dict[str, Any]], case: int, *, saturation: str | None = None, noise: bool | None = None,
-    seed: int | None = None, duration: float | None = None,
+    seed: int | None = None, duration: float | None = None, plant: str | None = None, physics_preset: str | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Set what the case decides (the plant model) and the given overrides."""
+    """Set what the case decides (the plant model) and the given overrides.
+
+    The plant is the case's model unless ``plant`` is "physics", a
+    ``physics_preset`` is given, or (``plant`` None) the parameters already
+    say ``model: physics``."""
     params = {node: dict(values) for node, values in params.items()}
-    params["robot_sim"]["model"] = CASE_MODEL[case]
+    sim = params["robot_sim"]
+    if physics_preset is not None:
+        if plant == "model":
+            raise P.ParamError("--physics-preset needs the physics plant, not --plant model")
+        sim["physics_preset"] = physics_preset
+        plant = "physics"
+    if plant is None:
+        plant = "physics" if sim["model"] == "physics" else "model"
+    sim["model"] = "physics" if plant == "physics" else CASE_MODEL[case]
     if saturation is not None:
         params["kinematic_controller"]["saturation"] = saturation
         params["dynamic_compensator"]["saturation"] = saturation
