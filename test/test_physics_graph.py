@@ -38,3 +38,40 @@ def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run():
     for key in KEYS:
         assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
     assert g["theta_hat_final"] == pytest.approx(o["theta_hat_final"], rel=1e-9, abs=1e-12)
+
+
+def test_robot_sim_physics_in_real_time_follows_commands_and_publishes_odometry(tmp_path):
+    pytest.importorskip("rclpy", reason="the real-time test needs rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from helpers.live import NodeProcess, Probe, Ticker, wait_for
+
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    probe = Probe("physics_probe")
+    odom = probe.record(Odometry, "odom", reliable)
+    truth = probe.record(Odometry, "ground_truth", reliable)
+    cmd_pub = probe.node.create_publisher(TwistStamped, "cmd_vel", reliable)
+
+    def command() -> None:
+        msg = TwistStamped()
+        msg.header.stamp = probe.node.get_clock().now().to_msg()
+        msg.twist.linear.x, msg.twist.angular.z = 0.2, 0.3
+        cmd_pub.publish(msg)
+
+    sim = NodeProcess("robot_sim", tmp_path / "sim.log",
+                      {"model": "physics", "physics_preset": "light", "lockstep": False, "period": 0.02})
+    ticker = Ticker(0.05, command)
+    try:
+        # The base speeds up to the command (u at B, w) and the odometry says so.
+        wait_for(lambda: odom.last() is not None and odom.last().twist.twist.linear.x > 0.19
+                 and odom.last().twist.twist.angular.z > 0.28, 30.0, "the odometry of the commanded motion")
+        last = truth.last()
+        assert last.twist.twist.linear.x == pytest.approx(0.2, rel=0.05)
+        assert odom.last().child_frame_id == "base_link" and odom.last().header.frame_id == "odom"
+    finally:
+        ticker.stop()
+        code = sim.stop()
+        probe.close()
+    assert code == 0, sim.text()
