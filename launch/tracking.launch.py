@@ -1,39 +1,144 @@
 """ros2 launch unicycle_control tracking.launch.py case:=3 saturation:=sinatan
 
-The experiment of the seed paper as a ROS 2 graph: the same nodes and
-remappings as ``unicycle-run`` (both come from ``unicycle_control.graph``),
-with the params file ``config/case<case>_<saturation>.yaml`` (or
-``params_file:=...``). Lockstep simulated time: ``robot_sim`` is the clock.
+The experiment of the seed paper as a ROS 2 graph, run as ``unicycle-run``
+runs it: the nodes and remappings of ``unicycle_control.graph``, the
+parameters of ``config/case<case>_<saturation>.yaml`` (or ``params_file:=``)
+with the arguments on top, the recorder first, the plant's step 0 only once
+the recorder has matched every publisher; when the plant has done its last
+step the nodes are stopped (SIGINT), then the recorder (the bag complete),
+and ``unicycle-analyze`` prints the indexes of the bag. The launch then ends
+by itself, exit status 0 (1 when a node failed or an argument is bad: one
+line naming the argument and the values it takes).
+
+Everything but the launch actions is decided in
+``unicycle_control.tools.launch_plan`` (tested without the launch packages).
+``ros2 launch unicycle_control tracking.launch.py --show-args`` lists the
+arguments.
 """
-import os
+import shutil
+import signal
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, ExecuteProcess, LogInfo, OpaqueFunction, \
+    RegisterEventHandler
+from launch.event_handlers import OnProcessExit, OnProcessIO
+from launch.events import matches_action
+from launch.events.process import SignalProcess
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.substitutions import ExecutableInPackage
 
-from unicycle_control.graph import graph_nodes, odom_subscribers
+from unicycle_control.graph import recorder_has_matched
+from unicycle_control.tools import launch_plan
+
+PACKAGE = "unicycle_control"
 
 
-def _nodes(context):
-    case = int(LaunchConfiguration("case").perform(context))
-    saturation = LaunchConfiguration("saturation").perform(context)
-    params_file = LaunchConfiguration("params_file").perform(context) or os.path.join(
-        get_package_share_directory("unicycle_control"), "config", f"case{case}_{saturation}.yaml")
-    actions = []
-    for spec in graph_nodes(case):
-        extra = {"wait_for_subscribers": odom_subscribers(case)} if spec.executable == "robot_sim" else {}
-        actions.append(Node(package="unicycle_control", executable=spec.executable, name=spec.name,
-                            parameters=[params_file, extra] if extra else [params_file],
-                            remappings=list(spec.remappings), output="screen"))
-    return actions
+class Run:
+    """The launch actions of one :class:`launch_plan.Plan` and the event
+    callbacks that move it on: gate, end, stop in order, summary."""
+
+    def __init__(self, run, run_dir, params_file):
+        self.run, self.run_dir = run, run_dir
+        self.nodes = {spec.name: Node(package=PACKAGE, executable=spec.executable, name=spec.name,
+                                      parameters=[str(params_file)], remappings=list(spec.remappings),
+                                      output="screen")
+                      for spec in run.nodes}
+        self.recorder = self.nodes["bag_recorder"]
+        self.graph = [n for name, n in self.nodes.items() if name != "bag_recorder"]
+        self.summary = ExecuteProcess(
+            cmd=[ExecutableInPackage(executable="unicycle-analyze", package=PACKAGE), *run.analyze_arguments()],
+            name="unicycle-analyze", output="screen", output_format="{line}")
+        self.names = {id(node): name for name, node in self.nodes.items()}
+        self.recorder_log = ""
+        self.end_log = ""
+        self.gate_open = False
+        self.ending = False
+        self.running = {name for name in self.nodes if name != "bag_recorder"}
+
+    def actions(self):
+        """Everything to do now: the nodes but the gated one, the handlers."""
+        gated = self.nodes[self.run.gated.name]
+        handlers = [
+            OnProcessIO(target_action=self.recorder, on_stdout=self.on_recorder_output,
+                        on_stderr=self.on_recorder_output),
+            OnProcessIO(target_action=self.nodes[self.run.end_node], on_stdout=self.on_end_node_output,
+                        on_stderr=self.on_end_node_output),
+            OnProcessExit(target_action=self.recorder, on_exit=self.on_recorder_exit),
+            OnProcessExit(target_action=self.summary, on_exit=self.on_summary_exit),
+        ] + [OnProcessExit(target_action=n, on_exit=self.on_node_exit) for n in self.graph]
+        return [RegisterEventHandler(h) for h in handlers] + [n for n in self.nodes.values() if n is not gated]
+
+    def on_recorder_output(self, event):
+        """Start the gated node once the recorder matched every gate topic."""
+        if self.gate_open:
+            return None
+        self.recorder_log += event.text.decode(errors="replace")
+        if not recorder_has_matched(self.recorder_log, self.run.gate_topics):
+            return None
+        self.gate_open = True
+        return [LogInfo(msg=f"the recorder matched {', '.join(self.run.gate_topics)}: starting {self.run.gated.name}"),
+                self.nodes[self.run.gated.name]]
+
+    def on_end_node_output(self, event):
+        """The experiment is over: SIGINT to every node but the recorder."""
+        if self.ending:
+            return None
+        self.end_log = self.end_log[-200:] + event.text.decode(errors="replace")  # a line may come in pieces
+        if self.run.end_line not in self.end_log:
+            return None
+        self.ending = True
+        return [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(n)))
+                for n in self.graph]
+
+    def on_node_exit(self, event, context):
+        """Once every node has stopped, stop the recorder (it closes the bag)."""
+        if context.is_shutdown:
+            return None
+        name = self.names[id(event.action)]
+        if event.returncode != 0 or not self.ending:
+            raise RuntimeError(f"{name} exited with status {event.returncode} before the end of the experiment")
+        self.running.discard(name)
+        if self.running:
+            return None
+        return [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(self.recorder)))]
+
+    def on_recorder_exit(self, event, context):
+        """The bag is closed: its params.yaml, then the summary."""
+        if context.is_shutdown:
+            return None
+        if event.returncode != 0 or self.running:
+            raise RuntimeError(f"bag_recorder exited with status {event.returncode} before the end of the experiment")
+        shutil.copyfile(self.run_dir + "/params.yaml", self.run.bag / "params.yaml")
+        said = [LogInfo(msg=f"recorded {self.run.bag}")] if self.run.keep_bag else []
+        return said + [self.summary]
+
+    def on_summary_exit(self, event, context):
+        """The end: remove this run's directory (its params.yaml is in the
+        bag now; the bag itself when it is not kept)."""
+        shutil.rmtree(self.run_dir, ignore_errors=True)
+        if event.returncode != 0 and not context.is_shutdown:
+            raise RuntimeError(f"unicycle-analyze {self.run.bag} exited with status {event.returncode}")
+        return None
+
+
+def _experiment(context):
+    values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in launch_plan.ARGUMENTS}
+    run_dir = tempfile.mkdtemp(prefix="unicycle-launch-")
+    try:
+        run = launch_plan.plan(values, get_package_share_directory(PACKAGE), run_dir)
+    except launch_plan.LaunchArgumentError:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+    params_file = launch_plan.write_params(run, run_dir)
+    return [LogInfo(msg=f"case {run.case}, {'real time' if run.realtime else 'lockstep'}; parameters {params_file}")] \
+        + Run(run, run_dir, params_file).actions()
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        DeclareLaunchArgument("case", default_value="3", description="paper case: 1, 2 or 3"),
-        DeclareLaunchArgument("saturation", default_value="sinatan", description="sinatan or tanh"),
-        DeclareLaunchArgument("params_file", default_value="", description="parameters YAML (default: the case's file)"),
-        OpaqueFunction(function=_nodes),
-    ])
+    return LaunchDescription(
+        [DeclareLaunchArgument(arg.name, default_value=arg.default, description=f"{arg.description} ({arg.allowed})")
+         for arg in launch_plan.ARGUMENTS]
+        + [OpaqueFunction(function=_experiment)])

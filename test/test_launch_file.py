@@ -1,22 +1,126 @@
-"""launch/tracking.launch.py starts what unicycle-run starts.
+"""launch/tracking.launch.py runs what unicycle-run runs.
 
-The ROS `launch` packages are not on PyPI, so the file cannot run here; this
-test loads it with small stand-ins for the four launch classes it uses
-(they only record their arguments) and compares the nodes, remappings and
-parameters files it would start with the launcher's graph."""
+The ROS `launch` packages are not on PyPI, so the launch file cannot run
+here. What it decides without them (arguments, validation, parameters, start
+order, gate, end) is in unicycle_control.tools.launch_plan and is tested
+directly; the launch file itself is loaded with stand-ins for the launch
+classes (they record their arguments) and its event callbacks are driven by
+hand: the nodes of graph.py start with the run's parameters, the plant only
+once the recorder has matched the gate topics, the end of the experiment
+stops the nodes, then the recorder, then the summary runs. The real launch
+was checked by hand with the Jazzy launch/ros2cli sources (README, "The ROS
+way")."""
 from __future__ import annotations
 
 import importlib.util
+import signal
 import sys
+import tempfile
 import types
 from pathlib import Path
 
 import pytest
 
-from unicycle_control.graph import graph_nodes, odom_subscribers
+from unicycle_control import graph as G
+from unicycle_control import params as P
+from unicycle_control.core.simulation import Experiment
+from unicycle_control.tools import launch_plan as L
+from unicycle_control.tools.options import apply_case
 
 ROOT = Path(__file__).resolve().parents[1]
 
+
+# --- launch_plan: arguments and the run they describe -------------------------------------------
+
+@pytest.mark.parametrize("name, text, allowed", [
+    ("case", "4", "1, 2 or 3"), ("case", "x", "1, 2 or 3"), ("saturation", "foo", "sinatan or tanh"),
+    ("noise", "maybe", "true or false"), ("seed", "-1", "an integer >= 0"), ("seed", "1.5", "an integer >= 0"),
+    ("duration", "0", "(0, 1e+06]"), ("duration", "nan", "(0, 1e+06]"), ("duration", "1e7", "(0, 1e+06]"),
+    ("duration", "x", "(0, 1e+06]"), ("realtime", "yes", "true or false"), ("record", "no", "true or false"),
+    ("json", "1", "true or false"), ("params_file", "/no/such/file.yaml", "an existing parameters file"),
+])
+def test_a_bad_argument_is_one_line_naming_it_and_its_values(name, text, allowed):
+    with pytest.raises(L.LaunchArgumentError) as err:
+        L.parse_arguments({name: text})
+    message = str(err.value)
+    assert message.startswith(f"{name}:={text} is not valid: {name} takes ") and allowed in message
+    assert "\n" not in message
+
+
+def test_arguments_convert_and_empty_means_the_parameters_files(tmp_path):
+    values = L.parse_arguments({"case": "1", "saturation": "tanh", "noise": "True", "seed": "7", "duration": "12.5",
+                                "realtime": "false", "record": "FALSE", "bag": str(tmp_path / "new"), "json": "true"})
+    assert values == {"case": 1, "saturation": "tanh", "noise": True, "seed": 7, "duration": 12.5, "realtime": False,
+                      "record": False, "bag": str(tmp_path / "new"), "params_file": None, "json": True}
+    assert L.parse_arguments({})["saturation"] is None and L.parse_arguments({})["case"] == 3
+
+
+def test_every_argument_has_a_description_and_unicycle_runs_options_are_there():
+    names = [a.name for a in L.ARGUMENTS]
+    assert len(set(names)) == len(names)
+    assert {"case", "saturation", "noise", "seed", "duration", "realtime", "record", "bag", "params_file"} <= set(names)
+    for arg in L.ARGUMENTS:
+        assert arg.description and arg.allowed
+        assert arg.default == "" or L.parse_arguments({arg.name: arg.default})[arg.name] is not None
+
+
+def test_an_existing_bag_and_a_bad_parameters_file_are_refused(tmp_path):
+    with pytest.raises(L.LaunchArgumentError, match=r"^bag:=.* takes a path that does not exist yet$"):
+        L.plan({"bag": str(tmp_path)}, ROOT, tmp_path)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("kinematic_controller:\n  ros__parameters:\n    kx: -1.0\n")
+    with pytest.raises(L.LaunchArgumentError, match=rf"^params_file:={bad}: .*kx"):
+        L.plan({"params_file": str(bad)}, ROOT, tmp_path)
+    with pytest.raises(L.LaunchArgumentError, match="^bag:=.*record:=false"):
+        L.plan({"record": "false", "bag": str(tmp_path / "b")}, ROOT, tmp_path)
+
+
+@pytest.mark.parametrize("case", [1, 2, 3])
+@pytest.mark.parametrize("saturation", ["", "tanh"])
+def test_the_launched_experiment_is_unicycle_runs(case, saturation, tmp_path):
+    """The case's config file plus the arguments give the experiment that
+    unicycle-run (and unicycle-sim) build from the parameter table."""
+    run = L.plan({"case": str(case), "saturation": saturation, "bag": str(tmp_path / "bag")}, ROOT, tmp_path)
+    pip_world = apply_case(P.all_defaults(), case, saturation=saturation or None)
+    assert Experiment.from_params(case, run.params) == Experiment.from_params(case, pip_world)
+    assert run.bag == (tmp_path / "bag").resolve() and run.keep_bag
+    assert run.params["bag_recorder"]["bag"] == str(run.bag)
+
+
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_lockstep_plan_gates_the_plant_on_the_recorder(case, tmp_path):
+    run = L.plan({"case": str(case), "record": "false"}, ROOT, tmp_path)
+    assert [n.executable for n in run.nodes] == ["bag_recorder"] + [
+        n.executable for n in G.graph_nodes(case) if n.executable != "robot_sim"] + ["robot_sim"]
+    assert [n.remappings for n in run.nodes[1:]] == [
+        n.remappings for n in G.graph_nodes(case) if n.executable != "robot_sim"] + [()]
+    assert run.gated.executable == "robot_sim" and run.end_node == "robot_sim"
+    assert set(run.gate_topics) >= {"/reference", "/cmd_vel"}
+    sim = run.params["robot_sim"]
+    assert sim["wait_for_subscribers"] == G.odom_subscribers(case) + 1  # the controllers and the recorder
+    assert sim["wait_for_truth_subscribers"] == 1
+    assert all(values["use_sim_time"] for values in run.params.values())
+    assert run.params["bag_recorder"]["log_time"] == "header"
+    assert not run.keep_bag and run.bag == tmp_path.resolve() / "bag"
+
+
+def test_realtime_plan_starts_the_reference_last_and_ends_with_it(tmp_path):
+    run = L.plan({"case": "3", "realtime": "true", "duration": "20", "record": "false"}, ROOT, tmp_path)
+    assert run.gated.executable == "reference_trajectory" and run.end_node == "reference_trajectory"
+    assert run.end_line == G.TRAJECTORY_ENDED
+    assert {"/odom", "/ground_truth"} <= set(run.gate_topics)
+    assert not any(values["use_sim_time"] for values in run.params.values())
+    assert run.params["robot_sim"]["duration"] == 0.0 and run.params["reference_trajectory"]["duration"] == 20.0
+
+
+def test_the_log_lines_the_launch_waits_for_are_the_nodes():
+    nodes = ROOT / "unicycle_control" / "nodes"
+    assert G.PLANT_FINISHED.split(" t = ")[0] in (nodes / "robot_sim.py").read_text()
+    assert G.TRAJECTORY_ENDED.split(" t = ")[0] in (nodes / "reference_trajectory.py").read_text()
+    assert G.RECORDER_MATCHED.split(" {")[0].replace("1", "{count}") in (nodes / "bag_recorder.py").read_text()
+
+
+# --- the launch file, with stand-ins for the launch classes -------------------------------------
 
 class _Recorder:
     def __init__(self, *args, **kwargs):
@@ -25,18 +129,34 @@ class _Recorder:
 
 class _Config(_Recorder):
     def perform(self, context):
-        return context[self.args[0]]
+        return context.get(self.args[0], "")
+
+
+class _Event:
+    def __init__(self, action=None, text="", returncode=0):
+        self.action, self.text, self.returncode = action, text.encode(), returncode
+
+
+class _Context:
+    is_shutdown = False
 
 
 @pytest.fixture
-def launch_module(monkeypatch):
+def launch_module(monkeypatch, tmp_path):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the run's directory
     fakes = {
         "launch": types.SimpleNamespace(LaunchDescription=_Recorder),
-        "launch.actions": types.SimpleNamespace(DeclareLaunchArgument=_Recorder, OpaqueFunction=_Recorder),
+        "launch.actions": types.SimpleNamespace(**{n: type(n, (_Recorder,), {}) for n in (
+            "DeclareLaunchArgument", "EmitEvent", "ExecuteProcess", "LogInfo", "OpaqueFunction",
+            "RegisterEventHandler")}),
+        "launch.event_handlers": types.SimpleNamespace(OnProcessExit=_Recorder, OnProcessIO=_Recorder),
+        "launch.events": types.SimpleNamespace(matches_action=lambda action: ("matches", action)),
+        "launch.events.process": types.SimpleNamespace(SignalProcess=_Recorder),
         "launch.substitutions": types.SimpleNamespace(LaunchConfiguration=_Config),
         "launch_ros": types.SimpleNamespace(),
-        "launch_ros.actions": types.SimpleNamespace(Node=_Recorder),
-        "ament_index_python.packages": types.SimpleNamespace(get_package_share_directory=lambda pkg: f"/share/{pkg}"),
+        "launch_ros.actions": types.SimpleNamespace(Node=type("Node", (_Recorder,), {})),
+        "launch_ros.substitutions": types.SimpleNamespace(ExecutableInPackage=_Recorder),
+        "ament_index_python.packages": types.SimpleNamespace(get_package_share_directory=lambda pkg: str(ROOT)),
     }
     for name, module in fakes.items():
         monkeypatch.setitem(sys.modules, name, module)
@@ -46,19 +166,83 @@ def launch_module(monkeypatch):
     return module
 
 
-@pytest.mark.parametrize("case", [1, 2, 3])
-def test_launch_file_starts_the_launchers_nodes_with_the_cases_params(launch_module, case):
+def _of(actions, kind):
+    return [a for a in actions if type(a).__name__ == kind]
+
+
+def test_launch_file_declares_every_argument_with_its_values(launch_module):
     description = launch_module.generate_launch_description()
-    declared = {a.args[0]: a.kwargs["default_value"] for a in description.args[0] if "default_value" in a.kwargs}
-    assert declared == {"case": "3", "saturation": "sinatan", "params_file": ""}
-    opaque = description.args[0][-1]
-    nodes = opaque.kwargs["function"]({"case": str(case), "saturation": "tanh", "params_file": ""})
-    expected = graph_nodes(case)
-    assert [n.kwargs["executable"] for n in nodes] == [s.executable for s in expected]
-    assert [n.kwargs["name"] for n in nodes] == [s.name for s in expected]
-    assert [n.kwargs["remappings"] for n in nodes] == [list(s.remappings) for s in expected]
-    for node in nodes:
-        assert node.kwargs["parameters"][0] == f"/share/unicycle_control/config/case{case}_tanh.yaml"
-        assert (ROOT / "config" / f"case{case}_tanh.yaml").exists()
-    sim = [n for n in nodes if n.kwargs["executable"] == "robot_sim"][0]
-    assert sim.kwargs["parameters"][1] == {"wait_for_subscribers": odom_subscribers(case)}
+    declared = _of(description.args[0], "DeclareLaunchArgument")
+    assert [(d.args[0], d.kwargs["default_value"]) for d in declared] == [(a.name, a.default) for a in L.ARGUMENTS]
+    for d, arg in zip(declared, L.ARGUMENTS):
+        assert arg.description in d.kwargs["description"] and arg.allowed in d.kwargs["description"]
+
+
+def test_a_bad_argument_ends_the_launch_before_any_node(launch_module):
+    opaque = launch_module.generate_launch_description().args[0][-1]
+    with pytest.raises(L.LaunchArgumentError, match="^case:=4 is not valid: case takes 1, 2 or 3$"):
+        opaque.kwargs["function"]({"case": "4"})
+
+
+@pytest.mark.parametrize("case", [1, 3])
+def test_launch_file_runs_the_experiment_to_its_end(launch_module, case, tmp_path):
+    opaque = launch_module.generate_launch_description().args[0][-1]
+    actions = opaque.kwargs["function"]({"case": str(case), "bag": str(tmp_path / "bag"), "json": "true"})
+    handlers = [r.args[0] for r in _of(actions, "RegisterEventHandler")]
+    started = _of(actions, "Node")
+    expected = G.start_order(case, realtime=False, recorder=True)
+    assert [n.kwargs["executable"] for n in started] == [s.executable for s in expected[:-1]]
+    assert [n.kwargs["name"] for n in started] == [s.name for s in expected[:-1]]
+    assert [n.kwargs["remappings"] for n in started] == [list(s.remappings) for s in expected[:-1]]
+    params_file = Path(started[0].kwargs["parameters"][0])
+    assert all(n.kwargs["parameters"] == [str(params_file)] for n in started)
+    params = P.load_params_file(params_file)
+    assert params["robot_sim"]["wait_for_subscribers"] == G.odom_subscribers(case) + 1
+    assert params["bag_recorder"]["bag"] == str((tmp_path / "bag").resolve())
+
+    def handler(kind, executable):
+        return [h for h in handlers if h.kwargs["target_action"].kwargs.get("executable", h.kwargs[
+            "target_action"].kwargs.get("name")) == executable and kind in h.kwargs][0].kwargs[kind]
+
+    recorder = started[0]
+    on_recorder = handler("on_stderr", "bag_recorder")
+    topics = G.recorder_gate_topics(case)
+    for t in topics[:-1]:  # the plant waits ...
+        assert on_recorder(_Event(recorder, f"[bag_recorder]: matched 1 publisher(s) on {t} (type)\n")) is None
+    gate = on_recorder(_Event(recorder, f"matched 1 publisher(s) on {topics[-1]} (type)\n"))
+    plant = _of(gate, "Node")
+    assert [n.kwargs["executable"] for n in plant] == ["robot_sim"]  # ... for the recorder's last match
+    assert on_recorder(_Event(recorder, "anything")) is None  # and starts once
+
+    on_plant = handler("on_stderr", "robot_sim")
+    assert on_plant(_Event(plant[0], "[robot_sim]: step 5")) is None
+    stops = on_plant(_Event(plant[0], "[robot_sim]: experiment finished at t = 200 s (2000 steps)\n"))
+    graph_nodes = started[1:] + plant
+    assert [s.kwargs["event"].kwargs["signal_number"] for s in stops] == [signal.SIGINT] * len(graph_nodes)
+    assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stops] == graph_nodes
+
+    on_exit = handler("on_exit", "robot_sim")
+    for node in graph_nodes[:-1]:
+        assert on_exit(_Event(node), _Context()) is None
+    stop_recorder = on_exit(_Event(graph_nodes[-1]), _Context())
+    assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stop_recorder] == [recorder]  # last down
+
+    (tmp_path / "bag").mkdir()  # as the recorder leaves it
+    summary = _of(handler("on_exit", "bag_recorder")(_Event(recorder), _Context()), "ExecuteProcess")
+    assert (tmp_path / "bag" / "params.yaml").read_text() == params_file.read_text()
+    cmd = summary[0].kwargs["cmd"]
+    assert cmd[0].kwargs == {"executable": "unicycle-analyze", "package": "unicycle_control"}
+    assert cmd[1:] == [str((tmp_path / "bag").resolve()), "--json"]
+
+
+def test_a_node_that_fails_ends_the_launch_with_an_error(launch_module, tmp_path):
+    opaque = launch_module.generate_launch_description().args[0][-1]
+    actions = opaque.kwargs["function"]({"case": "2", "record": "false"})
+    exits = [r.args[0].kwargs["on_exit"] for r in _of(actions, "RegisterEventHandler")
+             if "on_exit" in r.args[0].kwargs and r.args[0].kwargs["target_action"].kwargs.get("executable") == "kinematic_controller"]
+    node = [n for n in _of(actions, "Node") if n.kwargs["executable"] == "kinematic_controller"][0]
+    with pytest.raises(RuntimeError, match="^kinematic_controller exited with status 1 before the end"):
+        exits[0](_Event(node, returncode=1), _Context())
+    stopping = _Context()
+    stopping.is_shutdown = True  # Ctrl-C: launch stops everything, no error of ours
+    assert exits[0](_Event(node, returncode=0), stopping) is None

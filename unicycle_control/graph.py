@@ -4,6 +4,9 @@ import it, so the two start the same nodes with the same remappings."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+from . import params as P
 
 
 @dataclass(frozen=True)
@@ -36,3 +39,68 @@ def graph_nodes(case: int) -> list[NodeSpec]:
 def odom_subscribers(case: int) -> int:
     """How many graph nodes subscribe ``odom`` (robot_sim waits for them)."""
     return 2 if case == 3 else 1
+
+
+# What the recorder logs once its subscription on ``topic`` has matched a
+# publisher (nodes/bag_recorder.py): a message sent before that line cannot
+# be in the bag.
+RECORDER_MATCHED = "matched 1 publisher(s) on {topic} "
+
+# The plant logs this once the last step of a lockstep run is done; the
+# reference logs TRAJECTORY_ENDED at the end of its duration (real time).
+PLANT_FINISHED = "experiment finished at t = "
+TRAJECTORY_ENDED = "trajectory ended at t = "
+
+
+def recorder_gate_topics(case: int, *, realtime: bool = False) -> tuple[str, ...]:
+    """Topics whose publishers the recorder must have matched before the run
+    may start. Lockstep: the controllers' outputs, before ``robot_sim`` starts
+    (its own topics are gated by its ``wait_for_*`` counts). Real time: also
+    the plant's, before ``reference_trajectory`` starts (its t = 0)."""
+    topics = ("/cmd_vel",) + (("/cmd_vel_desired", "/theta_hat") if case == 3 else ())
+    return ("/odom", "/ground_truth") + topics if realtime else ("/reference",) + topics
+
+
+def recorder_has_matched(log_text: str, topics: tuple[str, ...]) -> bool:
+    """True when the recorder's log shows a matched publisher on every topic."""
+    return all(RECORDER_MATCHED.format(topic=t) in log_text for t in topics)
+
+
+def gated_node(*, realtime: bool) -> str:
+    """The node started only once the recorder has matched the gate topics:
+    the clock (robot_sim) in lockstep, the reference's t = 0 in real time."""
+    return "reference_trajectory" if realtime else "robot_sim"
+
+
+def start_order(case: int, *, realtime: bool, recorder: bool) -> list[NodeSpec]:
+    """Every node of the run in start order: the recorder first (last down),
+    the gated node (:func:`gated_node`) last."""
+    nodes = graph_nodes(case)
+    last = gated_node(realtime=realtime)
+    nodes = [n for n in nodes if n.executable != last] + [n for n in nodes if n.executable == last]
+    return ([NodeSpec("bag_recorder")] if recorder else []) + nodes
+
+
+def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bool, recorder: bool,
+                   monitor: bool) -> dict[str, dict[str, Any]]:
+    """Set, in place, what a run of the graph needs on top of the user's
+    parameters: the time mode of every node, and the counts the plant (and in
+    real time the reference) wait for before the first step, so that nothing
+    of the run is sent before everyone listens. ``monitor``: a launcher's own
+    node subscribes ``ground_truth`` and ``reference`` (unicycle-run's)."""
+    P.set_lockstep(params, not realtime)
+    sim = params["robot_sim"]
+    sim["wait_for_subscribers"] = odom_subscribers(case) + recorder  # odom: the controllers, the recorder
+    sim["wait_for_truth_subscribers"] = monitor + recorder
+    if not realtime:
+        # /clock: the time source of every node (all use sim time), plus the
+        # reference's own subscription and the recorder's.
+        sim["wait_for_clock_subscribers"] = len(graph_nodes(case)) + 1 + 2 * recorder
+    if recorder:
+        # Lockstep: log each message at its step time (receive times on sim
+        # time lag a few steps behind).
+        params["bag_recorder"]["log_time"] = "receive" if realtime else "header"
+    if realtime:
+        params["reference_trajectory"]["wait_for_subscribers"] = 1 + monitor + recorder
+        sim["duration"] = 0.0  # runs until stopped: the launcher ends the experiment
+    return params

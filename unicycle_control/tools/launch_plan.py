@@ -1,0 +1,206 @@
+"""What ``launch/tracking.launch.py`` runs, without the launch packages.
+
+The launch file declares :data:`ARGUMENTS`, hands their values to
+:func:`plan`, and turns the :class:`Plan` into launch actions; everything
+that can be decided without ``launch`` is decided here, so that it is
+tested directly (the launch packages are not on PyPI) and is the same as
+``unicycle-run``: the options, their validation, the parameters of the run
+(:func:`unicycle_control.graph.run_parameters`), the start order, the
+recorder gate and the end of the experiment.
+
+A bad value raises :class:`LaunchArgumentError` with one line that names the
+argument and the values it takes; launch prints it as ``Caught exception in
+launch (see debug for traceback): <line>`` and exits with status 1.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from .. import graph as G
+from .. import params as P
+from ..core.saturation import SATURATIONS
+from ..core.simulation import CASES
+from .options import apply_case
+
+MAX_DURATION = 1e6  # [s] the parameter table's bound on duration
+
+
+class LaunchArgumentError(ValueError):
+    """A launch argument with a value it does not take (one-line message)."""
+
+
+def _bool(text: str) -> bool:
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    raise ValueError
+
+
+def _case(text: str) -> int:
+    if text in {str(c) for c in CASES}:
+        return int(text)
+    raise ValueError
+
+
+def _saturation(text: str) -> str:
+    if text in SATURATIONS:
+        return text
+    raise ValueError
+
+
+def _seed(text: str) -> int:
+    if text.isdigit():
+        return int(text)
+    raise ValueError
+
+
+def _duration(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and 0.0 < value <= MAX_DURATION):
+        raise ValueError
+    return value
+
+
+def _params_file(text: str) -> str:
+    if Path(text).is_file():
+        return text
+    raise ValueError
+
+
+def _bag(text: str) -> str:
+    if not Path(text).exists():
+        return text
+    raise ValueError
+
+
+@dataclass(frozen=True)
+class Argument:
+    """One launch argument: ``''`` as a value means "not given" (the
+    parameters file decides), otherwise ``parse`` converts the text or raises
+    ValueError, and the error names ``allowed``."""
+
+    name: str
+    default: str
+    description: str
+    allowed: str
+    parse: Callable[[str], Any]
+
+
+ARGUMENTS: tuple[Argument, ...] = (
+    Argument("case", "3", "paper case: 1 kinematic model only, 2 with dynamics, 3 with adaptive compensation",
+             "1, 2 or 3", _case),
+    Argument("saturation", "", "saturation of eq. 7 and of T(): sinatan (the paper's) or tanh ([16]); "
+             "empty: the parameters file's (sinatan in config/)", "sinatan or tanh", _saturation),
+    Argument("noise", "", "add the reference model's measurement noise (seeded): true or false; empty: the "
+             "parameters file's (false in config/)", "true or false", _bool),
+    Argument("seed", "", "noise seed; empty: the parameters file's (0 in config/)", "an integer >= 0", _seed),
+    Argument("duration", "", "simulated seconds; empty: the parameters file's (200 in config/)",
+             f"a number of seconds in (0, {MAX_DURATION:g}]", _duration),
+    Argument("realtime", "false", "true: wall clock as on a robot; false: lockstep simulated time (reproduces "
+             "unicycle-sim)", "true or false", _bool),
+    Argument("record", "true", "keep the run's bag (false: it is recorded to a temporary directory for the "
+             "summary and removed)", "true or false", _bool),
+    Argument("bag", "", "bag directory to create (default bags/<date-time>); never overwritten",
+             "a path that does not exist yet", _bag),
+    Argument("params_file", "", "ROS 2 parameters YAML (default: config/case<case>_<saturation>.yaml of the "
+             "package); the arguments above override it", "an existing parameters file", _params_file),
+    Argument("json", "false", "print the summary as one JSON object (as unicycle-analyze --json) instead of "
+             "the table", "true or false", _bool),
+)
+
+
+def parse_arguments(values: Mapping[str, str]) -> dict[str, Any]:
+    """The launch arguments' text (``{name: text}``, every argument of
+    :data:`ARGUMENTS`) converted; ``None`` for one left empty. Raises
+    LaunchArgumentError naming the first bad one and what it takes."""
+    out: dict[str, Any] = {}
+    for arg in ARGUMENTS:
+        text = values.get(arg.name, arg.default).strip()
+        if text == "":
+            out[arg.name] = None
+            continue
+        try:
+            out[arg.name] = arg.parse(text)
+        except ValueError:
+            raise LaunchArgumentError(f"{arg.name}:={text} is not valid: {arg.name} takes {arg.allowed}") from None
+    return out
+
+
+@dataclass
+class Plan:
+    """A run of the experiment as the launch file starts it."""
+
+    case: int
+    realtime: bool
+    params: dict[str, dict[str, Any]]  # every node's parameters: the run's params.yaml
+    nodes: list[G.NodeSpec]  # start order; the last one waits for the gate
+    gate_topics: tuple[str, ...]  # the recorder must log a match on each before the last node starts
+    end_node: str  # whose log line ``end_line`` means the experiment is over
+    end_line: str
+    bag: Path  # where the recorder writes (a temporary directory when not kept)
+    keep_bag: bool
+    json: bool
+
+    @property
+    def gated(self) -> G.NodeSpec:
+        return self.nodes[-1]
+
+    def analyze_arguments(self) -> list[str]:
+        """Arguments of ``unicycle-analyze`` for the summary at the end."""
+        return [str(self.bag)] + (["--json"] if self.json else [])
+
+
+def default_params_file(share_dir: str | Path, case: int, saturation: str | None) -> Path:
+    """The package's parameters file of the case (``config/case3_sinatan.yaml``)."""
+    return Path(share_dir) / "config" / f"case{case}_{saturation or 'sinatan'}.yaml"
+
+
+def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, *, now: float | None = None) -> Plan:
+    """The run the launch arguments ``values`` describe (``share_dir``: the
+    package's share directory, for its config files; ``run_dir``: a directory
+    of this run, for the bag that is not kept). Raises
+    LaunchArgumentError with one line for a bad value or parameters file."""
+    args = parse_arguments(values)
+    case, realtime = args["case"], bool(args["realtime"])
+    source = args["params_file"] or default_params_file(share_dir, case, args["saturation"])
+    try:
+        params = P.load_params_file(source)
+        params = apply_case(params, case, saturation=args["saturation"], noise=args["noise"], seed=args["seed"],
+                            duration=args["duration"])
+        from ..core.simulation import Experiment
+
+        Experiment.from_params(case, params)  # the checks of unicycle-sim and unicycle-run
+    except (P.ParamError, ValueError) as exc:
+        raise LaunchArgumentError(f"params_file:={source}: {exc}") from None
+    if realtime and params["robot_sim"]["duration"] <= 0:
+        raise LaunchArgumentError("duration: realtime:=true takes a duration > 0 s")
+    keep = args["record"] is not False
+    if not keep and args["bag"]:
+        raise LaunchArgumentError(f"bag:={args['bag']} is not valid with record:=false: bag takes a path only "
+                                  "when the bag is kept")
+    if keep:
+        bag = Path(args["bag"] or Path("bags") / time.strftime("%Y%m%d-%H%M%S", time.localtime(now))).resolve()
+        if bag.exists():  # the default name of a run in the same second
+            raise LaunchArgumentError(f"bag:={bag} is not valid: bag takes a path that does not exist yet")
+    else:
+        bag = Path(run_dir).resolve() / "bag"
+    G.run_parameters(params, case, realtime=realtime, recorder=True, monitor=False)
+    params["bag_recorder"]["bag"] = str(bag)
+    return Plan(case=case, realtime=realtime, params=params,
+                nodes=G.start_order(case, realtime=realtime, recorder=True),
+                gate_topics=G.recorder_gate_topics(case, realtime=realtime),
+                end_node="reference_trajectory" if realtime else "robot_sim",
+                end_line=G.TRAJECTORY_ENDED if realtime else G.PLANT_FINISHED,
+                bag=bag, keep_bag=keep, json=bool(args["json"]))
+
+
+def write_params(run: Plan, directory: str | Path) -> Path:
+    """The run's parameters file ``params.yaml`` (every node's section), as
+    unicycle-run writes it; copied into the bag once the recorder closed it."""
+    path = Path(directory) / "params.yaml"
+    path.write_text(P.render_params_yaml({n: run.params[n] for n in P.NODES if n in run.params},
+                                         header="Parameters of this run, written by tracking.launch.py."))
+    return path
