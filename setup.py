@@ -21,12 +21,15 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/config/paths", sorted(glob("config/paths/*"))),
         ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
     ],
     python_requires=">=3.10",
     # Versions that install together from PyPI on Python 3.11 (see README).
     install_requires=[
         "numpy>=1.24,<3",
+        "scipy>=1.10,<2",
+        "toppra>=0.6,<0.7",  # time parameterisation of paths (core/path.py)
         "PyYAML>=6",
         "matplotlib>=3.7,<4",
         "mcap>=1.1,<2",

@@ -19,6 +19,13 @@ reference_trajectory:
     line_velocity: [0.0, 0.25]
     point: [1.0, -2.0]
     frame_id: odom
+    waypoints: ''
+    corner_tolerance: 0.2
+    limit_margin: 0.8
+    u_max: 0.75
+    w_max: 1.745
+    du_max: 0.3
+    dw_max: 1.745
     wait_for_subscribers: 0
     time_origin: 0.0
     use_sim_time: true

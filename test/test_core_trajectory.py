@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from unicycle_control.core.trajectory import TRAJECTORIES, Trajectory
+from unicycle_control.core.trajectory import BUILT_IN, Trajectory
 
 # Times inside one piece of every trajectory (the circle's radius steps at 60 s, 120 s, ...).
 TIMES = (0.7, 3.3, 17.0, 41.2, 75.5, 119.0)
@@ -19,7 +19,7 @@ def numeric_derivatives(traj: Trajectory, t: float, h: float = 1e-4):
     return vel, acc
 
 
-@pytest.mark.parametrize("kind", TRAJECTORIES)
+@pytest.mark.parametrize("kind", BUILT_IN)
 @pytest.mark.parametrize("t", TIMES)
 def test_analytic_velocity_and_acceleration_match_numerical_derivatives(kind, t):
     traj = Trajectory(kind=kind)
@@ -64,7 +64,7 @@ def test_line_and_fixed_point():
     assert tuple(point.sample(12.0)) == (1.0, -2.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("kind", TRAJECTORIES)
+@pytest.mark.parametrize("kind", BUILT_IN)
 def test_before_start_time_the_reference_holds_its_first_point_at_rest(kind):
     traj = Trajectory(kind=kind, start_time=5.0)
     first = Trajectory(kind=kind).sample(0.0)
@@ -86,7 +86,7 @@ def test_after_end_time_the_reference_holds_its_last_point_with_zero_velocity(ki
     assert traj.sample(12.0).vxd == pytest.approx(Trajectory(kind=kind).sample(10.0).vxd), "moving up to end_time"
 
 
-@pytest.mark.parametrize("kind", TRAJECTORIES)
+@pytest.mark.parametrize("kind", BUILT_IN)
 def test_offset_shifts_the_position_only(kind):
     plain, shifted = Trajectory(kind=kind), Trajectory(kind=kind, offset=(0.5, -1.5))
     for t in TIMES:

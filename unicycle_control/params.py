@@ -170,7 +170,7 @@ def _limits(prefix_desc: str) -> tuple[ParamSpec, ...]:
 NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
     "reference_trajectory": (
         _PERIOD, _DURATION, _LOCKSTEP,
-        _p("trajectory", "figure_eight", "Reference kind.", choices=TRAJECTORIES),
+        _p("trajectory", "figure_eight", "Reference kind: a built-in curve, 'waypoints' (a file, see waypoints) or 'path' (nav_msgs/Path on the topic path; ROS only).", choices=(*TRAJECTORIES, "path")),
         _p("radius", 1.0, "r of the figure eight and of the circle.", "m", min=0.0, min_exclusive=True, max=1e4),
         _p("omega", 0.25, "W, angular frequency of the figure eight and circle.", "rad/s", min=-100.0, max=100.0),
         _p("start_time", 0.0, "Time at which the trajectory's t = 0 is; before it the reference holds its first point.", "s", min=0.0, max=1e9),
@@ -181,6 +181,10 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("line_velocity", [0.0, 0.25], "Line only: velocity (vx, vy).", "m/s", length=2),
         _p("point", [1.0, -2.0], "Fixed point only: (x, y).", "m", length=2),
         _p("frame_id", "odom", "Frame of the reference and of the path."),
+        _p("waypoints", "", "Waypoints only: CSV (header x,y or t,x,y) or YAML file of the path of h; timed points are followed as given, untimed ones timed within the limits below."),
+        _p("corner_tolerance", 0.2, "Waypoints and path: largest distance by which the smooth curve may cut a corner of the untimed points.", "m", min=0.0, min_exclusive=True, max=100.0),
+        _p("limit_margin", 0.8, "Waypoints and path: fraction of each limit the timing may use (the rest is left to the controller's corrections).", "", min=0.0, min_exclusive=True, max=1.0),
+        *_limits("Waypoints and path: the robot's"),
         _p("wait_for_subscribers", 0, "Real time without time_origin: t = 0 is the first tick at which reference has this many subscribers (the launcher sets it).", "", min=0, max=1000),
         _TIME_ORIGIN,
     ),

@@ -29,6 +29,7 @@ from .kinematic import KinematicGains, kinematic_control
 from .metrics import performance_indexes
 from .model import BatchStepper, Limits, PlantState, RobotParams, make_plant
 from .noise import MeasurementNoise
+from .path import path_from_params
 from .trajectory import Trajectory
 
 CASES = (1, 2, 3)
@@ -88,7 +89,7 @@ class Experiment:
                 start_time=ref["start_time"], offset=tuple(ref["offset"]),
                 radius_step=ref["radius_step"], radius_step_period=ref["radius_step_period"],
                 line_start=tuple(ref["line_start"]), line_velocity=tuple(ref["line_velocity"]),
-                point=tuple(ref["point"]),
+                point=tuple(ref["point"]), path=path_from_params(ref) if ref["trajectory"] in ("waypoints", "path") else None,
             ),
             kinematic=KinematicGains(kx=kin["kx"], ky=kin["ky"], lx=kin["lx"], ly=kin["ly"], a=kin["a"], saturation=kin["saturation"]),
             compensator=CompensatorGains(

@@ -12,14 +12,18 @@ Kinds (the published model's types):
                   ``radius_step`` every ``radius_step_period`` seconds
     line          xd = x0 + vx t,    yd = y0 + vy t           (x0=1, vy=0.25)
     fixed_point   xd = px, yd = py                             ((1, -2))
+    waypoints     a path of h (``path``: a core.path TimedPath, e.g. waypoints
+                  timed within the robot's limits, see core/path.py)
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-TRAJECTORIES = ("figure_eight", "circle", "line", "fixed_point")
+#: The curves defined by their parameters alone (``waypoints`` also needs a path).
+BUILT_IN = ("figure_eight", "circle", "line", "fixed_point")
+TRAJECTORIES = (*BUILT_IN, "waypoints")
 
 
 class RefSample(NamedTuple):
@@ -46,6 +50,7 @@ class Trajectory:
     line_start: tuple[float, float] = (1.0, 0.0)  # [m]
     line_velocity: tuple[float, float] = (0.0, 0.25)  # [m/s]
     point: tuple[float, float] = (1.0, -2.0)  # [m]
+    path: Any = None  # waypoints only: a core.path TimedPath (sample(tau) -> RefSample)
 
     def __post_init__(self) -> None:
         if self.kind not in TRAJECTORIES:
@@ -58,6 +63,8 @@ class Trajectory:
             raise ValueError("radius_step_period must be positive")
         if self.end_time < self.start_time:
             raise ValueError("end_time must not be before start_time")
+        if self.kind == "waypoints" and self.path is None:
+            raise ValueError("trajectory 'waypoints' needs a path (a waypoints file)")
 
     def sample(self, t: float) -> RefSample:
         """Desired position, velocity and acceleration of h at time ``t`` [s]."""
@@ -82,6 +89,8 @@ class Trajectory:
             r = max(r, 0.0)
             s1, c1 = math.sin(W * tau), math.cos(W * tau)
             ref = (r * s1, r * (1.0 - c1), r * W * c1, r * W * s1, -r * W * W * s1, r * W * W * c1)
+        elif kind == "waypoints":
+            ref = self.path.sample(tau)
         elif kind == "line":
             (x0, y0), (vx, vy) = self.line_start, self.line_velocity
             ref = (x0 + vx * tau, y0 + vy * tau, vx, vy, 0.0, 0.0)

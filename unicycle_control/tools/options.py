@@ -9,6 +9,7 @@ from typing import Any, NoReturn
 from .. import params as P
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASE_MODEL, CASES
+from ..core.trajectory import TRAJECTORIES
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -49,6 +50,11 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
                         help="plant: the paper's model of the case (default) or the MuJoCo base (physics)")
     parser.add_argument("--physics-preset", choices=P.PHYSICS_PRESETS, default=None,
                         help="physics base: light (default), heavy or slow_servo (implies --plant physics)")
+    parser.add_argument("--trajectory", choices=TRAJECTORIES, default=None,
+                        help="reference of h: a built-in curve (default figure_eight) or waypoints (with --waypoints)")
+    parser.add_argument("--waypoints", metavar="FILE", default=None,
+                        help="CSV (header x,y or t,x,y) or YAML path of h; untimed points are timed within the robot's limits "
+                             "(implies --trajectory waypoints; see config/paths/)")
     parser.add_argument("--params", metavar="FILE", default=None,
                         help="ROS 2 parameters YAML (as under config/); options given here override it")
     parser.add_argument("--json", action="store_true", help="print exactly one JSON object with the indexes on stdout")
@@ -58,6 +64,11 @@ def experiment_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """Node parameters for the options: file (or defaults), then the case and
     the explicit options on top. Raises ParamError for a bad file."""
     params = P.load_params_file(args.params) if args.params else P.all_defaults()
+    ref = params["reference_trajectory"] = dict(params["reference_trajectory"])
+    if args.waypoints is not None:
+        ref["waypoints"], ref["trajectory"] = args.waypoints, "waypoints"
+    if args.trajectory is not None:
+        ref["trajectory"] = args.trajectory
     return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration,
                       plant=args.plant, physics_preset=args.physics_preset)
 

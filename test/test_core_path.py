@@ -1,0 +1,179 @@
+"""Paths of h from waypoints (core/path.py): reading, rounding, timing within
+the limits, timed points, replacing a path while it is followed."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from unicycle_control.core.model import Limits
+from unicycle_control.core.path import (
+    CurveTiming, PathError, curvature, limit_usage, load_path, read_waypoints, replace_path, round_corners,
+    time_curve, timed_points,
+)
+from unicycle_control.core.simulation import Experiment, simulate
+from unicycle_control.core.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / "config" / "paths").glob("*"))
+LIMITS = Limits()
+SQUARE = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]])
+
+
+def sampled(path, period=0.05):
+    t = np.arange(0.0, path.duration + period, period)
+    return t, np.array([path.sample(x) for x in t])
+
+
+def write(tmp_path, name, text):
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+def test_csv_with_header_x_y_and_t_x_y_is_read_as_is(tmp_path):
+    t, xy = read_waypoints(write(tmp_path, "p.csv", "x,y\n0,0\n1,0\n1,1\n"))
+    assert t is None and xy.tolist() == [[0, 0], [1, 0], [1, 1]]
+    t, xy = read_waypoints(write(tmp_path, "q.csv", "t,x,y\n0,0,0\n2,1,0\n"))
+    assert t.tolist() == [0, 2] and xy.tolist() == [[0, 0], [1, 0]]
+
+
+def test_yaml_rows_and_mappings_are_read(tmp_path):
+    _, xy = read_waypoints(write(tmp_path, "p.yaml", "points:\n  - {x: 0, y: 0}\n  - {x: 2, y: 1}\n"))
+    assert xy.tolist() == [[0, 0], [2, 1]]
+    t, xy = read_waypoints(write(tmp_path, "q.yml", "- [0, 0, 0]\n- [1, 1, 0]\n"))
+    assert t.tolist() == [0, 1] and xy.tolist() == [[0, 0], [1, 0]]
+
+
+@pytest.mark.parametrize("name, text, words", [
+    ("one.csv", "x,y\n1,2\n", "at least two points"),
+    ("nan.csv", "x,y\n0,0\nnan,1\n2,2\n", "point 2 is not a finite number"),
+    ("dup.csv", "x,y\n0,0\n1,1\n1,1\n", "points 2 and 3 are the same point"),
+    ("header.csv", "a,b\n0,0\n1,1\n", "header must be x,y or t,x,y"),
+    ("time.csv", "t,x,y\n0,0,0\n0,1,1\n", "times must increase"),
+    ("bad.yaml", "points: [[0, 0], [1]]\n", "every point must be"),
+    ("text.csv", "x,y\n0,0\n1,a\n", "every point must hold the numbers"),
+])
+def test_bad_waypoints_are_refused_with_one_line(tmp_path, name, text, words):
+    with pytest.raises(PathError) as info:
+        read_waypoints(write(tmp_path, name, text))
+    assert words in str(info.value) and "\n" not in str(info.value)
+
+
+def test_unreadable_file_is_refused_with_one_line(tmp_path):
+    with pytest.raises(PathError, match="cannot read waypoints file"):
+        read_waypoints(tmp_path / "missing.csv")
+
+
+def test_curve_passes_through_the_ends_and_within_the_tolerance_of_every_corner():
+    for tol in (0.05, 0.2):
+        curve = round_corners(SQUARE, tol)
+        s = np.linspace(curve.s0, curve.s1, 20001)
+        pts = curve(s)
+        assert np.allclose(pts[0], SQUARE[0], atol=1e-9) and np.allclose(pts[-1], SQUARE[-1], atol=1e-9)
+        for corner in SQUARE[1:-1]:
+            gap = np.hypot(*(pts - corner).T).min()
+            assert tol * 0.9 < gap <= tol * 1.001, (tol, corner, gap)
+        speed, _, _ = curvature(curve, s)
+        assert np.allclose(speed, 1.0, atol=1e-3), "parameterised by arc length"
+
+
+def test_curvature_is_continuous():
+    curve = round_corners(SQUARE, 0.2)
+    s = np.linspace(curve.s0, curve.s1, 40001)
+    _, kappa, _ = curvature(curve, s)
+    assert np.abs(np.diff(kappa)).max() < 0.01  # steps of 0.2 mm: no jump anywhere
+    assert abs(kappa[0]) < 1e-3 and abs(kappa[-1]) < 1e-3
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.name)
+def test_examples_are_timed_from_rest_to_rest_within_the_limits(example):
+    path = load_path(example, LIMITS, 0.8, 0.2)
+    t, ref = sampled(path, 0.1)
+    assert np.hypot(*ref[0, 2:4]) == 0.0 and np.hypot(*ref[-1, 2:4]) == 0.0
+    usage = limit_usage(t, *ref[:, 2:].T, LIMITS, 0.2)
+    for name in ("u_max", "w_max", "du_max", "dw_max"):
+        assert usage[name] <= 1.0, (example.name, name, usage[name])
+    assert usage["u_max"] > 0.75, "the timing uses the speed the margin allows"
+
+
+def test_published_velocity_and_acceleration_are_the_derivatives_of_the_position():
+    path = time_curve(round_corners(SQUARE, 0.2), LIMITS, 0.8)
+    dt = 1e-4
+    for tau in np.linspace(0.3, path.duration - 0.3, 37):
+        a, b = path.sample(tau - dt), path.sample(tau + dt)
+        mid = path.sample(tau)
+        assert math.hypot((b.xd - a.xd) / (2 * dt) - mid.vxd, (b.yd - a.yd) / (2 * dt) - mid.vyd) < 1e-4
+        assert math.hypot((b.vxd - a.vxd) / (2 * dt) - mid.axd, (b.vyd - a.vyd) / (2 * dt) - mid.ayd) < 0.05
+
+
+def test_margin_one_is_faster_and_the_margin_slows_by_at_most_its_inverse():
+    curve = round_corners(SQUARE, 0.2)
+    fast, slow = time_curve(curve, LIMITS, 1.0), time_curve(curve, LIMITS, 0.8)
+    assert fast.duration < slow.duration <= fast.duration / 0.8 * 1.001
+
+
+def test_timed_points_are_followed_as_given():
+    t = np.array([0.0, 2.0, 5.0, 7.0])
+    xy = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.0], [3.0, 1.0]])
+    path = timed_points(t, xy)
+    assert path.duration == 7.0
+    for ti, (x, y) in zip(t, xy):
+        ref = path.sample(ti)
+        assert math.hypot(ref.xd - x, ref.yd - y) < 1e-12
+    after = path.sample(9.0)
+    assert (after.xd, after.yd, after.vxd, after.vyd) == (3.0, 1.0, 0.0, 0.0)
+
+
+def test_replacing_a_path_keeps_position_and_velocity_continuous_and_reaches_the_new_end():
+    old = time_curve(round_corners(SQUARE, 0.2), LIMITS, 0.8)
+    tau = 4.0
+    before = old.sample(tau)
+    assert math.hypot(before.vxd, before.vyd) > 0.3, "replaced while moving"
+    new_points = np.array([[4.0, -1.0], [5.0, 1.0], [6.0, 1.0]])
+    new = replace_path(old, tau, new_points, LIMITS, 0.8, 0.2)
+    start = new.sample(0.0)
+    assert math.hypot(start.xd - before.xd, start.yd - before.yd) < 1e-9
+    assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) < 1e-6
+    end = new.sample(new.duration + 1.0)
+    assert math.hypot(end.xd - 6.0, end.yd - 1.0) < 1e-9
+    t, ref = sampled(new, 0.1)
+    usage = limit_usage(t, *ref[:, 2:].T, LIMITS, 0.2)
+    assert max(usage[k] for k in ("u_max", "w_max", "du_max", "dw_max")) <= 1.0
+
+
+def test_an_empty_path_stops_along_the_current_one_without_a_jump():
+    old = time_curve(round_corners(SQUARE, 0.2), LIMITS, 0.8)
+    tau = 4.0
+    before = old.sample(tau)
+    stop = replace_path(old, tau, np.empty((0, 2)), LIMITS, 0.8, 0.2)
+    assert isinstance(stop, CurveTiming)
+    start = stop.sample(0.0)
+    assert math.hypot(start.xd - before.xd, start.yd - before.yd) < 1e-9
+    assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) < 1e-6
+    speed = math.hypot(before.vxd, before.vyd)
+    assert stop.duration <= 1.01 * speed / (0.8 * LIMITS.du_max) + 0.2
+    end = stop.sample(stop.duration + 1.0)
+    assert end.vxd == end.vyd == 0.0
+
+
+def test_offline_simulation_follows_an_example_path_closely():
+    path = load_path(ROOT / "config" / "paths" / "warehouse_loop.csv", LIMITS, 0.8, 0.2)
+    exp = Experiment(case=1, trajectory=Trajectory(kind="waypoints", path=path), duration=round(path.duration, 1))
+    series = simulate(exp).series
+    after = series["t"] >= 10.0
+    assert series["d"][after].mean() < 0.03
+
+
+def test_unicycle_sim_runs_a_waypoints_file_and_refuses_a_bad_one(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--case", "1", "--duration", "5",
+                         "--waypoints", str(ROOT / "config" / "paths" / "hairpin.csv"), "--json"],
+                        capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert ok.returncode == 0, ok.stderr
+    bad = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--waypoints",
+                          str(write(tmp_path, "one.csv", "x,y\n0,0\n"))], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "at least two points" in bad.stderr

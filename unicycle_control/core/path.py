@@ -1,0 +1,564 @@
+"""Paths of point h: a smooth curve through waypoints, timed within the robot's limits.
+
+Geometry (untimed points p_0 .. p_n):
+
+1. every interior corner p_i (turning angle D_i between the segments) is
+   rounded by a symmetric spiral of length l whose curvature rises from
+   zero and falls back, kappa(x) = (2 D_i / l) sin^2(pi x / l): tangent to
+   both segments with zero curvature at its ends (G2, and kappa' is
+   continuous too). It starts and ends at a distance d_i from the corner,
+   the largest that keeps it within ``tolerance`` [m] of the corner and at
+   most half of each adjacent segment, so the curve passes through p_0 and
+   p_n, along the straight parts, and within ``tolerance`` of every corner;
+2. the lines and blends are sampled every ``SPACING`` metres and one quintic
+   interpolating spline (scipy.interpolate.make_interp_spline, k = 5, C4)
+   r(s) = (x(s), y(s)) is fitted through the samples against their
+   cumulative chord length s, which is the arc length to O((ds kappa)^2).
+
+Timing: a speed profile s(t) from rest to rest with, on h's path
+(v = |h'| = s', kappa the curvature of r, theta its tangent angle)::
+
+    v <= m u_max,  |theta'| = |kappa v| <= m w_max,
+    |v'| <= m du_max,  |theta''| = |kappa' v^2 + kappa v'| <= m dw_max
+
+with ``margin`` m (0 < m <= 1) leaving (1 - m) of every limit to the
+controller's corrections. These are the limits of the base's commands
+(u, w) imposed on h's path: |h'|^2 = u^2 + a^2 w^2 gives u <= v exactly,
+and w = theta' whenever the heading psi of the base has settled on the
+curve (w = (v/a) sin(theta - psi) is a lagged copy of theta' otherwise).
+They are imposed on h because the reference is h's and the base's heading
+is not a property of the path (it depends on where the robot starts and on
+the controller); the benchmark checks the ideal base commands along the
+published reference too (see :func:`limit_usage`).
+
+Time parameterisation by toppra (TOPP-RA, reachability analysis): the path
+is handed to it as the two "joints" q = (s, theta(s)), so its joint velocity
+and acceleration constraints are exactly the four limits above. Tried
+against a hand-written forward-backward pass over the same grid (speed caps
+min(m u_max, m w_max/|kappa|), then |v'| <= m du_max forwards and
+backwards; ``bench/bench_paths.py`` prints both): the pass is 3-7 % faster
+but ignores the coupled bound on theta'' (kappa' v^2 + kappa v'), and on
+the three example paths asked for 1.26x, 1.68x and 1.66x dw_max at the
+corner spirals. Adding that bound by hand is what TOPP-RA already does (its
+per-gridpoint LPs take any linear constraint in v' and v^2), so toppra it is.
+toppra's solution is piecewise constant in s'' between gridpoints; the
+reference follows it exactly (s(t) quadratic on each piece), so the
+published velocity is continuous and the acceleration is piecewise
+continuous. toppra (which imports matplotlib.pyplot) is imported only when
+an untimed path is timed.
+
+Timed points (t_i, x_i, y_i) are followed as given: a cubic spline through
+them (scipy.interpolate.CubicSpline, C2) gives h, h' and h''.
+
+Every path holds its first point (at rest) before t = 0 and its last point
+(at rest) after its duration.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Protocol, Sequence
+
+import numpy as np
+from scipy.interpolate import BSpline, CubicSpline, make_interp_spline
+
+from .model import Limits
+from .trajectory import RefSample
+
+#: Sample spacing of the rounded polyline before the spline fit [m].
+SPACING = 0.02
+#: Distance between toppra gridpoints [m] (at least MIN_GRID points per path).
+GRID_STEP = 0.02
+MIN_GRID = 50
+#: Turns sharper than this [rad] are refused (the path turns back on itself).
+MAX_TURN = math.radians(175.0)
+#: Samples of a corner spiral (before the spline fit).
+BLEND_SAMPLES = 801
+
+
+class PathError(ValueError):
+    """Waypoints that cannot be followed (the message is one line)."""
+
+
+class TimedPath(Protocol):
+    """A timed path of h: t in [0, duration] [s]."""
+
+    duration: float
+
+    def sample(self, tau: float) -> RefSample: ...
+
+
+# ---------------------------------------------------------------------------
+# Input
+
+
+def read_waypoints(file: str | FilePath) -> tuple[np.ndarray | None, np.ndarray]:
+    """(t or None, xy) from a CSV or YAML file; raises PathError.
+
+    CSV: a header line ``x,y`` or ``t,x,y`` (any column order, extra
+    columns refused), then one point per line. YAML (``.yaml``/``.yml``): a
+    list of ``[x, y]`` / ``[t, x, y]`` rows or of ``{x:, y:}`` / ``{t:, x:,
+    y:}`` mappings, at the top level or under the key ``points``.
+    """
+    file = FilePath(file)
+    try:
+        text = file.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PathError(f"cannot read waypoints file {str(file)!r}: {getattr(exc, 'strerror', None) or exc}") from None
+    if file.suffix.lower() in (".yaml", ".yml"):
+        rows, columns = _yaml_rows(text, file)
+    else:
+        rows, columns = _csv_rows(text, file)
+    try:
+        table = np.array(rows, dtype=float).reshape(len(rows), len(columns))
+    except (TypeError, ValueError):
+        raise PathError(f"{file}: every point must hold the numbers {', '.join(columns)}") from None
+    t = table[:, columns.index("t")] if "t" in columns else None
+    xy = np.column_stack([table[:, columns.index("x")], table[:, columns.index("y")]])
+    check_waypoints(xy, t, where=str(file))
+    return t, xy
+
+
+def _csv_rows(text: str, file: FilePath) -> tuple[list[list[str]], list[str]]:
+    lines = [row for row in csv.reader(text.splitlines()) if row and any(c.strip() for c in row)]
+    if not lines:
+        raise PathError(f"{file}: empty waypoints file (expected a header x,y or t,x,y)")
+    columns = [c.strip().lower() for c in lines[0]]
+    if sorted(columns) not in (["x", "y"], ["t", "x", "y"]):
+        raise PathError(f"{file}: header must be x,y or t,x,y, got {','.join(lines[0])!r}")
+    rows = lines[1:]
+    for i, row in enumerate(rows, start=2):
+        if len(row) != len(columns):
+            raise PathError(f"{file}: line {i} has {len(row)} values, expected {len(columns)}")
+    return rows, columns
+
+
+def _yaml_rows(text: str, file: FilePath) -> tuple[list, list[str]]:
+    import yaml
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise PathError(f"{file}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if isinstance(data, dict):
+        data = data.get("points")
+    if not isinstance(data, list) or not data:
+        raise PathError(f"{file}: expected a list of points (or a mapping with 'points')")
+    if all(isinstance(p, dict) for p in data):
+        columns = ["t", "x", "y"] if all("t" in p for p in data) else ["x", "y"]
+        if any(set(p) - {"t", "x", "y"} or not {"x", "y"} <= set(p) for p in data):
+            raise PathError(f"{file}: every point needs x and y (and optionally t), nothing else")
+        return [[p[c] for c in columns] for p in data], columns
+    lengths = {len(p) if isinstance(p, list) else -1 for p in data}
+    if lengths == {2}:
+        return data, ["x", "y"]
+    if lengths == {3}:
+        return data, ["t", "x", "y"]
+    raise PathError(f"{file}: every point must be [x, y] or every point [t, x, y]")
+
+
+def check_waypoints(xy: np.ndarray, t: np.ndarray | None = None, where: str = "path") -> None:
+    """Raise PathError unless the points can be followed: at least two,
+    finite, no two consecutive ones equal, times (if any) increasing."""
+    xy = np.asarray(xy, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 2:
+        raise PathError(f"{where}: need at least two points, got {len(xy)}")
+    bad = ~np.isfinite(xy).all(axis=1) | (~np.isfinite(t) if t is not None else False)
+    if bad.any():
+        raise PathError(f"{where}: point {int(np.argmax(bad)) + 1} is not a finite number (NaN or inf)")
+    steps = np.hypot(*np.diff(xy, axis=0).T)
+    if (steps < 1e-9).any():
+        i = int(np.argmax(steps < 1e-9))
+        raise PathError(f"{where}: points {i + 1} and {i + 2} are the same point ({xy[i, 0]:g}, {xy[i, 1]:g})")
+    if t is not None and not (np.diff(t) > 0.0).all():
+        i = int(np.argmax(np.diff(t) <= 0.0))
+        raise PathError(f"{where}: times must increase, point {i + 2} has t = {t[i + 1]:g} after {t[i]:g}")
+
+
+# ---------------------------------------------------------------------------
+# Geometry
+
+
+@dataclass(frozen=True)
+class Curve:
+    """r(s) on [s0, s1]: a planar spline parameterised by arc length s [m]."""
+
+    spline: BSpline
+    s0: float
+    s1: float
+
+    @property
+    def length(self) -> float:
+        return self.s1 - self.s0
+
+    def __call__(self, s, order: int = 0) -> np.ndarray:
+        """d^order r / ds^order at s (scalar -> (2,), array -> (N, 2))."""
+        return self.spline(np.clip(s, self.s0, self.s1), nu=order)
+
+    def part(self, s0: float, s1: float) -> "Curve":
+        """The same curve restricted to [s0, s1]."""
+        return Curve(self.spline, max(s0, self.s0), min(s1, self.s1))
+
+
+def _unit_blend(turn: float) -> tuple[np.ndarray, float, float]:
+    """The corner spiral of length 1 turning by ``turn`` [rad] (> 0, left),
+    starting at the origin along +x: kappa(x) = 2 turn sin^2(pi x), so
+    theta(x) = turn (x - sin(2 pi x) / (2 pi)). Returns its points (N, 2),
+    the distance d from its start to the corner (where the two tangent lines
+    meet) and its distance to that corner."""
+    x = np.linspace(0.0, 1.0, BLEND_SAMPLES)
+    theta = turn * (x - np.sin(2.0 * np.pi * x) / (2.0 * np.pi))
+    c, s = np.cos(theta), np.sin(theta)
+    half = 0.5 * np.diff(x)
+    pts = np.column_stack([np.concatenate([[0.0], np.cumsum(half * (c[1:] + c[:-1]))]),
+                           np.concatenate([[0.0], np.cumsum(half * (s[1:] + s[:-1]))])])
+    d = float(pts[-1, 0] - pts[-1, 1] / math.tan(turn))
+    return pts, d, float(np.hypot(pts[:, 0] - d, pts[:, 1]).min())
+
+
+def _corner_cut(turn: float, tolerance: float) -> float:
+    """Distance d from the corner at which a blend of the given turn [rad]
+    must start to pass ``tolerance`` [m] from the corner (the spiral scales
+    linearly with its length)."""
+    _, d, deviation = _unit_blend(turn)
+    return tolerance * d / deviation
+
+
+def _blend(corner: np.ndarray, t_in: np.ndarray, t_out: np.ndarray, d: float) -> np.ndarray:
+    """Points of the corner spiral from corner - d t_in to corner + d t_out."""
+    cross = float(t_in[0] * t_out[1] - t_in[1] * t_out[0])
+    turn = math.acos(max(-1.0, min(1.0, float(t_in @ t_out))))
+    pts, d_unit, _ = _unit_blend(turn)
+    pts = pts * (d / d_unit)
+    if cross < 0.0:
+        pts[:, 1] = -pts[:, 1]
+    normal = np.array([-t_in[1], t_in[0]])
+    return corner - d * t_in + pts[:, :1] * t_in + pts[:, 1:] * normal
+
+
+def round_corners(xy: np.ndarray, tolerance: float) -> Curve:
+    """The C2 curve through the points with corners rounded within
+    ``tolerance`` [m] (module docstring). Raises PathError."""
+    if not (tolerance > 0.0 and math.isfinite(tolerance)):
+        raise PathError(f"corner tolerance must be a positive number of metres, got {tolerance!r}")
+    xy = np.asarray(xy, dtype=float)
+    check_waypoints(xy)
+    seg = np.diff(xy, axis=0)
+    length = np.hypot(*seg.T)
+    tangent = seg / length[:, None]
+    cut = np.zeros(len(xy))  # d_i at every point (0: no blend)
+    for i in range(1, len(xy) - 1):
+        turn = math.acos(max(-1.0, min(1.0, float(tangent[i - 1] @ tangent[i]))))
+        if turn > MAX_TURN:
+            raise PathError(f"path turns back on itself at point {i + 1} ({math.degrees(turn):.0f} deg)")
+        if turn > 1e-6:
+            cut[i] = min(_corner_cut(turn, tolerance), 0.5 * length[i - 1], 0.5 * length[i])
+    pieces = [xy[:1]]
+    for i in range(len(seg)):
+        a, b = xy[i] + cut[i] * tangent[i], xy[i + 1] - cut[i + 1] * tangent[i]
+        span = float(np.hypot(*(b - a)))
+        count = max(2, int(math.ceil(span / SPACING)) + 1)
+        pieces.append(a + np.linspace(0.0, 1.0, count)[:, None] * (b - a))
+        if cut[i + 1] > 0.0:
+            pieces.append(_blend(xy[i + 1], tangent[i], tangent[i + 1], cut[i + 1]))
+    pts = np.concatenate(pieces)
+    step = np.hypot(*np.diff(pts, axis=0).T)
+    pts = pts[np.concatenate([[True], step > 1e-9])]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    k = min(5, len(pts) - 1)
+    return Curve(make_interp_spline(s, pts, k=k), 0.0, float(s[-1]))
+
+
+def curvature(curve: Curve, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(speed |r'|, theta' , theta'') of the tangent angle theta at s:
+    theta' = (x'y'' - y'x'') / |r'|^2 (= kappa |r'|) and its derivative."""
+    d1, d2, d3 = (np.atleast_2d(curve(s, k)) for k in (1, 2, 3))
+    speed2 = (d1 * d1).sum(axis=1)
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    cross1 = d1[:, 0] * d3[:, 1] - d1[:, 1] * d3[:, 0]
+    dspeed2 = 2.0 * (d1 * d2).sum(axis=1)
+    return np.sqrt(speed2), cross / speed2, (cross1 * speed2 - cross * dspeed2) / speed2**2
+
+
+# ---------------------------------------------------------------------------
+# Timing
+
+
+def _toppra_path(curve: Curve):
+    """The curve as toppra's two joints q(s) = (arc length, tangent angle)."""
+    from toppra.interpolator import AbstractGeometricPath
+
+    class TangentPath(AbstractGeometricPath):
+        def __call__(self, path_positions, order=0):
+            s = np.atleast_1d(np.asarray(path_positions, dtype=float))
+            speed, dtheta, ddtheta = curvature(curve, s)
+            if order == 0:
+                d1 = np.atleast_2d(curve(s, 1))
+                out = np.column_stack([s, np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))])
+            elif order == 1:
+                out = np.column_stack([speed, dtheta])
+            elif order == 2:
+                d1, d2 = (np.atleast_2d(curve(s, k)) for k in (1, 2))
+                out = np.column_stack([(d1 * d2).sum(axis=1) / speed, ddtheta])
+            else:
+                raise ValueError(f"order {order} not available")
+            return out[0] if np.ndim(path_positions) == 0 else out
+
+        @property
+        def dof(self):
+            return 2
+
+        @property
+        def path_interval(self):
+            return np.array([curve.s0, curve.s1])
+
+        @property
+        def waypoints(self):
+            return None
+
+    return TangentPath()
+
+
+@dataclass(frozen=True)
+class CurveTiming:
+    """h(t) = r(s(t)) with s'' constant on each grid interval [t_i, t_i+1]."""
+
+    curve: Curve
+    s: np.ndarray  # [m] gridpoints, N + 1
+    t: np.ndarray  # [s] time at each gridpoint, t[0] = 0
+    sd: np.ndarray  # [m/s] s' at each gridpoint
+    sdd: np.ndarray  # [m/s^2] s'' on each interval, N
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def progress(self, tau: float) -> tuple[float, float, float]:
+        """(s, s', s'') at time tau [s] (held at the ends)."""
+        if tau <= 0.0:
+            return float(self.s[0]), 0.0 if self.sd[0] == 0.0 else float(self.sd[0]), 0.0
+        if tau >= self.t[-1]:
+            return float(self.s[-1]), float(self.sd[-1]), 0.0
+        i = int(np.searchsorted(self.t, tau, side="right")) - 1
+        dt = tau - self.t[i]
+        sdd = float(self.sdd[i])
+        return float(self.s[i] + self.sd[i] * dt + 0.5 * sdd * dt * dt), float(self.sd[i] + sdd * dt), sdd
+
+    def sample(self, tau: float) -> RefSample:
+        """h, h' = r' s', h'' = r'' s'^2 + r' s'' at time tau [s]."""
+        s, sd, sdd = self.progress(tau)
+        if tau < 0.0 or tau > self.t[-1]:
+            sd, sdd = 0.0, 0.0
+        p, d1, d2 = self.curve(s), self.curve(s, 1), self.curve(s, 2)
+        return RefSample(float(p[0]), float(p[1]), float(d1[0] * sd), float(d1[1] * sd),
+                         float(d2[0] * sd * sd + d1[0] * sdd), float(d2[1] * sd * sd + d1[1] * sdd))
+
+
+def time_curve(curve: Curve, limits: Limits, margin: float = 1.0, v_start: float = 0.0) -> CurveTiming:
+    """The time-optimal speed profile along ``curve`` within ``margin`` x
+    ``limits`` (module docstring), from speed ``v_start`` [m/s] to rest.
+    Raises PathError when toppra finds none."""
+    if not (0.0 < margin <= 1.0):
+        raise PathError(f"limit margin must be in (0, 1], got {margin!r}")
+    import toppra
+    from toppra import constraint
+
+    toppra.setup_logging("CRITICAL")
+    m = margin
+    vel = constraint.JointVelocityConstraint(np.array([[-m * limits.u_max, m * limits.u_max], [-m * limits.w_max, m * limits.w_max]]))
+    acc = constraint.JointAccelerationConstraint(
+        np.array([[-m * limits.du_max, m * limits.du_max], [-m * limits.dw_max, m * limits.dw_max]]),
+        discretization_scheme=constraint.DiscretizationType.Interpolation,
+    )
+    count = max(MIN_GRID, int(math.ceil(curve.length / GRID_STEP)))
+    grid = np.linspace(curve.s0, curve.s1, count + 1)
+    algo = toppra.algorithm.TOPPRA([vel, acc], _toppra_path(curve), gridpoints=grid, solver_wrapper="seidel")
+    _, sd, _ = algo.compute_parameterization(float(v_start), 0.0)
+    if sd is None or not np.isfinite(sd).all():
+        raise PathError(f"no speed profile within the limits along the path ({curve.length:.2f} m from {v_start:.2f} m/s)")
+    sd = np.maximum(sd, 0.0)
+    sd[-1] = 0.0
+    ds = np.diff(grid)
+    dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
+    sdd = (sd[1:] - sd[:-1]) / dt
+    return CurveTiming(curve, grid, np.concatenate([[0.0], np.cumsum(dt)]), sd, sdd)
+
+
+@dataclass(frozen=True)
+class TimedPoints:
+    """Points timed by the user: a C2 cubic spline through (t_i, x_i, y_i), t from t_0."""
+
+    spline: CubicSpline
+    t0: float
+    duration: float
+
+    def sample(self, tau: float) -> RefSample:
+        if tau < 0.0 or tau > self.duration:
+            x, y = self.spline(min(max(tau, 0.0), self.duration) + self.t0)
+            return RefSample(float(x), float(y), 0.0, 0.0, 0.0, 0.0)
+        t = tau + self.t0
+        (x, y), (vx, vy), (ax, ay) = (self.spline(t, k) for k in (0, 1, 2))
+        return RefSample(float(x), float(y), float(vx), float(vy), float(ax), float(ay))
+
+
+@dataclass(frozen=True)
+class HeldPoint:
+    """A point held at rest (a stopped reference)."""
+
+    x: float
+    y: float
+    duration: float = 0.0
+
+    def sample(self, tau: float) -> RefSample:
+        return RefSample(self.x, self.y, 0.0, 0.0, 0.0, 0.0)
+
+
+def timed_points(t: np.ndarray, xy: np.ndarray) -> TimedPoints:
+    """Follow (t, x, y) as given: time 0 of the path is t_0."""
+    t = np.asarray(t, dtype=float)
+    check_waypoints(xy, t)
+    return TimedPoints(CubicSpline(t, np.asarray(xy, dtype=float)), float(t[0]), float(t[-1] - t[0]))
+
+
+def plan(t: np.ndarray | None, xy: np.ndarray, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+    """The timed path for waypoints: as given if timed, else rounded and timed."""
+    if t is not None:
+        return timed_points(t, xy)
+    return time_curve(round_corners(xy, tolerance), limits, margin)
+
+
+def load_path(file: str | FilePath, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+    """:func:`plan` for the waypoints of a file (raises PathError)."""
+    t, xy = read_waypoints(file)
+    return plan(t, xy, limits, margin, tolerance)
+
+
+def path_from_params(ref) -> TimedPath:
+    """The timed path of ``reference_trajectory``'s parameters (``waypoints``
+    file, ``corner_tolerance``, ``limit_margin``, the limits); raises PathError."""
+    if ref["trajectory"] == "path":
+        raise PathError("trajectory 'path' comes from a nav_msgs/Path topic: only the ROS node has it")
+    if not ref["waypoints"]:
+        raise PathError("trajectory 'waypoints' needs a waypoints file (parameter waypoints)")
+    limits = Limits(ref["u_max"], ref["w_max"], ref["du_max"], ref["dw_max"])
+    return load_path(ref["waypoints"], limits, ref["limit_margin"], ref["corner_tolerance"])
+
+
+# ---------------------------------------------------------------------------
+# Replacing a path while it is followed
+
+
+def lead_in(position: Sequence[float], velocity: Sequence[float], limits: Limits, margin: float,
+            tolerance: float) -> np.ndarray:
+    """The points that start a replacement path at the present reference:
+    the point itself, and while moving a point straight ahead along the
+    velocity, far enough to stop on (v^2 / (2 m du_max)) and to round the
+    corner into the new path, so position and velocity stay continuous."""
+    p, v = np.asarray(position, dtype=float), np.asarray(velocity, dtype=float)
+    speed = float(np.hypot(*v))
+    if speed < 1e-6:
+        return p[None, :]
+    reach = speed * speed / (2.0 * margin * limits.du_max) + _corner_cut(math.pi / 2.0, tolerance)
+    return np.array([p, p + reach * v / speed])
+
+
+def replace_path(current: TimedPath, tau: float, xy: np.ndarray, limits: Limits, margin: float,
+                 tolerance: float) -> TimedPath:
+    """A new path from the present reference of ``current`` at time ``tau``
+    (its time 0 is ``tau``): the lead-in (:func:`lead_in`) and then the new
+    points, those within the lead-in dropped. An empty ``xy`` stops the
+    reference along ``current`` as soon as the limits allow."""
+    ref = current.sample(tau)
+    p, v = (ref.xd, ref.yd), (ref.vxd, ref.vyd)
+    speed = math.hypot(*v)
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(xy) == 0:
+        return stop_path(current, tau, limits, margin, tolerance)
+    if not np.isfinite(xy).all():
+        raise PathError("path: a point is not a finite number (NaN or inf)")
+    head = lead_in(p, v, limits, margin, tolerance)
+    reach = float(np.hypot(*(head[-1] - head[0])))
+    far = np.hypot(*(xy - head[0]).T) > reach + 1e-6
+    if speed > 1e-6:
+        # Only the points beyond the lead-in, from the first one there on.
+        first = int(np.argmax(far)) if far.any() else len(xy)
+        rest = xy[first:]
+    else:
+        rest = xy[far]
+    pts = np.concatenate([head, rest]) if len(rest) else head
+    if len(pts) < 2:
+        return stop_path(current, tau, limits, margin, tolerance)
+    return time_curve(round_corners(pts, tolerance), limits, margin, v_start=speed)
+
+
+def stop_path(current: TimedPath, tau: float, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+    """Come to rest from the present reference of ``current`` at ``tau``:
+    along its own curve when it has one, else straight ahead."""
+    ref = current.sample(tau)
+    speed = math.hypot(ref.vxd, ref.vyd)
+    reach = speed * speed / (2.0 * margin * limits.du_max)
+    if isinstance(current, CurveTiming) and speed > 1e-6:
+        s = current.progress(tau)[0]
+        end = min(current.curve.s1, s + 1.02 * reach + 0.01)
+        return time_curve(current.curve.part(s, end), limits, margin, v_start=speed)
+    if speed < 1e-6:
+        return HeldPoint(ref.xd, ref.yd)
+    p = np.array([ref.xd, ref.yd])
+    return time_curve(round_corners(lead_in(p, (ref.vxd, ref.vyd), limits, margin, tolerance), tolerance),
+                      limits, margin, v_start=speed)
+
+
+# ---------------------------------------------------------------------------
+# Checks on a published reference
+
+
+def limit_usage(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, ax: np.ndarray, ay: np.ndarray,
+                limits: Limits, a: float) -> dict[str, float]:
+    """Largest fraction of each limit a reference sampled at times t asks for.
+
+    On h's path: ``u_max`` |h'|, ``w_max`` |theta'| = |h' x h''| / |h'|^2,
+    ``du_max`` |d|h'|/dt| = |h'.h''| / |h'|, ``dw_max`` |theta''| (finite
+    differences of theta' between samples). ``base_*``: the same of the
+    commands (u, w) of a base that follows h exactly (the inverse of eq. 1's
+    kinematics, heading integrated from the path's initial direction):
+    u = h'.(cos psi, sin psi), w = h'.(-sin psi, cos psi) / a, psi' = w.
+    """
+    t = np.asarray(t, dtype=float)
+    speed = np.hypot(vx, vy)
+    moving = speed > 1e-9
+    turn = np.where(moving, (vx * ay - vy * ax) / np.where(moving, speed * speed, 1.0), 0.0)
+    along = np.where(moving, (vx * ax + vy * ay) / np.where(moving, speed, 1.0), np.hypot(ax, ay))
+    dt = np.diff(t)
+    out = {
+        "u_max": float(speed.max() / limits.u_max),
+        "w_max": float(np.abs(turn).max() / limits.w_max),
+        "du_max": float(np.abs(along).max() / limits.du_max),
+        "dw_max": float((np.abs(np.diff(turn)) / dt).max() / limits.dw_max) if len(t) > 1 else 0.0,
+    }
+    u, w = base_commands(t, vx, vy, a)
+    out["base_u_max"] = float(np.abs(u).max() / limits.u_max)
+    out["base_w_max"] = float(np.abs(w).max() / limits.w_max)
+    out["base_du_max"] = float((np.abs(np.diff(u)) / dt).max() / limits.du_max) if len(t) > 1 else 0.0
+    out["base_dw_max"] = float((np.abs(np.diff(w)) / dt).max() / limits.dw_max) if len(t) > 1 else 0.0
+    return out
+
+
+def base_commands(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, a: float) -> tuple[np.ndarray, np.ndarray]:
+    """(u, w) of a base whose point h follows the velocity (vx, vy) exactly,
+    heading integrated over the samples (midpoint rule), starting along the
+    first nonzero velocity."""
+    vx, vy = np.asarray(vx, dtype=float), np.asarray(vy, dtype=float)
+    moving = np.flatnonzero(np.hypot(vx, vy) > 1e-9)
+    psi = math.atan2(vy[moving[0]], vx[moving[0]]) if len(moving) else 0.0
+    u, w = np.zeros(len(t)), np.zeros(len(t))
+    for k in range(len(t)):
+        c, s = math.cos(psi), math.sin(psi)
+        u[k], w[k] = c * vx[k] + s * vy[k], (-s * vx[k] + c * vy[k]) / a
+        if k + 1 < len(t):
+            dt = t[k + 1] - t[k]
+            half = psi + 0.5 * dt * w[k]
+            c, s = math.cos(half), math.sin(half)
+            psi += dt * (-s * vx[k] + c * vy[k]) / a
+    return u, w
