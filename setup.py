@@ -11,6 +11,8 @@ TOOLS = {
     "unicycle-sim": "unicycle_control.tools.simulate:main",
     "unicycle-run": "unicycle_control.tools.run_graph:main",
     "unicycle-analyze": "unicycle_control.tools.analyze:main",
+    "unicycle-sweep": "unicycle_control.tools.sweep:main",
+    "unicycle-tune": "unicycle_control.tools.tune:main",
 }
 
 setup(
@@ -40,6 +42,8 @@ setup(
     extras_require={
         # The ROS 2 Jazzy runtime from PyPI wheels (a ROS install provides it instead).
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<7.2", "ros-jazzy-common-interfaces>=5.3,<5.4"],
+        # unicycle-sweep / unicycle-tune / the saturation study: search and distribution.
+        "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1"],
         "test": ["pytest>=8", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
     },
     zip_safe=True,

@@ -25,7 +25,7 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; 
   "$VENV/bin/python" -m pip install --quiet --upgrade pip >&2
   # setuptools < 80: colcon-core needs it (the colcon route is tested).
   "$VENV/bin/python" -m pip install --quiet "setuptools<80" >&2
-  "$VENV/bin/python" -m pip install --quiet -e "$ROOT[ros,test]" >&2
+  "$VENV/bin/python" -m pip install --quiet -e "$ROOT[ros,test,tune]" >&2
   echo "$want" > "$stamp"
 fi
 export VENV ROOT

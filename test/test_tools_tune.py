@@ -1,0 +1,68 @@
+"""unicycle-tune: a few trials on a local cluster; its parameters file loads in
+unicycle-sim and reproduces the held-out figures it printed."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from unicycle_control import params as P
+from unicycle_control.tools import simulate as sim
+from unicycle_control.tools import tune
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def test_objective_syntax():
+    assert tune.parse_objective("iae") == {"iae": 1.0}
+    assert tune.parse_objective("0.5*iae + 2*energy") == {"iae": 0.5, "energy": 2.0}
+    with pytest.raises(P.ParamError, match="weighted sum"):
+        tune.parse_objective("iae*2")
+    with pytest.raises(P.ParamError, match="weighted sum"):
+        tune.parse_objective("rmse")
+
+
+def test_training_thetas_are_seeded_and_within_the_spread():
+    theta = P.defaults("robot_sim")["theta"]
+    a = tune.training_thetas(theta, [1, 2, 3], 0.3)
+    assert np.array_equal(a, tune.training_thetas(theta, [1, 2, 3], 0.3))
+    ratio = a / np.asarray(theta)
+    assert np.all((ratio >= 0.7) & (ratio <= 1.3)) and not np.allclose(ratio, 1.0)
+
+
+def test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures(capsys, tmp_path):
+    out = tmp_path / "tuned.yaml"
+    common = ["--case", "3", "--noise", "--duration", "20"]
+    assert tune.main([*common, "--trials", "6", "--seeds", "0:2", "--holdout", "50:53", "--workers", "1",
+                      "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert set(summary["best"]) == {"kx", "ky", "lx", "ly", "ku", "kw", "lu", "lw"}
+    assert "trial 6/6" in captured.err
+    loaded = P.load_params_file(out)  # the file the nodes and unicycle-sim load
+    assert loaded["kinematic_controller"]["kx"] == pytest.approx(summary["best"]["kx"])
+    assert loaded["dynamic_compensator"]["lw"] == pytest.approx(summary["best"]["lw"])
+    for params, key in ((["--params", str(out)], "iae_tuned"), ([], "iae_published")):
+        iae = []
+        for seed in (50, 51, 52):
+            assert sim.main([*common, *params, "--seed", str(seed), "--json"]) == 0
+            iae.append(json.loads(capsys.readouterr().out)["iae"])
+        assert np.mean(iae) == pytest.approx(summary[key], rel=1e-9), key
+    report = out.with_suffix(".md").read_text()
+    assert "| iae |" in report and "tuned_convergence.png" in report
+    assert out.with_name("tuned_convergence.png").read_bytes()[:8] == PNG
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--objective", "speed"], "--objective"),
+    (["--holdout", "0:5"], "--holdout"),
+    (["--case", "2", "--tune-gamma"], "--tune-gamma"),
+    (["--spread", "1.5"], "--spread"),
+])
+def test_bad_tune_options_give_one_line(capsys, tmp_path, args, needle):
+    with pytest.raises(SystemExit) as exc:
+        tune.main(["--trials", "2", "--seeds", "0:2", "--out", str(tmp_path / "t.yaml"), *args])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

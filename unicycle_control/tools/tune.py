@@ -1,0 +1,372 @@
+"""``unicycle-tune``: the controller's gains searched for a case, a path and a robot.
+
+    unicycle-tune --case 3 --trials 300 --seeds 0:20 --out tuned.yaml
+    unicycle-tune --case 2 --objective iae+0.05*energy --trials 200 --seeds 0:10 --out tuned.yaml --json
+    unicycle-tune --case 3 --params my_robot.yaml --tune-gamma ...   # theta of your robot (identified) in robot_sim.theta
+
+Search (Optuna ask-and-tell): each generation's candidates are asked at
+once, evaluated together as batches on Dask (every candidate on every
+training run: the noise seeds of ``--seeds``, each with the robot's theta
+times an independent factor in [1 - spread, 1 + spread] per element, drawn
+from the seed), then told. The gains (log scale): kx, ky, lx, ly of eq. 7;
+in Case III also ku, kw, lu, lw of T() and, with ``--tune-gamma``, one
+factor on the adaptation gains gamma. The objective is the mean over the
+training runs of an index or a weighted sum (``iae``, ``0.5*iae+0.5*itae``).
+Constraint: for each limit of the plant (velocity and acceleration), the
+share of steps in which it binds must not exceed the published gains' on
+the same runs (CMA-ES: infeasible candidates score worse than the published
+gains, by the excess; TPE: Optuna's constraints).
+
+Output: ``--out`` (a ROS 2 parameters file for every node, loadable by
+``unicycle-sim --params`` and the nodes), beside it ``<stem>.md`` (tables)
+and ``<stem>_convergence.png``; and the indexes of the tuned and published
+gains on held-out seeds (``--holdout``; the nominal robot, as in the paper).
+"""
+from __future__ import annotations
+
+import math
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import params as P
+from .options import ArgumentParser, add_experiment_args, experiment_params, fail
+from .batch import RESULT_KEYS, make_tasks
+from .cluster import ClusterError, concat, open_client, run_tasks
+from .plan import Params, Run, parse_seeds
+
+#: Searched gains: name -> (node, parameter, low, high), all log-uniform.
+KINEMATIC_SPACE = {
+    "kx": ("kinematic_controller", "kx", 0.02, 5.0),
+    "ky": ("kinematic_controller", "ky", 0.02, 5.0),
+    "lx": ("kinematic_controller", "lx", 0.02, 2.0),
+    "ly": ("kinematic_controller", "ly", 0.02, 2.0),
+}
+COMPENSATOR_SPACE = {
+    "ku": ("dynamic_compensator", "ku", 0.2, 50.0),
+    "kw": ("dynamic_compensator", "kw", 0.2, 50.0),
+    "lu": ("dynamic_compensator", "lu", 0.05, 20.0),
+    "lw": ("dynamic_compensator", "lw", 0.05, 20.0),
+}
+GAMMA_RANGE = (0.1, 10.0)  # factor on every element of gamma
+LIMITS_KEY = "limited_"  # per-run outputs 'limited_<limit>': share of steps the limit binds
+
+
+def search_space(case: int, tune_gamma: bool) -> dict[str, tuple[float, float]]:
+    """Name -> (low, high) of the searched values for ``case``."""
+    space = {k: v[2:] for k, v in KINEMATIC_SPACE.items()}
+    if case == 3:
+        space.update({k: v[2:] for k, v in COMPENSATOR_SPACE.items()})
+        if tune_gamma:
+            space["gamma_scale"] = GAMMA_RANGE
+    return space
+
+
+def parse_objective(text: str) -> dict[str, float]:
+    """``iae`` or ``0.5*iae+2*energy`` -> {index: weight}. Raises ParamError."""
+    weights: dict[str, float] = {}
+    for term in text.replace(" ", "").split("+"):
+        m = re.fullmatch(r"(?:([0-9.eE-]+)\*)?([a-z_]+)", term)
+        if not m or m[2] not in RESULT_KEYS:
+            raise P.ParamError(f"--objective must be an index ({', '.join(RESULT_KEYS)}) or a weighted sum like "
+                               f"0.5*iae+2*energy, got {text!r}")
+        try:
+            weights[m[2]] = weights.get(m[2], 0.0) + (float(m[1]) if m[1] else 1.0)
+        except ValueError:
+            raise P.ParamError(f"--objective: bad weight in {term!r}") from None
+    return weights
+
+
+def apply_gains(base: Params, gains: dict[str, float]) -> Params:
+    """``base`` with the searched values set (a copy)."""
+    out = {node: dict(values) for node, values in base.items()}
+    for name, value in gains.items():
+        if name == "gamma_scale":
+            out["dynamic_compensator"]["gamma"] = [g * value for g in base["dynamic_compensator"]["gamma"]]
+            continue
+        node, param = (KINEMATIC_SPACE | COMPENSATOR_SPACE)[name][:2]
+        out[node][param] = float(value)
+    return out
+
+
+def published_gains(base: Params, space: Sequence[str]) -> dict[str, float]:
+    """The base parameters' values of the searched gains (gamma factor 1)."""
+    table = KINEMATIC_SPACE | COMPENSATOR_SPACE
+    return {k: 1.0 if k == "gamma_scale" else float(base[table[k][0]][table[k][1]]) for k in space}
+
+
+def training_thetas(theta: Sequence[float], seeds: Sequence[int], spread: float) -> np.ndarray:
+    """(len(seeds), 6): theta times U(1 - spread, 1 + spread) per element, drawn from each seed."""
+    out = np.empty((len(seeds), 6))
+    for i, seed in enumerate(seeds):
+        rng = np.random.default_rng([int(seed), 0x7E7A])  # apart from the noise generator of the same seed
+        out[i] = np.asarray(theta, dtype=float) * rng.uniform(1.0 - spread, 1.0 + spread, 6)
+    return out
+
+
+@dataclass
+class Evaluation:
+    """Mean indexes over the runs of each candidate, and per-run values."""
+
+    mean: list[dict[str, float]]  # per candidate: RESULT_KEYS and limited_* means
+    per_run: list[dict[str, np.ndarray]] = field(default_factory=list)
+
+
+def evaluate(client, case: int, candidates: Sequence[Params], seeds: Sequence[int], thetas: np.ndarray | None,
+             workers: int) -> Evaluation:
+    """Every candidate on every (seed, theta) run, as batches on the cluster
+    (about one batch per worker for the whole generation)."""
+    runs: list[Run] = []
+    for c, params in enumerate(candidates):
+        for i, seed in enumerate(seeds):
+            run_params = params
+            if thetas is not None:
+                run_params = {node: dict(v) for node, v in params.items()}
+                run_params["robot_sim"]["theta"] = [float(v) for v in thetas[i]]
+            runs.append(Run(run_params, int(seed), (), c))
+    batch = max(1, math.ceil(len(runs) / max(1, workers)))
+    results = concat(run_tasks(client, make_tasks(case, runs, batch), progress=False))
+    n = len(seeds)
+    out = Evaluation([])
+    for c in range(len(candidates)):
+        rows = {k: v[c * n:(c + 1) * n] for k, v in results.items()}
+        out.per_run.append(rows)
+        out.mean.append({k: float(np.mean(v)) for k, v in rows.items() if v.ndim == 1})
+    return out
+
+
+def score(mean: dict[str, float], weights: dict[str, float]) -> float:
+    return sum(w * mean[k] for k, w in weights.items())
+
+
+def violation(mean: dict[str, float], limit: dict[str, float]) -> float:
+    """How far the limited-step shares exceed the bounds (0 = feasible)."""
+    return sum(max(0.0, mean[k] - bound) for k, bound in limit.items())
+
+
+@dataclass
+class TuneResult:
+    best: dict[str, float]
+    published: dict[str, float]
+    history: list[dict[str, Any]]  # per trial: number, gains, objective, violation, feasible
+    objective_published: float
+    limit: dict[str, float]
+    holdout_tuned: dict[str, np.ndarray]
+    holdout_published: dict[str, np.ndarray]
+    holdout_seeds: list[int]
+    robust_tuned: dict[str, np.ndarray]
+    robust_published: dict[str, np.ndarray]
+    wall_s: float
+    workers: int
+
+
+def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout: Sequence[int],
+         objective: dict[str, float], spread: float = 0.3, sampler: str = "cmaes", sampler_seed: int = 0,
+         tune_gamma: bool = False, scheduler: str | None = None, workers: int | None = None,
+         log=None) -> TuneResult:
+    """The search of the module docstring; ``log(text)`` gets one line per generation."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    start = time.perf_counter()
+    space = search_space(case, tune_gamma)
+    published = published_gains(base, space)
+    distributions = {k: optuna.distributions.FloatDistribution(lo, hi, log=True) for k, (lo, hi) in space.items()}
+    thetas = training_thetas(base["robot_sim"]["theta"], seeds, spread) if spread > 0.0 else None
+    with open_client(scheduler, workers=workers) as client:
+        nworkers = max(1, len(client.scheduler_info()["workers"]))
+        reference = evaluate(client, case, [base], seeds, thetas, nworkers).mean[0]
+        limit = {k: v for k, v in reference.items() if k.startswith(LIMITS_KEY)}
+        objective_published = score(reference, objective)
+        if sampler == "cmaes":
+            popsize = 4 + int(3 * math.log(len(space)))
+            opt_sampler = optuna.samplers.CmaEsSampler(seed=sampler_seed, popsize=popsize)
+        else:
+            popsize = 2 * nworkers * 4
+            opt_sampler = optuna.samplers.TPESampler(seed=sampler_seed, multivariate=True,
+                                                     constraints_func=lambda t: t.user_attrs["constraint"])
+        study = optuna.create_study(direction="minimize", sampler=opt_sampler)
+        study.enqueue_trial(published)  # the first trial: the published gains (CMA-ES' start-up trial)
+        history: list[dict[str, Any]] = []
+        while len(history) < trials:
+            batch = [study.ask(distributions) for _ in range(min(popsize, trials - len(history)))]
+            gains = [dict(t.params) for t in batch]
+            result = evaluate(client, case, [apply_gains(base, g) for g in gains], seeds, thetas, nworkers)
+            for trial, g, mean in zip(batch, gains, result.mean):
+                value, excess = score(mean, objective), violation(mean, limit)
+                trial.set_user_attr("constraint", [excess])
+                penalised = value if excess == 0.0 or sampler != "cmaes" else max(value, objective_published) * (1.0 + 100.0 * excess)
+                study.tell(trial, penalised)
+                history.append({"trial": trial.number, "gains": g, "objective": value, "violation": excess,
+                                "feasible": excess == 0.0})
+            if log:
+                feasible = [h["objective"] for h in history if h["feasible"]]
+                log(f"trial {len(history)}/{trials}: best feasible {min(feasible) if feasible else math.nan:.4f} "
+                    f"(published {objective_published:.4f}), {time.perf_counter() - start:.1f} s")
+        feasible = [h for h in history if h["feasible"]]
+        best = min(feasible, key=lambda h: h["objective"])["gains"] if feasible else dict(published)
+        if not feasible or min(h["objective"] for h in feasible) >= objective_published:
+            best = dict(published)  # nothing beat the published gains within the limits
+        nominal = evaluate(client, case, [apply_gains(base, best), base], holdout, None, nworkers).per_run
+        held_thetas = training_thetas(base["robot_sim"]["theta"], holdout, spread) if spread > 0.0 else None
+        robust = evaluate(client, case, [apply_gains(base, best), base], holdout, held_thetas, nworkers).per_run
+    return TuneResult(best, published, history, objective_published, limit, nominal[0], nominal[1], list(holdout),
+                      robust[0], robust[1], time.perf_counter() - start, nworkers)
+
+
+def tuned_params(base: Params, best: dict[str, float]) -> Params:
+    """The parameters file's content: every node, the tuned gains, use_sim_time as config/ has it (lockstep)."""
+    params = apply_gains(base, best)
+    for values in params.values():
+        values["use_sim_time"] = True
+    return params
+
+
+def render_report(result: TuneResult, *, case: int, objective: str, seeds: Sequence[int], spread: float,
+                  png_name: str) -> str:
+    """Markdown: settings, gains (tuned, published), held-out indexes of both."""
+    def row(name: str, a: np.ndarray, b: np.ndarray) -> str:
+        return (f"| {name} | {np.mean(a):.4g} +- {np.std(a):.2g} | {np.mean(b):.4g} +- {np.std(b):.2g} | "
+                f"{(np.mean(a) / np.mean(b) - 1.0) * 100.0 if np.mean(b) else math.nan:+.1f} % |")
+
+    lines = [
+        f"# Tuned gains, Case {case}",
+        "",
+        f"Objective: mean `{objective}` over {len(seeds)} training runs (noise seeds {seeds[0]}..{seeds[-1]}, "
+        f"theta x U({1 - spread:g}, {1 + spread:g}) per element); {len(result.history)} trials, "
+        f"{result.wall_s:.1f} s on {result.workers} workers. Constraint: each limit's share of bound steps "
+        f"<= the published gains' on the same runs ({', '.join(f'{k[len(LIMITS_KEY):]} {v:.4f}' for k, v in result.limit.items()) or 'not available'}).",
+        "",
+        "| gain | tuned | published |",
+        "|---|---|---|",
+        *[f"| {k} | {result.best[k]:.4g} | {result.published[k]:.4g} |" for k in result.best],
+        "",
+        f"Held-out seeds {result.holdout_seeds[0]}..{result.holdout_seeds[-1]} ({len(result.holdout_seeds)} runs), "
+        "the nominal robot (paper's setup):",
+        "",
+        "| index | tuned (mean +- std) | published | change |",
+        "|---|---|---|---|",
+        *[row(k, result.holdout_tuned[k], result.holdout_published[k]) for k in result.holdout_tuned
+          if result.holdout_tuned[k].ndim == 1],
+        "",
+        f"The same seeds with theta x U({1 - spread:g}, {1 + spread:g}) (robustness):",
+        "",
+        "| index | tuned (mean +- std) | published | change |",
+        "|---|---|---|---|",
+        *[row(k, result.robust_tuned[k], result.robust_published[k]) for k in ("iae", "energy")],
+        "",
+        f"![convergence]({png_name})",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot_convergence(result: TuneResult, path: Path, objective: str) -> None:
+    """Each trial's objective (feasible / not), the best so far and the published gains'."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = np.arange(1, len(result.history) + 1)
+    value = np.array([h["objective"] for h in result.history])
+    ok = np.array([h["feasible"] for h in result.history])
+    best = np.minimum.accumulate(np.where(ok, value, np.inf))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.scatter(n[ok], value[ok], s=10, color="tab:blue", label="trial within the limits")
+    ax.scatter(n[~ok], value[~ok], s=10, color="tab:red", marker="x", label="trial over the limits")
+    ax.plot(n, best, color="black", label="best within the limits")
+    ax.axhline(result.objective_published, color="tab:green", linestyle="--", label="published gains")
+    ax.set_yscale("log")
+    ax.set_xlabel("trial")
+    ax.set_ylabel(f"mean {objective} (training runs)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(prog="unicycle-tune", description=__doc__.split("\n\n")[0].replace("``", ""))
+    add_experiment_args(parser)
+    parser.add_argument("--trials", type=int, required=True, help="candidates to evaluate")
+    parser.add_argument("--seeds", metavar="A:B", required=True, help="training noise seeds A..B-1")
+    parser.add_argument("--holdout", metavar="C:D", default=None,
+                        help="held-out seeds for the final comparison (default: 20 seeds from 10000 + A)")
+    parser.add_argument("--out", metavar="FILE", required=True, help="parameters YAML to write (and FILE's stem .md, _convergence.png)")
+    parser.add_argument("--objective", default="iae", help="index or weighted sum: iae, ise, itae, energy, 0.5*iae+0.5*itae (default iae)")
+    parser.add_argument("--spread", type=float, default=0.3, help="theta perturbation of the training runs, +- share (default 0.3)")
+    parser.add_argument("--sampler", choices=("cmaes", "tpe"), default="cmaes", help="Optuna sampler (default cmaes)")
+    parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler (default 0)")
+    parser.add_argument("--tune-gamma", action="store_true", help="Case III: also search one factor on gamma")
+    parser.add_argument("--scheduler", metavar="ADDR", default=None, help="Dask scheduler address; default: a local cluster")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    import json
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.noise is None:
+            args.noise = True  # averaged over noise seeds unless --no-noise
+        base = experiment_params(args)
+        seeds = parse_seeds(args.seeds)
+        holdout = parse_seeds(args.holdout) if args.holdout else list(range(10000 + seeds[0], 10020 + seeds[0]))
+        if set(holdout) & set(seeds):
+            raise P.ParamError("--holdout seeds must not be training seeds")
+        weights = parse_objective(args.objective)
+        if args.trials < 1:
+            raise P.ParamError(f"--trials must be >= 1, got {args.trials}")
+        if not 0.0 <= args.spread < 1.0:
+            raise P.ParamError(f"--spread must be in [0, 1), got {args.spread}")
+        if args.tune_gamma and args.case != 3:
+            raise P.ParamError("--tune-gamma needs --case 3 (the adaptive compensator)")
+        from ..core.simulation import Experiment
+
+        Experiment.from_params(args.case, base)
+        out = Path(args.out)
+        if not out.parent.is_dir():
+            raise P.ParamError(f"--out: no such directory {out.parent}")
+    except (P.ParamError, ValueError) as exc:
+        fail(parser.prog, str(exc))
+    try:
+        result = tune(args.case, base, trials=args.trials, seeds=seeds, holdout=holdout, objective=weights,
+                      spread=args.spread, sampler=args.sampler, sampler_seed=args.sampler_seed,
+                      tune_gamma=args.tune_gamma, scheduler=args.scheduler, workers=args.workers,
+                      log=lambda text: print(text, file=sys.stderr, flush=True))
+    except ClusterError as exc:
+        fail(parser.prog, str(exc))
+    iae_t, iae_p = float(np.mean(result.holdout_tuned["iae"])), float(np.mean(result.holdout_published["iae"]))
+    header = (f"Gains tuned by unicycle-tune for Case {args.case} ({args.objective}, {len(result.history)} trials, "
+              f"training seeds {args.seeds}).\nHeld-out IAE (seeds {holdout[0]}..{holdout[-1]}, nominal robot): "
+              f"tuned {iae_t:.4f} m s, published {iae_p:.4f} m s.\nUse with: unicycle-sim --case {args.case} --params {out.name}")
+    png = out.with_name(out.stem + "_convergence.png")
+    try:
+        out.write_text(P.render_params_yaml(tuned_params(base, result.best), header=header))
+        plot_convergence(result, png, args.objective)
+        out.with_suffix(".md").write_text(render_report(result, case=args.case, objective=args.objective, seeds=seeds,
+                                                        spread=args.spread, png_name=png.name))
+    except OSError as exc:
+        fail(parser.prog, f"cannot write {out}: {exc.strerror}")
+    summary = {"best": result.best, "published": result.published, "iae_tuned": iae_t, "iae_published": iae_p,
+               "holdout_seeds": holdout, "trials": len(result.history), "wall_s": result.wall_s,
+               "tuned": {k: float(np.mean(v)) for k, v in result.holdout_tuned.items() if v.ndim == 1},
+               "published_indexes": {k: float(np.mean(v)) for k, v in result.holdout_published.items() if v.ndim == 1}}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(out.with_suffix(".md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
