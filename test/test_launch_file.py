@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
     ("duration", "0", "(0, 1e+06]"), ("duration", "nan", "(0, 1e+06]"), ("duration", "1e7", "(0, 1e+06]"),
     ("duration", "x", "(0, 1e+06]"), ("realtime", "yes", "true or false"), ("record", "no", "true or false"),
     ("json", "1", "true or false"), ("params_file", "/no/such/file.yaml", "an existing parameters file"),
+    ("plant", "mujoco", "model or physics"), ("physics_preset", "huge", "light, heavy, slow_servo"),
 ])
 def test_a_bad_argument_is_one_line_naming_it_and_its_values(name, text, allowed):
     with pytest.raises(L.LaunchArgumentError) as err:
@@ -51,7 +52,8 @@ def test_arguments_convert_and_empty_means_the_parameters_files(tmp_path):
     values = L.parse_arguments({"case": "1", "saturation": "tanh", "noise": "True", "seed": "7", "duration": "12.5",
                                 "realtime": "false", "record": "FALSE", "bag": str(tmp_path / "new"), "json": "true"})
     assert values == {"case": 1, "saturation": "tanh", "noise": True, "seed": 7, "duration": 12.5, "realtime": False,
-                      "record": False, "bag": str(tmp_path / "new"), "params_file": None, "json": True}
+                      "record": False, "bag": str(tmp_path / "new"), "params_file": None, "json": True,
+                      "plant": None, "physics_preset": None}
     assert L.parse_arguments({})["saturation"] is None and L.parse_arguments({})["case"] == 3
 
 

@@ -75,3 +75,12 @@ def test_robot_sim_physics_in_real_time_follows_commands_and_publishes_odometry(
         code = sim.stop()
         probe.close()
     assert code == 0, sim.text()
+
+
+def test_the_launch_file_takes_the_physics_plant(tmp_path):
+    from graphutil import ROOT
+    from unicycle_control.tools import launch_plan as L
+
+    sim = L.plan({"physics_preset": "slow_servo", "record": "false"}, ROOT, tmp_path).params["robot_sim"]
+    assert (sim["model"], sim["physics_preset"]) == ("physics", "slow_servo")
+    assert L.plan({"record": "false"}, ROOT, tmp_path).params["robot_sim"]["model"] == "dynamic"  # the paper's by default

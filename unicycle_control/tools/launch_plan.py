@@ -64,6 +64,18 @@ def _duration(text: str) -> float:
     return value
 
 
+def _plant(text: str) -> str:
+    if text in ("model", "physics"):
+        return text
+    raise ValueError
+
+
+def _physics_preset(text: str) -> str:
+    if text in P.PHYSICS_PRESETS:
+        return text
+    raise ValueError
+
+
 def _params_file(text: str) -> str:
     if Path(text).is_file():
         return text
@@ -99,6 +111,10 @@ ARGUMENTS: tuple[Argument, ...] = (
     Argument("seed", "", "noise seed; empty: the parameters file's (0 in config/)", "an integer >= 0", _seed),
     Argument("duration", "", "simulated seconds; empty: the parameters file's (200 in config/)",
              f"a number of seconds in (0, {MAX_DURATION:g}]", _duration),
+    Argument("plant", "", "plant: the paper's model of the case or the MuJoCo base; empty: the parameters "
+             "file's (model in config/)", "model or physics", _plant),
+    Argument("physics_preset", "", "physics base (implies plant:=physics); empty: the parameters file's "
+             "(light in config/)", ", ".join(P.PHYSICS_PRESETS), _physics_preset),
     Argument("realtime", "false", "true: wall clock as on a robot; false: lockstep simulated time (reproduces "
              "unicycle-sim)", "true or false", _bool),
     Argument("record", "true", "keep the run's bag (false: it is recorded to a temporary directory for the "
@@ -169,7 +185,7 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
     try:
         params = P.load_params_file(source)
         params = apply_case(params, case, saturation=args["saturation"], noise=args["noise"], seed=args["seed"],
-                            duration=args["duration"])
+                            duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"])
         from ..core.simulation import Experiment
 
         Experiment.from_params(case, params)  # the checks of unicycle-sim and unicycle-run
