@@ -13,6 +13,7 @@ TOOLS = {
     "unicycle-analyze": "unicycle_control.tools.analyze:main",
     "unicycle-sweep": "unicycle_control.tools.sweep:main",
     "unicycle-tune": "unicycle_control.tools.tune:main",
+    "unicycle-identify": "unicycle_control.tools.identify:main",
 }
 
 setup(

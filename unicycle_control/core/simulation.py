@@ -90,6 +90,9 @@ class Experiment:
                 radius_step=ref["radius_step"], radius_step_period=ref["radius_step_period"],
                 line_start=tuple(ref["line_start"]), line_velocity=tuple(ref["line_velocity"]),
                 point=tuple(ref["point"]), path=path_from_params(ref) if ref["trajectory"] in ("waypoints", "path") else None,
+                excitation_center=tuple(ref["excitation_center"]),
+                excitation_size=tuple(ref["excitation_size"]), excitation_speed=tuple(ref["excitation_speed"]),
+                excitation_sweep_period=ref["excitation_sweep_period"],
             ),
             kinematic=KinematicGains(kx=kin["kx"], ky=kin["ky"], lx=kin["lx"], ly=kin["ly"], a=kin["a"], saturation=kin["saturation"]),
             compensator=CompensatorGains(

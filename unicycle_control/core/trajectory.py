@@ -14,6 +14,9 @@ Kinds (the published model's types):
     fixed_point   xd = px, yd = py                             ((1, -2))
     waypoints     a path of h (``path``: a core.path TimedPath, e.g. waypoints
                   timed within the robot's limits, see core/path.py)
+    excitation    a figure eight for identification (:func:`excitation_sample`):
+                  xd = cx + (Sx/2) sin(phi), yd = cy + (Sy/2) sin(2 phi), its
+                  phase rate sweeping so that the speed of h sweeps its range
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 #: The curves defined by their parameters alone (``waypoints`` also needs a path).
-BUILT_IN = ("figure_eight", "circle", "line", "fixed_point")
+BUILT_IN = ("figure_eight", "circle", "line", "fixed_point", "excitation")
 TRAJECTORIES = (*BUILT_IN, "waypoints")
 
 
@@ -51,6 +54,10 @@ class Trajectory:
     line_velocity: tuple[float, float] = (0.0, 0.25)  # [m/s]
     point: tuple[float, float] = (1.0, -2.0)  # [m]
     path: Any = None  # waypoints only: a core.path TimedPath (sample(tau) -> RefSample)
+    excitation_center: tuple[float, float] = (0.0, 0.0)  # [m] excitation only: (cx, cy)
+    excitation_size: tuple[float, float] = (4.0, 2.0)  # [m] excitation only: (Sx, Sy), the extents
+    excitation_speed: tuple[float, float] = (0.1, 0.7)  # [m/s] excitation only: peak speed of h, slowest and fastest
+    excitation_sweep_period: float = 27.5  # [s] excitation only: slowest -> fastest -> slowest
 
     def __post_init__(self) -> None:
         if self.kind not in TRAJECTORIES:
@@ -65,6 +72,8 @@ class Trajectory:
             raise ValueError("end_time must not be before start_time")
         if self.kind == "waypoints" and self.path is None:
             raise ValueError("trajectory 'waypoints' needs a path (a waypoints file)")
+        if self.kind == "excitation":
+            check_excitation(self.excitation_size, self.excitation_speed, self.excitation_sweep_period)
 
     def sample(self, t: float) -> RefSample:
         """Desired position, velocity and acceleration of h at time ``t`` [s]."""
@@ -94,8 +103,60 @@ class Trajectory:
         elif kind == "line":
             (x0, y0), (vx, vy) = self.line_start, self.line_velocity
             ref = (x0 + vx * tau, y0 + vy * tau, vx, vy, 0.0, 0.0)
+        elif kind == "excitation":
+            ref = excitation_sample(tau, self.excitation_center, self.excitation_size, self.excitation_speed,
+                                    self.excitation_sweep_period)
         else:
             ref = (self.point[0], self.point[1], 0.0, 0.0, 0.0, 0.0)
         if hold:
             return RefSample(ref[0] + ox, ref[1] + oy, 0.0, 0.0, 0.0, 0.0)
         return RefSample(ref[0] + ox, ref[1] + oy, ref[2], ref[3], ref[4], ref[5])
+
+
+def check_excitation(size: tuple[float, float], speed: tuple[float, float], sweep_period: float) -> None:
+    """Raise ValueError unless the excitation's size, speeds and sweep period make sense."""
+    if not all(v > 0.0 and math.isfinite(v) for v in size):
+        raise ValueError(f"excitation_size must be two positive extents [m], got {list(size)}")
+    lo, hi = speed
+    if not (0.0 < lo <= hi and math.isfinite(hi)):
+        raise ValueError(f"excitation_speed must be [slowest, fastest] with 0 < slowest <= fastest [m/s], got {list(speed)}")
+    if not (sweep_period > 0.0 and math.isfinite(sweep_period)):
+        raise ValueError(f"excitation_sweep_period must be positive [s], got {sweep_period!r}")
+
+
+def excitation_sample(tau: float, center: tuple[float, float], size: tuple[float, float],
+                      speed: tuple[float, float], sweep_period: float) -> tuple[float, ...]:
+    """Position, velocity and acceleration of h on the excitation path at ``tau`` [s].
+
+    A lemniscate of Gerono (a figure eight) filling the box ``size`` = (Sx, Sy)
+    [m] around ``center`` (its crossing point), with A = (Sx/2, Sy/2)::
+
+        p(phi) = c + (Ax sin phi, Ay sin 2 phi)
+        phi'   = Om(tau) = Om_lo + (Om_hi - Om_lo) (1 - cos(2 pi tau / P)) / 2
+        v = p'(phi) phi',   a = p''(phi) phi'^2 + p'(phi) phi''
+
+    The peak speed over a loop, |p'(0)| phi' = sqrt(Ax^2 + 4 Ay^2) phi',
+    sweeps from ``speed[0]`` (at tau = 0, P, 2P, ...) to ``speed[1]`` (at P/2)
+    with the sweep period P [s]; along each loop the speed also varies (about
+    1:2 for the default box) and the curvature changes sign, so that u, u',
+    w and w' all vary over a wide range, as the least squares of
+    :mod:`~unicycle_control.core.identification` need. A sweep period that is
+    not a whole number of loops (the default 27.5 s is about 0.6 of the
+    default's mean loop, 44 s) puts the fastest part of each sweep on another
+    stretch of the path, so that speed and turn rate do not vary together.
+    """
+    (cx, cy), (sx, sy), (v_lo, v_hi) = center, size, speed
+    ax, ay = 0.5 * sx, 0.5 * sy
+    peak = math.hypot(ax, 2.0 * ay)  # |dp/dphi| at phi = 0, its largest value
+    om_lo, om_hi = v_lo / peak, v_hi / peak
+    k = 2.0 * math.pi / sweep_period
+    half = 0.5 * (om_hi - om_lo)
+    phi = om_lo * tau + half * (tau - math.sin(k * tau) / k)
+    dphi = om_lo + half * (1.0 - math.cos(k * tau))
+    ddphi = half * k * math.sin(k * tau)
+    s1, c1 = math.sin(phi), math.cos(phi)
+    s2, c2 = math.sin(2.0 * phi), math.cos(2.0 * phi)
+    px, py = ax * c1, 2.0 * ay * c2  # dp/dphi
+    qx, qy = -ax * s1, -4.0 * ay * s2  # d2p/dphi2
+    return (cx + ax * s1, cy + ay * s2, px * dphi, py * dphi,
+            qx * dphi * dphi + px * ddphi, qy * dphi * dphi + py * ddphi)

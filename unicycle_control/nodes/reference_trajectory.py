@@ -32,6 +32,8 @@ def trajectory_from(p) -> Trajectory:
         kind=p["trajectory"], radius=p["radius"], omega=p["omega"], start_time=p["start_time"], end_time=end,
         offset=tuple(p["offset"]), radius_step=p["radius_step"], radius_step_period=p["radius_step_period"],
         line_start=tuple(p["line_start"]), line_velocity=tuple(p["line_velocity"]), point=tuple(p["point"]),
+        excitation_center=tuple(p["excitation_center"]), excitation_size=tuple(p["excitation_size"]),
+        excitation_speed=tuple(p["excitation_speed"]), excitation_sweep_period=p["excitation_sweep_period"],
     )
 
 

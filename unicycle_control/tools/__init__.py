@@ -9,5 +9,6 @@ output in :mod:`.options`):
 * :mod:`.sweep` — ``unicycle-sweep``: many runs (grid, random, Monte Carlo) on Dask,
   with :mod:`.plan` (the ``--set`` syntax), :mod:`.batch` (runs into vectorised
   batches) and :mod:`.cluster` (the Dask client, tasks, progress);
-* :mod:`.tune` — ``unicycle-tune``: the gains searched with Optuna on the same batches.
+* :mod:`.tune` — ``unicycle-tune``: the gains searched with Optuna on the same batches;
+* :mod:`.identify` — ``unicycle-identify``: theta of a robot from bags of an excitation run.
 """

@@ -1,0 +1,160 @@
+"""Identification of theta (core, no ROS): the regressor and the least
+squares against hand-computed values, the exact discretisation, the periods
+on a limit left out, the errors for data that cannot identify, and a round
+trip on a simulated excitation run with the reference model's noise."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from unicycle_control.core import identification as I
+from unicycle_control.core.model import DynamicPlant, Limits, PlantState, RobotParams
+from unicycle_control.core.simulation import Experiment, simulate
+from unicycle_control.core.trajectory import Trajectory
+
+TRUE = RobotParams().theta
+
+
+def excitation_run(duration: float = 180.0, noise: bool = True, seed: int = 0, **traj):
+    exp = Experiment(case=2, duration=duration, trajectory=Trajectory(kind="excitation", **traj),
+                     noise=noise, noise_seed=seed)
+    return exp, I.record_from_simulation(simulate(exp))
+
+
+def test_regressor_rows_are_period_differences_and_trapezoid_means():
+    T = 0.5
+    u, w = [0.0, 1.0, 3.0], [1.0, 2.0, 0.0]
+    xu, yu, xw, yw = I.regressors(u, w, [7.0, 8.0, 9.0], [4.0, 5.0, 6.0], T)
+    # Xu = [D(u), -mean(w^2), mean(u)], Xw = [D(w), mean(u w), mean(w)], y = the command held over the period
+    assert xu.tolist() == [[2.0, -2.5, 0.5], [4.0, -2.0, 2.0]]
+    assert xw.tolist() == [[2.0, 1.0, 1.5], [-4.0, 1.0, 1.0]]
+    assert yu.tolist() == [7.0, 8.0] and yw.tolist() == [4.0, 5.0]
+
+
+def test_least_squares_matches_the_hand_computed_solution_and_covariance():
+    x = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    y = np.array([1.0, 2.0, 4.0])
+    ls = I.least_squares(x, y, lags=0)
+    # X'X = [[2, 1], [1, 2]], X'y = [5, 6]  ->  b = [4/3, 7/3], e = [-1/3, -1/3, 1/3]
+    assert ls.coef == pytest.approx([4 / 3, 7 / 3], abs=1e-12)
+    assert ls.residual == pytest.approx([-1 / 3, -1 / 3, 1 / 3], abs=1e-12)
+    # White: S = sum e^2 x x' = X'X / 9  ->  cov = (X'X)^-1 / 9 = [[2, -1], [-1, 2]] / 27
+    assert ls.cov == pytest.approx(np.array([[2.0, -1.0], [-1.0, 2.0]]) / 27.0, abs=1e-12)
+    assert ls.std == pytest.approx([math.sqrt(2 / 27)] * 2, abs=1e-12)
+
+
+def test_newey_west_lag_one_adds_the_weighted_neighbour_products():
+    x = np.array([[1.0], [1.0], [1.0]])
+    y = np.array([1.0, 2.0, 6.0])
+    ls = I.least_squares(x, y, lags=1)
+    # b = 3, e = [-2, -1, 3]; S = sum e^2 + 2 (1 - 1/2)(e1 e0 + e2 e1) = 14 + (2 - 3) = 13; cov = 13 / 9
+    assert ls.coef == pytest.approx([3.0])
+    assert ls.cov[0, 0] == pytest.approx(13.0 / 9.0)
+
+
+@pytest.mark.parametrize("theta, k, T", [(0.2604, 0.9965, 0.1), (0.2509, 1.0768, 0.1), (1.3, 2.0, 0.05)])
+def test_from_tustin_inverts_the_exact_zoh_response_of_a_first_order_lag(theta, k, T):
+    alpha = math.exp(-k * T / theta)
+    c = k * T * (1.0 / (1.0 - alpha) - 0.5)  # the Tustin coefficient of the exact sampled response
+    got, (dc, dk) = I.from_tustin(c, k, T)
+    assert got == pytest.approx(theta, rel=1e-12)
+    h = 1e-7
+    assert dc == pytest.approx((I.from_tustin(c + h, k, T)[0] - I.from_tustin(c - h, k, T)[0]) / (2 * h), rel=1e-5)
+    assert dk == pytest.approx((I.from_tustin(c, k + h, T)[0] - I.from_tustin(c, k - h, T)[0]) / (2 * h), rel=1e-5)
+
+
+def test_from_tustin_refuses_what_no_stable_lag_produces():
+    with pytest.raises(I.IdentificationError, match="stable first-order lag"):
+        I.from_tustin(0.04, 1.0, 0.1)
+
+
+def test_hold_average_is_the_mean_of_the_held_command_over_each_period():
+    # 1 from t = 0, 3 from t = 0.25; periods [0, 0.5), [0.5, 1.0)
+    assert I.hold_average([0.0, 0.25], [1.0, 3.0], [0.0, 0.5, 1.0]).tolist() == pytest.approx([2.0, 3.0])
+    # before the first command: zero
+    assert I.hold_average([0.5], [2.0], [0.0, 1.0]).tolist() == pytest.approx([1.0])
+
+
+def test_resample_on_the_odometry_grid_keeps_the_samples():
+    t = np.arange(5) * 0.1
+    rec = I.resample(t, [0, 1, 2, 3, 4], [4, 3, 2, 1, 0], t, [5, 6, 7, 8, 9], [1, 1, 1, 1, 1])
+    assert rec.u.tolist() == [0, 1, 2, 3, 4] and rec.w.tolist() == [4, 3, 2, 1, 0]
+    assert rec.u_cmd.tolist() == pytest.approx([5, 6, 7, 8, 9]) and rec.period == pytest.approx(0.1)
+
+
+def test_noise_free_model_is_identified_exactly_despite_the_zero_order_hold():
+    """Plain least squares on the sampled derivative would put theta1, theta2 about 1 % high."""
+    _, rec = excitation_run(noise=False)
+    got = I.identify([rec], limits=Limits())
+    assert np.array(got.theta)[[0, 1, 3, 5]] == pytest.approx(np.array(TRUE)[[0, 1, 3, 5]], rel=2e-3)
+    assert np.array(got.theta)[[2, 4]] == pytest.approx(np.array(TRUE)[[2, 4]], abs=1e-4)
+    assert got.vaf["u"] > 99.99 and got.vaf["w"] > 99.99
+
+
+def test_periods_on_a_limit_are_left_out():
+    """An excitation faster than u_max: the plant clips, the model does not hold there."""
+    _, rec = excitation_run(noise=False, excitation_speed=(0.3, 0.9))
+    got = I.identify([rec], limits=Limits())
+    assert got.periods_on_limit > 0.05 * got.periods_total
+    assert np.array(got.theta)[[0, 1, 3, 5]] == pytest.approx(np.array(TRUE)[[0, 1, 3, 5]], rel=1e-2)
+    with_limits_ignored = I.identify([rec], limits=Limits(u_max=100.0, w_max=100.0, du_max=100.0, dw_max=100.0))
+    assert with_limits_ignored.periods_on_limit == 0
+    assert abs(with_limits_ignored.theta[3] - TRUE[3]) > 3 * abs(got.theta[3] - TRUE[3])
+
+
+def test_round_trip_on_a_simulated_excitation_run_with_noise():
+    """180 s at 10 Hz with the reference model's noise: the issue's tolerances,
+    and errors the reported standard errors account for."""
+    _, rec = excitation_run()
+    got = I.identify([rec], limits=Limits())
+    theta, std = np.array(got.theta), np.array(got.theta_std)
+    true = np.array(TRUE)
+    for i in (0, 1, 3, 5):
+        assert abs(theta[i] / true[i] - 1.0) < 0.05, f"theta{i + 1} = {theta[i]:.5g}, true {true[i]:.5g}"
+    for i in (2, 4):
+        assert abs(theta[i] - true[i]) < 0.02, f"theta{i + 1} = {theta[i]:.5g}, true {true[i]:.5g}"
+    assert np.all(np.abs(theta - true) < 4.0 * std), (theta - true) / std
+    assert got.vaf["u"] > 95.0 and got.vaf["w"] > 95.0
+    assert got.periods_holdout > 0.2 * len(rec.u)
+
+
+def test_two_records_identify_together():
+    _, a = excitation_run(duration=90.0, seed=1)
+    _, b = excitation_run(duration=90.0, seed=2)
+    got = I.identify([a, b], limits=Limits())
+    assert got.periods_total == len(a.u) - 1 + len(b.u) - 1
+    assert abs(got.theta[3] / TRUE[3] - 1.0) < 0.05
+
+
+def test_too_short_a_record_is_refused():
+    _, rec = excitation_run(duration=10.0)
+    with pytest.raises(I.IdentificationError, match="too short: 9.9 s"):
+        I.identify([rec])
+
+
+def test_a_robot_that_does_not_move_is_no_excitation():
+    exp = Experiment(case=2, duration=60.0, trajectory=Trajectory(kind="fixed_point", point=(0.2, 0.0)), noise=True)
+    with pytest.raises(I.IdentificationError, match="no excitation"):
+        I.identify([I.record_from_simulation(simulate(exp))])
+
+
+def test_a_straight_line_at_constant_speed_is_no_excitation():
+    n = 600
+    u = np.full(n, 0.3)
+    rec = I.Record(0.1, u + 0.02 * np.sin(np.arange(n) * 0.05), np.zeros(n) + 0.05 * np.sin(np.arange(n) * 0.05),
+                   u, np.zeros(n))
+    with pytest.raises(I.IdentificationError, match="no excitation|do not identify|stable"):
+        I.identify([rec])
+
+
+def test_replay_follows_the_model_with_the_commands_held():
+    theta = TRUE
+    plant = DynamicPlant(RobotParams(theta=theta), PlantState(0.0, 0.0, 0.0, 0.1, 0.0))
+    cmds = [(0.3, 0.2), (0.35, -0.1), (0.2, 0.0)]
+    want = [plant.step(uc, wc, 0.1) for uc, wc in cmds]
+    rec = I.Record(0.1, np.zeros(4) + 0.1, np.zeros(4), np.array([c[0] for c in cmds] + [0.0]),
+                   np.array([c[1] for c in cmds] + [0.0]))
+    u, w = I.replay(theta, rec, Limits())
+    assert u[1:].tolist() == pytest.approx([s.u for s in want]) and w[1:].tolist() == pytest.approx([s.w for s in want])

@@ -1,0 +1,138 @@
+"""unicycle-identify on bags: offline runs written as bags (cheap), one
+recorded by unicycle-run over real DDS, the parameters file it writes, its
+plots, and one-line errors (exit 2) for bags that cannot identify."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from unicycle_control import params as P
+from unicycle_control.analysis import bag as B
+from unicycle_control.tools.options import apply_case
+from unicycle_control.core import identification as I
+from unicycle_control.core.simulation import Experiment, simulate
+from unicycle_control.tools.identify import read_record
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def excitation_params(duration: float, noise: bool = True, seed: int = 0, trajectory: str = "excitation") -> dict:
+    params = apply_case(P.all_defaults(), 2, duration=duration, noise=noise, seed=seed)
+    params["reference_trajectory"]["trajectory"] = trajectory
+    return params
+
+
+def sim_bag(path: Path, params: dict):
+    result = simulate(Experiment.from_params(2, params))
+    return B.write_simulation_bag(path, result, params), result
+
+
+def identify_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "unicycle_control.tools.identify", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess, needle: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("unicycle-identify: error: "), proc.stderr
+    assert needle in lines[0], lines[0]
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+@pytest.fixture(scope="module")
+def excitation_bag(tmp_path_factory):
+    path, result = sim_bag(tmp_path_factory.mktemp("identify") / "excitation", excitation_params(180.0))
+    return path, result
+
+
+def test_the_bag_holds_what_the_offline_run_measured(excitation_bag):
+    path, result = excitation_bag
+    rec, want = read_record(path), I.record_from_simulation(result)
+    n = len(want.u)
+    assert len(rec.u) >= n and rec.period == pytest.approx(0.1, abs=1e-12)
+    for name in ("u", "w", "u_cmd", "w_cmd"):
+        assert getattr(rec, name)[:n] == pytest.approx(getattr(want, name), abs=1e-12), name
+
+
+def test_json_out_and_plots(excitation_bag, tmp_path):
+    path, _ = excitation_bag
+    out, plots = tmp_path / "theta.yaml", tmp_path / "plots"
+    proc = identify_cli(path, "--json", "--out", out, "--plots", plots)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert len(summary["theta"]) == 6 and len(summary["theta_std"]) == 6
+    true = np.array(P.spec("robot_sim", "theta").default)
+    theta = np.array(summary["theta"])
+    assert np.all(np.abs(theta[[0, 1, 3, 5]] / true[[0, 1, 3, 5]] - 1.0) < 0.05), theta
+    assert np.all(np.abs(theta[[2, 4]] - true[[2, 4]]) < 0.02), theta
+    assert summary["vaf"]["u"] > 95.0 and summary["vaf"]["w"] > 95.0
+    # the parameters file: standard ROS 2 YAML that the nodes' table accepts
+    loaded = P.load_params_file(out)
+    assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
+    assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(summary["theta"], rel=1e-12)
+    pngs = sorted(plots.glob("*.png"))
+    assert [p.name for p in pngs] == ["identify_excitation.png"] and pngs[0].stat().st_size > 10_000
+
+
+def test_text_output_names_every_theta_with_its_standard_error(excitation_bag):
+    proc = identify_cli(excitation_bag[0])
+    assert proc.returncode == 0, proc.stderr
+    for i in range(1, 7):
+        assert f"theta{i} = " in proc.stdout and "+-" in proc.stdout
+    assert "held-out VAF: u " in proc.stdout
+
+
+def test_a_bag_without_cmd_vel_is_refused(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    clock = ts.types["rosgraph_msgs/msg/Clock"](clock=ts.types["builtin_interfaces/msg/Time"](sec=1, nanosec=0))
+    path = tmp_path / "clock_only"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/clock", "rosgraph_msgs/msg/Clock", typestore=ts)
+        writer.write(conn, 1, ts.serialize_cdr(clock, "rosgraph_msgs/msg/Clock"))
+    assert_one_line_error(identify_cli(path), "has no cmd_vel")
+
+
+def test_too_short_a_bag_is_refused(tmp_path):
+    path, _ = sim_bag(tmp_path / "short", excitation_params(10.0))
+    assert_one_line_error(identify_cli(path), "too short")
+
+
+def test_a_bag_without_excitation_is_refused(tmp_path):
+    params = excitation_params(60.0, trajectory="fixed_point")
+    params["reference_trajectory"]["point"] = [0.2, 0.0]  # where h starts: the robot never moves
+    path, _ = sim_bag(tmp_path / "still", params)
+    assert_one_line_error(identify_cli(path), "no excitation")
+
+
+def test_no_such_bag_and_bad_options(tmp_path):
+    assert_one_line_error(identify_cli(tmp_path / "missing"), "no such bag")
+    proc = identify_cli(tmp_path, "--holdout", "1.5")
+    assert proc.returncode == 2 and "--holdout" in proc.stderr
+
+
+def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path):
+    """The lockstep graph over real DDS records what the offline run computes:
+    the same samples, so the same theta (the bag also holds the final state)."""
+    bag = tmp_path / "run"
+    run = subprocess.run([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "2", "--trajectory", "excitation",
+                          "--duration", "40", "--noise", "--bag", str(bag), "--json"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300, env=os.environ.copy())
+    assert run.returncode == 0, run.stderr[-2000:]
+    rec = read_record(bag)
+    want = I.record_from_simulation(simulate(Experiment.from_params(2, P.load_params_file(bag / "params.yaml"))))
+    n = len(want.u)
+    for name in ("u", "w", "u_cmd", "w_cmd"):
+        assert getattr(rec, name)[:n] == pytest.approx(getattr(want, name), abs=1e-12), name
+    proc = identify_cli(bag, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["theta"][3] == pytest.approx(P.spec("robot_sim", "theta").default[3], rel=0.05)

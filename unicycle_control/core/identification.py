@@ -1,0 +1,461 @@
+"""Identification of theta from recorded commands and measured velocities.
+
+The dynamic model of reference [16] is linear in theta::
+
+    u_ref = theta1 u' - theta3 w^2 + theta4 u
+    w_ref = theta2 w' + theta5 u w + theta6 w
+
+and the line of work of [16] identifies it by least squares from an
+excitation run: the commands the base received (cmd_vel) and the velocities
+it measured (odometry twist).
+
+Discretisation. The command is held over each period [t_k, t_k+1) (zero-order
+hold) while the odometry samples u, w at t_k. Integrating the model over one
+period and writing the period means of u and w^2 by the trapezoid rule gives,
+per period k (T = t_k+1 - t_k)::
+
+    u_ref_k = c1 (u_k+1 - u_k)/T - theta3 (w_k^2 + w_k+1^2)/2 + theta4 (u_k + u_k+1)/2
+
+This is the Tustin (bilinear) form of the model, and for the linear part it
+is not an approximation: with the input held, the exact sampled response
+u_k+1 = alpha u_k + (1 - alpha) u_ref_k / theta4, alpha = exp(-theta4 T / theta1),
+is the same recursion with c1 = theta4 T (1/(1 - alpha) - 1/2), i.e.::
+
+    theta1 = theta4 T / ln((2 c1 + theta4 T) / (2 c1 - theta4 T))
+
+(:func:`from_tustin`). Regressing on the sampled derivative as if the input
+were continuous would instead find c1, about 1 % above theta1 at T = 0.1 s
+for the Pioneer. The small w^2 (u w) term is taken as its trapezoid mean over
+the period, a second-order approximation on a term that is itself small.
+The angular axis is the same with (w, theta2, theta5 u w, theta6).
+
+Noise. The odometry's velocities are noisy and they are regressors here, so
+plain least squares on raw differences is biased toward zero (errors in
+variables): at T = 0.1 s and the reference model's noise the raw (u_k+1 -
+u_k)/T has a noise variance several times the signal's. Every column and the
+regressand are therefore filtered by one Savitzky-Golay smoother
+(``scipy.signal.savgol_filter``, quadratic, ``window`` seconds): the same
+linear filter on both sides keeps the relation exact, and on the difference
+column it is a smoothing differentiator (its kernel is the difference of the
+smoothing kernel). The filter trades noise only, not bias.
+
+Limits. Where the plant is on a limit (a velocity at u_max / w_max, or an
+acceleration clipped to du_max / dw_max) the model does not hold; those
+periods, and the filter's half window around them, are left out: first by
+the measured (smoothed) velocities and accelerations, then by the
+accelerations the first fit predicts from the commands.
+
+Uncertainty. The filtered residuals are correlated over about one window, so
+the standard errors come from a Newey-West (Bartlett) covariance with that
+many lags, not from the textbook (X'X)^-1 s^2; theta1 and theta2 carry the
+delta-method error of :func:`from_tustin`.
+
+Validation. The last ``holdout`` share of each record is not used by the
+fit: the fitted model (:class:`~unicycle_control.core.model.DynamicPlant`,
+with the plant's limits) is driven there by the recorded commands from the
+measured initial velocity, and the variance accounted for,
+VAF = 1 - var(measured - replayed) / var(measured), is reported per axis.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from .model import DynamicPlant, Limits, PlantState, RobotParams
+
+#: Shortest record the tool accepts [s] (a few filter windows and loops of the excitation).
+MIN_DURATION = 20.0
+#: Fewest periods the fit must keep after the limits are left out.
+MIN_PERIODS = 100
+#: Largest condition number of a column-normalised regressor matrix that still identifies.
+COND_MAX = 1e3
+#: Largest relative standard error of theta1, theta2, theta4, theta6 that counts as identified.
+REL_STD_MAX = 0.2
+#: Share of a limit from which the plant counts as on it.
+LIMIT_MARGIN = 0.95
+THETA_NAMES = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
+
+
+class IdentificationError(ValueError):
+    """The data cannot identify the model (message is one line naming why)."""
+
+
+@dataclass(frozen=True)
+class Record:
+    """Signals on a uniform grid t_k = t0 + k T (k = 0..N-1).
+
+    ``u``, ``w`` [m/s, rad/s] are the measured velocities at t_k; ``u_cmd``,
+    ``w_cmd`` the commands held over [t_k, t_k+1) (the mean of the command
+    over that period when it changes within it; the last entry is unused).
+    """
+
+    period: float  # [s] T
+    u: np.ndarray
+    w: np.ndarray
+    u_cmd: np.ndarray
+    w_cmd: np.ndarray
+    t0: float = 0.0  # [s]
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        n = len(self.u)
+        if not all(len(v) == n for v in (self.w, self.u_cmd, self.w_cmd)):
+            raise ValueError("u, w, u_cmd and w_cmd must have the same length")
+        if not (self.period > 0.0 and math.isfinite(self.period)):
+            raise ValueError(f"period must be positive, got {self.period!r}")
+
+    @property
+    def duration(self) -> float:
+        """Time covered by the record [s]."""
+        return max(len(self.u) - 1, 0) * self.period
+
+
+def hold_average(t_cmd: np.ndarray, v_cmd: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Mean over each [edges[i], edges[i+1]) of the piecewise-constant signal
+    that takes ``v_cmd[j]`` from ``t_cmd[j]`` to ``t_cmd[j+1]`` (zero before
+    the first command, the last command after the last stamp).
+
+    Returns len(edges) - 1 means. ``t_cmd`` must be increasing.
+    """
+    t_cmd, v_cmd, edges = (np.asarray(a, dtype=float) for a in (t_cmd, v_cmd, edges))
+    knots = np.concatenate(([min(edges[0], t_cmd[0])], t_cmd, [max(edges[-1], t_cmd[-1])]))
+    values = np.concatenate(([0.0], v_cmd))
+    integral = np.concatenate(([0.0], np.cumsum(values * np.diff(knots))))  # F(knot)
+
+    def F(t: np.ndarray) -> np.ndarray:
+        j = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(values) - 1)
+        return integral[j] + values[j] * (t - knots[j])
+
+    return np.diff(F(edges)) / np.diff(edges)
+
+
+def resample(t_odom, u, w, t_cmd, u_cmd, w_cmd, *, period: float | None = None, label: str = "") -> Record:
+    """A :class:`Record` from time-stamped samples [s].
+
+    The grid runs from the first odometry stamp at or after the first command
+    to the last odometry stamp, with ``period`` (default: the median odometry
+    interval); u, w are interpolated linearly onto it (an identity when the
+    odometry is already on the grid, as in lockstep) and each command is the
+    mean of the held commands over the grid period (:func:`hold_average`).
+    """
+    t_odom, u, w = (np.asarray(a, dtype=float) for a in (t_odom, u, w))
+    t_cmd, u_cmd, w_cmd = (np.asarray(a, dtype=float) for a in (t_cmd, u_cmd, w_cmd))
+    if len(t_odom) < 2 or len(t_cmd) < 1:
+        raise IdentificationError(f"too short: {len(t_odom)} odometry and {len(t_cmd)} command messages")
+    if period is None:
+        period = float(np.median(np.diff(t_odom)))
+    if not period > 0.0:
+        raise IdentificationError("odometry stamps do not increase: cannot build a time grid")
+    start = t_odom[np.searchsorted(t_odom, t_cmd[0] - 1e-9 * period)] if t_cmd[0] <= t_odom[-1] else t_odom[-1]
+    n = int(math.floor((t_odom[-1] - start) / period + 1e-6)) + 1
+    grid = start + period * np.arange(n)
+    edges = np.append(grid, grid[-1] + period)
+    return Record(period, np.interp(grid, t_odom, u), np.interp(grid, t_odom, w),
+                  hold_average(t_cmd, u_cmd, edges), hold_average(t_cmd, w_cmd, edges), float(start), label)
+
+
+def regressors(u, w, u_cmd, w_cmd, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The per-period regression of both axes (see the module docstring).
+
+    For k = 0..N-2, with mean(x) = (x_k + x_k+1)/2 and D(x) = (x_k+1 - x_k)/T::
+
+        Xu[k] = [D(u), -mean(w^2), mean(u)],   yu[k] = u_cmd[k]   (coefficients c1, theta3, theta4)
+        Xw[k] = [D(w),  mean(u w), mean(w)],   yw[k] = w_cmd[k]   (coefficients c2, theta5, theta6)
+
+    Returns (Xu, yu, Xw, yw), X of shape (N-1, 3).
+    """
+    u, w, u_cmd, w_cmd = (np.asarray(a, dtype=float) for a in (u, w, u_cmd, w_cmd))
+
+    def mean(x: np.ndarray) -> np.ndarray:
+        return 0.5 * (x[:-1] + x[1:])
+
+    xu = np.column_stack((np.diff(u) / period, -mean(w * w), mean(u)))
+    xw = np.column_stack((np.diff(w) / period, mean(u * w), mean(w)))
+    return xu, u_cmd[:-1].copy(), xw, w_cmd[:-1].copy()
+
+
+def smooth(a: np.ndarray, window: int) -> np.ndarray:
+    """The Savitzky-Golay smoother (quadratic, ``window`` samples, odd) along axis 0, applied twice.
+
+    Twice: one pass has a kernel that ends in a step at the window's edges,
+    which as a differentiator lets through several times more noise than
+    the two-pass kernel, which tapers to zero (2-3x less noise std on
+    D(u) for the same window in the reference model's noise).
+    """
+    once = savgol_filter(np.asarray(a, dtype=float), window, 2, axis=0, mode="interp")
+    return savgol_filter(once, window, 2, axis=0, mode="interp")
+
+
+@dataclass(frozen=True)
+class LeastSquares:
+    """Result of :func:`least_squares`: coefficients, their covariance, residuals."""
+
+    coef: np.ndarray
+    cov: np.ndarray
+    residual: np.ndarray
+    condition: float  # of the column-normalised regressor matrix
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov))
+
+
+def least_squares(x: np.ndarray, y: np.ndarray, lags: int = 0) -> LeastSquares:
+    """Ordinary least squares y ~ x b with a Newey-West covariance.
+
+    cov(b) = (X'X)^-1 S (X'X)^-1, S = sum_{l=-L..L} (1 - |l|/(L+1)) sum_k e_k e_k-l x_k x_k-l'
+    (L = ``lags``; L = 0 is the heteroscedasticity-robust White covariance).
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    scale = np.sqrt(np.mean(x * x, axis=0))
+    scale[scale == 0.0] = 1.0
+    sv = np.linalg.svd(x / scale, compute_uv=False)
+    condition = float(sv[0] / sv[-1]) if sv[-1] > 0.0 else math.inf
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    e = y - x @ coef
+    xe = x * e[:, None]
+    s = xe.T @ xe
+    for lag in range(1, min(lags, len(y) - 1) + 1):
+        g = xe[lag:].T @ xe[:-lag]
+        s += (1.0 - lag / (lags + 1.0)) * (g + g.T)
+    inv = np.linalg.pinv(x.T @ x)
+    return LeastSquares(coef, inv @ s @ inv, e, condition)
+
+
+def from_tustin(c: float, k: float, period: float) -> tuple[float, tuple[float, float]]:
+    """theta1 (or theta2) from the Tustin coefficient ``c`` and theta4 (theta6) ``k``.
+
+    theta = k T / ln((2c + kT) / (2c - kT)); returns (theta, (d theta/dc, d theta/dk)).
+    Raises IdentificationError when 2c <= kT (no first-order lag has that response).
+    """
+    kt = k * period
+    if not (k > 0.0 and 2.0 * c > kt):
+        raise IdentificationError(f"the fit is not a stable first-order lag (c = {c:.4g}, k = {k:.4g} at T = {period:g} s)")
+    lo, hi = 2.0 * c - kt, 2.0 * c + kt
+    log = math.log(hi / lo)
+    theta = kt / log
+    dlog_dc = 2.0 / hi - 2.0 / lo
+    dlog_dk = period / hi + period / lo
+    return theta, (-kt / log**2 * dlog_dc, period / log - kt / log**2 * dlog_dk)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """theta identified from one or more records, with what qualifies it."""
+
+    theta: tuple[float, ...]
+    theta_std: tuple[float, ...]
+    vaf: dict[str, float]  # held-out variance accounted for [%], keys "u", "w" (NaN without holdout)
+    periods_used: int  # periods the fit used
+    periods_total: int  # periods in the fit parts of the records
+    periods_on_limit: int  # of those, left out (on a limit, with the filter's half window)
+    periods_holdout: int
+    window: float  # [s] filter window
+    period: float  # [s]
+    condition: tuple[float, float]  # of the linear and angular regressor matrices
+    notes: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        """A JSON-ready dictionary (the object of ``unicycle-identify --json``)."""
+        return {
+            "theta": list(self.theta), "theta_std": list(self.theta_std), "vaf": dict(self.vaf),
+            "periods_used": self.periods_used, "periods_total": self.periods_total,
+            "periods_on_limit": self.periods_on_limit, "periods_holdout": self.periods_holdout,
+            "window": self.window, "period": self.period, "condition": list(self.condition),
+            "notes": list(self.notes),
+        }
+
+
+def _window_samples(window: float, period: float) -> int:
+    n = int(round(window / period))
+    return max(5, n + 1 - n % 2)  # odd, at least 5 (a quadratic needs 3)
+
+
+def _limit_mask(rec: Record, limits: Limits, half: int, window: int, fit=None) -> np.ndarray:
+    """True for each period k of ``rec`` (N-1) where the plant may be on a limit, widened by ``half``."""
+    su, sw = smooth(rec.u, window), smooth(rec.w, window)
+    du, dw = np.diff(su) / rec.period, np.diff(sw) / rec.period
+    m = LIMIT_MARGIN
+    on = (np.abs(su[:-1]) >= m * limits.u_max) | (np.abs(su[1:]) >= m * limits.u_max)
+    on |= (np.abs(sw[:-1]) >= m * limits.w_max) | (np.abs(sw[1:]) >= m * limits.w_max)
+    on |= (np.abs(du) >= m * limits.du_max) | (np.abs(dw) >= m * limits.dw_max)
+    if fit is not None:  # accelerations the model predicts right after each command
+        t1, t2, t3, t4, t5, t6 = fit
+        acc_u = (rec.u_cmd[:-1] + t3 * su[:-1] ** 2 - t4 * su[:-1]) / t1
+        acc_w = (rec.w_cmd[:-1] - t5 * su[:-1] * sw[:-1] - t6 * sw[:-1]) / t2
+        on |= (np.abs(acc_u) >= limits.du_max) | (np.abs(acc_w) >= limits.dw_max)
+    if half > 0 and on.any():  # the two passes reach 2 * half periods
+        on = np.convolve(on.astype(float), np.ones(2 * half + 1), mode="same") > 0.0
+    return on
+
+
+def _split(rec: Record, holdout: float) -> tuple[Record, Record | None]:
+    """The fit part and the held-out tail of a record."""
+    n = len(rec.u)
+    k = int(round(n * (1.0 - holdout))) if holdout > 0.0 else n
+    if k >= n - 1:
+        return rec, None
+    def part(a: slice, t0: float) -> Record:
+        return Record(rec.period, rec.u[a], rec.w[a], rec.u_cmd[a], rec.w_cmd[a], t0, rec.label)
+    return part(slice(0, k), rec.t0), part(slice(k, n), rec.t0 + k * rec.period)
+
+
+def _fit(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple:
+    """One least-squares pass over the fit parts; returns (theta, std, counts, conditions)."""
+    half = 2 * (window // 2)  # reach of the two filter passes
+    rows_u, rows_w = [], []
+    total = used = 0
+    for rec in parts:
+        xu, yu, xw, yw = regressors(rec.u, rec.w, rec.u_cmd, rec.w_cmd, rec.period)
+        keep = ~_limit_mask(rec, limits, half, window, fit)
+        total += len(keep)
+        # Filter first (on the whole record: the filter needs its neighbours), then drop.
+        fu = smooth(np.column_stack((xu, yu)), window)[keep]
+        fw = smooth(np.column_stack((xw, yw)), window)[keep]
+        used += int(keep.sum())
+        rows_u.append(fu)
+        rows_w.append(fw)
+    au, aw = np.concatenate(rows_u), np.concatenate(rows_w)
+    if used < MIN_PERIODS:
+        raise IdentificationError(
+            f"the plant is on a limit most of the time: {used} of {total} periods off the limits (with the filter's "
+            f"reach), need at least {MIN_PERIODS}; slow the excitation down (excitation_speed) or give the base's limits")
+    lsu = least_squares(au[:, :3], au[:, 3], lags=window)
+    lsw = least_squares(aw[:, :3], aw[:, 3], lags=window)
+    for axis, ls in (("linear", lsu), ("angular", lsw)):
+        if ls.condition > COND_MAX:
+            raise IdentificationError(
+                f"no excitation on the {axis} axis: the regressors are nearly dependent (condition {ls.condition:.3g} > "
+                f"{COND_MAX:g}); drive an excitation run whose speed and turn rate vary (trajectory: excitation)")
+    period = parts[0].period
+    c1, t3, t4 = lsu.coef
+    c2, t5, t6 = lsw.coef
+    try:
+        t1, (j1c, j1k) = from_tustin(c1, t4, period)
+        t2, (j2c, j2k) = from_tustin(c2, t6, period)
+    except IdentificationError as exc:
+        raise IdentificationError(f"no excitation, or not this model: {exc}; drive an excitation run "
+                                  "(trajectory: excitation)") from None
+    var1 = j1c**2 * lsu.cov[0, 0] + 2 * j1c * j1k * lsu.cov[0, 2] + j1k**2 * lsu.cov[2, 2]
+    var2 = j2c**2 * lsw.cov[0, 0] + 2 * j2c * j2k * lsw.cov[0, 2] + j2k**2 * lsw.cov[2, 2]
+    theta = (t1, t2, t3, t4, t5, t6)
+    std = tuple(math.sqrt(max(v, 0.0)) for v in (var1, var2, lsu.cov[1, 1], lsu.cov[2, 2], lsw.cov[1, 1], lsw.cov[2, 2]))
+    return theta, std, (used, total), (lsu.condition, lsw.condition)
+
+
+def _two_pass(records: Sequence[Record], limits: Limits, window: int) -> tuple:
+    """:func:`_fit` twice: the second pass also leaves out the periods where the
+    first fit predicts an acceleration beyond the limits."""
+    theta = _fit(records, limits, window, None)[0]
+    _check_physical(theta)
+    out = _fit(records, limits, window, theta)
+    _check_physical(out[0])
+    return out
+
+
+def _check_physical(theta) -> None:
+    try:
+        RobotParams(theta=tuple(theta))
+    except ValueError as exc:
+        raise IdentificationError(f"the data do not identify the model: {exc}") from None
+
+
+def replay(theta: Sequence[float], rec: Record, limits: Limits) -> tuple[np.ndarray, np.ndarray]:
+    """u, w of the model ``theta`` driven by the record's commands from its first measured velocity."""
+    plant = DynamicPlant(RobotParams(theta=tuple(theta), limits=limits), PlantState(0.0, 0.0, 0.0, float(rec.u[0]), float(rec.w[0])))
+    n = len(rec.u)
+    out = np.empty((n, 2))
+    out[0] = rec.u[0], rec.w[0]
+    for k in range(n - 1):
+        s = plant.step(float(rec.u_cmd[k]), float(rec.w_cmd[k]), rec.period)
+        out[k + 1] = s.u, s.w
+    return out[:, 0], out[:, 1]
+
+
+def vaf(measured: np.ndarray, predicted: np.ndarray) -> float:
+    """Variance accounted for [%]: 100 (1 - var(measured - predicted) / var(measured))."""
+    measured, predicted = np.asarray(measured, dtype=float), np.asarray(predicted, dtype=float)
+    spread = float(np.var(measured))
+    return 100.0 * (1.0 - float(np.var(measured - predicted)) / spread) if spread > 0.0 else math.nan
+
+
+def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: float = 3.0,
+             holdout: float = 0.25) -> Identification:
+    """theta by least squares from ``records`` (see the module docstring).
+
+    Args:
+        records: one or more records with the same period.
+        limits: the plant's limits (periods on them are left out).
+        window: Savitzky-Golay window [s].
+        holdout: share of each record (its end) kept out of the fit for the VAF; 0 = none.
+    Raises IdentificationError (one line) when the records cannot identify the model.
+    """
+    if not records:
+        raise IdentificationError("no records")
+    period = records[0].period
+    if any(abs(r.period - period) > 1e-6 * period for r in records):
+        raise IdentificationError("the records have different periods: " + ", ".join(f"{r.period:g} s" for r in records))
+    if not 0.0 <= holdout < 1.0:
+        raise ValueError(f"holdout must be in [0, 1), got {holdout!r}")
+    duration = sum(r.duration for r in records)
+    if duration < MIN_DURATION:
+        raise IdentificationError(f"too short: {duration:.1f} s of odometry with commands, need at least {MIN_DURATION:g} s")
+    for r in records:
+        for name in ("u", "w", "u_cmd", "w_cmd"):
+            if not np.all(np.isfinite(getattr(r, name))):
+                raise IdentificationError(f"{r.label or 'record'}: {name} holds NaN or inf")
+    steps = _window_samples(window, period)
+    splits = [_split(r, holdout) for r in records]
+    fits = [f for f, _ in splits if len(f.u) > steps]
+    if not fits:
+        raise IdentificationError(f"too short: no record is longer than the filter window ({steps * period:g} s)")
+    std_u = max(float(np.std(f.u)) for f in fits)
+    std_w = max(float(np.std(f.w)) for f in fits)
+    if std_u < 0.01 or std_w < 0.02:
+        raise IdentificationError(
+            f"no excitation: the measured velocities hardly vary (std u {std_u:.3g} m/s, w {std_w:.3g} rad/s); "
+            "drive an excitation run (trajectory: excitation)")
+    whole = [r for r in records if len(r.u) > steps]
+    theta, std, (used, total), cond = _two_pass(whole, limits, steps)
+    for i in (0, 1, 3, 5):
+        if std[i] > REL_STD_MAX * abs(theta[i]):
+            raise IdentificationError(
+                f"no excitation: these data do not determine {THETA_NAMES[i]} (standard error {100 * std[i] / abs(theta[i]):.0f} % "
+                f"of its value, more than {100 * REL_STD_MAX:.0f} %); drive an excitation run (trajectory: excitation)")
+    notes: list[str] = []
+    tests = [h for _, h in splits if h is not None and len(h.u) > 2]
+    scores = {"u": math.nan, "w": math.nan}
+    if tests:
+        try:
+            held = _two_pass(fits, limits, steps)[0]
+        except IdentificationError as exc:
+            notes.append(f"no VAF: the fit without the held-out part failed ({exc})")
+        else:
+            pred = [replay(held, h, limits) for h in tests]
+            scores["u"] = vaf(np.concatenate([h.u for h in tests]), np.concatenate([p[0] for p in pred]))
+            scores["w"] = vaf(np.concatenate([h.w for h in tests]), np.concatenate([p[1] for p in pred]))
+    elif holdout > 0.0:
+        notes.append("no held-out part long enough for the VAF")
+    return Identification(
+        theta=tuple(float(v) for v in theta), theta_std=tuple(float(v) for v in std), vaf=scores,
+        periods_used=used, periods_total=total, periods_on_limit=total - used,
+        periods_holdout=sum(len(h.u) - 1 for h in tests), window=steps * period, period=period,
+        condition=(float(cond[0]), float(cond[1])), notes=notes)
+
+
+def record_from_simulation(result, label: str = "simulation") -> Record:
+    """The :class:`Record` an offline run (:func:`~unicycle_control.core.simulation.simulate`)
+    would have recorded: the commands it sent and the velocities robot_sim
+    publishes on odom (the true ones plus the run's noise, drawn again from
+    its seed in the same order)."""
+    from .noise import MeasurementNoise
+
+    exp, s = result.experiment, result.series
+    noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
+    draws = np.array([noise.draw() for _ in range(len(s["t"]))], dtype=float).reshape(-1, 4)
+    return Record(exp.period, s["u"] + draws[:, 2], s["w"] + draws[:, 3], s["u_ref"].copy(), s["w_ref"].copy(),
+                  float(s["t"][0]) if len(s["t"]) else 0.0, label)

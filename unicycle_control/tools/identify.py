@@ -1,0 +1,210 @@
+"""``unicycle-identify``: theta of your robot from bags of an excitation run.
+
+    unicycle-identify bags/excitation --out robot_theta.yaml --plots out/identify
+    unicycle-identify bags/run1 bags/run2 --json
+
+Reads the commands the base received (cmd_vel, geometry_msgs/TwistStamped)
+and the velocities it measured (the twist of odom, nav_msgs/Odometry) and
+fits the model of reference [16] by least squares
+(:mod:`unicycle_control.core.identification`). Prints each theta_i with its
+standard error and the variance accounted for on the held-out end of the
+data; ``--out`` writes a parameters file for robot_sim (theta) and
+dynamic_compensator (theta_hat0).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .. import params as P
+from ..analysis.bag import BagError, decode, load_run_params, read_topics
+from .options import ArgumentParser, fail
+from ..core.identification import THETA_NAMES, Identification, IdentificationError, Record, identify, replay, resample
+from ..core.model import Limits
+
+PROG = "unicycle-identify"
+UNITS = ("s", "s", "s m/rad^2", "", "s/m", "")
+LIMIT_NAMES = ("u_max", "w_max", "du_max", "dw_max")
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0].replace("``", ""))
+    parser.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 directory (or .mcap file) of an excitation run")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object on stdout: theta (the six values in order), theta_std, vaf, ...")
+    parser.add_argument("--out", metavar="FILE.yaml", default=None,
+                        help="write a ROS 2 parameters file: robot_sim.theta and dynamic_compensator.theta_hat0")
+    parser.add_argument("--plots", metavar="DIR", default=None,
+                        help="write the measured and replayed velocities of each bag as PNG here")
+    parser.add_argument("--cmd-topic", default="cmd_vel", metavar="NAME",
+                        help="commands topic, matched by its last name component (default cmd_vel)")
+    parser.add_argument("--odom-topic", default="odom", metavar="NAME",
+                        help="odometry topic, matched by its last name component (default odom)")
+    parser.add_argument("--window", type=float, default=3.0, metavar="S",
+                        help="Savitzky-Golay filter window [s] (default 3)")
+    parser.add_argument("--holdout", type=float, default=0.25, metavar="F",
+                        help="share of each bag (its end) held out of the fit to score the model (default 0.25; 0 = none)")
+    for name in LIMIT_NAMES:
+        parser.add_argument(f"--{name.replace('_', '-')}", type=float, default=None, metavar="V", dest=name,
+                            help=f"the base's {name} (default: robot_sim's in the bag's params.yaml, else the "
+                                 f"Pioneer's {P.spec('robot_sim', name).default:g})")
+    return parser
+
+
+def _check_args(parser: ArgumentParser, args: argparse.Namespace) -> None:
+    if not (math.isfinite(args.window) and args.window > 0.0):
+        parser.error(f"--window must be a positive number of seconds, got {args.window:g}")
+    if not 0.0 <= args.holdout < 1.0:
+        parser.error(f"--holdout must be in [0, 1), got {args.holdout:g}")
+    for name in LIMIT_NAMES:
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            parser.error(f"--{name.replace('_', '-')} must be a positive number, got {value:g}")
+
+
+def _label(path: Path) -> str:
+    return path.stem if path.suffix == ".mcap" else path.name
+
+
+def read_record(path: str | Path, cmd_topic: str = "cmd_vel", odom_topic: str = "odom") -> Record:
+    """The :class:`Record` of one bag: commands and odometry twist on one time grid.
+
+    Times are the header stamps (lockstep: the step times; real time: the
+    node clocks, which must agree); a resent message (same stamp) counts once.
+    Raises BagError or IdentificationError with one line.
+    """
+    path = Path(path)
+    cmd_key, odom_key = cmd_topic.rsplit("/", 1)[-1], odom_topic.rsplit("/", 1)[-1]
+    topics, names, typestore = read_topics(path, (cmd_key, odom_key))
+    listing = ", ".join(names) or "none"
+    cmd_items = topics.get(cmd_key, [])
+    if not cmd_items:
+        raise BagError(f"bag {path} has no {cmd_key} (the commands to identify from); topics in it: {listing}")
+    cmds = decode(cmd_items, "twist_stamped", typestore)
+    if not cmds:
+        raise BagError(f"bag {path}: {cmd_key} is {cmd_items[0][0]}, not geometry_msgs/msg/TwistStamped: "
+                       "unstamped commands cannot be timed (record with enable_stamped_cmd_vel: true)")
+    odoms = decode(topics.get(odom_key, []), "odometry", typestore)
+    if not odoms:
+        raise BagError(f"bag {path} has no {odom_key} (nav_msgs/msg/Odometry, the measured velocities); topics in it: {listing}")
+    cmd_by, odom_by = {}, {}
+    for stamp, value in cmds:
+        cmd_by.setdefault(stamp, value)
+    for stamp, value in odoms:
+        odom_by.setdefault(stamp, value[6:8])
+    origin = min(odom_by)
+    tc = np.array(sorted(cmd_by), dtype=np.int64)
+    to = np.array(sorted(odom_by), dtype=np.int64)
+    c = np.array([cmd_by[s] for s in tc], dtype=float).reshape(-1, 2)
+    o = np.array([odom_by[s] for s in to], dtype=float).reshape(-1, 2)
+    period = float(np.median(np.diff(to))) / 1e9 if len(to) > 1 else None
+    return resample((to - origin) / 1e9, o[:, 0], o[:, 1], (tc - origin) / 1e9, c[:, 0], c[:, 1],
+                    period=period, label=_label(path))
+
+
+def bag_limits(path: str | Path) -> Limits | None:
+    """The plant's limits from the bag's params.yaml (robot_sim), or None."""
+    path = Path(path)
+    params = load_run_params(path) if path.exists() else None
+    if params is None:
+        return None
+    sim = params["robot_sim"]
+    return Limits(*(float(sim[n]) for n in LIMIT_NAMES))
+
+
+def render_yaml(result: Identification, bags: list[str]) -> str:
+    """The parameters file of ``--out`` (standard ROS 2 format)."""
+    theta = [float(v) for v in result.theta]
+    header = (f"theta identified by {PROG} from {', '.join(bags)}\n"
+              "standard errors: " + ", ".join(f"{s:.3g}" for s in result.theta_std) + "\n"
+              f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %\n"
+              "Use: robot_sim --ros-args --params-file THIS (a simulated twin of the robot), or\n"
+              "     dynamic_compensator --ros-args --params-file robot.yaml --params-file THIS")
+    return P.render_params_yaml({"robot_sim": {"theta": theta}, "dynamic_compensator": {"theta_hat0": theta}}, header=header)
+
+
+def print_text(result: Identification, records: list[Record], file=None) -> None:
+    file = file or sys.stdout
+    dur = sum(r.duration for r in records)
+    print(f"{len(records)} bag(s), {dur:.1f} s at {result.period:g} s; filter window {result.window:g} s", file=file)
+    print(f"periods used {result.periods_used} of {result.periods_total} "
+          f"({result.periods_on_limit} on a limit, left out); held out for the VAF: {result.periods_holdout}", file=file)
+    for name, value, std, unit in zip(THETA_NAMES, result.theta, result.theta_std, UNITS):
+        rel = f"  ({100.0 * std / abs(value):.1f} %)" if value != 0.0 else ""
+        print(f"  {name} = {value: .5g} +- {std:.2g} {unit}{rel}", file=file)
+    print(f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %", file=file)
+    for note in result.notes:
+        print(f"note: {note}", file=file)
+
+
+def write_plots(result: Identification, records: list[Record], limits: Limits, holdout: float, directory: Path) -> list[Path]:
+    """One PNG per record: measured u, w and the identified model replayed from the commands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory.mkdir(parents=True, exist_ok=True)
+    out = []
+    for rec in records:
+        u_sim, w_sim = replay(result.theta, rec, limits)
+        t = rec.t0 + rec.period * np.arange(len(rec.u))
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(10, 6))
+        for ax, meas, sim, cmd, label, unit in ((axes[0], rec.u, u_sim, rec.u_cmd, "u", "m/s"),
+                                                (axes[1], rec.w, w_sim, rec.w_cmd, "w", "rad/s")):
+            ax.plot(t, cmd, color="0.7", lw=0.8, label=f"{label} command")
+            ax.plot(t, meas, lw=0.8, label=f"{label} measured (odom)")
+            ax.plot(t, sim, lw=1.0, label=f"{label} of the identified model")
+            if holdout > 0.0:
+                ax.axvline(rec.t0 + rec.duration * (1.0 - holdout), color="k", ls=":", lw=1, label="held out from here")
+            ax.set_ylabel(f"{label} [{unit}]")
+            ax.legend(loc="upper right", fontsize=8)
+        axes[1].set_xlabel("t [s]")
+        axes[0].set_title(f"{rec.label}: held-out VAF u {result.vaf['u']:.1f} %, w {result.vaf['w']:.1f} %")
+        fig.tight_layout()
+        path = directory / f"identify_{rec.label or 'record'}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        out.append(path)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _check_args(parser, args)
+    try:
+        records = [read_record(b, args.cmd_topic, args.odom_topic) for b in args.bags]
+        given = [bag_limits(b) for b in args.bags]
+        base = next((lim for lim in given if lim is not None), None) or Limits()
+        limits = Limits(*(getattr(args, n) if getattr(args, n) is not None else getattr(base, n) for n in LIMIT_NAMES))
+        result = identify(records, limits=limits, window=args.window, holdout=args.holdout)
+    except (BagError, IdentificationError, P.ParamError) as exc:
+        fail(PROG, str(exc))
+    if args.out:
+        try:
+            Path(args.out).write_text(render_yaml(result, args.bags))
+        except OSError as exc:
+            fail(PROG, f"cannot write {args.out}: {exc.strerror}")
+    if args.plots:
+        try:
+            written = write_plots(result, records, limits, args.holdout, Path(args.plots))
+        except OSError as exc:
+            fail(PROG, f"cannot write to {args.plots}: {exc.strerror}")
+        print(f"wrote {len(written)} plot(s) to {args.plots}", file=sys.stderr)
+    if args.json:
+        summary = result.summary()
+        summary["bags"] = list(args.bags)
+        print(json.dumps(summary))
+    else:
+        print_text(result, records)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
