@@ -1,16 +1,19 @@
 """Benchmark of the offline simulation (not a test: it prints, it never fails).
 
-    .venv/bin/python bench/bench_sim.py [--repeat 7] [--runs 1000]
+    .venv/bin/python bench/bench_sim.py [--repeat 5] [--runs 1000 10000]
 
-Measures the paper's Case III (200 s simulated, adaptation from 100 s, the
-facts-sheet setup) with :func:`simulate` at the default substeps and at
-substeps=2, and the batch entry point :func:`simulate_batch` over ``--runs``
-noise seeds. Each figure is the best of ``--repeat`` timings (wall clock,
-``time.perf_counter``), the usual way to take the noise of other processes
-out of a timing; the process CPU time of the same best run is printed too.
+Measures, side by side in one process, the paper's Case III (200 s
+simulated, adaptation from 100 s, the facts-sheet setup) with
+:func:`simulate` (one run, floats) and with :func:`simulate_batch` (the same
+loop over numpy arrays of N runs, one noise seed each). Each figure is the
+best of ``--repeat`` timings (wall clock, ``time.perf_counter``), the usual
+way to take the noise of other processes out of a timing; the process CPU
+time of the same best run is printed too. The batch is timed once per size
+at 10,000 runs (about ten seconds a timing), best of ``--repeat`` below.
 
-Targets (issue 2): one run at least 4000x real time (200 s in under 0.05 s);
-1000 batched runs in less than 20x the time of one run.
+Targets (issue 13): one run at least 4000x real time (200 s in under
+0.05 s); the batch's per-run cost reported at 1,000 and 10,000 runs, at
+10,000 runs at most 1/30 of one single run's time.
 """
 from __future__ import annotations
 
@@ -24,10 +27,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from unicycle_control.core.simulation import Experiment, _NoiseBlocks, simulate, simulate_batch  # noqa: E402
+from unicycle_control.core.noise import MeasurementNoiseBatch  # noqa: E402
+from unicycle_control.core.simulation import Experiment, simulate, simulate_batch  # noqa: E402
 
 TARGET_SPEEDUP = 4000.0  # simulated seconds per wall second, one run
-TARGET_BATCH_RATIO = 20.0  # 1000 batched runs / one run
+TARGET_PER_RUN = 1.0 / 30.0  # batch per-run time / one run's time, at 10,000 runs
+TARGET_RUNS = 10_000
 
 
 def best_of(repeat: int, fn) -> tuple[float, float]:
@@ -44,48 +49,45 @@ def best_of(repeat: int, fn) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeat", type=int, default=7, help="timings per figure; the best is reported (default 7)")
-    parser.add_argument("--runs", type=int, default=1000, help="runs in the batch (default 1000)")
+    parser.add_argument("--repeat", type=int, default=5, help="timings per figure; the best is reported (default 5)")
+    parser.add_argument("--runs", type=int, nargs="+", default=[1000, TARGET_RUNS], help="batch sizes (default 1000 10000)")
     args = parser.parse_args(argv)
 
     exp = Experiment(case=3)  # facts sheet: 200 s, sinatan, no noise, substeps 1
     print(f"python {platform.python_version()}, numpy {__import__('numpy').__version__}, "
           f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}")
     print(f"Case III, {exp.duration:g} s simulated, period {exp.period:g} s ({exp.steps} steps), best of {args.repeat}")
-    one = None
     for substeps in (exp.substeps, 2):
         e = replace(exp, substeps=substeps)
         simulate(e)  # warm-up (imports, caches)
         wall, cpu = best_of(args.repeat, lambda: simulate(e))
         speed = e.duration / wall
-        if one is None:  # the target is for the default substeps
-            one = wall
-            note = f"{'meets' if speed >= TARGET_SPEEDUP else 'misses'} the {TARGET_SPEEDUP:.0f}x target"
-        else:
-            note = "for information"
+        note = (f"{'meets' if speed >= TARGET_SPEEDUP else 'misses'} the {TARGET_SPEEDUP:.0f}x target"
+                if substeps == exp.substeps else "for information")
         print(f"  simulate, substeps={substeps}: {wall * 1e3:7.1f} ms wall ({cpu * 1e3:.1f} ms cpu), "
               f"{speed:8.0f}x real time ({note})")
     noisy = replace(exp, noise=True)
-    wall_noisy, cpu_noisy = best_of(args.repeat, lambda: simulate(noisy))
-    print(f"  simulate with noise (seed 0):  {wall_noisy * 1e3:7.1f} ms wall ({cpu_noisy * 1e3:.1f} ms cpu)")
-    seeds = list(range(args.runs))
-    simulate_batch(noisy, seeds=seeds[:10])  # warm-up
-    wall, cpu = best_of(args.repeat, lambda: simulate_batch(noisy, seeds=seeds))
-    ratio = wall / wall_noisy
-    verdict = "meets" if ratio < TARGET_BATCH_RATIO else "misses"
-    print(f"  simulate_batch, {args.runs} noise seeds: {wall:6.3f} s wall ({cpu:.3f} s cpu), "
-          f"{wall / args.runs * 1e3:.2f} ms per run")
-    print(f"    = {ratio:.1f}x one run with noise, wall ({verdict} the < {TARGET_BATCH_RATIO:.0f}x target); "
-          f"{cpu / cpu_noisy:.1f}x in cpu time; {wall / one:.1f}x the noise-free run")
+    simulate_batch(noisy, seeds=range(10))  # warm-up
+    for runs in args.runs:
+        seeds = list(range(runs))
+        one, one_cpu = best_of(args.repeat, lambda: simulate(noisy))  # side by side with the batch
+        repeat = 1 if runs >= TARGET_RUNS else args.repeat
+        wall, cpu = best_of(repeat, lambda: simulate_batch(noisy, seeds=seeds))
+        per_run = wall / runs / one
+        verdict = ""
+        if runs == TARGET_RUNS:
+            verdict = f" ({'meets' if per_run <= TARGET_PER_RUN else 'misses'} the <= 1/{1 / TARGET_PER_RUN:.0f} target)"
+        print(f"  simulate_batch, {runs} noise seeds: {wall:6.3f} s wall ({cpu:.3f} s cpu), "
+              f"{wall / runs * 1e3:.3f} ms per run = 1/{1 / per_run:.1f} of one run with noise "
+              f"({one * 1e3:.1f} ms wall, {one_cpu * 1e3:.1f} ms cpu){verdict}")
 
-    def noise_only():
-        blocks = _NoiseBlocks(seeds, noisy, noisy.steps)
-        for k in range(noisy.steps):
-            blocks.row(k)
+        def noise_only():
+            blocks = MeasurementNoiseBatch(seeds, noisy.noise_std_xy, noisy.noise_std_uw)
+            for _ in range(noisy.steps):
+                blocks.draw()
 
-    wall_noise, _ = best_of(max(1, args.repeat // 2), noise_only)
-    print(f"    of which drawing the {args.runs} runs' noise (the normals MeasurementNoise draws): "
-          f"{wall_noise:.3f} s = {wall_noise / wall_noisy:.1f}x one run")
+        wall_noise, _ = best_of(1, noise_only)
+        print(f"    of which drawing the runs' noise (the normals MeasurementNoise draws): {wall_noise:.3f} s")
     return 0
 
 

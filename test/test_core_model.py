@@ -9,12 +9,13 @@ import pytest
 
 from unicycle_control.core.model import (
     PIONEER_3DX_THETA,
-    BatchStepper,
     DynamicPlant,
     KinematicPlant,
     Limits,
     PlantState,
     RobotParams,
+    dynamics_rhs,
+    dynamic_coefficients,
     make_plant,
     theta_from_physical,
 )
@@ -284,40 +285,43 @@ def test_substeps_below_one_are_refused(cls):
         cls(ROBOT, PlantState(0.0, 0.0, 0.0), substeps=0)
 
 
-# --- the batched plant --------------------------------------------------------
+# --- one plant for one robot or many ---------------------------------------
 
-def test_step_batch_equals_step_for_each_robot_also_at_the_limits():
+def test_the_plant_on_arrays_equals_the_plant_on_floats_robot_by_robot_also_at_the_limits():
+    """State, commands and theta as arrays (one robot each) give what the
+    float plant gives each robot (numpy's sin/cos against math's: rounding)."""
     rng = np.random.default_rng(3)
     n = 12
     thetas = np.asarray(PIONEER_3DX_THETA) * rng.uniform(0.7, 1.3, (n, 6))
     starts = [PlantState(*rng.uniform(-1, 1, 3), rng.uniform(-0.75, 0.75), rng.uniform(-1.7, 1.7)) for _ in range(n)]
     for substeps in (1, 3):
         plants = [DynamicPlant(RobotParams(theta=tuple(th)), s, substeps) for th, s in zip(thetas, starts)]
-        batch = tuple(np.array(v) for v in zip(*starts))
+        batch = DynamicPlant(RobotParams(theta=tuple(thetas.T)), PlantState(*np.array(starts).T), substeps)
         for k in range(30):
             cmd = rng.uniform(-3, 3, (2, n))  # large: the limits are active
-            batch = plants[0].step_batch(batch, cmd[0], cmd[1], 0.1, theta=thetas)
+            batch.step(cmd[0], cmd[1], 0.1)
             for i, plant in enumerate(plants):
                 plant.step(cmd[0, i], cmd[1, i], 0.1)
-        got = np.array(batch).T
+        got = np.array(batch.state).T
         want = np.array([p.state for p in plants])
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
-def test_step_batch_leaves_the_plant_state_alone_and_keeps_the_shape():
-    plant = DynamicPlant(ROBOT, PlantState(0.0, 0.0, 0.0))
-    state = tuple(np.zeros((2, 3)) for _ in range(5))
-    new = plant.step_batch(state, np.full((2, 3), 0.3), np.zeros((2, 3)), 0.1)
-    assert all(v.shape == (2, 3) for v in new)
-    assert plant.state == PlantState(0.0, 0.0, 0.0)
-    assert np.all(new[3] > 0.0)
+def test_the_right_hand_side_is_eq1_inside_the_limits_and_never_pushes_past_a_velocity_limit():
+    coef = dynamic_coefficients(PIONEER_3DX_THETA)
+    lim = (LIM.du_max, LIM.dw_max, LIM.u_max, LIM.w_max)
+    bu, bw = coef[2] * FREE_CMD[0], coef[5] * FREE_CMD[1]
+    got = dynamics_rhs(FREE_START.psi, FREE_START.u, FREE_START.w, bu, bw, coef, 0.2, lim)
+    np.testing.assert_allclose(got, rhs_eq1(FREE_START, *FREE_CMD), rtol=1e-14, atol=1e-16)
+    # At u = u_max a positive demand gives u' = 0, a negative one passes (clipped to du_max).
+    _, _, _, du_up, _ = dynamics_rhs(0.0, LIM.u_max, 0.0, coef[2] * 10.0, 0.0, coef, 0.2, lim)
+    _, _, _, du_down, _ = dynamics_rhs(0.0, LIM.u_max, 0.0, coef[2] * -10.0, 0.0, coef, 0.2, lim)
+    assert du_up == 0.0 and du_down == -LIM.du_max
 
 
-def test_batch_stepper_uses_given_cos_sin_for_the_first_stage():
-    plant = DynamicPlant(ROBOT, FREE_START)
-    stepper = BatchStepper(plant, 2)
-    stepper.state[:] = np.array(FREE_START)[:, None]
-    stepper.cos_sin[0], stepper.cos_sin[1] = math.cos(0.4), math.sin(0.4)
-    stepper.step(np.full(2, FREE_CMD[0]), np.full(2, FREE_CMD[1]), 0.1, trig_ready=True)
-    want = plant.step(*FREE_CMD, 0.1)
-    np.testing.assert_allclose(stepper.state, np.array(want)[:, None].repeat(2, axis=1), rtol=1e-14, atol=1e-15)
+def test_limits_active_names_the_limits_a_period_starts_on():
+    plant = DynamicPlant(ROBOT, PlantState(0.0, 0.0, 0.0, LIM.u_max, 0.0))
+    assert plant.limits_active(10.0, 0.0, 0.1) == (True, False, True, False)
+    assert plant.limits_active(LIM.u_max * PIONEER_3DX_THETA[3], 0.0, 0.1) == (True, False, False, False)
+    kin = KinematicPlant(ROBOT, PlantState(0.0, 0.0, 0.0))
+    assert kin.limits_active(0.01, 5.0, 0.1) == (False, True, False, True)

@@ -6,8 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from unicycle_control.core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY, MeasurementNoise
-from unicycle_control.core.simulation import Experiment, _NoiseBlocks
+from unicycle_control.core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY, MeasurementNoise, MeasurementNoiseBatch
 
 
 def draws(noise: MeasurementNoise, n: int) -> np.ndarray:
@@ -68,9 +67,9 @@ def test_negative_standard_deviation_is_refused():
 @pytest.mark.parametrize("values_per_block", [4 * 3 * 7, 4 * 3 * 64, 10**6])
 def test_batch_noise_hands_out_the_rows_of_measurement_noise_seed_by_seed(values_per_block, monkeypatch):
     """simulate_batch's noise for seed s equals MeasurementNoise(s), whatever its block size."""
-    monkeypatch.setattr(_NoiseBlocks, "VALUES_PER_BLOCK", values_per_block)
+    monkeypatch.setattr(MeasurementNoiseBatch, "VALUES_PER_BLOCK", values_per_block)
     seeds, steps = [0, 5, 99], 1100
-    blocks = _NoiseBlocks(seeds, Experiment(noise=True), steps)
-    got = np.array([blocks.row(k).reshape(4, len(seeds)).copy() for k in range(steps)])  # (steps, 4, N)
+    blocks = MeasurementNoiseBatch(seeds)
+    got = np.array([np.array(blocks.draw()) for k in range(steps)])  # (steps, 4, N)
     for i, seed in enumerate(seeds):
         np.testing.assert_array_equal(got[:, :, i], draws(MeasurementNoise(seed), steps))

@@ -204,7 +204,8 @@ def assert_batch_equals_scalar(batch, runs):
         for key in INDEX_KEYS:
             assert batch.indexes[key][i] == pytest.approx(result.indexes[key], rel=1e-9, abs=1e-12), (i, key)
         np.testing.assert_allclose(batch.theta_hat_final[i], result.theta_hat_final, rtol=1e-9, atol=1e-15)
-        np.testing.assert_allclose(batch.d[:, i], result.series["d"], rtol=1e-9, atol=1e-12)
+        for name, share in result.limited.items():
+            assert batch.limited[name][i] == pytest.approx(share, abs=1.5 / result.experiment.steps), (i, name)
 
 
 @pytest.mark.parametrize("case, saturation, substeps", [(3, "sinatan", 1), (3, "tanh", 2), (2, "sinatan", 1)])
@@ -219,8 +220,31 @@ def test_batch_run_i_equals_simulate_with_noise_seed_i(case, saturation, substep
 def test_batch_with_per_run_thetas_equals_simulate_with_those_robots(case):
     exp = experiment(case, duration=120.0, noise=True, noise_seed=3)
     thetas = np.array(PIONEER_3DX_THETA) * np.array([[1.0], [0.7], [1.3], [1.1]])
-    batch = simulate_batch(exp, thetas=thetas)
+    batch = simulate_batch(exp, overrides={"theta": thetas})
     runs = [simulate(replace(exp, robot=replace(exp.robot, theta=tuple(th)))) for th in thetas]
+    assert_batch_equals_scalar(batch, runs)
+
+
+def test_batch_with_every_per_run_value_equals_simulate_with_those_values():
+    """The API a tuner builds on: each gain, theta, theta_hat0, gamma and
+    gamma_sigma one value per run; scalars broadcast."""
+    exp = experiment(3, duration=60.0, noise=True, adapt_start=20.0)
+    rng = np.random.default_rng(1)
+    n = 3
+    gains = {name: rng.uniform(0.8, 1.25, n) * getattr(exp.kinematic, name) for name in ("kx", "ky", "lx", "ly")}
+    gains.update({name: rng.uniform(0.8, 1.25, n) * getattr(exp.compensator, name) for name in ("ku", "kw", "lu", "lw")})
+    six = {"theta": exp.robot.theta, "theta_hat0": exp.theta_hat0, "gamma": exp.compensator.gamma,
+           "gamma_sigma": exp.compensator.gamma_sigma}
+    six = {name: np.asarray(v) * rng.uniform(0.9, 1.1, (n, 6)) for name, v in six.items()}
+    seeds = [4, 5, 6]
+    batch = simulate_batch(exp, seeds=seeds, overrides={**gains, **six, "kx": 0.3})
+    runs = []
+    for i in range(n):
+        kin = replace(exp.kinematic, kx=0.3, **{k: gains[k][i] for k in ("ky", "lx", "ly")})
+        comp = replace(exp.compensator, gamma=tuple(six["gamma"][i]), gamma_sigma=tuple(six["gamma_sigma"][i]),
+                       **{k: gains[k][i] for k in ("ku", "kw", "lu", "lw")})
+        runs.append(simulate(replace(exp, kinematic=kin, compensator=comp, theta_hat0=tuple(six["theta_hat0"][i]),
+                                     robot=replace(exp.robot, theta=tuple(six["theta"][i])), noise_seed=seeds[i])))
     assert_batch_equals_scalar(batch, runs)
 
 
@@ -234,15 +258,27 @@ def test_batch_equals_simulate_where_the_velocity_limits_are_reached(case, omega
     limits = {"u": exp.robot.limits.u_max, "w": exp.robot.limits.w_max}
     for key in at_limit:
         assert np.max(np.abs(runs[0].series[key])) == limits[key], key
+        assert runs[0].limited[f"{key}_max"] > 0.0, key
     assert_batch_equals_scalar(simulate_batch(exp, seeds=[0, 1]), runs)
+
+
+def test_limit_shares_count_the_steps_a_limit_binds_in():
+    result = run(3)
+    assert set(result.limited) == {"u_max", "w_max", "du_max", "dw_max"}
+    # Case III's default run: only the linear acceleration limit binds (135 of 2000 steps).
+    assert result.limited == {"u_max": 0.0, "w_max": 0.0, "du_max": 135 / 2000, "dw_max": 0.0}
 
 
 def test_batch_input_errors():
     with pytest.raises(ValueError, match="Cases II and III"):
         simulate_batch(Experiment(case=1), seeds=[0])
-    with pytest.raises(ValueError, match="seeds or thetas"):
+    with pytest.raises(ValueError, match="how many runs"):
         simulate_batch(Experiment())
     with pytest.raises(ValueError, match="same length"):
-        simulate_batch(Experiment(), seeds=[0, 1], thetas=[PIONEER_3DX_THETA])
+        simulate_batch(Experiment(), seeds=[0, 1], overrides={"theta": [PIONEER_3DX_THETA]})
     with pytest.raises(ValueError, match="at least one"):
         simulate_batch(Experiment(), seeds=[])
+    with pytest.raises(ValueError, match="cannot vary period"):
+        simulate_batch(Experiment(), seeds=[0], overrides={"period": [0.1]})
+    with pytest.raises(ValueError, match="kx must be a positive"):
+        simulate_batch(Experiment(), overrides={"kx": [0.1, -1.0]})

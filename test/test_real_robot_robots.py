@@ -61,11 +61,11 @@ def test_live_realtime_graph_on_a_wheelchair_like_robot_with_noise_stays_within_
 
     from helpers.live import NodeProcess, Probe, wait_for
     from unicycle_control.core.geometry import h_from_base
-    from unicycle_control.core.limits import OutputLimits
+    from unicycle_control.core.limits import Limits
     from unicycle_control.nodes.conversions import odom_from_msg, reference_from_msg, stamp_ns
 
     period, run_for, lead = 0.05, 10.0, 6.0  # [s]
-    limits = OutputLimits()  # the defaults: the facts sheet's
+    limits = Limits()  # the defaults: the facts sheet's
     origin = time.time() + lead  # t = 0 for the reference and the compensator
     rt = {"lockstep": False, "use_sim_time": False, "period": period}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

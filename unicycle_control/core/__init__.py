@@ -1,7 +1,11 @@
 """Algorithm core of unicycle_control: numpy only, no rclpy, no matplotlib.
 
 Modules:
+    numeric      -- the few operations whose float and numpy spellings differ:
+                    every equation is written once, over floats (one run)
+                    and arrays (one run per element) alike.
     saturation   -- the saturation functions S(x): ``tanh`` and ``sinatan``.
+    limits       -- velocity and acceleration limits (plants and output stage).
     model        -- robot parameters (theta, offset a, limits) and the plants.
     trajectory   -- reference trajectories with analytic derivatives.
     kinematic    -- the kinematic controller (paper eq. 7).

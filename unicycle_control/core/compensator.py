@@ -22,12 +22,12 @@ desired velocities); :meth:`DynamicCompensator.step` is its update.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, NamedTuple, Sequence
 
 from .model import PIONEER_3DX_THETA
-from .saturation import SATURATIONS, get_saturation
+from .numeric import number, six
+from .saturation import SATURATIONS, get_saturation, saturated
 
 #: Adaptation gains of the published model.
 DEFAULT_GAMMA = (1.7, 1.1, 0.5, 0.3, 0.01, 0.5)
@@ -36,20 +36,12 @@ DEFAULT_GAMMA_SIGMA = (0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001)
 DEFAULT_THETA_HAT0 = tuple(v / 1.5 for v in PIONEER_3DX_THETA)
 
 
-def _six(name: str, values: Sequence[float], *, positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
-    vals = tuple(float(v) for v in values)
-    if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
-        raise ValueError(f"{name} must hold 6 finite numbers, got {list(values)!r}")
-    if positive and any(v <= 0.0 for v in vals):
-        raise ValueError(f"{name} must be positive, got {list(vals)!r}")
-    if nonnegative and any(v < 0.0 for v in vals):
-        raise ValueError(f"{name} must not be negative, got {list(vals)!r}")
-    return vals
-
-
 @dataclass(frozen=True)
 class CompensatorGains:
-    """Gains of T() and of the adaptive law."""
+    """Gains of T() and of the adaptive law.
+
+    Each number is a float, or (in a batch) a numpy array of one value per run.
+    """
 
     ku: float = 4.0  # [1/s]
     kw: float = 4.0  # [1/s]
@@ -62,17 +54,13 @@ class CompensatorGains:
 
     def __post_init__(self) -> None:
         for name in ("ku", "kw", "lu", "lw"):
-            value = getattr(self, name)
-            if not (value > 0.0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+            object.__setattr__(self, name, number(name, getattr(self, name), positive=True))
         if self.saturation not in SATURATIONS:
             raise ValueError(f"unknown saturation {self.saturation!r}: expected one of {', '.join(SATURATIONS)}")
         # S itself, looked up once (the control laws call it every step).
         object.__setattr__(self, "sat", get_saturation(self.saturation))
-        object.__setattr__(self, "gamma", _six("gamma", self.gamma, positive=True))
-        object.__setattr__(self, "gamma_sigma", _six("gamma_sigma", self.gamma_sigma, nonnegative=True))
-
-
+        object.__setattr__(self, "gamma", six("gamma", self.gamma, positive=True))
+        object.__setattr__(self, "gamma_sigma", six("gamma_sigma", self.gamma_sigma, nonnegative=True))
 
 
 def regressor(
@@ -80,8 +68,8 @@ def regressor(
 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The two rows of G (eq. 11)."""
     sat = gains.sat
-    s1 = dud + gains.lu * sat(gains.ku / gains.lu * (ud - u))
-    s2 = dwd + gains.lw * sat(gains.kw / gains.lw * (wd - w))
+    s1 = dud + saturated(sat, gains.ku, gains.lu, ud - u)
+    s2 = dwd + saturated(sat, gains.kw, gains.lw, wd - w)
     return (s1, 0.0, -wd * w, ud, 0.0, 0.0), (0.0, s2, ud * w - u * wd, 0.0, u * wd, wd)
 
 
@@ -134,7 +122,7 @@ class DynamicCompensator:
     _dvd: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
 
     def __post_init__(self) -> None:
-        self.theta_hat = _six("theta_hat", self.theta_hat)
+        self.theta_hat = six("theta_hat", self.theta_hat)
 
     def reset_derivative(self) -> None:
         """Forget the previous vd: the next step takes ud' = wd' = 0."""

@@ -1,18 +1,26 @@
 """Planar pose helpers shared by the nodes and the offline simulation, so
-both do the same floating-point operations (lockstep equality to 1e-9)."""
+both do the same floating-point operations (lockstep equality to 1e-9).
+
+The pose functions take floats or numpy arrays (one pose per element).
+Time conversions between float seconds and integer nanoseconds (as message
+stamps carry them) are :func:`seconds_to_ns` and :func:`ns_to_seconds`.
+"""
 from __future__ import annotations
 
 import math
 
+from .numeric import atan2, cos_sin
 
-def yaw_to_quaternion(psi: float) -> tuple[float, float, float, float]:
+
+def yaw_to_quaternion(psi):
     """(x, y, z, w) of the rotation by ``psi`` [rad] about z."""
-    return (0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi))
+    c, s = cos_sin(0.5 * psi)
+    return (0.0, 0.0, s, c)
 
 
-def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
+def quaternion_to_yaw(x, y, z, w):
     """Yaw [rad] of a unit quaternion (ZYX convention)."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def quaternion_is_unit(x: float, y: float, z: float, w: float, tol: float = 1e-3) -> bool:
@@ -21,24 +29,31 @@ def quaternion_is_unit(x: float, y: float, z: float, w: float, tol: float = 1e-3
     return math.isfinite(n2) and abs(n2 - 1.0) <= 2.0 * tol
 
 
-def base_from_h(xh: float, yh: float, psi: float, a: float) -> tuple[float, float]:
+def base_from_h(xh, yh, psi, a):
     """Position of the wheel-axis midpoint B (base_link) from point h."""
-    return xh - a * math.cos(psi), yh - a * math.sin(psi)
+    c, s = cos_sin(psi)
+    return xh - a * c, yh - a * s
 
 
-def h_from_base(xb: float, yb: float, psi: float, a: float) -> tuple[float, float]:
+def h_from_base(xb, yb, psi, a):
     """Position of point h, ``a`` metres ahead of B along the heading."""
-    return xb + a * math.cos(psi), yb + a * math.sin(psi)
+    c, s = cos_sin(psi)
+    return xb + a * c, yb + a * s
+
+
+def seconds_to_ns(seconds: float) -> int:
+    """Float seconds as integer nanoseconds, rounded to the nearest (the one conversion used everywhere)."""
+    return int(round(seconds * 1e9))
+
+
+def period_ns(period: float) -> int:
+    """The control period [s] in integer nanoseconds."""
+    return seconds_to_ns(period)
 
 
 def step_time_ns(k: int, period: float) -> int:
     """Time of control step ``k`` in integer nanoseconds (as message stamps carry it)."""
     return k * period_ns(period)
-
-
-def period_ns(period: float) -> int:
-    """The control period in integer nanoseconds."""
-    return int(round(period * 1e9))
 
 
 def ns_to_seconds(ns: int) -> float:

@@ -6,21 +6,28 @@
 
 S is ``tanh`` (reference [16]) or ``sinatan`` (sin(arctan(x)), the seed
 paper). With kx = lx^2 this is the paper's ``lx sin(arctan(lx ex))``.
+
+Finite by construction: for finite inputs and gains the corrections
+l S(k/l e) are within [-l, l] (:func:`~unicycle_control.core.saturation.saturated`,
+also when e overflows), and a velocity beyond the float range is held at
+the largest float (:func:`~unicycle_control.core.numeric.bounded`), so
+(ud, wd) is always finite; the output stage then clips it to the limits.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-import numpy as np
-
-from .saturation import SATURATIONS, get_saturation
+from .numeric import bounded, cos_sin as _cos_sin, number
+from .saturation import SATURATIONS, get_saturation, saturated
 
 
 @dataclass(frozen=True)
 class KinematicGains:
-    """Gains of eq. 7 and the point offset a the controller assumes."""
+    """Gains of eq. 7 and the point offset a the controller assumes.
+
+    Each number is a float, or (in a batch) a numpy array of one value per run.
+    """
 
     kx: float = 0.1  # [1/s]
     ky: float = 0.1  # [1/s]
@@ -32,15 +39,11 @@ class KinematicGains:
 
     def __post_init__(self) -> None:
         for name in ("kx", "ky", "lx", "ly", "a"):
-            value = getattr(self, name)
-            if not (value > 0.0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+            object.__setattr__(self, name, number(name, getattr(self, name), positive=True))
         if self.saturation not in SATURATIONS:
             raise ValueError(f"unknown saturation {self.saturation!r}: expected one of {', '.join(SATURATIONS)}")
         # S itself, looked up once (the control laws call it every step).
         object.__setattr__(self, "sat", get_saturation(self.saturation))
-
-
 
 
 def kinematic_control(
@@ -55,12 +58,7 @@ def kinematic_control(
     pass (cos psi, sin psi) already computed.
     """
     sat = gains.sat
-    vx = vxd + gains.lx * sat(gains.kx / gains.lx * (xd - x))
-    vy = vyd + gains.ly * sat(gains.ky / gains.ly * (yd - y))
-    if cos_sin is not None:
-        c, s = cos_sin
-    elif psi.__class__ is float:
-        c, s = math.cos(psi), math.sin(psi)
-    else:  # numpy arrays: many robots at once
-        c, s = np.cos(psi), np.sin(psi)
-    return c * vx + s * vy, (-s * vx + c * vy) / gains.a
+    vx = bounded(vxd + saturated(sat, gains.kx, gains.lx, xd - x))
+    vy = bounded(vyd + saturated(sat, gains.ky, gains.ly, yd - y))
+    c, s = _cos_sin(psi) if cos_sin is None else cos_sin
+    return bounded(c * vx + s * vy), bounded((-s * vx + c * vy) / gains.a)

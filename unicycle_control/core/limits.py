@@ -1,6 +1,8 @@
-"""Velocity and acceleration limits on a controller's output command.
+"""Velocity and acceleration limits of a robot: the one :class:`Limits`
+class the plants apply to themselves and the controllers' output stage
+applies to its command.
 
-Applied after the control law (the kinematic controller's eq. 7 or the
+The output stage (:func:`limit_command`) is applied after the control law (the kinematic controller's eq. 7 or the
 compensator's eq. 10/11), in one place, in this order::
 
     1. velocity:      u <- clip(u, -u_max, u_max),  w <- clip(w, -w_max, w_max)
@@ -26,8 +28,8 @@ LIMIT_NAMES = ("u_max", "w_max", "du_max", "dw_max")
 
 
 @dataclass(frozen=True)
-class OutputLimits:
-    """Limits of a command (all positive and finite)."""
+class Limits:
+    """Velocity and acceleration limits (all positive and finite)."""
 
     u_max: float = 0.75  # [m/s] |u|
     w_max: float = 1.745  # [rad/s] |w| (100 deg/s)
@@ -47,12 +49,12 @@ class LimitedCommand(NamedTuple):
     bound: tuple[str, ...]  # the limits that changed the command (names of LIMIT_NAMES), () if none
 
 
-def clip_velocity(limits: OutputLimits, u: float, w: float) -> tuple[float, float]:
+def clip_velocity(limits: Limits, u: float, w: float) -> tuple[float, float]:
     """(u, w) clipped to the velocity limits only."""
     return min(max(u, -limits.u_max), limits.u_max), min(max(w, -limits.w_max), limits.w_max)
 
 
-def limit_command(limits: OutputLimits, u: float, w: float, u_prev: float, w_prev: float, dt: float) -> LimitedCommand:
+def limit_command(limits: Limits, u: float, w: float, u_prev: float, w_prev: float, dt: float) -> LimitedCommand:
     """The command (u, w) limited in velocity, then in acceleration from the
     previous output (u_prev, w_prev) over ``dt`` [s] (see the module docstring).
 

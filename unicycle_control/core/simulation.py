@@ -26,9 +26,11 @@ import numpy as np
 from .compensator import CompensatorGains, DynamicCompensator
 from .geometry import base_from_h, h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
 from .kinematic import KinematicGains, kinematic_control
-from .metrics import performance_indexes
-from .model import BatchStepper, Limits, PlantState, RobotParams, make_plant
-from .noise import MeasurementNoise
+from .limits import LIMIT_NAMES, Limits
+from .metrics import INDEX_KEYS, performance_indexes
+from .model import PlantState, RobotParams, make_plant
+from .noise import MeasurementNoise, MeasurementNoiseBatch
+from .numeric import hypot
 from .path import path_from_params
 from .trajectory import Trajectory
 
@@ -127,12 +129,14 @@ def physics_params(sim: Mapping[str, Any]):
 
 @dataclass
 class SimResult:
-    """Time series of a run (one row per control step) and its indexes."""
+    """Time series of a run (one row per control step), its indexes and the
+    share of steps each limit bound (LIMIT_NAMES -> float)."""
 
     experiment: Experiment
     series: dict[str, np.ndarray]
     indexes: dict[str, float]
     theta_hat_final: tuple[float, ...]
+    limited: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """The JSON object of ``unicycle-sim --json``."""
@@ -149,11 +153,10 @@ class SimResult:
 SERIES = ("t", "x", "y", "psi", "u", "w", "xd", "yd", "ud", "wd", "u_ref", "w_ref", "d")
 
 
-def measure(
-    state: PlantState, noise: tuple[float, float, float, float], a_plant: float, a_ctrl: float
-) -> tuple[float, float, float, float, float]:
+def measure(state, noise, a_plant: float, a_ctrl: float) -> tuple:
     """What the controllers see: (xh, yh, psi, u, w) after the noise and the
-    conversions of the ROS graph (h -> B -> odom quaternion -> h again)."""
+    conversions of the ROS graph (h -> B -> odom quaternion -> h again);
+    floats, or arrays of one run per element."""
     x, y, psi_true, u, w = state
     nx, ny, nu, nw = noise
     xb, yb = base_from_h(x + nx, y + ny, psi_true, a_plant)
@@ -162,40 +165,70 @@ def measure(
     return xh, yh, psi, u + nu, w + nw
 
 
+def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompensator | None, noise, record) -> tuple:
+    """The loop of the module docstring over ``exp.steps`` steps, for one run
+    (floats) or for N at once (the plant's state, gains, theta and noise
+    arrays of N); the one loop :func:`simulate` and :func:`simulate_batch` run.
+
+    Args:
+        plant: a plant of :mod:`.model` (``state``, ``measured``, ``step``;
+            ``limits_active`` where it has one: the physics plant has none).
+        comp: the compensator of Case III, None for Cases I and II.
+        noise: has ``draw()`` -> (nx, ny, nu, nw) for the next step.
+        record: ``record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, theta_hat, d)``
+            is called at every step with the state the command is computed from.
+    Returns the number of steps each limit bound in (u_max, w_max, du_max,
+    dw_max; see the plant's ``limits_active``), None for a plant without.
+    """
+    a_plant, a_ctrl, period = exp.robot.a, kin.a, exp.period
+    sample, draw, theta0 = exp.trajectory.sample, noise.draw, tuple(exp.theta_hat0)
+    on_u = on_w = on_du = on_dw = 0
+    limits_active = getattr(plant, "limits_active", None)
+    state = plant.state
+    for k in range(exp.steps):
+        t = ns_to_seconds(step_time_ns(k, period))
+        xd, yd, vxd, vyd, _, _ = sample(t)
+        xh, yh, psi, um, wm = measure(plant.measured, draw(), a_plant, a_ctrl)
+        ud, wd = kinematic_control(kin, xd, yd, vxd, vyd, xh, yh, psi)
+        if comp is not None:
+            u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
+        else:
+            u_ref, w_ref, th = ud, wd, theta0
+        record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, hypot(xd - state[0], yd - state[1]))
+        if limits_active is not None:
+            bu, bw, bdu, bdw = limits_active(u_ref, w_ref, period)
+            on_u, on_w, on_du, on_dw = on_u + bu, on_w + bw, on_du + bdu, on_dw + bdw
+        state = plant.step(u_ref, w_ref, period)
+    return (on_u, on_w, on_du, on_dw) if limits_active is not None else None
+
+
 def simulate(exp: Experiment) -> SimResult:
     """Run one experiment and compute its indexes."""
     plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps, exp.physics)
     noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
-    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start)
-    n = exp.steps
+    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start) if exp.case == 3 else None
     rows: list[tuple[float, ...]] = []
     theta: list[tuple[float, ...]] = []
-    a_plant, a_ctrl = exp.robot.a, exp.kinematic.a
-    kin, traj, period = exp.kinematic, exp.trajectory, exp.period
-    state = plant.state
-    times = [ns_to_seconds(step_time_ns(k, period)) for k in range(n)]
-    sample, draw, step = traj.sample, noise.draw, plant.step
-    case3 = exp.case == 3
-    theta0 = tuple(exp.theta_hat0)
-    hypot = math.hypot
-    for t in times:
-        xd, yd, vxd, vyd, _, _ = sample(t)
-        xh, yh, psi, um, wm = measure(plant.measured, draw(), a_plant, a_ctrl)
-        ud, wd = kinematic_control(kin, xd, yd, vxd, vyd, xh, yh, psi)
-        if case3:
-            u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
-        else:
-            u_ref, w_ref, th = ud, wd, theta0
+
+    def record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, d):
+        rows.append((t, *state, xd, yd, ud, wd, u_ref, w_ref, d))
         theta.append(th)
-        x, y, p, u, w = state
-        rows.append((t, x, y, p, u, w, xd, yd, ud, wd, u_ref, w_ref, hypot(xd - x, yd - y)))
-        state = step(u_ref, w_ref, period)
+
+    on = closed_loop(exp, plant, exp.kinematic, comp, noise, record)
+    n = exp.steps
     table = np.array(rows, dtype=float).reshape(n, len(SERIES))
     series = {name: table[:, i] for i, name in enumerate(SERIES)}
     series["theta_hat"] = np.array(theta, dtype=float).reshape(n, 6)
-    indexes = performance_indexes(series["t"], series["d"], series["u"], series["w"], period, exp.adapt_start)
-    final = tuple(comp.theta_hat) if exp.case == 3 else tuple(exp.theta_hat0)
-    return SimResult(exp, series, indexes, final)
+    indexes = performance_indexes(series["t"], series["d"], series["u"], series["w"], exp.period, exp.adapt_start)
+    final = tuple(comp.theta_hat) if comp is not None else tuple(exp.theta_hat0)
+    return SimResult(exp, series, indexes, final, _shares(on, n))
+
+
+def _shares(counts, steps: int) -> dict:
+    """Share of the steps in which each limit bound, keyed by LIMIT_NAMES ({} without counts)."""
+    if counts is None:
+        return {}
+    return {name: (c / steps if steps else 0.0) for name, c in zip(LIMIT_NAMES, counts)}
 
 
 def with_overrides(exp: Experiment, **changes: Any) -> Experiment:
@@ -203,267 +236,147 @@ def with_overrides(exp: Experiment, **changes: Any) -> Experiment:
     return replace(exp, **changes)
 
 
+#: Per-run values :func:`simulate_batch` takes in ``overrides``: name -> the
+#: Experiment field it replaces. Scalars and the six-vectors are arrays of N
+#: (or (N, 6)); a plain number (or six numbers) is broadcast to every run.
+BATCH_GAINS = {"kinematic": ("kx", "ky", "lx", "ly"), "compensator": ("ku", "kw", "lu", "lw")}
+BATCH_SIX = ("theta", "theta_hat0", "gamma", "gamma_sigma")
+
+
 @dataclass
 class BatchResult:
-    """Indexes of N runs (arrays of N) and their final estimates (N, 6)."""
+    """What :func:`simulate_batch` returns: arrays with one entry per run.
+
+    indexes: INDEX_KEYS -> array (N,), as :func:`simulate`'s ``indexes``.
+    theta_hat_final: (N, 6) estimate at the end.
+    limited: LIMIT_NAMES -> array (N,), share of the steps in which that
+        limit bound (see the plant's ``limits_active``).
+    """
 
     indexes: dict[str, np.ndarray]
     theta_hat_final: np.ndarray
-    d: np.ndarray  # (steps, N) distance error
+    limited: dict[str, np.ndarray]
 
 
-def simulate_batch(exp: Experiment, seeds=None, thetas=None) -> BatchResult:
-    """Run N copies of ``exp`` at once, vectorised with numpy.
+def simulate_batch(exp: Experiment, seeds=None, overrides: Mapping[str, Any] | None = None) -> BatchResult:
+    """Run N variants of ``exp`` at once: :func:`closed_loop` over numpy arrays.
+
+    Usage::
+
+        simulate_batch(exp, seeds=range(1000))                       # Monte Carlo over noise
+        simulate_batch(exp, overrides={"kx": np.linspace(0.05, 1, 64),  # a sweep of gains,
+                                       "theta": thetas})               # thetas of shape (64, 6)
 
     Args:
-        seeds: N noise seeds (used when ``exp.noise``); run i then equals
-            ``simulate(exp)`` with ``noise_seed=seeds[i]``.
-        thetas: (N, 6) true plant parameters, one set per run (Monte Carlo
-            over robots); default: ``exp.robot.theta`` for all.
-    Only the dynamic-model cases (II, III) are batched.
+        exp: the experiment every run starts from (Case II or III; the
+            kinematic-only plant of Case I is not batched).
+        seeds: N noise seeds (used when ``exp.noise``); default
+            ``exp.noise_seed`` for every run.
+        overrides: per-run values, each an array of N (a number is
+            broadcast): the gains ``kx, ky, lx, ly`` (eq. 7), ``ku, kw, lu,
+            lw`` (eq. 10/11); and, each of shape (N, 6) (six numbers are
+            broadcast), ``theta`` (the true plant), ``theta_hat0``,
+            ``gamma`` and ``gamma_sigma`` (eq. 13). Everything else comes
+            from ``exp``.
+    N is the length of ``seeds`` or of any array in ``overrides`` (all must
+    agree). Run i equals ``simulate(exp)`` with the values of row i
+    (noise_seed = seeds[i], ...) to rounding: the same functions on arrays
+    (numpy's sin and cos against math's are the only difference; the tests
+    hold runs within 1e-9 relative).
 
-    The loop is :func:`simulate`'s, with every per-robot quantity one row of
-    N (the state one (5, N) array, see :class:`BatchStepper`): the same
-    equations (eq. 7, 10/11, 13, the plant), the operations in another
-    order, so the runs agree with :func:`simulate` to rounding (the tests
-    hold them within 1e-9 relative), not bit for bit. At N ~ 1000 a numpy
-    call costs its overhead more than its arithmetic, so the loop writes
-    every result into a buffer allocated once, with contiguous operands
-    (constants as 0-d arrays or full rows) and no views made per step.
+    Returns a :class:`BatchResult`: per-run indexes, final estimates and the
+    share of steps each limit bound.
     """
     if exp.case == 1 or exp.physics is not None:
         raise ValueError("simulate_batch runs Cases II and III on the model (the kinematic-only and physics plants are not batched)")
-    if seeds is None and thetas is None:
-        raise ValueError("simulate_batch needs seeds or thetas to say how many runs")
-    count = len(seeds) if seeds is not None else len(thetas)
-    if seeds is not None and thetas is not None and len(thetas) != count:
-        raise ValueError("seeds and thetas must have the same length")
+    overrides = dict(overrides or {})
+    unknown = set(overrides) - set(BATCH_SIX) - {n for names in BATCH_GAINS.values() for n in names}
+    if unknown:
+        raise ValueError(f"simulate_batch cannot vary {', '.join(sorted(unknown))}")
+    count = _batch_size(seeds, overrides)
+    seeds = [exp.noise_seed] * count if seeds is None else list(seeds)
+
+    def per_run(value, six: bool = False) -> np.ndarray:
+        """(N,) array, or (6, N) with contiguous rows, of a per-run value."""
+        arr = np.asarray(value, dtype=float)
+        if six:
+            return np.ascontiguousarray(np.broadcast_to(arr, (count, 6)).T)
+        return np.ascontiguousarray(np.broadcast_to(arr, (count,)))
+
+    def pick(name: str, default, six: bool = False):
+        """The override of ``name`` per run, else the experiment's value (a
+        plain number broadcasts in the arithmetic itself, and costs less)."""
+        return per_run(overrides[name], six) if name in overrides else default
+
+    def gains(group: str, current):
+        names = BATCH_GAINS[group] + (("gamma", "gamma_sigma") if group == "compensator" else ())
+        return replace(current, **{n: pick(n, getattr(current, n), n in BATCH_SIX) for n in names})
+
+    robot = replace(exp.robot, theta=pick("theta", exp.robot.theta, six=True))
+    theta_hat0 = per_run(overrides.get("theta_hat0", exp.theta_hat0), six=True)
+    initial = PlantState(*(np.full(count, float(v)) for v in exp.initial))
+    plant = make_plant(exp.model, robot, initial, exp.substeps)
+    comp = DynamicCompensator(gains("compensator", exp.compensator), theta_hat0, exp.adapt, exp.adapt_start) if exp.case == 3 else None
+    if exp.noise:
+        noise = MeasurementNoiseBatch(seeds, exp.noise_std_xy, exp.noise_std_uw)
+    else:
+        noise = MeasurementNoise(enabled=False)
+    indexes = _BlockIndexes(exp, count)
+    on = closed_loop(exp, plant, gains("kinematic", exp.kinematic), comp, noise, indexes.record)
+    final = np.array(comp.theta_hat if comp is not None else theta_hat0).T.copy()
+    return BatchResult(indexes.totals(), final, _shares(on, exp.steps))
+
+
+class _BlockIndexes:
+    """:func:`performance_indexes` of N runs, taken over blocks of steps and
+    added up (the indexes are sums over the steps), so that no (steps, N)
+    history is kept: 10,000 runs of 2000 steps would hold 480 MB."""
+
+    STEPS_PER_BLOCK = 100
+
+    def __init__(self, exp: Experiment, count: int) -> None:
+        self._exp = exp
+        size = min(self.STEPS_PER_BLOCK, max(1, exp.steps))
+        self._t, self._d, self._u, self._w = np.empty(size), np.empty((size, count)), np.empty((size, count)), np.empty((size, count))
+        self._fill = 0
+        self._sums = {key: np.zeros(count) for key in INDEX_KEYS}
+
+    def record(self, k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, d) -> None:
+        """The :func:`closed_loop` callback: keeps t, d, u, w of the step."""
+        i = self._fill
+        self._t[i], self._d[i], self._u[i], self._w[i] = t, d, state[3], state[4]
+        self._fill = i + 1
+        if self._fill == len(self._t):
+            self._flush()
+
+    def _flush(self) -> None:
+        i, exp = self._fill, self._exp
+        if i:
+            part = performance_indexes(self._t[:i], self._d[:i], self._u[:i], self._w[:i], exp.period, exp.adapt_start)
+            for key, value in part.items():
+                self._sums[key] += value
+        self._fill = 0
+
+    def totals(self) -> dict[str, np.ndarray]:
+        """The indexes of the steps recorded so far (INDEX_KEYS -> arrays of N)."""
+        self._flush()
+        return {key: value.copy() for key, value in self._sums.items()}
+
+
+def _batch_size(seeds, overrides: Mapping[str, Any]) -> int:
+    """N from the seeds and the per-run arrays (which must agree)."""
+    sizes = {}
+    if seeds is not None:
+        sizes["seeds"] = len(seeds)
+    for name, value in overrides.items():
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim > (1 if name in BATCH_SIX else 0):
+            sizes[name] = arr.shape[0]
+    if not sizes:
+        raise ValueError("simulate_batch needs seeds or a per-run array in overrides to say how many runs")
+    if len(set(sizes.values())) > 1:
+        raise ValueError(f"simulate_batch: the per-run values must have the same length, got {sizes}")
+    count = next(iter(sizes.values()))
     if count < 1:
         raise ValueError("simulate_batch needs at least one run")
-    if thetas is not None:
-        thetas = np.asarray(thetas, dtype=float).reshape(count, 6)
-    seeds = list(seeds) if seeds is not None else [exp.noise_seed] * count
-    n = exp.steps
-    period = exp.period
-    plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps)
-    stepper = BatchStepper(plant, count, thetas)
-    kin, comp = exp.kinematic, exp.compensator
-    case3 = exp.case == 3
-    adapt, adapt_start = exp.adapt, exp.adapt_start
-
-    mul, add, sub, div, cos, sin, sqrt = np.multiply, np.add, np.subtract, np.divide, np.cos, np.sin, np.sqrt
-    c0 = np.array  # 0-d constants: the cheapest scalar operands for numpy
-
-    def rows(*values: float) -> np.ndarray:
-        """A (len(values), N) constant: row i all values[i] (contiguous, unlike a broadcast column)."""
-        return np.repeat(np.asarray(values, dtype=float)[:, None], count, axis=1)
-
-    one, a_ctrl, dt_ = c0(1.0), c0(kin.a), c0(0.0)
-    kin_slope, kin_level = rows(kin.kx / kin.lx, kin.ky / kin.ly), rows(kin.lx, kin.ly)
-    comp_slope, comp_level = rows(comp.ku / comp.lu, comp.kw / comp.lw), rows(comp.lu, comp.lw)
-    gamma, gamma_sigma = rows(*comp.gamma), rows(*comp.gamma_sigma)
-    offset = c0(kin.a - exp.robot.a)  # measure(): h -> B with the plant's a, B -> h with the controller's
-
-    def saturation(name: str):
-        """S(x) into ``out`` (core.saturation: tanh, or sin(arctan x) = x / sqrt(1 + x^2))."""
-        if name == "tanh":
-            return lambda x, out, tmp: np.tanh(x, out)
-
-        def sinatan(x, out, tmp):
-            mul(x, x, tmp)
-            add(tmp, one, tmp)
-            sqrt(tmp, tmp)
-            div(x, tmp, out)
-
-        return sinatan
-
-    sat_kin, sat_comp = saturation(kin.saturation), saturation(comp.saturation)
-
-    state = stepper.state
-    state[:] = np.asarray(exp.initial, dtype=float)[:, None]
-    pos, psi, vel = state[0:2], state[2], state[3:5]
-    theta_hat = rows(*exp.theta_hat0)
-    th12, (_, _, th3, th4, th5, th6) = theta_hat[0:2], theta_hat
-    d = np.empty((n, count))
-    vel_hist = np.empty((n, 2, count))
-
-    cs = stepper.cos_sin  # cos, sin of the true heading (also the plant's first stage)
-    c, s = cs
-    pos_ref, vel_ref = np.empty((2, count)), np.empty((2, count))  # (xd, yd), (xd', yd') on every row
-    (xd_row, yd_row), (vxd_row, vyd_row) = pos_ref, vel_ref
-    hm = np.empty((2, count))  # measured h
-    vm = np.empty((2, count))  # measured (u, w)
-    err, sat_out, tmp2, vxy = (np.empty((2, count)) for _ in range(4))
-    sq0, sq1 = tmp2
-    vx, vy = vxy
-    vd = np.empty((2, count))  # (ud, wd)
-    ud, wd = vd
-    vd_prev = np.empty((2, count))
-    dvd = np.zeros((2, count))  # (ud', wd')
-    ev = np.empty((2, count))  # vd - v (measured)
-    eu, ew = ev
-    sig = np.empty((2, count))  # (s1, s2)
-    vref = np.empty((2, count))  # (u_ref, w_ref)
-    u_ref, w_ref = vref
-    p1, q, p2, g23, tmp = (np.empty(count) for _ in range(5))
-    rate = np.empty((6, count))
-    rate12, (_, _, rate3, rate4, rate5, rate6) = rate[0:2], rate
-    tmp6 = np.empty((6, count))
-
-    noise = _NoiseBlocks(seeds, exp, n) if exp.noise else None
-    h_meas = hm if noise is not None or offset != 0.0 else pos
-    v_meas = vm if noise is not None else vel
-    um, wm = v_meas
-    times = [ns_to_seconds(step_time_ns(k, period)) for k in range(n)]
-    sample = exp.trajectory.sample
-    t_prev = None
-    for k in range(n):
-        t = times[k]
-        xd, yd, vxd, vyd, _, _ = sample(t)
-        xd_row.fill(xd)
-        yd_row.fill(yd)
-        vxd_row.fill(vxd)
-        vyd_row.fill(vyd)
-        # What the controllers see (measure()); the quaternion round trip
-        # leaves psi as it is, up to rounding.
-        cos(psi, c)
-        sin(psi, s)
-        if noise is not None:
-            nxy, nuw = noise.row(k)
-            add(pos, nxy, hm)
-            add(vel, nuw, vm)
-        if offset != 0.0:
-            if noise is None:
-                hm[...] = pos
-            mul(cs, offset, tmp2)
-            add(hm, tmp2, hm)
-        # Kinematic controller, eq. 7 (kinematic_control), both rows at once:
-        # (vx, vy) = (xd', yd') + l S(k/l (hd - h)).
-        sub(pos_ref, h_meas, err)
-        mul(err, kin_slope, err)
-        sat_kin(err, sat_out, tmp2)
-        mul(sat_out, kin_level, vxy)
-        add(vxy, vel_ref, vxy)
-        # (ud, wd) = A^-1(psi) (vx, vy)
-        mul(c, vx, ud)
-        mul(s, vy, tmp)
-        add(ud, tmp, ud)
-        mul(c, vy, wd)
-        mul(s, vx, tmp)
-        sub(wd, tmp, wd)
-        div(wd, a_ctrl, wd)
-        if case3:
-            # Dynamic compensator, eq. 10/11 (DynamicCompensator.step).
-            dt_k = 0.0
-            if t_prev is not None:
-                dt_k = t - t_prev
-                if dt_k > 0.0:
-                    dt_[()] = dt_k
-                    sub(vd, vd_prev, dvd)
-                    div(dvd, dt_, dvd)
-            t_prev = t
-            vd_prev[...] = vd
-            sub(vd, v_meas, ev)
-            # (s1, s2) = (ud', wd') + l S(k/l (vd - v))
-            mul(ev, comp_slope, err)
-            sat_comp(err, sat_out, tmp2)
-            mul(sat_out, comp_level, sig)
-            add(sig, dvd, sig)
-            # G = [[s1, 0, -wd w, ud, 0, 0], [0, s2, ud w - u wd, 0, u wd, wd]]
-            mul(wd, wm, p1)  # -G[0, 2]
-            mul(ud, wm, q)
-            mul(um, wd, p2)  # G[1, 4]
-            sub(q, p2, g23)  # G[1, 2]
-            # (u_ref, w_ref) = G theta_hat
-            mul(sig, th12, vref)
-            mul(p1, th3, tmp)
-            sub(u_ref, tmp, u_ref)
-            mul(ud, th4, tmp)
-            add(u_ref, tmp, u_ref)
-            mul(g23, th3, tmp)
-            add(w_ref, tmp, w_ref)
-            mul(p2, th5, tmp)
-            add(w_ref, tmp, w_ref)
-            mul(wd, th6, tmp)
-            add(w_ref, tmp, w_ref)
-            if adapt and t >= adapt_start and dt_k > 0.0:
-                # Adaptive law, eq. 13, one Euler step:
-                # theta_hat += T gamma (G^T (vd - v) - Gamma_sigma theta_hat).
-                mul(sig, ev, rate12)
-                mul(g23, ew, rate3)
-                mul(p1, eu, tmp)
-                sub(rate3, tmp, rate3)
-                mul(ud, eu, rate4)
-                mul(p2, ew, rate5)
-                mul(wd, ew, rate6)
-                mul(gamma_sigma, theta_hat, tmp6)
-                sub(rate, tmp6, rate)
-                mul(rate, gamma, rate)
-                mul(rate, dt_, rate)
-                add(theta_hat, rate, theta_hat)
-            command = vref
-        else:
-            command = vd
-        # Distance error of the true h, and the true velocities (indexes).
-        dk = d[k]
-        sub(pos_ref, pos, tmp2)
-        mul(tmp2, tmp2, tmp2)
-        add(sq0, sq1, dk)
-        sqrt(dk, dk)
-        vel_hist[k] = vel
-        stepper.step(command[0], command[1], period, trig_ready=True)
-    p, ta = period, adapt_start
-    times_arr = np.asarray(times, dtype=float)
-    before = times_arr < ta
-    tcol = times_arr[:, None]
-    indexes = {
-        "iae": d.sum(axis=0) * p,
-        "ise": (d * d).sum(axis=0) * p,
-        "itae": (tcol * d).sum(axis=0) * p,
-        "itse": (tcol * d * d).sum(axis=0) * p,
-        "energy": (vel_hist * vel_hist).sum(axis=1).sum(axis=0) * p,
-        "iae_before_adaptation": d[before].sum(axis=0) * p,
-        "iae_after_adaptation": d[~before].sum(axis=0) * p,
-    }
-    final = theta_hat.T.copy() if case3 else np.tile(np.asarray(exp.theta_hat0, dtype=float), (count, 1))
-    return BatchResult(indexes, final, d)
-
-
-class _NoiseBlocks:
-    """The rows MeasurementNoise(seed) hands out, for N seeds at once.
-
-    Each run keeps its own generator and draws its rows a block of steps at a
-    time (the sequence does not depend on how the draws are split, see the
-    noise tests); the block is then transposed to (steps, 4, N) in one pass.
-    The raw rows of consecutive runs are padded apart to an odd number of
-    cache lines (a power-of-two stride made the transpose several times
-    slower).
-    """
-
-    VALUES_PER_BLOCK = 1_000_000  # about 8 MB for each of the two buffers
-
-    def __init__(self, seeds, exp: Experiment, steps: int) -> None:
-        self._gens = [np.random.default_rng(s) for s in seeds]
-        count = len(self._gens)
-        self._steps = steps
-        self.block = max(16, min(500, self.VALUES_PER_BLOCK // (4 * count)))  # [steps]
-        self._scale = np.array([exp.noise_std_xy, exp.noise_std_xy, exp.noise_std_uw, exp.noise_std_uw])[:, None]
-        width = 4 * self.block
-        width += (8 - width) % 16  # row stride = 8 doubles mod 16 = an odd number of 64-byte lines
-        self._raw = np.empty((count, width))
-        self._rows = np.empty((self.block, 4, count))
-        self._pairs = self._rows.reshape(self.block, 2, 2, count)
-        self._start = 0  # first step of the block in self._rows
-        self._next = 0  # first step not drawn yet
-
-    def row(self, k: int) -> np.ndarray:
-        """(2, 2, N): noise ((nx, ny), (nu, nw)) of step ``k`` (steps in order)."""
-        if k >= self._next:
-            size = min(self.block, self._steps - k)
-            raw = self._raw[:, : 4 * size]
-            for j, gen in enumerate(self._gens):
-                gen.standard_normal(out=raw[j])
-            # The same product as MeasurementNoise: standard normal times the std.
-            np.multiply(raw.reshape(-1, size, 4).transpose(1, 2, 0), self._scale, out=self._rows[:size])
-            self._start, self._next = k, k + size
-        return self._pairs[k - self._start]
+    return count

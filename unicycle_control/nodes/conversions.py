@@ -10,7 +10,7 @@ from geometry_msgs.msg import Transform, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ..core.geometry import quaternion_is_unit, quaternion_to_yaw, yaw_to_quaternion
+from ..core.geometry import quaternion_is_unit, quaternion_to_yaw, seconds_to_ns, yaw_to_quaternion
 from ..core.trajectory import RefSample
 
 
@@ -78,7 +78,7 @@ def reference_to_msg(stamp: int, frame_id: str, tau: float, ref: RefSample) -> M
     vel.linear.x, vel.linear.y = ref.vxd, ref.vyd
     acc.linear.x, acc.linear.y = ref.axd, ref.ayd
     point.transforms, point.velocities, point.accelerations = [tf], [vel], [acc]
-    tau_ns = max(0, int(round(tau * 1e9)))
+    tau_ns = max(0, seconds_to_ns(tau))
     point.time_from_start = Duration(sec=tau_ns // 1_000_000_000, nanosec=tau_ns % 1_000_000_000)
     msg.points = [point]
     return msg

@@ -35,6 +35,7 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core.compensator import CompensatorGains, DynamicCompensator
+from ..core.geometry import seconds_to_ns
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, odom_from_msg, stamp_ns, twist, twist_stamped
 from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
@@ -102,7 +103,7 @@ class DynamicCompensatorNode(RealtimeCommander, ParameterizedNode):
         if not self.p["lockstep"]:
             self._out.limits = limits_from(self.p)
             if "time_origin" in changed:
-                self._origin_ns = int(round(self.p["time_origin"] * 1e9)) if self.p["time_origin"] > 0 else None
+                self._origin_ns = seconds_to_ns(self.p["time_origin"]) if self.p["time_origin"] > 0 else None
                 self._comp.reset_derivative()  # t jumps: no derivative or Euler step across the jump
 
     def _frame(self) -> str:
@@ -160,7 +161,7 @@ class DynamicCompensatorNode(RealtimeCommander, ParameterizedNode):
         self._out = CommandOutput(self, self.pub, stamped=stamped, limits=limits_from(p), period=p["period"])
         self._report = LoopReport(self, p["report_period"])
         if p["time_origin"] > 0:
-            self._origin_ns = int(round(p["time_origin"] * 1e9))
+            self._origin_ns = seconds_to_ns(p["time_origin"])
         self._latest_odom = None
         self._odom_arrival = 0  # [ns, monotonic]
         self._desired_arrival: int | None = None

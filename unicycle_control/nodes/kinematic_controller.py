@@ -33,7 +33,7 @@ from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core.geometry import h_from_base
+from ..core.geometry import h_from_base, period_ns
 from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
@@ -142,7 +142,7 @@ class KinematicController(RealtimeCommander, ParameterizedNode):
         self._ref_arrival = 0
         self._ref_frame = ""
         self._frames_warned = False
-        self._gate = RateGate(int(round(p["period"] * 1e9)))
+        self._gate = RateGate(period_ns(p["period"]))
         self.create_subscription(Odometry, "odom", self._rt_on_odom,
                                  qos_from(p["odom_qos_reliability"], p["odom_qos_depth"]))
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._rt_on_reference,

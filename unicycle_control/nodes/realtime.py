@@ -18,7 +18,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.limits import OutputLimits, clip_velocity, limit_command
+from ..core.limits import Limits, clip_velocity, limit_command
 from ..core.timing import LoopStats
 from .conversions import InvalidMessage, odom_from_msg, twist, twist_stamped
 
@@ -35,8 +35,8 @@ def qos_from(reliability: str, depth: int) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def limits_from(p: dict[str, Any]) -> OutputLimits:
-    return OutputLimits(u_max=p["u_max"], w_max=p["w_max"], du_max=p["du_max"], dw_max=p["dw_max"])
+def limits_from(p: dict[str, Any]) -> Limits:
+    return Limits(u_max=p["u_max"], w_max=p["w_max"], du_max=p["du_max"], dw_max=p["dw_max"])
 
 
 def monotonic_ns() -> int:
@@ -81,7 +81,7 @@ class CommandOutput:
     to :meth:`send`, over one period.
     """
 
-    def __init__(self, node, publisher, *, stamped: bool, limits: OutputLimits, period: float) -> None:
+    def __init__(self, node, publisher, *, stamped: bool, limits: Limits, period: float) -> None:
         self._node = node
         self._pub = publisher
         self._stamped = stamped

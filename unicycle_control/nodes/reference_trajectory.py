@@ -18,7 +18,7 @@ from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core.geometry import ns_to_seconds, period_ns
+from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
 from ..core.trajectory import Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import reference_to_msg, stamp_ns
@@ -63,7 +63,7 @@ class ReferenceTrajectory(ParameterizedNode):
         trajectory_from(values)
 
     def _time_origin_ns(self) -> int | None:
-        return int(round(self.p["time_origin"] * 1e9)) if self.p["time_origin"] > 0 else None
+        return seconds_to_ns(self.p["time_origin"]) if self.p["time_origin"] > 0 else None
 
     def on_parameters(self, changed) -> None:
         self._traj = trajectory_from(self.p)
