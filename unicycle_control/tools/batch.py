@@ -128,7 +128,7 @@ def evaluate_batch(exp: Experiment, per_run: dict[str, np.ndarray]) -> dict[str,
                     out[key][i] = result.indexes[key]
                 out["theta_hat_final"][i] = result.theta_hat_final
             continue
-        batch = simulate_batch(group_exp, seeds=seeds, thetas=per_run["theta"][rows])
+        batch = simulate_batch(group_exp, seeds=seeds, overrides={"theta": per_run["theta"][rows]})
         for key in RESULT_KEYS:
             out[key][rows] = batch.indexes[key]
         out["theta_hat_final"][rows] = batch.theta_hat_final
