@@ -13,6 +13,7 @@ way")."""
 from __future__ import annotations
 
 import importlib.util
+import re
 import signal
 import sys
 import tempfile
@@ -37,8 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
     ("noise", "maybe", "true or false"), ("seed", "-1", "an integer >= 0"), ("seed", "1.5", "an integer >= 0"),
     ("duration", "0", "(0, 1e+06]"), ("duration", "nan", "(0, 1e+06]"), ("duration", "1e7", "(0, 1e+06]"),
     ("duration", "x", "(0, 1e+06]"), ("realtime", "yes", "true or false"), ("record", "no", "true or false"),
-    ("json", "1", "true or false"), ("params_file", "/no/such/file.yaml", "an existing parameters file"),
-    ("plant", "mujoco", "model or physics"), ("physics_preset", "huge", "light, heavy, slow_servo"),
+    ("json", "1", "true or false"), ("case", "", "1, 2 or 3"), ("plant", "mujoco", "model or physics"), ("physics_preset", "x", "light"), ("params_file", "/no/such/file.yaml", "an existing parameters file"),
 ])
 def test_a_bad_argument_is_one_line_naming_it_and_its_values(name, text, allowed):
     with pytest.raises(L.LaunchArgumentError) as err:
@@ -60,7 +60,8 @@ def test_arguments_convert_and_empty_means_the_parameters_files(tmp_path):
 def test_every_argument_has_a_description_and_unicycle_runs_options_are_there():
     names = [a.name for a in L.ARGUMENTS]
     assert len(set(names)) == len(names)
-    assert {"case", "saturation", "noise", "seed", "duration", "realtime", "record", "bag", "params_file"} <= set(names)
+    assert {"case", "saturation", "noise", "seed", "duration", "realtime", "record", "bag", "params_file", "plant",
+            "physics_preset"} <= set(names)
     for arg in L.ARGUMENTS:
         assert arg.description and arg.allowed
         assert arg.default == "" or L.parse_arguments({arg.name: arg.default})[arg.name] is not None
@@ -75,6 +76,14 @@ def test_an_existing_bag_and_a_bad_parameters_file_are_refused(tmp_path):
         L.plan({"params_file": str(bad)}, ROOT, tmp_path)
     with pytest.raises(L.LaunchArgumentError, match="^bag:=.*record:=false"):
         L.plan({"record": "false", "bag": str(tmp_path / "b")}, ROOT, tmp_path)
+    with pytest.raises(L.LaunchArgumentError, match="^physics_preset:=heavy is not valid with plant:=model"):
+        L.plan({"plant": "model", "physics_preset": "heavy"}, ROOT, tmp_path)
+
+
+def test_the_physics_plant_is_chosen_by_argument(tmp_path):
+    run = L.plan({"physics_preset": "heavy", "record": "false"}, ROOT, tmp_path)
+    assert run.params["robot_sim"]["model"] == "physics" and run.params["robot_sim"]["physics_preset"] == "heavy"
+    assert L.plan({"case": "1", "record": "false"}, ROOT, tmp_path).params["robot_sim"]["model"] == "kinematic"
 
 
 @pytest.mark.parametrize("case", [1, 2, 3])
@@ -130,8 +139,11 @@ class _Recorder:
 
 
 class _Config(_Recorder):
+    """LaunchConfiguration: the given value, else the declared default."""
+
     def perform(self, context):
-        return context.get(self.args[0], "")
+        declared = {a.name: a.default for a in L.ARGUMENTS + L.ROBOT_ARGUMENTS}
+        return context.get(self.args[0], declared[self.args[0]])
 
 
 class _Event:
@@ -248,3 +260,48 @@ def test_a_node_that_fails_ends_the_launch_with_an_error(launch_module, tmp_path
     stopping = _Context()
     stopping.is_shutdown = True  # Ctrl-C: launch stops everything, no error of ours
     assert exits[0](_Event(node, returncode=0), stopping) is None
+
+
+# --- robot.launch.py ----------------------------------------------------------------------------
+
+@pytest.fixture
+def robot_module(launch_module):  # the same stand-ins
+    spec = importlib.util.spec_from_file_location("robot_launch", ROOT / "launch" / "robot.launch.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("compensator", ["false", "true"])
+def test_robot_launch_starts_the_controllers_on_the_bases_topics_in_real_time(robot_module, compensator, tmp_path):
+    description = robot_module.generate_launch_description()
+    declared = _of(description.args[0], "DeclareLaunchArgument")
+    assert [d.args[0] for d in declared] == [a.name for a in L.ROBOT_ARGUMENTS]
+    user = tmp_path / "robot.yaml"
+    user.write_text("kinematic_controller:\n  ros__parameters:\n    u_max: 0.5\n")
+    nodes = description.args[0][-1].kwargs["function"]({
+        "params_file": str(user), "compensator": compensator, "odom": "/diff_drive_controller/odom",
+        "cmd_vel": "/diff_drive_controller/cmd_vel", "namespace": "robot1"})
+    remaps = {n.kwargs["executable"]: dict(n.kwargs["remappings"]) for n in nodes}
+    if compensator == "true":
+        assert list(remaps) == ["reference_trajectory", "kinematic_controller", "dynamic_compensator"]
+        assert remaps["kinematic_controller"] == {"cmd_vel": "cmd_vel_desired", "odom": "/diff_drive_controller/odom"}
+        assert remaps["dynamic_compensator"] == {"cmd_vel": "/diff_drive_controller/cmd_vel",
+                                                 "odom": "/diff_drive_controller/odom"}
+    else:
+        assert list(remaps) == ["reference_trajectory", "kinematic_controller"]
+        assert remaps["kinematic_controller"] == {"cmd_vel": "/diff_drive_controller/cmd_vel",
+                                                  "odom": "/diff_drive_controller/odom"}
+    assert remaps["reference_trajectory"] == {}
+    for node in nodes:  # the user's file, then real time on top of it
+        assert node.kwargs["parameters"] == [str(user), {"lockstep": False, "use_sim_time": False}]
+        assert node.kwargs["namespace"] == "robot1"
+
+
+@pytest.mark.parametrize("name, text", [("compensator", "maybe"), ("odom", "not a topic"), ("cmd_vel", ""),
+                                        ("params_file", "/no/such.yaml"), ("namespace", "~x")])
+def test_robot_launch_refuses_a_bad_argument_in_one_line(robot_module, name, text):
+    function = robot_module.generate_launch_description().args[0][-1].kwargs["function"]
+    allowed = {a.name: a.allowed for a in L.ROBOT_ARGUMENTS}[name]
+    with pytest.raises(L.LaunchArgumentError, match=rf"^{name}:={re.escape(text)} is not valid: {name} takes {allowed}$"):
+        function({name: text})

@@ -104,3 +104,21 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
         params["reference_trajectory"]["wait_for_subscribers"] = 1 + monitor + recorder
         sim["duration"] = 0.0  # runs until stopped: the launcher ends the experiment
     return params
+
+
+def robot_nodes(*, compensator: bool, odom: str = "odom", cmd_vel: str = "cmd_vel") -> list[NodeSpec]:
+    """The nodes that drive a real base: the graph of Case III (with the
+    compensator) or of Case I/II (the kinematic controller alone) without
+    the plant, their ``odom`` and final ``cmd_vel`` remapped to the base's
+    topics (the controller's output stays ``cmd_vel_desired`` in front of the
+    compensator)."""
+    out = []
+    for spec in graph_nodes(3 if compensator else 1):
+        if spec.executable == "robot_sim":
+            continue
+        remaps = dict(spec.remappings)
+        if spec.executable != "reference_trajectory":
+            remaps.setdefault("cmd_vel", cmd_vel)
+            remaps["odom"] = odom
+        out.append(NodeSpec(spec.executable, tuple((k, v) for k, v in remaps.items() if k != v)))
+    return out

@@ -15,6 +15,7 @@ launch (see debug for traceback): <line>`` and exits with status 1.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,18 @@ def _saturation(text: str) -> str:
     raise ValueError
 
 
+def _plant(text: str) -> str:
+    if text in ("model", "physics"):
+        return text
+    raise ValueError
+
+
+def _physics_preset(text: str) -> str:
+    if text in P.PHYSICS_PRESETS:
+        return text
+    raise ValueError
+
+
 def _seed(text: str) -> int:
     if text.isdigit():
         return int(text)
@@ -62,18 +75,6 @@ def _duration(text: str) -> float:
     if not (math.isfinite(value) and 0.0 < value <= MAX_DURATION):
         raise ValueError
     return value
-
-
-def _plant(text: str) -> str:
-    if text in ("model", "physics"):
-        return text
-    raise ValueError
-
-
-def _physics_preset(text: str) -> str:
-    if text in P.PHYSICS_PRESETS:
-        return text
-    raise ValueError
 
 
 def _params_file(text: str) -> str:
@@ -111,10 +112,10 @@ ARGUMENTS: tuple[Argument, ...] = (
     Argument("seed", "", "noise seed; empty: the parameters file's (0 in config/)", "an integer >= 0", _seed),
     Argument("duration", "", "simulated seconds; empty: the parameters file's (200 in config/)",
              f"a number of seconds in (0, {MAX_DURATION:g}]", _duration),
-    Argument("plant", "", "plant: the paper's model of the case or the MuJoCo base; empty: the parameters "
-             "file's (model in config/)", "model or physics", _plant),
-    Argument("physics_preset", "", "physics base (implies plant:=physics); empty: the parameters file's "
-             "(light in config/)", ", ".join(P.PHYSICS_PRESETS), _physics_preset),
+    Argument("plant", "", "the plant: the paper's model of the case, or the MuJoCo differential-drive base; "
+             "empty: the parameters file's (the model in config/)", "model or physics", _plant),
+    Argument("physics_preset", "", "the physics base (implies plant:=physics); empty: the parameters file's "
+             "(light)", " or ".join(P.PHYSICS_PRESETS), _physics_preset),
     Argument("realtime", "false", "true: wall clock as on a robot; false: lockstep simulated time (reproduces "
              "unicycle-sim)", "true or false", _bool),
     Argument("record", "true", "keep the run's bag (false: it is recorded to a temporary directory for the "
@@ -128,18 +129,18 @@ ARGUMENTS: tuple[Argument, ...] = (
 )
 
 
-def parse_arguments(values: Mapping[str, str]) -> dict[str, Any]:
-    """The launch arguments' text (``{name: text}``, every argument of
-    :data:`ARGUMENTS`) converted; ``None`` for one left empty. Raises
-    LaunchArgumentError naming the first bad one and what it takes."""
+def parse_arguments(values: Mapping[str, str], arguments: tuple[Argument, ...] = ARGUMENTS) -> dict[str, Any]:
+    """The launch arguments' text (``{name: text}``; a missing one takes its
+    default) converted; ``None`` for one left empty where its default is
+    empty. Raises LaunchArgumentError naming the first bad one and what it
+    takes."""
     out: dict[str, Any] = {}
-    for arg in ARGUMENTS:
+    for arg in arguments:
         text = values.get(arg.name, arg.default).strip()
-        if text == "":
-            out[arg.name] = None
-            continue
         try:
-            out[arg.name] = arg.parse(text)
+            if text == "" and arg.default != "":
+                raise ValueError
+            out[arg.name] = arg.parse(text) if text else None
         except ValueError:
             raise LaunchArgumentError(f"{arg.name}:={text} is not valid: {arg.name} takes {arg.allowed}") from None
     return out
@@ -181,16 +182,22 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
     LaunchArgumentError with one line for a bad value or parameters file."""
     args = parse_arguments(values)
     case, realtime = args["case"], bool(args["realtime"])
+    if args["physics_preset"] and args["plant"] == "model":
+        raise LaunchArgumentError(f"physics_preset:={args['physics_preset']} is not valid with plant:=model: "
+                                  "physics_preset takes a value only with the physics plant")
     source = args["params_file"] or default_params_file(share_dir, case, args["saturation"])
     try:
         params = P.load_params_file(source)
+    except P.ParamError as exc:
+        raise LaunchArgumentError(f"params_file:={source}: {exc}") from None
+    try:
         params = apply_case(params, case, saturation=args["saturation"], noise=args["noise"], seed=args["seed"],
                             duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"])
         from ..core.simulation import Experiment
 
         Experiment.from_params(case, params)  # the checks of unicycle-sim and unicycle-run
     except (P.ParamError, ValueError) as exc:
-        raise LaunchArgumentError(f"params_file:={source}: {exc}") from None
+        raise LaunchArgumentError(f"the experiment of these arguments and {source}: {exc}") from None
     if realtime and params["robot_sim"]["duration"] <= 0:
         raise LaunchArgumentError("duration: realtime:=true takes a duration > 0 s")
     keep = args["record"] is not False
@@ -220,3 +227,58 @@ def write_params(run: Plan, directory: str | Path) -> Path:
     path.write_text(P.render_params_yaml({n: run.params[n] for n in P.NODES if n in run.params},
                                          header="Parameters of this run, written by tracking.launch.py."))
     return path
+
+
+# --- robot.launch.py: the controllers on a real base -------------------------------------------
+
+_TOPIC = re.compile(r"^[~/]?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def _topic(text: str) -> str:
+    if _TOPIC.match(text):
+        return text
+    raise ValueError
+
+
+def _namespace(text: str) -> str:
+    if _TOPIC.match(text) and not text.startswith("~"):
+        return text
+    raise ValueError
+
+
+ROBOT_ARGUMENTS: tuple[Argument, ...] = (
+    Argument("params_file", "", "your parameters YAML (gains, limits, reference; README 'On a real robot'); "
+             "empty: the nodes' defaults", "an existing parameters file", _params_file),
+    Argument("compensator", "false", "put the adaptive dynamic compensator between the kinematic controller and "
+             "the base", "true or false", _bool),
+    Argument("odom", "odom", "the base's odometry topic (nav_msgs/Odometry)", "a ROS topic name", _topic),
+    Argument("cmd_vel", "cmd_vel", "the base's velocity command topic (TwistStamped, or Twist with "
+             "enable_stamped_cmd_vel: false)", "a ROS topic name", _topic),
+    Argument("namespace", "", "namespace of the nodes (their other topics are relative to it)",
+             "a ROS namespace", _namespace),
+)
+
+# Real time on the wall clock, whatever the file says: lockstep is the simulation's.
+REAL_TIME = {"lockstep": False, "use_sim_time": False}
+
+
+@dataclass
+class RobotPlan:
+    nodes: list[G.NodeSpec]
+    params_file: str | None
+    namespace: str
+
+
+def robot_plan(values: Mapping[str, str]) -> RobotPlan:
+    """The nodes ``robot.launch.py`` starts for the arguments ``values``;
+    LaunchArgumentError (one line) for a bad value or parameters file."""
+    args = parse_arguments(values, ROBOT_ARGUMENTS)
+    if args["params_file"]:
+        nodes = tuple(n.executable for n in G.robot_nodes(compensator=True))
+        try:
+            P.load_params_file(args["params_file"], nodes)
+        except P.ParamError as exc:
+            raise LaunchArgumentError(f"params_file:={args['params_file']}: {exc}") from None
+    return RobotPlan(nodes=G.robot_nodes(compensator=bool(args["compensator"]), odom=args["odom"],
+                                         cmd_vel=args["cmd_vel"]),
+                     params_file=args["params_file"], namespace=args["namespace"] or "")

@@ -1,0 +1,36 @@
+"""ros2 launch unicycle_control robot.launch.py params_file:=robot.yaml \\
+    odom:=/diff_drive_controller/odom cmd_vel:=/diff_drive_controller/cmd_vel [compensator:=true]
+
+Trajectory tracking on a real differential-drive base: the reference, the
+kinematic controller and optionally the adaptive dynamic compensator (the
+controller's output then goes to ``cmd_vel_desired``), in real time on the
+wall clock (``lockstep: false``, ``use_sim_time: false`` whatever the file
+says), with your parameters file and the base's odometry and command topics.
+Runs until Ctrl-C: each controller then sends one zero command and stops.
+A bad argument ends the launch at once with one line naming it and the
+values it takes. README: "On a real robot".
+"""
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from unicycle_control.tools import launch_plan
+
+PACKAGE = "unicycle_control"
+
+
+def _controllers(context):
+    values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in launch_plan.ROBOT_ARGUMENTS}
+    run = launch_plan.robot_plan(values)
+    parameters = ([run.params_file] if run.params_file else []) + [dict(launch_plan.REAL_TIME)]
+    return [Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
+                 parameters=parameters, remappings=list(spec.remappings), output="screen")
+            for spec in run.nodes]
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(arg.name, default_value=arg.default, description=f"{arg.description} ({arg.allowed})")
+         for arg in launch_plan.ROBOT_ARGUMENTS]
+        + [OpaqueFunction(function=_controllers)])
