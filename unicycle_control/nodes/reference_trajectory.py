@@ -10,6 +10,20 @@ t = 0); the trajectory starts at t = ``start_time`` (before it: the first
 point, held). With ``duration`` > 0 the reference ends at t = start_time +
 duration: the last point is published once more (held, zero velocity) and
 then nothing, so a controller stops at the last point (it never extrapolates).
+
+Paths (core/path.py): ``trajectory: waypoints`` follows the file
+``waypoints`` (untimed points timed within ``limit_margin`` x the limits
+``u_max`` .. ``dw_max``, corners cut by at most ``corner_tolerance``);
+``trajectory: path`` follows the nav_msgs/Path messages on ``path``
+(remap it to /plan for Nav2's planner; poses in ``frame_id``): the first
+one from its first point at rest, each later one from the present
+reference (position and velocity continuous, see core.path.replace_path);
+an empty path brings the reference to rest along the current one. Before
+the first path, and after a path it cannot follow (fewer than two poses,
+NaN, two consecutive poses equal, another frame), the node publishes no
+reference (one line says why), so the controller stops the robot (one zero
+command) and it stays stopped until a good path arrives. In lockstep the
+loop waits for a path. ``reference_path`` shows the timed path.
 """
 from __future__ import annotations
 
@@ -18,15 +32,44 @@ from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+import functools
+import math
+import os
+
+import numpy as np
+
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
-from ..core.trajectory import Trajectory
+from ..core.model import Limits
+from ..core.path import HeldPoint, PathError, TimedPath, check_waypoints, load_path, replace_path
+from ..core.trajectory import RefSample, Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import reference_to_msg, stamp_ns
 
 PATH_POINTS_MAX = 5000
 
 
-def trajectory_from(p) -> Trajectory:
+def limits_of(p) -> Limits:
+    return Limits(p["u_max"], p["w_max"], p["du_max"], p["dw_max"])
+
+
+@functools.lru_cache(maxsize=4)
+def _timed_file(file: str, mtime: float, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+    return load_path(file, limits, margin, tolerance)
+
+
+def trajectory_from(p) -> Trajectory | None:
+    """The reference of the parameters; None for ``trajectory: path`` (the topic decides)."""
+    if p["trajectory"] == "path":
+        return None
+    path = None
+    if p["trajectory"] == "waypoints":
+        if not p["waypoints"]:
+            raise PathError("trajectory 'waypoints' needs a waypoints file (parameter waypoints)")
+        try:
+            mtime = os.stat(p["waypoints"]).st_mtime
+        except OSError as exc:
+            raise PathError(f"cannot read waypoints file {p['waypoints']!r}: {exc.strerror}") from None
+        path = _timed_file(p["waypoints"], mtime, limits_of(p), p["limit_margin"], p["corner_tolerance"])
     end = p["start_time"] + p["duration"] if p["duration"] > 0 else float("inf")
     return Trajectory(
         kind=p["trajectory"], radius=p["radius"], omega=p["omega"], start_time=p["start_time"], end_time=end,
@@ -34,12 +77,25 @@ def trajectory_from(p) -> Trajectory:
         line_start=tuple(p["line_start"]), line_velocity=tuple(p["line_velocity"]), point=tuple(p["point"]),
         excitation_center=tuple(p["excitation_center"]), excitation_size=tuple(p["excitation_size"]),
         excitation_speed=tuple(p["excitation_speed"]), excitation_sweep_period=p["excitation_sweep_period"],
+        path=path,
     )
+
+
+def points_from_msg(msg: Path, frame_id: str) -> np.ndarray:
+    """(N, 2) positions of a nav_msgs/Path in ``frame_id``; raises PathError."""
+    frames = {msg.header.frame_id} | {pose.header.frame_id for pose in msg.poses if pose.header.frame_id}
+    if frames != {frame_id}:
+        other = sorted(frames - {frame_id}) or [""]
+        raise PathError(f"path in frame {other[0]!r}, the reference is in {frame_id!r} (not transformed)")
+    xy = np.array([[pose.pose.position.x, pose.pose.position.y] for pose in msg.poses], dtype=float).reshape(-1, 2)
+    if len(xy):
+        check_waypoints(xy, where="path")
+    return xy
 
 
 class ReferenceTrajectory(ParameterizedNode):
     TABLE = "reference_trajectory"
-    READ_ONLY = frozenset({"lockstep", "period"})
+    READ_ONLY = frozenset({"lockstep", "period", "trajectory"})
 
     def __init__(self) -> None:
         super().__init__()
@@ -51,6 +107,12 @@ class ReferenceTrajectory(ParameterizedNode):
         self._last_ns = -1  # newest /clock seen
         self._published_ns = -1  # newest reference stamp published
         self._period_ns = period_ns(self.p["period"])
+        self._path: TimedPath | None = None  # trajectory 'path': the path followed, None = no reference
+        self._path_t0 = 0.0  # [s] trajectory time of the path's time 0
+        self._rest: RefSample | None = None  # the last reference published (a new path starts there)
+        self._last_t = 0.0  # [s] time of the newest reference published
+        if self.p["trajectory"] == "path":
+            self.create_subscription(Path, "path", self._on_path, RELIABLE_DEEP)
         if self.p["lockstep"]:
             self.create_subscription(Clock, "/clock", self._on_clock, RELIABLE_DEEP)
             announce_lockstep(self, "/clock from robot_sim (one reference per simulated step)")
@@ -75,13 +137,22 @@ class ReferenceTrajectory(ParameterizedNode):
 
     def _publish_path(self) -> None:
         p = self.p
-        span = p["duration"] if p["duration"] > 0 else 8.0 * 3.141592653589793 / max(abs(p["omega"]), 1e-3)
+        if self._traj is None:  # trajectory 'path': the path followed, from now on
+            if self._path is None:
+                return
+            start, span, sample = 0.0, self._path.duration, self._path.sample
+        else:
+            start, sample = p["start_time"], self._traj.sample
+            if p["trajectory"] == "waypoints":
+                span = min(self._traj.path.duration, p["duration"]) if p["duration"] > 0 else self._traj.path.duration
+            else:
+                span = p["duration"] if p["duration"] > 0 else 8.0 * math.pi / max(abs(p["omega"]), 1e-3)
         count = min(PATH_POINTS_MAX, max(2, int(span / p["period"]) + 1))
         path = Path()
         path.header.frame_id = p["frame_id"]
         path.header.stamp = self.get_clock().now().to_msg()
         for i in range(count):
-            ref = self._traj.sample(p["start_time"] + span * i / (count - 1))
+            ref = sample(start + span * i / (count - 1))
             pose = PoseStamped()
             pose.header.frame_id = p["frame_id"]
             pose.pose.position.x, pose.pose.position.y = ref.xd, ref.yd
@@ -89,23 +160,71 @@ class ReferenceTrajectory(ParameterizedNode):
             path.poses.append(pose)
         self.pub_path.publish(path)
 
-    def _publish(self, stamp: int, t: float) -> None:
-        ref = self._traj.sample(t)
-        self.pub.publish(reference_to_msg(stamp, self.p["frame_id"], t - self.p["start_time"], ref))
+    def _reference(self, t: float) -> RefSample | None:
+        """The reference at trajectory time t [s], None when there is none."""
+        if self._traj is not None:
+            return self._traj.sample(t)
+        return None if self._path is None else self._path.sample(t - self._path_t0)
+
+    def _on_path(self, msg: Path) -> None:
+        """A new path replaces the current one from the present reference (module docstring)."""
+        p, t = self.p, self._last_t
+        try:
+            xy = points_from_msg(msg, p["frame_id"])
+            if len(xy) == 1:
+                raise PathError("path: need at least two points, got 1")
+            if self._path is not None:  # the path followed, from its present reference
+                current, tau = self._path, t - self._path_t0
+            elif self._rest is not None:  # stopped: from the last reference published
+                current, tau = HeldPoint(self._rest.xd, self._rest.yd), 0.0
+            elif len(xy):  # the first path: from its first point
+                current, tau = HeldPoint(*xy[0]), 0.0
+            else:
+                return
+            self._path = replace_path(current, tau, xy, limits_of(p), p["limit_margin"], p["corner_tolerance"])
+        except PathError as exc:
+            if self._path is not None:
+                self._rest = self._path.sample(t - self._path_t0)
+            self._path = None
+            self.get_logger().error(f"{exc}: no reference until a path that can be followed arrives (the robot stops)")
+            return
+        self._path_t0 = t
+        self._ended = False
+        what = "empty path: stopping" if len(xy) == 0 else f"new path of {len(xy)} poses"
+        self.get_logger().info(f"{what} ({self._path.duration:.1f} s from t = {t:.2f} s)")
+        self._publish_path()
+        if p["lockstep"] and self._last_ns >= 0 and self._published_ns < self._last_ns + self._period_ns:
+            self._answer_clock(self._last_ns, resent=False)
+
+    def _publish(self, stamp: int, t: float) -> bool:
+        """Publish the reference of time t (stamped ``stamp``); False when there is none."""
+        ref = self._reference(t)
+        if ref is None:
+            return False
+        self._last_t, self._rest = max(self._last_t, t), ref
+        tau = t - self.p["start_time"] if self._traj is not None else t - self._path_t0
+        self.pub.publish(reference_to_msg(stamp, self.p["frame_id"], tau, ref))
+        return True
 
     def _on_clock(self, msg: Clock) -> None:
+        stamp = stamp_ns(msg.clock)
+        resent = stamp <= self._last_ns
+        self._last_ns = max(self._last_ns, stamp)
+        if self._traj is None and self._path is None:
+            self._last_t = max(self._last_t, ns_to_seconds(stamp))
+        self._answer_clock(stamp, resent)
+
+    def _answer_clock(self, stamp: int, resent: bool) -> None:
         # The reference of step k and, one step ahead, of step k + 1: the
         # controller then never waits for this node (it is off the critical
         # path of the lockstep loop). A repeated clock (a resent step) sends both again.
-        stamp = stamp_ns(msg.clock)
-        resent = stamp <= self._last_ns
         if resent or stamp > self._published_ns:
-            self._publish(stamp, ns_to_seconds(stamp))
+            if not self._publish(stamp, ns_to_seconds(stamp)):
+                return
         ahead = stamp + self._period_ns
         if resent or ahead > self._published_ns:
-            self._publish(ahead, ns_to_seconds(ahead))
-            self._published_ns = max(self._published_ns, ahead)
-        self._last_ns = max(self._last_ns, stamp)
+            if self._publish(ahead, ns_to_seconds(ahead)):
+                self._published_ns = max(self._published_ns, ahead)
 
     def _on_timer(self) -> None:
         if self._ended:
@@ -117,8 +236,11 @@ class ReferenceTrajectory(ParameterizedNode):
             self._origin_ns = now
             self.get_logger().info("trajectory time 0: publishing the reference")
         t = ns_to_seconds(now - self._origin_ns)
-        self._publish(now, t)
-        if self.p["duration"] > 0 and t > self._traj.end_time:
+        if not self._publish(now, t):
+            self._last_t = max(self._last_t, t)  # a path arriving now starts at t
+            return
+        end = self._traj.end_time if self._traj is not None else self.p["start_time"] + self.p["duration"]
+        if self.p["duration"] > 0 and t > end:
             self._ended = True
             self.get_logger().info(f"trajectory ended at t = {t:.2f} s: last point published, now quiet")
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import params as P
@@ -66,7 +67,7 @@ def experiment_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     params = P.load_params_file(args.params) if args.params else P.all_defaults()
     ref = params["reference_trajectory"] = dict(params["reference_trajectory"])
     if args.waypoints is not None:
-        ref["waypoints"], ref["trajectory"] = args.waypoints, "waypoints"
+        ref["waypoints"], ref["trajectory"] = str(Path(args.waypoints).absolute()), "waypoints"
     if args.trajectory is not None:
         ref["trajectory"] = args.trajectory
     return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration,
