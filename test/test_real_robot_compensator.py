@@ -253,3 +253,48 @@ def test_valid_limit_change_takes_effect_on_the_next_step(flowing, probe):
     finally:
         future = client.set_parameters([Parameter("w_max", value=BIG_LIMITS["w_max"])])
         wait_for(future.done, WAIT, "set_parameters")
+
+
+def test_desired_velocities_at_the_float_limit_never_give_a_non_finite_command(probe, tmp_path):
+    """Desired (1e308, 1e308), then (0.3, 0.2): no NaN is ever published
+    (commands within the default limits, estimates finite) and the later
+    output is the compensator's for (0.3, 0.2), as after a stop."""
+    ns = "/extreme"
+    odom_pub = probe.node.create_publisher(Odometry, f"{ns}/odom", RELIABLE)
+    desired_pub = probe.node.create_publisher(TwistStamped, f"{ns}/cmd_vel_desired", RELIABLE)
+    cmd = probe.record(TwistStamped, f"{ns}/cmd_vel", RELIABLE)
+    theta = probe.record(Float64MultiArray, f"{ns}/theta_hat", RELIABLE)
+    desired = [(1e308, 1e308)]
+    ticks = [0]
+
+    def tick() -> None:
+        ticks[0] += 1
+        now = probe.node.get_clock().now().nanoseconds
+        odom_pub.publish(odom_to_msg(now, "odom", "base_footprint", 0.0, 0.0, 0.0, U, W))
+        desired_pub.publish(twist_stamped(now, "base_footprint", *desired[0]))
+
+    node = NodeProcess("dynamic_compensator", tmp_path / "compensator.log",
+                       {"period": PERIOD, "odom_timeout": 5.0, "desired_timeout": 5.0}, remap=[("__ns", ns)])
+    ticker = Ticker(PERIOD, tick)
+    # What the compensator answers to a steady (0.3, 0.2) with the derivative settled (no adaptation before 100 s).
+    replica = DynamicCompensator(CompensatorGains(), tuple(P.defaults("dynamic_compensator")["theta_hat0"]), True, 100.0)
+    replica.step(0.0, 0.3, 0.2, U, W)
+    steady = replica.step(PERIOD, 0.3, 0.2, U, W)
+    try:
+        wait_for(lambda: "fault:" in node.text() or len(cmd) >= 10 or not node.alive(), 60.0,
+                 "a fault or ten commands from (1e308, 1e308)")
+        n = ticks[0]
+        wait_for(lambda: ticks[0] >= n + 10, WAIT, "ten more desired velocities of (1e308, 1e308)")
+        assert node.alive(), node.text()
+        t1 = time.monotonic()
+        desired[0] = (0.3, 0.2)
+        wait_for(lambda: any(uw(m) == pytest.approx((steady.u_ref, steady.w_ref), abs=1e-12) for m in cmd.since(t1)),
+                 WAIT, f"the compensated command {steady.u_ref, steady.w_ref} for (0.3, 0.2)")
+        for m in cmd.since(0.0):
+            u, w = uw(m)
+            assert math.isfinite(u) and math.isfinite(w) and abs(u) <= 0.75 and abs(w) <= 1.745, (u, w)
+        assert all(all(math.isfinite(v) for v in m.data) for m in theta.since(0.0))
+        assert tuple(theta.last().data) == pytest.approx(steady.theta_hat, abs=1e-15)
+    finally:
+        ticker.stop()
+        assert node.stop() == 0, node.text()

@@ -282,6 +282,85 @@ def test_output_limits_bind_are_reported_and_ramp_from_the_measured_velocity(tra
         assert all(r.successful for r in results)
 
 
+def test_a_lowered_velocity_limit_holds_from_the_next_command(tracking, base, probe):
+    """Lowering u_max below the current speed: the command obeys it at once
+    (the velocity limit wins over the acceleration limit's ramp)."""
+    client = param_client(probe)
+    u_now = law()[0]
+    try:
+        results = set_params(probe, client, du_max=0.01)  # a ramp from u_now down to u_max would take seconds
+        assert all(r.successful for r in results)
+        (result,) = set_params(probe, client, u_max=0.05)
+        assert result.successful and u_now > 0.05
+        t0 = time.monotonic()
+        wait_for(lambda: len(base.cmd.since(t0)) >= 4, WAIT, "commands after the change")
+        # [1:]: the first may have been computed before the change and delivered after its answer.
+        assert all(abs(m.twist.linear.x) <= 0.05 for m in base.cmd.since(t0)[1:]), [uw(m) for m in base.cmd.since(t0)]
+    finally:
+        results = set_params(probe, client, u_max=BIG_LIMITS["u_max"], du_max=BIG_LIMITS["du_max"])
+        assert all(r.successful for r in results)
+
+
+def test_gains_that_overflow_eq7_give_no_non_finite_command(tracking, base, probe):
+    """kx = 100, lx = 1e-308 (each within its range): refused as non-finite,
+    or, with a core that computes eq. 7 without overflow, accepted with
+    finite commands within the limits."""
+    client = param_client(probe)
+    t0 = time.monotonic()
+    try:
+        (first,) = set_params(probe, client, kx=100.0)
+        assert first.successful  # kx/lx = 1000 alone is fine
+        (result,) = set_params(probe, client, lx=1e-308)
+        if result.successful:
+            wait_for(lambda: len(base.cmd.since(t0)) >= 5, WAIT, "commands with the new gains")
+        else:
+            assert "non-finite" in result.reason or "refused" in result.reason, result.reason
+            assert get_param(client, "lx") == 0.1
+        for m in base.cmd.since(t0):
+            u, w = uw(m)
+            assert math.isfinite(u) and math.isfinite(w) and abs(u) <= 10.0 and abs(w) <= 10.0, (u, w)
+    finally:
+        assert all(r.successful for r in set_params(probe, client, lx=0.1, kx=0.1))
+
+
+def test_odometry_and_reference_at_opposite_ends_of_the_float_range_never_give_a_non_finite_command(probe, tmp_path):
+    """Odometry at x = -1e308, reference at x = 1e308 (both finite): every
+    command finite and within the default limits (a fault: one zero, then
+    quiet); with sane inputs again the command is the law's."""
+    ns = "/extreme"
+    huge = FakeBase(probe, ns=ns)
+    odom_x, ref_x = [-1e308], [1e308]
+    ticks = [0]
+
+    def tick() -> None:
+        ticks[0] += 1
+        now = huge.node.get_clock().now().nanoseconds
+        huge.odom_pub.publish(odom_to_msg(now, "odom", "base_footprint", odom_x[0], 0.0, 0.0, 0.0, 0.0))
+        huge.ref_pub.publish(reference_to_msg(now, "odom", 0.0, REF._replace(xd=ref_x[0])))
+
+    huge.odom_mode = huge.ref_mode = "paused"  # this test's own ticker publishes
+    ticker = Ticker(PERIOD, tick)
+    node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log",
+                       {"period": PERIOD, "odom_timeout": 5.0, "reference_timeout": 5.0}, remap=[("__ns", ns)])
+    try:
+        wait_for(lambda: "fault:" in node.text() or len(huge.cmd) >= 10 or not node.alive(), 60.0,
+                 "a fault or ten commands from the extreme inputs")
+        n = ticks[0]
+        wait_for(lambda: ticks[0] >= n + 10, WAIT, "ten more extreme inputs")
+        assert node.alive(), node.text()
+        t1 = time.monotonic()
+        odom_x[0], ref_x[0] = 0.0, REF.xd
+        wait_for(lambda: any(uw(m) == pytest.approx(law(), abs=1e-12) for m in huge.cmd.since(t1)), WAIT,
+                 "the law's command once the inputs are sane")
+        for m in huge.cmd.since(0.0):
+            u, w = uw(m)
+            assert math.isfinite(u) and math.isfinite(w) and abs(u) <= 0.75 and abs(w) <= 1.745, (u, w)
+    finally:
+        ticker.stop()
+        huge.close()
+        assert node.stop() == 0, node.text()
+
+
 @pytest.mark.parametrize("name, value", [
     ("a", 0.0), ("a", -0.2), ("kx", -0.1), ("ly", 0.0), ("u_max", 0.0), ("du_max", -1.0), ("w_max", math.inf),
     ("saturation", "cubic"), ("odom_timeout", 0.0), ("kx", "fast"),

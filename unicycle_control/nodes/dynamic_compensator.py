@@ -7,8 +7,15 @@ odometry's ``child_frame_id``), publishes the compensated command ``cmd_vel``
 (u_ref, w_ref) and the estimate in use, ``theta_hat``
 (std_msgs/Float64MultiArray, 6 values), once per step.
 
-Lockstep: computes once it holds a desired command and odom with the same
-stamp (docs/interfaces.md); nothing else below applies.
+The node picks its mode once, at start-up: :class:`LockstepCompensation`
+(computes once it holds a desired command and odom with the same stamp;
+docs/interfaces.md; nothing else below applies) or
+:class:`RealtimeCompensation`. In both, a non-finite command or estimate is
+never published: it is a fault (one zero command, the cause logged, then
+quiet; nodes/output.py), and the compensator's state goes back to what it
+was before that step (estimate kept, derivative forgotten), so the next
+finite input is compensated as after a stop. Gains that make eq. 10/11 or
+eq. 13 non-finite are refused when set.
 
 Real time (``lockstep: false``): computes on each desired command with the
 latest odometry; t is the desired command's stamp (the node clock's time for
@@ -29,25 +36,44 @@ parameter error).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..core.compensator import CompensatorGains, DynamicCompensator
+from .. import params as P
+from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
 from ..core.geometry import seconds_to_ns
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
-from .conversions import InvalidMessage, odom_from_msg, stamp_ns, twist, twist_stamped
-from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
-                       make_cmd_publisher, monotonic_ns, qos_from)
+from .conversions import InvalidMessage, OdomState, odom_from_msg, stamp_ns
+from .lockstep import StampJoin
+from .output import LockstepOutput, finite
+from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 DESIRED_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
+#: (ud, wd, u, w) at which gains are tried before they are accepted: zero error, and a large one.
+PROBE_INPUTS = ((0.3, 0.2, 0.3, 0.2), (10.0, -10.0, -10.0, 10.0))
 
 
 def gains_from(p) -> CompensatorGains:
     return CompensatorGains(ku=p["ku"], kw=p["kw"], lu=p["lu"], lw=p["lw"], saturation=p["saturation"],
                             gamma=tuple(p["gamma"]), gamma_sigma=tuple(p["gamma_sigma"]))
+
+
+def check_finite_law(gains: CompensatorGains, theta_hat0, period: float) -> None:
+    """Refuse gains with which eq. 10/11 or one step of eq. 13 is not finite
+    at zero or huge velocity errors (e.g. ku/lu beyond the float range):
+    ParamError."""
+    for inputs in PROBE_INPUTS:
+        comp = DynamicCompensator(gains, tuple(theta_hat0), True, 0.0)
+        outs = [comp.step(k * period, *inputs) for k in range(2)]
+        values = [v for out in outs for v in (out.u_ref, out.w_ref)] + list(comp.theta_hat)
+        if not finite(*values):
+            raise P.ParamError(
+                f"ku={gains.ku:g}, kw={gains.kw:g}, lu={gains.lu:g}, lw={gains.lw:g}, gamma={list(gains.gamma)}: "
+                f"eq. 10/11/13 give non-finite values at (ud, wd, u, w) = {inputs} (k/l beyond the float range?); refused")
 
 
 def theta_msg(theta) -> Float64MultiArray:
@@ -57,7 +83,7 @@ def theta_msg(theta) -> Float64MultiArray:
     return msg
 
 
-class DynamicCompensatorNode(RealtimeCommander, ParameterizedNode):
+class DynamicCompensatorNode(ParameterizedNode):
     TABLE = "dynamic_compensator"
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
@@ -66,186 +92,187 @@ class DynamicCompensatorNode(RealtimeCommander, ParameterizedNode):
     def __init__(self) -> None:
         super().__init__("dynamic_compensator")
         p = self.p
-        stamped = p["enable_stamped_cmd_vel"]
-        if p["lockstep"] and not stamped:
+        if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
-        self._comp = DynamicCompensator(gains_from(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"])
-        msg_type = TwistStamped if stamped else Twist
-        self._child_frame = "base_link"
-        self._origin_ns: int | None = None
-        if p["lockstep"]:
-            self.pub = self.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP)
-            self.pub_theta = self.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
-            self.create_subscription(msg_type, "cmd_vel_desired", self._on_desired, RELIABLE_DEEP)
-            self.create_subscription(Odometry, "odom", self._on_odom, RELIABLE_DEEP)
-            self._desired: dict[int, tuple[float, float]] = {}
-            self._odom: dict[int, object] = {}
-            self._last_stamp = -1
-            self._last_out = None
-            mode = "lockstep"
-            announce_lockstep(self, f"{self.resolve_topic_name('cmd_vel_desired')} and {self.resolve_topic_name('odom')} "
-                                    "stamped with the same simulated step (from kinematic_controller and robot_sim)")
-        else:
-            mode = self._setup_realtime(stamped, msg_type)
+        self.comp = DynamicCompensator(gains_from(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"])
+        self.mode = LockstepCompensation(self) if p["lockstep"] else RealtimeCompensation(self)
         self.get_logger().info(
-            f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.pub.topic_name} "
-            f"({'geometry_msgs/TwistStamped' if stamped else 'geometry_msgs/Twist'}); "
-            f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}; {mode}")
+            f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.mode.topic_name} "
+            f"({'geometry_msgs/TwistStamped' if p['enable_stamped_cmd_vel'] else 'geometry_msgs/Twist'}); "
+            f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}; {self.mode.describe()}")
 
     def check_parameters(self, values) -> None:
-        gains_from(values)
+        check_finite_law(gains_from(values), values["theta_hat0"], values["period"])
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
-        self._comp.gains = gains_from(self.p)
-        self._comp.adapt = self.p["adapt"]
-        self._comp.adapt_start = self.p["adapt_start"]
-        if not self.p["lockstep"]:
-            self._out.limits = limits_from(self.p)
-            if "time_origin" in changed:
-                self._origin_ns = seconds_to_ns(self.p["time_origin"]) if self.p["time_origin"] > 0 else None
-                self._comp.reset_derivative()  # t jumps: no derivative or Euler step across the jump
+        self.comp.gains = gains_from(self.p)
+        self.comp.adapt = self.p["adapt"]
+        self.comp.adapt_start = self.p["adapt_start"]
+        self.mode.apply(self.p, changed)
 
-    def _frame(self) -> str:
-        return self.p["base_frame_id"] or self._child_frame
+    def on_shutdown(self) -> None:
+        self.mode.shutdown()
 
-    # -- lockstep -----------------------------------------------------------------
-    def _on_odom(self, msg: Odometry) -> None:
+    def compensate(self, t: float, ud: float, wd: float, odom: OdomState, adapt_enabled: bool = True
+                   ) -> tuple[CompensatorOutput, str | None]:
+        """One step of the compensator at ``t`` [s]: its output and None, or,
+        when the command or the new estimate is not finite, the cause (the
+        state is then put back: estimate as before the step, derivative
+        forgotten)."""
+        theta_before = self.comp.theta_hat
+        out = self.comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=adapt_enabled)
+        if finite(out.u_ref, out.w_ref, *self.comp.theta_hat):
+            return out, None
+        new_theta = self.comp.theta_hat
+        self.comp.theta_hat = theta_before
+        self.comp.reset_derivative()
+        return out, (f"the compensator gave ({out.u_ref!r}, {out.w_ref!r}), estimate {list(new_theta)}, from desired "
+                     f"({ud!r}, {wd!r}) and measured ({odom.u!r}, {odom.w!r}) at t = {t:g} s; estimate kept, "
+                     "derivative reset")
+
+
+class LockstepCompensation:
+    """Lockstep: one command (and estimate) per step, once the desired
+    command and the odometry of the step are in; t counts from the first
+    step's stamp."""
+
+    def __init__(self, node: DynamicCompensatorNode) -> None:
+        self._node = node
+        self.output = LockstepOutput(node, node.create_publisher(TwistStamped, "cmd_vel", RELIABLE_DEEP), stamped=True)
+        self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
+        self.join = StampJoin(self._step, self.output.resend)
+        self.child_frame = "base_link"
+        self.origin_ns: int | None = None  # stamp of t = 0
+        node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP)
+        node.create_subscription(Odometry, "odom", self._take_odom, RELIABLE_DEEP)
+        announce_lockstep(node, f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
+                                "stamped with the same simulated step (from kinematic_controller and robot_sim)")
+
+    @property
+    def topic_name(self) -> str:
+        return self.output.cmd.topic_name
+
+    def describe(self) -> str:
+        return "lockstep"
+
+    def _take_odom(self, msg: Odometry) -> None:
         try:
             odom = odom_from_msg(msg)
         except InvalidMessage as exc:
-            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self._node.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self._child_frame = msg.child_frame_id or self._child_frame
-        self._offer(odom.stamp_ns, self._odom, odom)
+        self.child_frame = msg.child_frame_id or self.child_frame
+        self.join.offer(1, odom.stamp_ns, odom)
 
-    def _on_desired(self, msg) -> None:
+    def _take_desired(self, msg: TwistStamped) -> None:
         tw = msg.twist
-        self._offer(stamp_ns(msg.header.stamp), self._desired, (tw.linear.x, tw.angular.z))
+        self.join.offer(0, stamp_ns(msg.header.stamp), (tw.linear.x, tw.angular.z))
 
-    def _offer(self, stamp: int, store: dict, value) -> None:
-        if stamp == self._last_stamp:
-            self._publish(*self._last_out)  # a resent step: same answer again
+    def _step(self, stamp: int, vd: tuple[float, float], odom: OdomState) -> None:
+        if self.origin_ns is None:
+            self.origin_ns = stamp
+        out, fault = self._node.compensate((stamp - self.origin_ns) / 1e9, vd[0], vd[1], odom)
+        frame = self._node.p["base_frame_id"] or self.child_frame
+        if fault is not None:
+            self.output.report_fault(stamp, frame, fault, ((self.pub_theta, theta_msg(self._node.comp.theta_hat)),))
             return
-        if stamp < self._last_stamp:
-            return
-        store[stamp] = value
-        if stamp in self._desired and stamp in self._odom:
-            out = self._compute(stamp, self._desired.pop(stamp), self._odom.pop(stamp))
-            for buf in (self._desired, self._odom):
-                for old in [s for s in buf if s < stamp]:
-                    del buf[old]
-            self._last_stamp, self._last_out = stamp, out
-            self._publish(*out)
+        self.output.answer(stamp, frame, out.u_ref, out.w_ref, ((self.pub_theta, theta_msg(out.theta_hat)),))
 
-    def _compute(self, stamp: int, vd: tuple[float, float], odom):
-        if self._origin_ns is None:
-            self._origin_ns = stamp
-        t = (stamp - self._origin_ns) / 1e9
-        out = self._comp.step(t, vd[0], vd[1], odom.u, odom.w)
-        if self.p["enable_stamped_cmd_vel"]:
-            cmd = twist_stamped(stamp, self._frame(), out.u_ref, out.w_ref)
-        else:
-            cmd = twist(out.u_ref, out.w_ref)
-        return cmd, theta_msg(out.theta_hat)
+    def apply(self, p: dict[str, Any], changed) -> None:
+        """Nothing to change: the gains are the compensator's; lockstep applies no output limits."""
 
-    def _publish(self, cmd, theta) -> None:
-        self.pub.publish(cmd)
-        self.pub_theta.publish(theta)
+    def shutdown(self) -> None:
+        """Nothing to stop: the simulated plant stops with the run."""
 
-    # -- real time ----------------------------------------------------------------
-    def _setup_realtime(self, stamped: bool, msg_type) -> str:
-        p = self.p
-        self.pub = make_cmd_publisher(self, stamped, p)
-        self.pub_theta = self.create_publisher(Float64MultiArray, "theta_hat", qos_from("reliable", DESIRED_QOS_DEPTH))
-        self._out = CommandOutput(self, self.pub, stamped=stamped, limits=limits_from(p), period=p["period"])
-        self._report = LoopReport(self, p["report_period"])
-        if p["time_origin"] > 0:
-            self._origin_ns = seconds_to_ns(p["time_origin"])
-        self._latest_odom = None
-        self._odom_arrival = 0  # [ns, monotonic]
-        self._desired_arrival: int | None = None
-        self._last_t: float | None = None  # [s] t of the last step
-        self._stopped_reason: str | None = "waiting for input"
-        self.create_subscription(msg_type, "cmd_vel_desired", self._rt_on_desired,
+
+class RealtimeCompensation:
+    """Real time: compensates each desired command with the latest odometry;
+    t is the desired command's stamp (the node clock's time for an unstamped
+    Twist) counted from ``time_origin`` (0: from the first command)."""
+
+    def __init__(self, node: DynamicCompensatorNode) -> None:
+        p = node.p
+        self._node = node
+        self._p = p
+        self.loop = RealtimeLoop(node, running="compensating", on_stop=node.comp.reset_derivative)
+        self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", qos_from("reliable", DESIRED_QOS_DEPTH))
+        self.origin_ns: int | None = self._time_origin_ns()  # node-clock time of t = 0
+        self.desired_arrival: int | None = None  # [ns, monotonic] of the latest desired command
+        self.last_t: float | None = None  # [s] t of the last step
+        msg_type = TwistStamped if p["enable_stamped_cmd_vel"] else Twist
+        node.create_subscription(msg_type, "cmd_vel_desired", self._take_desired,
                                  qos_from(p["cmd_vel_desired_qos_reliability"], DESIRED_QOS_DEPTH))
-        self.create_subscription(Odometry, "odom", self._rt_on_odom,
-                                 qos_from(p["odom_qos_reliability"], p["odom_qos_depth"]))
-        self.create_timer(max(p["period"], 1.0 / WATCHDOG_RATE), self._rt_watchdog)
-        apply_thread_priority(self, p["thread_priority"])
-        return (f"real time; odom {p['odom_qos_reliability']}, cmd_vel {p['cmd_vel_qos_reliability']}; limits "
-                f"u {p['u_max']:g} m/s, w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2")
+        node.create_timer(max(p["period"], 1.0 / WATCHDOG_RATE), self._watchdog)
 
-    def _rt_on_odom(self, msg: Odometry) -> None:
-        self._accept_odom(msg)
+    @property
+    def topic_name(self) -> str:
+        return self.loop.topic_name
 
-    def _rt_on_desired(self, msg) -> None:
+    def describe(self) -> str:
+        return f"real time; {self.loop.describe()}"
+
+    def _time_origin_ns(self) -> int | None:
+        return seconds_to_ns(self._p["time_origin"]) if self._p["time_origin"] > 0 else None
+
+    def _take_desired(self, msg) -> None:
         arrival = monotonic_ns()
-        self._desired_arrival = arrival
+        self.desired_arrival = arrival
         stamped = isinstance(msg, TwistStamped)
         tw = msg.twist if stamped else msg
         ud, wd = tw.linear.x, tw.angular.z
         if not (math.isfinite(ud) and math.isfinite(wd)):
-            self.get_logger().warning("desired velocity rejected: NaN or inf", throttle_duration_sec=1.0)
-            self._stop("invalid desired velocity", fault=True)
+            self._node.get_logger().warning("desired velocity rejected: NaN or inf", throttle_duration_sec=1.0)
+            self.loop.stop("invalid desired velocity", fault=True)
             return
         if ud == 0.0 and wd == 0.0:
-            self._stop("the desired velocity is zero (upstream stopped)", fault=False)
+            self.loop.stop("the desired velocity is zero (upstream stopped)", fault=False)
             return
-        blocked = self._blocked(arrival)
-        if blocked is not None:
-            self._stop(*blocked)
+        problem = self.loop.odom_problem(arrival)
+        if problem is not None:
+            self.loop.stop(*problem)
             return
         stamp = stamp_ns(msg.header.stamp) if stamped else 0
         if stamp <= 0:
-            stamp = self.get_clock().now().nanoseconds
-        if self._origin_ns is None:
-            self._origin_ns = stamp
-        t = (stamp - self._origin_ns) / 1e9
-        if self._last_t is not None and not 0.0 < t - self._last_t <= self.p["desired_timeout"]:
+            stamp = self._node.get_clock().now().nanoseconds
+        if self.origin_ns is None:
+            self.origin_ns = stamp
+        t = (stamp - self.origin_ns) / 1e9
+        if self.last_t is not None and not 0.0 < t - self.last_t <= self._p["desired_timeout"]:
             # Stamps out of order or far apart (an upstream clock jump): no derivative, no Euler step across it.
-            self._comp.reset_derivative()
-        self._last_t = t
-        odom = self._latest_odom
+            self._node.comp.reset_derivative()
+        self.last_t = t
+        odom = self.loop.odom
         # Anti-windup: after a command the velocity limits clipped, the velocity error is the limiter's,
         # not a parameter error (acceleration-limit steps adapt: noise alone makes them bind often).
-        saturated = "u_max" in self._out.last_bound or "w_max" in self._out.last_bound
-        out = self._comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=not saturated)
-        was_active = self._out.active
-        self._out.send(out.u_ref, out.w_ref, self._frame(), arrival, (odom.u, odom.w))
-        self.pub_theta.publish(theta_msg(out.theta_hat))
-        self._report.stats.record(arrival, monotonic_ns(), bool(self._out.last_bound))
-        if not was_active:
-            self._stopped_reason = None
-            self._report.set_state("compensating")
-            self.get_logger().info("compensating")
-
-    def _blocked(self, now: int) -> tuple[str, bool] | None:
-        if self._latest_odom is None:
-            return "no valid odometry yet", True
-        age = (now - self._odom_arrival) / 1e9
-        if age > self.p["odom_timeout"]:
-            return f"odometry stale: none for {age:.2f} s > odom_timeout {self.p['odom_timeout']:g} s", True
-        return None
-
-    def _rt_watchdog(self) -> None:
-        now = monotonic_ns()
-        if self._desired_arrival is None:
-            return  # nothing to compensate yet
-        blocked = self._blocked(now)
-        if blocked is not None:
-            self._stop(*blocked)
+        bound = self.loop.output.last_bound
+        out, fault = self._node.compensate(t, ud, wd, odom, adapt_enabled=not ("u_max" in bound or "w_max" in bound))
+        if fault is not None:
+            self.loop.fault(fault)
             return
-        age = (now - self._desired_arrival) / 1e9
-        if age > self.p["desired_timeout"]:
-            self._stop(f"no desired velocity for {age:.2f} s > desired_timeout {self.p['desired_timeout']:g} s", False)
+        if self.loop.send(out.u_ref, out.w_ref, arrival, lambda: f"desired ({ud!r}, {wd!r}), measured ({odom.u!r}, {odom.w!r})"):
+            self.pub_theta.publish(theta_msg(out.theta_hat))
 
-    def _stop(self, reason: str, fault: bool) -> None:
-        """One zero command (if active), the estimate frozen, the derivative forgotten."""
-        if self._stopped_reason is None:
-            self._comp.reset_derivative()
-        self._stopped_reason = reason
-        self._stop_output(reason, fault)
+    def _watchdog(self) -> None:
+        now = monotonic_ns()
+        if self.desired_arrival is None:
+            return  # nothing to compensate yet
+        problem = self.loop.odom_problem(now)
+        if problem is not None:
+            self.loop.stop(*problem)
+            return
+        age = (now - self.desired_arrival) / 1e9
+        if age > self._p["desired_timeout"]:
+            self.loop.stop(f"no desired velocity for {age:.2f} s > desired_timeout {self._p['desired_timeout']:g} s", False)
+
+    def apply(self, p: dict[str, Any], changed) -> None:
+        self.loop.apply(p)
+        if "time_origin" in changed:
+            self.origin_ns = self._time_origin_ns()
+            self._node.comp.reset_derivative()  # t jumps: no derivative or Euler step across the jump
+
+    def shutdown(self) -> None:
+        self.loop.shutdown()
 
 
 def main(args: list[str] | None = None) -> int:

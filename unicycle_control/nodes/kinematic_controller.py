@@ -8,8 +8,12 @@ publishes the desired velocities (ud, wd) as ``cmd_vel``
 Alone it tracks a trajectory with any differential-drive base; in Case III
 its output is remapped to ``cmd_vel_desired`` for the dynamic compensator.
 
-Lockstep: computes once it holds odom and reference with the same stamp, and
-stamps the command with it (docs/interfaces.md); nothing else below applies.
+The node picks its mode once, at start-up: :class:`LockstepTracking`
+(computes once it holds odom and reference with the same stamp, and stamps
+the command with it; docs/interfaces.md; nothing else below applies) or
+:class:`RealtimeTracking`. In both, a non-finite command is never published
+(a fault: one zero command, the cause logged, then quiet; nodes/output.py),
+and gains that make eq. 7 non-finite are refused when set.
 
 Real time (``lockstep: false``), on the wall clock:
 
@@ -28,216 +32,237 @@ Real time (``lockstep: false``), on the wall clock:
 """
 from __future__ import annotations
 
+from typing import Any
+
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from .. import params as P
 from ..core.geometry import h_from_base, period_ns
 from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
-from .conversions import InvalidMessage, odom_from_msg, reference_from_msg, twist, twist_stamped
-from .realtime import (CommandOutput, LoopReport, RealtimeCommander, apply_thread_priority, limits_from,
-                       make_cmd_publisher, monotonic_ns, qos_from)
+from .conversions import InvalidMessage, OdomState, odom_from_msg, reference_from_msg
+from .lockstep import StampJoin
+from .output import LockstepOutput, finite
+from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
+#: Tracking errors [m] at which gains are tried before they are accepted (zero, and beyond any real one).
+PROBE_ERRORS = (0.0, 1e300)
 
 
 def gains_from(p) -> KinematicGains:
     return KinematicGains(kx=p["kx"], ky=p["ky"], lx=p["lx"], ly=p["ly"], a=p["a"], saturation=p["saturation"])
 
 
-class KinematicController(RealtimeCommander, ParameterizedNode):
+def check_finite_law(gains: KinematicGains) -> None:
+    """Refuse gains with which eq. 7 gives a non-finite command at zero or
+    huge tracking errors (e.g. kx/lx beyond the float range): ParamError."""
+    for e in PROBE_ERRORS:
+        for psi in (0.0, 0.7):
+            ud, wd = kinematic_control(gains, e, -e, 1.0, 1.0, 0.0, 0.0, psi)
+            if not finite(ud, wd):
+                raise P.ParamError(
+                    f"kx={gains.kx:g}, ky={gains.ky:g}, lx={gains.lx:g}, ly={gains.ly:g}, a={gains.a:g}: eq. 7 gives "
+                    f"({ud}, {wd}) at a tracking error of {e:g} m (k/l beyond the float range?); refused")
+
+
+def law(gains: KinematicGains, odom: OdomState, ref) -> tuple[float, float]:
+    """(ud, wd) of eq. 7 for the odometry (base pose) and the reference sample."""
+    xh, yh = h_from_base(odom.xb, odom.yb, odom.psi, gains.a)
+    return kinematic_control(gains, ref.xd, ref.yd, ref.vxd, ref.vyd, xh, yh, odom.psi)
+
+
+def inputs_text(odom: OdomState, ref) -> str:
+    return (f"odometry (x {odom.xb!r}, y {odom.yb!r}, psi {odom.psi!r}) and reference (x {ref.xd!r}, y {ref.yd!r}, "
+            f"vx {ref.vxd!r}, vy {ref.vyd!r})")
+
+
+class KinematicController(ParameterizedNode):
     TABLE = "kinematic_controller"
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "trigger", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth", "report_period", "thread_priority"})
 
     def __init__(self) -> None:
         super().__init__()
-        self._gains = gains_from(self.p)
+        self.gains = gains_from(self.p)
+        self.mode = LockstepTracking(self) if self.p["lockstep"] else RealtimeTracking(self)
         stamped = self.p["enable_stamped_cmd_vel"]
-        self._child_frame = "base_link"
-        if self.p["lockstep"]:
-            self.pub = self.create_publisher(TwistStamped if stamped else Twist, "cmd_vel", RELIABLE_DEEP)
-            self.create_subscription(Odometry, "odom", self._on_odom, RELIABLE_DEEP)
-            self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_reference, RELIABLE_DEEP)
-            self._odom: dict[int, object] = {}
-            self._ref: dict[int, object] = {}
-            self._last_stamp = -1
-            self._last_msg = None
-            mode = "lockstep"
-            announce_lockstep(self, f"{self.resolve_topic_name('odom')} and {self.resolve_topic_name('reference')} "
-                                    "stamped with the same simulated step (from robot_sim and reference_trajectory)")
-        else:
-            mode = self._setup_realtime(stamped)
         self.get_logger().info(
             f"publishing {'geometry_msgs/TwistStamped' if stamped else 'geometry_msgs/Twist'} on "
-            f"{self.pub.topic_name}; saturation {self.p['saturation']}, {mode}")
+            f"{self.mode.topic_name}; saturation {self.p['saturation']}, {self.mode.describe()}")
 
     def check_parameters(self, values) -> None:
-        gains_from(values)
+        check_finite_law(gains_from(values))
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
-        self._gains = gains_from(self.p)
-        if not self.p["lockstep"]:
-            self._out.limits = limits_from(self.p)
+        self.gains = gains_from(self.p)
+        self.mode.apply(self.p, changed)
 
-    def _frame(self) -> str:
-        return self.p["base_frame_id"] or self._child_frame
+    def on_shutdown(self) -> None:
+        self.mode.shutdown()
 
-    def _command(self, stamp: int, odom, ref):
-        xh, yh = h_from_base(odom.xb, odom.yb, odom.psi, self._gains.a)
-        ud, wd = kinematic_control(self._gains, ref.xd, ref.yd, ref.vxd, ref.vyd, xh, yh, odom.psi)
-        if self.p["enable_stamped_cmd_vel"]:
-            return twist_stamped(stamp, self._frame(), ud, wd)
-        return twist(ud, wd)
 
-    # -- lockstep -----------------------------------------------------------------
-    def _on_odom(self, msg: Odometry) -> None:
+class LockstepTracking:
+    """Lockstep: one command per step, once odometry and reference of the step are in."""
+
+    def __init__(self, node: KinematicController) -> None:
+        self._node = node
+        msg_type = TwistStamped if node.p["enable_stamped_cmd_vel"] else Twist
+        self.output = LockstepOutput(node, node.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP),
+                                     stamped=node.p["enable_stamped_cmd_vel"])
+        self.join = StampJoin(self._step, self.output.resend)
+        self.child_frame = "base_link"
+        node.create_subscription(Odometry, "odom", self._take_odom, RELIABLE_DEEP)
+        node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP)
+        announce_lockstep(node, f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
+                                "stamped with the same simulated step (from robot_sim and reference_trajectory)")
+
+    @property
+    def topic_name(self) -> str:
+        return self.output.cmd.topic_name
+
+    def describe(self) -> str:
+        return "lockstep"
+
+    def _take_odom(self, msg: Odometry) -> None:
         try:
             odom = odom_from_msg(msg)
         except InvalidMessage as exc:
-            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self._node.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self._child_frame = msg.child_frame_id or self._child_frame
-        self._offer(odom.stamp_ns, self._odom, odom)
+        self.child_frame = msg.child_frame_id or self.child_frame
+        self.join.offer(0, odom.stamp_ns, odom)
 
-    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def _take_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             stamp, ref = reference_from_msg(msg)
         except InvalidMessage as exc:
-            self.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
+            self._node.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self._offer(stamp, self._ref, ref)
+        self.join.offer(1, stamp, ref)
 
-    def _offer(self, stamp: int, store: dict, value) -> None:
-        if stamp == self._last_stamp:
-            self.pub.publish(self._last_msg)  # a resent step: same answer again
-            return
-        if stamp < self._last_stamp:
-            return
-        store[stamp] = value
-        if stamp in self._odom and stamp in self._ref:
-            msg = self._command(stamp, self._odom.pop(stamp), self._ref.pop(stamp))
-            self._last_stamp, self._last_msg = stamp, msg
-            for buf in (self._odom, self._ref):
-                for old in [s for s in buf if s < stamp]:
-                    del buf[old]
-            self.pub.publish(msg)
+    def _step(self, stamp: int, odom: OdomState, ref) -> None:
+        ud, wd = law(self._node.gains, odom, ref)
+        self.output.answer(stamp, self._node.p["base_frame_id"] or self.child_frame, ud, wd,
+                           inputs=lambda: inputs_text(odom, ref))
 
-    # -- real time ----------------------------------------------------------------
-    def _setup_realtime(self, stamped: bool) -> str:
-        p = self.p
-        self.pub = make_cmd_publisher(self, stamped, p)
-        self._out = CommandOutput(self, self.pub, stamped=stamped, limits=limits_from(p), period=p["period"])
-        self._report = LoopReport(self, p["report_period"])
-        self._enabled = p["autostart"]
-        self._latest_odom = None
-        self._odom_arrival = 0  # [ns, monotonic]
-        self._odom_frame = ""
-        self._latest_ref = None
-        self._ref_arrival = 0
-        self._ref_frame = ""
+    def apply(self, p: dict[str, Any], changed) -> None:
+        """Nothing to change: the gains are the node's; lockstep applies no output limits."""
+
+    def shutdown(self) -> None:
+        """Nothing to stop: the simulated plant stops with the run."""
+
+
+class RealtimeTracking:
+    """Real time: steps on odometry (at most once per period) or on a timer,
+    with the latest odometry and reference; stops on disable, stale or
+    invalid inputs and on faults."""
+
+    def __init__(self, node: KinematicController) -> None:
+        p = node.p
+        self._node = node
+        self._p = p
+        self.gate = RateGate(period_ns(p["period"]))
+        self.loop = RealtimeLoop(node, running="tracking", on_odom=self._on_odom, on_stop=self.gate.reset)
+        self.enabled = p["autostart"]
+        self.ref = None  # the latest valid reference sample
+        self.ref_arrival = 0  # [ns, monotonic]
+        self.ref_frame = ""
         self._frames_warned = False
-        self._gate = RateGate(period_ns(p["period"]))
-        self.create_subscription(Odometry, "odom", self._rt_on_odom,
-                                 qos_from(p["odom_qos_reliability"], p["odom_qos_depth"]))
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self._rt_on_reference,
+        node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference,
                                  qos_from("reliable", REFERENCE_QOS_DEPTH))
-        self.create_service(SetBool, "~/enable", self._on_enable)
+        node.create_service(SetBool, "~/enable", self._on_enable)
         # The timer steps (trigger: timer) or only watches for stale inputs (trigger: odom; then at most
         # at WATCHDOG_RATE, so that it does not compete with the steps at high rates).
-        self.create_timer(p["period"] if p["trigger"] == "timer" else max(p["period"], 1.0 / WATCHDOG_RATE),
-                          self._rt_on_timer)
-        if not self._enabled:
-            self._report.set_state("disabled (call ~/enable)")
-        apply_thread_priority(self, p["thread_priority"])
-        return (f"real time at {1.0 / p['period']:g} Hz on {p['trigger']}; odom {p['odom_qos_reliability']}, "
-                f"cmd_vel {p['cmd_vel_qos_reliability']}; limits u {p['u_max']:g} m/s, w {p['w_max']:g} rad/s, "
-                f"du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2; "
-                f"tracking {'enabled' if self._enabled else 'disabled until ~/enable'}")
+        node.create_timer(p["period"] if p["trigger"] == "timer" else max(p["period"], 1.0 / WATCHDOG_RATE),
+                          self._on_timer)
+        if not self.enabled:
+            self.loop.report.set_state("disabled (call ~/enable)")
 
-    def _rt_on_odom(self, msg: Odometry) -> None:
-        if self._accept_odom(msg) is None:
-            return
-        self._odom_frame = msg.header.frame_id
-        if self.p["trigger"] == "odom" and self._gate.due(self._odom_arrival):
-            self._step(self._odom_arrival)
+    @property
+    def topic_name(self) -> str:
+        return self.loop.topic_name
 
-    def _rt_on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def describe(self) -> str:
+        p = self._p
+        return (f"real time at {1.0 / p['period']:g} Hz on {p['trigger']}; {self.loop.describe()}; "
+                f"tracking {'enabled' if self.enabled else 'disabled until ~/enable'}")
+
+    def _on_odom(self, arrival: int) -> None:
+        if self._p["trigger"] == "odom" and self.gate.due(arrival):
+            self._step(arrival)
+
+    def _take_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             _, ref = reference_from_msg(msg)
         except InvalidMessage as exc:
-            self._latest_ref = None
-            self.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
-            self._stop(f"invalid reference: {exc}", fault=True)
+            self.ref = None
+            self._node.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
+            self.loop.stop(f"invalid reference: {exc}", fault=True)
             return
-        self._latest_ref, self._ref_arrival, self._ref_frame = ref, monotonic_ns(), msg.header.frame_id
+        self.ref, self.ref_arrival, self.ref_frame = ref, monotonic_ns(), msg.header.frame_id
 
-    def _rt_on_timer(self) -> None:
+    def _on_timer(self) -> None:
         now = monotonic_ns()
-        if self.p["trigger"] == "timer":
+        if self._p["trigger"] == "timer":
             self._step(now)
             return
         blocked = self._blocked(now)
         if blocked is not None:
-            self._stop(*blocked)
+            self.loop.stop(*blocked)
 
     def _blocked(self, now: int) -> tuple[str, bool] | None:
         """Why the robot must not move now (reason, is it a fault), or None."""
-        if not self._enabled:
+        if not self.enabled:
             return "tracking disabled", False
-        if self._latest_odom is None:
-            return "no valid odometry yet", True
-        age = (now - self._odom_arrival) / 1e9
-        if age > self.p["odom_timeout"]:
-            return f"odometry stale: none for {age:.2f} s > odom_timeout {self.p['odom_timeout']:g} s", True
-        if self._latest_ref is None:
+        problem = self.loop.odom_problem(now)
+        if problem is not None:
+            return problem
+        if self.ref is None:
             return "no valid reference yet", True
-        age = (now - self._ref_arrival) / 1e9
-        if age > self.p["reference_timeout"]:
+        age = (now - self.ref_arrival) / 1e9
+        if age > self._p["reference_timeout"]:
             return (f"reference ended or lost: none for {age:.2f} s > reference_timeout "
-                    f"{self.p['reference_timeout']:g} s (holding the last point, no extrapolation)"), False
+                    f"{self._p['reference_timeout']:g} s (holding the last point, no extrapolation)"), False
         return None
-
-    def _stop(self, reason: str, fault: bool) -> None:
-        self._gate.reset()
-        self._stop_output(reason, fault)
 
     def _step(self, arrival: int) -> None:
         blocked = self._blocked(arrival)
         if blocked is not None:
-            self._stop(*blocked)
+            self.loop.stop(*blocked)
             return
-        odom, ref = self._latest_odom, self._latest_ref
-        if not self._frames_warned and self._ref_frame and self._odom_frame and self._ref_frame != self._odom_frame:
+        odom, ref = self.loop.odom, self.ref
+        if not self._frames_warned and self.ref_frame and self.loop.odom_frame and self.ref_frame != self.loop.odom_frame:
             self._frames_warned = True
-            self.get_logger().warning(
-                f"the reference is in frame {self._ref_frame!r} but odometry in {self._odom_frame!r}: without tf2 "
+            self._node.get_logger().warning(
+                f"the reference is in frame {self.ref_frame!r} but odometry in {self.loop.odom_frame!r}: without tf2 "
                 "the reference is used as if it were in the odometry frame (set reference_trajectory frame_id)")
-        xh, yh = h_from_base(odom.xb, odom.yb, odom.psi, self._gains.a)
-        ud, wd = kinematic_control(self._gains, ref.xd, ref.yd, ref.vxd, ref.vyd, xh, yh, odom.psi)
-        was_active = self._out.active
-        self._out.send(ud, wd, self._frame(), arrival, (odom.u, odom.w))
-        self._report.stats.record(arrival, monotonic_ns(), bool(self._out.last_bound))
-        if not was_active:
-            self._report.set_state("tracking")
-            self.get_logger().info("tracking")
+        ud, wd = law(self._node.gains, odom, ref)
+        self.loop.send(ud, wd, arrival, lambda: inputs_text(odom, ref))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        self._enabled = bool(request.data)
-        if self._enabled:
-            self._report.set_state("enabled: waiting for input")
+        self.enabled = bool(request.data)
+        if self.enabled:
+            self.loop.report.set_state("enabled: waiting for input")
             response.message = "tracking enabled"
         else:
-            self._stop("tracking disabled", fault=False)
+            self.loop.stop("tracking disabled", fault=False)
             response.message = "tracking disabled: one zero command sent, now quiet"
-        self.get_logger().info(response.message)
+        self._node.get_logger().info(response.message)
         response.success = True
         return response
+
+    def apply(self, p: dict[str, Any], changed) -> None:
+        self.loop.apply(p)
+
+    def shutdown(self) -> None:
+        self.loop.shutdown()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,30 +1,30 @@
-"""Real-time (wall-clock) pieces the two controller nodes share: QoS from
-parameters, the command output (limits after the control law, stamping,
-"one zero command, then quiet"), and the loop-timing report.
+"""What a controller holds in real time (wall clock): the loop object
+:class:`RealtimeLoop` -- odometry intake, the output stage
+(:class:`~unicycle_control.nodes.output.RealtimeOutput`), the loop-timing
+report, stopping -- and QoS from parameters.
 
 None of this runs in lockstep: there every topic is reliable and deep, the
 plant applies its own limits, and the controllers answer each step exactly as
-the offline simulation does.
+the offline simulation does (:mod:`unicycle_control.nodes.lockstep`).
 """
 from __future__ import annotations
 
 import math
 import os
 import time
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from rclpy.duration import Duration
+from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.limits import Limits, clip_velocity, limit_command
+from ..core.limits import Limits
 from ..core.timing import LoopStats
-from .conversions import InvalidMessage, odom_from_msg, twist, twist_stamped
+from .conversions import InvalidMessage, OdomState, odom_from_msg
+from .output import RealtimeOutput
 
 RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
-STOP_ACK_TIMEOUT = 0.5  # [s] at shutdown: wait this long for the zero command to be acknowledged
-LIMIT_LOG_PERIOD = 5.0  # [s] throttle of the "limits bind" report
 DIAGNOSTICS_TOPIC = "/diagnostics"  # as diagnostic_updater publishes it
 
 
@@ -67,85 +67,6 @@ def apply_thread_priority(node, priority: int) -> None:
         node.get_logger().info(f"threads run at SCHED_FIFO priority {priority}")
     else:
         node.get_logger().warning(f"thread_priority {priority} refused: {problem}; normal scheduling")
-
-
-class CommandOutput:
-    """The cmd_vel output of a node in real time.
-
-    :meth:`send` limits a command of the control law (velocity, then
-    acceleration from the previous output; :mod:`unicycle_control.core.limits`),
-    stamps it with the node clock and the base frame, and publishes it.
-    :meth:`stop` publishes one zero command if the output was active and then
-    nothing until the next :meth:`send` (so a twist_mux below can hand over).
-    After a stop the acceleration limit ramps from the measured velocity given
-    to :meth:`send`, over one period.
-    """
-
-    def __init__(self, node, publisher, *, stamped: bool, limits: Limits, period: float) -> None:
-        self._node = node
-        self._pub = publisher
-        self._stamped = stamped
-        self.limits = limits
-        self.period = period
-        self.active = False
-        self.last_bound: tuple[str, ...] = ()
-        self._prev = (0.0, 0.0)
-        self._prev_ns = 0
-        self._frame = ""
-        self._limit_logged_ns = -(1 << 62)
-        self.limited_since_log = 0
-
-    def send(self, u: float, w: float, frame: str, now_ns: int, measured: tuple[float, float]) -> tuple[float, float]:
-        """Limit, stamp and publish (u, w); ``now_ns`` is a monotonic time
-        (for the acceleration limit), ``measured`` the robot's (u, w). Returns
-        the command published."""
-        if self.active:
-            prev, dt = self._prev, max((now_ns - self._prev_ns) / 1e9, 1e-6)
-        else:
-            prev, dt = clip_velocity(self.limits, *measured), self.period
-        out = limit_command(self.limits, u, w, prev[0], prev[1], dt)
-        self._publish(out.u, out.w, frame)
-        self._prev, self._prev_ns, self._frame = (out.u, out.w), now_ns, frame
-        self.active = True
-        self.last_bound = out.bound
-        if out.bound:
-            self.limited_since_log += 1
-            if now_ns - self._limit_logged_ns >= LIMIT_LOG_PERIOD * 1e9:  # throttled here: rclpy's throttle inspects the stack
-                self._node.get_logger().info(
-                    f"output limited by {', '.join(out.bound)}: ({u:.3f} m/s, {w:.3f} rad/s) -> "
-                    f"({out.u:.3f} m/s, {out.w:.3f} rad/s); {self.limited_since_log} limited command(s) "
-                    f"since the last report")
-                self._limit_logged_ns, self.limited_since_log = now_ns, 0
-        return out.u, out.w
-
-    def stop(self, reason: str, *, warn: bool = False) -> bool:
-        """One zero command if the output was active; True if one was sent."""
-        if not self.active:
-            return False
-        self._publish(0.0, 0.0, self._frame)
-        self.active = False
-        self.last_bound = ()
-        self._prev = (0.0, 0.0)
-        # Two call sites: rclpy refuses one call site with two severities.
-        if warn:
-            self._node.get_logger().warning(f"stopped ({reason}): sent one zero command, now quiet")
-        else:
-            self._node.get_logger().info(f"stopped ({reason}): sent one zero command, now quiet")
-        return True
-
-    def stop_at_shutdown(self) -> None:
-        """At shutdown: the zero command, acknowledged before the node goes (reliable publishers)."""
-        if self.stop("node shutting down"):
-            try:
-                self._pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
-            except Exception:  # best-effort publisher or context going down: nothing to wait for
-                pass
-
-    def _publish(self, u: float, w: float, frame: str) -> None:
-        if self._stamped:
-            self._pub.publish(twist_stamped(self._node.get_clock().now().nanoseconds, frame, u, w))
-        else:
-            self._pub.publish(twist(u, w))
 
 
 class LoopReport:
@@ -205,39 +126,116 @@ def make_cmd_publisher(node, stamped: bool, p: dict[str, Any]):
 STALE_LOG_PERIOD = 2.0  # [s] throttle of the warnings while stopped by a fault
 
 
-class RealtimeCommander:
-    """What the two controllers share in real time (a mixin for their
-    ParameterizedNode): taking odometry (rejecting invalid messages with a
-    stop), stopping the output (one zero command, then quiet; state on the
-    loop report), and the zero command at shutdown. A node using it has
-    ``_out`` (CommandOutput), ``_report`` (LoopReport) and a ``_stop(reason,
-    fault)`` that calls :meth:`_stop_output`."""
+class RealtimeLoop:
+    """The real-time loop a controller node holds (one per node, made in its
+    ``__init__`` when ``lockstep`` is false).
 
-    _latest_odom = None
-    _odom_arrival = 0
-    _child_frame = ""
+    It subscribes ``odom`` (decoding it, rejecting invalid messages with a
+    stop), owns the cmd_vel output stage and the loop report, and stops the
+    robot (one zero command, then quiet; the state on the report). The node
+    decides when to step and calls :meth:`send` with the law's command.
 
-    def _accept_odom(self, msg):
-        """The decoded odometry, or None after rejecting it (robot stopped)."""
+    Attributes:
+        output: the output stage (limits, faults, one zero then quiet).
+        report: the loop-timing report (log and /diagnostics).
+        odom: the latest valid odometry (None before the first, or after an invalid one).
+        odom_arrival: its arrival [ns, monotonic].
+        odom_frame: its header.frame_id.
+        child_frame: the base frame of the odometry (the commands' frame unless base_frame_id is set).
+    """
+
+    def __init__(self, node, *, running: str, on_odom: Callable[[int], None] | None = None,
+                 on_stop: Callable[[], None] | None = None) -> None:
+        p = node.p
+        self._node = node
+        self._p = p  # the node's live parameter values
+        self._running = running  # state name while commands go out ("tracking", "compensating")
+        self._on_odom = on_odom
+        self._on_stop = on_stop
+        stamped = p["enable_stamped_cmd_vel"]
+        self.output = RealtimeOutput(node, make_cmd_publisher(node, stamped, p), stamped=stamped,
+                                     limits=limits_from(p), period=p["period"])
+        self.report = LoopReport(node, p["report_period"])
+        self.odom: OdomState | None = None
+        self.odom_arrival = 0
+        self.odom_frame = ""
+        self.child_frame = "base_link"
+        node.create_subscription(Odometry, "odom", self._take_odom, qos_from(p["odom_qos_reliability"], p["odom_qos_depth"]))
+        apply_thread_priority(node, p["thread_priority"])
+
+    @property
+    def topic_name(self) -> str:
+        return self.output.cmd.topic_name
+
+    def describe(self) -> str:
+        p = self._p
+        return (f"odom {p['odom_qos_reliability']}, cmd_vel {p['cmd_vel_qos_reliability']}; limits u {p['u_max']:g} m/s, "
+                f"w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2")
+
+    def frame(self) -> str:
+        """header.frame_id of the commands: base_frame_id, else the odometry's child frame."""
+        return self._p["base_frame_id"] or self.child_frame
+
+    def _take_odom(self, msg) -> None:
         arrival = monotonic_ns()
         try:
             odom = odom_from_msg(msg)
         except InvalidMessage as exc:
-            self._latest_odom = None
-            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
-            self._stop(f"invalid odometry: {exc}", fault=True)
-            return None
-        self._latest_odom, self._odom_arrival = odom, arrival
-        self._child_frame = msg.child_frame_id or self._child_frame
-        return odom
+            self.odom = None
+            self._node.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self.stop(f"invalid odometry: {exc}", fault=True)
+            return
+        self.odom, self.odom_arrival, self.odom_frame = odom, arrival, msg.header.frame_id
+        self.child_frame = msg.child_frame_id or self.child_frame
+        if self._on_odom is not None:
+            self._on_odom(arrival)
 
-    def _stop_output(self, reason: str, fault: bool) -> None:
-        sent = self._out.stop(reason, warn=fault)
-        self._report.set_state(f"stopped: {reason}", fault)
-        self._report.stats.break_sequence()
+    def odom_problem(self, now: int) -> tuple[str, bool] | None:
+        """Why the odometry does not allow a step at ``now`` [ns, monotonic]
+        (reason, is it a fault), or None."""
+        if self.odom is None:
+            return "no valid odometry yet", True
+        age = (now - self.odom_arrival) / 1e9
+        if age > self._p["odom_timeout"]:
+            return f"odometry stale: none for {age:.2f} s > odom_timeout {self._p['odom_timeout']:g} s", True
+        return None
+
+    def send(self, u: float, w: float, arrival: int, inputs: Callable[[], str]) -> bool:
+        """Publish the law's command (u, w) for the input that arrived at
+        ``arrival`` [ns, monotonic]; ``inputs()`` describes that input (for a
+        fault). False when it was a fault (nothing but a zero published)."""
+        was_active = self.output.active
+        out = self.output.send(u, w, self.frame(), arrival, (self.odom.u, self.odom.w), inputs)
+        if out is None:
+            self._stopped(f"fault: {self.output.fault.cause}", True)
+            return False
+        self.report.stats.record(arrival, monotonic_ns(), bool(self.output.last_bound))
+        if not was_active:
+            self.report.set_state(self._running)
+            self._node.get_logger().info(self._running)
+        return True
+
+    def fault(self, cause: str) -> None:
+        """A non-finite intermediate the node found before the output stage."""
+        self.output.report_fault(cause, self.frame())
+        self._stopped(f"fault: {cause}", True)
+
+    def stop(self, reason: str, fault: bool) -> None:
+        """Stop the robot: one zero command if it was moving, then quiet."""
+        sent = self.output.stop(reason, warn=fault)
+        self._stopped(f"stopped: {reason}", fault)
         if fault and not sent:
-            self.get_logger().warning(f"robot stopped: {reason}", throttle_duration_sec=STALE_LOG_PERIOD)
+            self._node.get_logger().warning(f"robot stopped: {reason}", throttle_duration_sec=STALE_LOG_PERIOD)
 
-    def on_shutdown(self) -> None:
-        if not self.p["lockstep"]:
-            self._out.stop_at_shutdown()
+    def _stopped(self, state: str, fault: bool) -> None:
+        self.report.set_state(state, fault)
+        self.report.stats.break_sequence()
+        if self._on_stop is not None:
+            self._on_stop()
+
+    def apply(self, p: dict[str, Any]) -> None:
+        """Parameters changed: the limits hold from the next command."""
+        self.output.limits = limits_from(p)
+
+    def shutdown(self) -> None:
+        self.output.stop_at_shutdown()
