@@ -8,7 +8,7 @@ most ``--tolerance``, timed by toppra within ``--margin`` x the Pioneer
 do):
 
 1. the timing: duration, the minimum time the limits allow (the same curve
-   timed with margin 1) and their ratio, toppra's time;
+   timed with margin 1) and their ratio, toppra's time (after its import);
 2. the largest fraction of each limit the published reference asks for,
    sampled every period (0.1 s): on h's path (|h'|, theta', |h'|', theta'')
    and for the base that follows h exactly (u, w, u', w'; see
@@ -38,10 +38,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from unicycle_control import params as P  # noqa: E402
-from unicycle_control.core.limits import OutputLimits, limit_command  # noqa: E402
-from unicycle_control.core.model import Limits  # noqa: E402
+from unicycle_control.core.limits import limit_command  # noqa: E402
+from unicycle_control.core.limits import Limits  # noqa: E402
 from unicycle_control.core.path import (  # noqa: E402
-    GRID_STEP, CurveTiming, curvature, limit_usage, read_waypoints, round_corners, time_curve,
+    GRID_STEP, CurveTiming, PathSettings, curvature, limit_usage, read_waypoints, round_corners, time_curve,
 )
 from unicycle_control.core.simulation import Experiment, simulate  # noqa: E402
 from unicycle_control.tools.options import apply_case  # noqa: E402
@@ -51,6 +51,7 @@ EXAMPLES = ("warehouse_loop.csv", "lawn_mower.yaml", "hairpin.csv", "hairpin_sha
 SETTLE = 10.0  # [s] the mean error is taken from here to the end of the path
 AFTER = 5.0  # [s] simulated beyond the end of the path
 PERIOD = 0.1  # [s]
+A = 0.2  # [m] the Pioneer's offset of h
 H_KEYS = ("u_max", "w_max", "du_max", "dw_max")
 BASE_KEYS = tuple("base_" + k for k in H_KEYS)
 
@@ -78,7 +79,7 @@ def usage(path, limits: Limits) -> dict[str, float]:
     return limit_usage(t, *ref[:, 2:].T, limits, 0.2)
 
 
-def clipped_fraction(series, limits: OutputLimits) -> float:
+def clipped_fraction(series, limits: Limits) -> float:
     """Fraction of steps whose command (u_ref, w_ref) a limiter would change."""
     u, w = series["u_ref"], series["w_ref"]
     prev, hits = (0.0, 0.0), 0
@@ -100,7 +101,7 @@ def closed_loop(file: Path, case: int, duration: float, *, tolerance: float, mar
     s = simulate(Experiment.from_params(case, params)).series
     end = duration - AFTER
     window = (s["t"] >= SETTLE) & (s["t"] <= end)
-    return {"clip": clipped_fraction(s, OutputLimits()), "d_mean": float(s["d"][window].mean()),
+    return {"clip": clipped_fraction(s, Limits()), "d_mean": float(s["d"][window].mean()),
             "d_max": float(s["d"][window].max()), "d_end": float(s["d"][-1])}
 
 
@@ -116,14 +117,15 @@ def main() -> int:
           "| base: u w du dw | forward-backward: T [s], dw |")
     print("|---|---|---|---|---|---|---|---|---|")
     timed = {}
+    time_curve(round_corners(np.array([[0.0, 0.0], [1.0, 0.0]]), args.tolerance), PathSettings(limits))  # imports toppra
     for name in EXAMPLES:
         file = ROOT / "config" / "paths" / name
         _, xy = read_waypoints(file)
         curve = round_corners(xy, args.tolerance)
         start = time.perf_counter()
-        path = time_curve(curve, limits, args.margin)
+        path = time_curve(curve, PathSettings(limits, args.margin, args.tolerance, A))
         took = time.perf_counter() - start
-        fastest = time_curve(curve, limits, 1.0).duration
+        fastest = time_curve(curve, PathSettings(limits, 1.0, args.tolerance, A)).duration
         u = usage(path, limits)
         fb = forward_backward(curve, limits, args.margin)
         fbu = usage(fb, limits)

@@ -30,6 +30,7 @@ reference_trajectory:
     w_max: 1.745
     du_max: 0.3
     dw_max: 1.745
+    a: 0.2
     wait_for_subscribers: 0
     time_origin: 0.0
     use_sim_time: true

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from unicycle_control.core.model import Limits
+from unicycle_control.core.limits import Limits
 from unicycle_control.core.path import (
-    CurveTiming, PathError, curvature, limit_usage, load_path, read_waypoints, replace_path, round_corners,
-    time_curve, timed_points,
+    CurveTiming, PathError, PathSettings, curvature, limit_usage, load_path, read_waypoints, replace_path,
+    round_corners, time_curve, timed_points,
 )
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.core.trajectory import Trajectory
@@ -21,6 +21,7 @@ from unicycle_control.core.trajectory import Trajectory
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "config" / "paths").glob("*"))
 LIMITS = Limits()
+SETTINGS = PathSettings(LIMITS, margin=0.8, tolerance=0.2, a=0.2)
 SQUARE = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]])
 
 
@@ -92,7 +93,7 @@ def test_curvature_is_continuous():
 
 @pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.name)
 def test_examples_are_timed_from_rest_to_rest_within_the_limits(example):
-    path = load_path(example, LIMITS, 0.8, 0.2)
+    path = load_path(example, SETTINGS)
     t, ref = sampled(path, 0.1)
     assert np.hypot(*ref[0, 2:4]) == 0.0 and np.hypot(*ref[-1, 2:4]) == 0.0
     usage = limit_usage(t, *ref[:, 2:].T, LIMITS, 0.2)
@@ -102,7 +103,7 @@ def test_examples_are_timed_from_rest_to_rest_within_the_limits(example):
 
 
 def test_published_velocity_and_acceleration_are_the_derivatives_of_the_position():
-    path = time_curve(round_corners(SQUARE, 0.2), LIMITS, 0.8)
+    path = time_curve(round_corners(SQUARE, 0.2), SETTINGS)
     dt = 1e-4
     for tau in np.linspace(0.3, path.duration - 0.3, 37):
         a, b = path.sample(tau - dt), path.sample(tau + dt)
@@ -113,7 +114,8 @@ def test_published_velocity_and_acceleration_are_the_derivatives_of_the_position
 
 def test_margin_one_is_faster_and_the_margin_slows_by_at_most_its_inverse():
     curve = round_corners(SQUARE, 0.2)
-    fast, slow = time_curve(curve, LIMITS, 1.0), time_curve(curve, LIMITS, 0.8)
+    fast = time_curve(curve, PathSettings(LIMITS, margin=1.0, a=0.2))
+    slow = time_curve(curve, SETTINGS)
     assert fast.duration < slow.duration <= fast.duration / 0.8 * 1.001
 
 
@@ -130,12 +132,12 @@ def test_timed_points_are_followed_as_given():
 
 
 def test_replacing_a_path_keeps_position_and_velocity_continuous_and_reaches_the_new_end():
-    old = time_curve(round_corners(SQUARE, 0.2), LIMITS, 0.8)
+    old = time_curve(round_corners(SQUARE, 0.2), SETTINGS)
     tau = 4.0
     before = old.sample(tau)
     assert math.hypot(before.vxd, before.vyd) > 0.3, "replaced while moving"
     new_points = np.array([[4.0, -1.0], [5.0, 1.0], [6.0, 1.0]])
-    new = replace_path(old, tau, new_points, LIMITS, 0.8, 0.2)
+    new = replace_path(old, tau, new_points, SETTINGS)
     start = new.sample(0.0)
     assert math.hypot(start.xd - before.xd, start.yd - before.yd) < 1e-9
     assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) < 1e-6
@@ -147,10 +149,10 @@ def test_replacing_a_path_keeps_position_and_velocity_continuous_and_reaches_the
 
 
 def test_an_empty_path_stops_along_the_current_one_without_a_jump():
-    old = time_curve(round_corners(SQUARE, 0.2), LIMITS, 0.8)
+    old = time_curve(round_corners(SQUARE, 0.2), SETTINGS)
     tau = 4.0
     before = old.sample(tau)
-    stop = replace_path(old, tau, np.empty((0, 2)), LIMITS, 0.8, 0.2)
+    stop = replace_path(old, tau, np.empty((0, 2)), SETTINGS)
     assert isinstance(stop, CurveTiming)
     start = stop.sample(0.0)
     assert math.hypot(start.xd - before.xd, start.yd - before.yd) < 1e-9
@@ -162,7 +164,7 @@ def test_an_empty_path_stops_along_the_current_one_without_a_jump():
 
 
 def test_offline_simulation_follows_an_example_path_closely():
-    path = load_path(ROOT / "config" / "paths" / "warehouse_loop.csv", LIMITS, 0.8, 0.2)
+    path = load_path(ROOT / "config" / "paths" / "warehouse_loop.csv", SETTINGS)
     exp = Experiment(case=1, trajectory=Trajectory(kind="waypoints", path=path), duration=round(path.duration, 1))
     series = simulate(exp).series
     after = series["t"] >= 10.0

@@ -189,6 +189,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("corner_tolerance", 0.2, "Waypoints and path: largest distance by which the smooth curve may cut a corner of the untimed points.", "m", min=0.0, min_exclusive=True, max=100.0),
         _p("limit_margin", 0.8, "Waypoints and path: fraction of each limit the timing may use (the rest is left to the controller's corrections).", "", min=0.0, min_exclusive=True, max=1.0),
         *_limits("Waypoints and path: the robot's"),
+        _A,
         _p("wait_for_subscribers", 0, "Real time without time_origin: t = 0 is the first tick at which reference has this many subscribers (the launcher sets it).", "", min=0, max=1000),
         _TIME_ORIGIN,
     ),

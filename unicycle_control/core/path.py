@@ -21,26 +21,39 @@ Timing: a speed profile s(t) from rest to rest with, on h's path
     v <= m u_max,  |theta'| = |kappa v| <= m w_max,
     |v'| <= m du_max,  |theta''| = |kappa' v^2 + kappa v'| <= m dw_max
 
+and, given the offset ``a`` of h, on the base's forward velocity u::
+
+    |u| = v cos(delta) <= m u_max,
+    |u'| = |cos(delta) v' - a kappa' tan(delta) v^2| <= m du_max,
+    sin(delta) = a kappa
+
 with ``margin`` m (0 < m <= 1) leaving (1 - m) of every limit to the
-controller's corrections. These are the limits of the base's commands
-(u, w) imposed on h's path: |h'|^2 = u^2 + a^2 w^2 gives u <= v exactly,
-and w = theta' whenever the heading psi of the base has settled on the
-curve (w = (v/a) sin(theta - psi) is a lagged copy of theta' otherwise).
-They are imposed on h because the reference is h's and the base's heading
-is not a property of the path (it depends on where the robot starts and on
-the controller); the benchmark checks the ideal base commands along the
-published reference too (see :func:`limit_usage`).
+controller's corrections. Where the limits apply: the reference is h's, so
+the limits are imposed on h's path, as the commands (u, w) of a base that
+follows it: |h'|^2 = u^2 + a^2 w^2 gives u <= v exactly, and w = theta'
+once the heading psi of the base has settled on the curve at the offset
+delta = theta - psi that keeps h on it (sin delta = a kappa, which needs a
+radius of curvature above a; |a kappa| is capped at ``SETTLED_SIN_MAX``).
+The base's exact commands depend on its heading, which lags (w = (v/a)
+sin(theta - psi), psi' = w) and is no property of the path (it depends on
+where the robot starts and on the controller), so the settled base is the
+model; the benchmark checks the exact ideal commands along the published
+reference too (:func:`limit_usage`). The u constraints matter: without them
+the base's u' reached 1.07-1.18x du_max at the corner spirals of the
+examples and 3-5 % of the Case I commands were limited; with them 0-3 %.
 
 Time parameterisation by toppra (TOPP-RA, reachability analysis): the path
-is handed to it as the two "joints" q = (s, theta(s)), so its joint velocity
-and acceleration constraints are exactly the four limits above. Tried
-against a hand-written forward-backward pass over the same grid (speed caps
-min(m u_max, m w_max/|kappa|), then |v'| <= m du_max forwards and
-backwards; ``bench/bench_paths.py`` prints both): the pass is 3-7 % faster
-but ignores the coupled bound on theta'' (kappa' v^2 + kappa v'), and on
-the three example paths asked for 1.26x, 1.68x and 1.66x dw_max at the
-corner spirals. Adding that bound by hand is what TOPP-RA already does (its
-per-gridpoint LPs take any linear constraint in v' and v^2), so toppra it is.
+is handed to it as the "joints" q = (s, theta(s), b(s)), b the settled
+base's distance (b' = cos delta), so its joint velocity and acceleration
+constraints are exactly the limits above. Tried against a hand-written
+forward-backward pass over the same grid (speed caps min(m u_max, m
+w_max/|kappa|), then |v'| <= m du_max forwards and backwards;
+``bench/bench_paths.py`` prints both): the pass is 3-7 % faster but
+ignores the coupled bounds (theta'' and u' depend on v' and v^2 at once),
+and on the three example paths asked for 1.26x, 1.68x and 1.66x dw_max at
+the corner spirals. Adding those bounds by hand is what TOPP-RA already does
+(its per-gridpoint LPs take any constraint linear in v' and v^2), so
+toppra it is.
 toppra's solution is piecewise constant in s'' between gridpoints; the
 reference follows it exactly (s(t) quadratic on each piece), so the
 published velocity is continuous and the acceleration is piecewise
@@ -57,14 +70,14 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Protocol, Sequence
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicSpline, make_interp_spline
 
-from .model import Limits
+from .limits import Limits
 from .trajectory import RefSample
 
 #: Sample spacing of the rounded polyline before the spline fit [m].
@@ -72,6 +85,8 @@ SPACING = 0.02
 #: Distance between toppra gridpoints [m] (at least MIN_GRID points per path).
 GRID_STEP = 0.02
 MIN_GRID = 50
+#: Largest |sin delta| = |a kappa| of the settled base's heading offset (a kappa >= 1 has none).
+SETTLED_SIN_MAX = 0.95
 #: Turns sharper than this [rad] are refused (the path turns back on itself).
 MAX_TURN = math.radians(175.0)
 #: Samples of a corner spiral (before the spline fit).
@@ -286,29 +301,53 @@ def curvature(curve: Curve, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # Timing
 
 
-def _toppra_path(curve: Curve):
-    """The curve as toppra's two joints q(s) = (arc length, tangent angle)."""
+@dataclass(frozen=True)
+class PathSettings:
+    """How untimed points become a timed path (module docstring)."""
+
+    limits: Limits = field(default_factory=Limits)
+    margin: float = 0.8  # fraction m of each limit the timing may use
+    tolerance: float = 0.2  # [m] largest corner cut
+    a: float | None = 0.2  # [m] offset of h; None: no constraints on the settled base's u
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.margin <= 1.0):
+            raise PathError(f"limit margin must be in (0, 1], got {self.margin!r}")
+        if not (self.tolerance > 0.0 and math.isfinite(self.tolerance)):
+            raise PathError(f"corner tolerance must be a positive number of metres, got {self.tolerance!r}")
+        if self.a is not None and not (self.a > 0.0 and math.isfinite(self.a)):
+            raise PathError(f"a must be a positive number of metres, got {self.a!r}")
+
+
+def _toppra_path(curve: Curve, a: float | None):
+    """The curve as toppra's joints: q' and q'' of (arc length, tangent
+    angle) and, with ``a``, of the settled base's distance b (b' = cos delta,
+    b'' = -a kappa' tan delta, sin delta = a kappa; module docstring).
+    Positions are not needed by velocity and acceleration constraints."""
     from toppra.interpolator import AbstractGeometricPath
 
     class TangentPath(AbstractGeometricPath):
         def __call__(self, path_positions, order=0):
             s = np.atleast_1d(np.asarray(path_positions, dtype=float))
             speed, dtheta, ddtheta = curvature(curve, s)
-            if order == 0:
-                d1 = np.atleast_2d(curve(s, 1))
-                out = np.column_stack([s, np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))])
-            elif order == 1:
-                out = np.column_stack([speed, dtheta])
+            if order == 1:
+                cols = [speed, dtheta]
             elif order == 2:
                 d1, d2 = (np.atleast_2d(curve(s, k)) for k in (1, 2))
-                out = np.column_stack([(d1 * d2).sum(axis=1) / speed, ddtheta])
+                cols = [(d1 * d2).sum(axis=1) / speed, ddtheta]
             else:
-                raise ValueError(f"order {order} not available")
+                raise ValueError(f"path derivative of order {order} not provided")
+            if a is not None:
+                sin_d = np.clip(a * dtheta / speed, -SETTLED_SIN_MAX, SETTLED_SIN_MAX)
+                cos_d = np.sqrt(1.0 - sin_d * sin_d)
+                kappa1 = ddtheta / speed**2  # d kappa / ds on the unit-speed curve
+                cols.append(cos_d * speed if order == 1 else -a * kappa1 * sin_d / cos_d * speed**2)
+            out = np.column_stack(cols)
             return out[0] if np.ndim(path_positions) == 0 else out
 
         @property
         def dof(self):
-            return 2
+            return 2 if a is None else 3
 
         @property
         def path_interval(self):
@@ -356,25 +395,24 @@ class CurveTiming:
                          float(d2[0] * sd * sd + d1[0] * sdd), float(d2[1] * sd * sd + d1[1] * sdd))
 
 
-def time_curve(curve: Curve, limits: Limits, margin: float = 1.0, v_start: float = 0.0) -> CurveTiming:
-    """The time-optimal speed profile along ``curve`` within ``margin`` x
-    ``limits`` (module docstring), from speed ``v_start`` [m/s] to rest.
-    Raises PathError when toppra finds none."""
-    if not (0.0 < margin <= 1.0):
-        raise PathError(f"limit margin must be in (0, 1], got {margin!r}")
+def time_curve(curve: Curve, settings: PathSettings, v_start: float = 0.0) -> CurveTiming:
+    """The time-optimal speed profile along ``curve`` within the margin x
+    the limits of ``settings`` (module docstring), from speed ``v_start``
+    [m/s] to rest. Raises PathError when toppra finds none."""
     import toppra
     from toppra import constraint
 
     toppra.setup_logging("CRITICAL")
-    m = margin
-    vel = constraint.JointVelocityConstraint(np.array([[-m * limits.u_max, m * limits.u_max], [-m * limits.w_max, m * limits.w_max]]))
-    acc = constraint.JointAccelerationConstraint(
-        np.array([[-m * limits.du_max, m * limits.du_max], [-m * limits.dw_max, m * limits.dw_max]]),
-        discretization_scheme=constraint.DiscretizationType.Interpolation,
-    )
+    limits, m, a = settings.limits, settings.margin, settings.a
+    speeds, accels = [limits.u_max, limits.w_max], [limits.du_max, limits.dw_max]
+    if a is not None:
+        speeds, accels = speeds + [limits.u_max], accels + [limits.du_max]
+    vel = constraint.JointVelocityConstraint(np.array([[-m * v, m * v] for v in speeds]))
+    acc = constraint.JointAccelerationConstraint(np.array([[-m * v, m * v] for v in accels]),
+                                                 discretization_scheme=constraint.DiscretizationType.Interpolation)
     count = max(MIN_GRID, int(math.ceil(curve.length / GRID_STEP)))
     grid = np.linspace(curve.s0, curve.s1, count + 1)
-    algo = toppra.algorithm.TOPPRA([vel, acc], _toppra_path(curve), gridpoints=grid, solver_wrapper="seidel")
+    algo = toppra.algorithm.TOPPRA([vel, acc], _toppra_path(curve, a), gridpoints=grid, solver_wrapper="seidel")
     _, sd, _ = algo.compute_parameterization(float(v_start), 0.0)
     if sd is None or not np.isfinite(sd).all():
         raise PathError(f"no speed profile within the limits along the path ({curve.length:.2f} m from {v_start:.2f} m/s)")
@@ -422,17 +460,23 @@ def timed_points(t: np.ndarray, xy: np.ndarray) -> TimedPoints:
     return TimedPoints(CubicSpline(t, np.asarray(xy, dtype=float)), float(t[0]), float(t[-1] - t[0]))
 
 
-def plan(t: np.ndarray | None, xy: np.ndarray, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+def plan(t: np.ndarray | None, xy: np.ndarray, settings: PathSettings) -> TimedPath:
     """The timed path for waypoints: as given if timed, else rounded and timed."""
     if t is not None:
         return timed_points(t, xy)
-    return time_curve(round_corners(xy, tolerance), limits, margin)
+    return time_curve(round_corners(xy, settings.tolerance), settings)
 
 
-def load_path(file: str | FilePath, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+def load_path(file: str | FilePath, settings: PathSettings) -> TimedPath:
     """:func:`plan` for the waypoints of a file (raises PathError)."""
     t, xy = read_waypoints(file)
-    return plan(t, xy, limits, margin, tolerance)
+    return plan(t, xy, settings)
+
+
+def settings_from_params(ref) -> PathSettings:
+    """The PathSettings of ``reference_trajectory``'s parameters."""
+    return PathSettings(Limits(ref["u_max"], ref["w_max"], ref["du_max"], ref["dw_max"]), ref["limit_margin"],
+                        ref["corner_tolerance"], ref["a"])
 
 
 def path_from_params(ref) -> TimedPath:
@@ -442,16 +486,14 @@ def path_from_params(ref) -> TimedPath:
         raise PathError("trajectory 'path' comes from a nav_msgs/Path topic: only the ROS node has it")
     if not ref["waypoints"]:
         raise PathError("trajectory 'waypoints' needs a waypoints file (parameter waypoints)")
-    limits = Limits(ref["u_max"], ref["w_max"], ref["du_max"], ref["dw_max"])
-    return load_path(ref["waypoints"], limits, ref["limit_margin"], ref["corner_tolerance"])
+    return load_path(ref["waypoints"], settings_from_params(ref))
 
 
 # ---------------------------------------------------------------------------
 # Replacing a path while it is followed
 
 
-def lead_in(position: Sequence[float], velocity: Sequence[float], limits: Limits, margin: float,
-            tolerance: float) -> np.ndarray:
+def lead_in(position: Sequence[float], velocity: Sequence[float], settings: PathSettings) -> np.ndarray:
     """The points that start a replacement path at the present reference:
     the point itself, and while moving a point straight ahead along the
     velocity, far enough to stop on (v^2 / (2 m du_max)) and to round the
@@ -460,12 +502,11 @@ def lead_in(position: Sequence[float], velocity: Sequence[float], limits: Limits
     speed = float(np.hypot(*v))
     if speed < 1e-6:
         return p[None, :]
-    reach = speed * speed / (2.0 * margin * limits.du_max) + _corner_cut(math.pi / 2.0, tolerance)
+    reach = speed * speed / (2.0 * settings.margin * settings.limits.du_max) + _corner_cut(math.pi / 2.0, settings.tolerance)
     return np.array([p, p + reach * v / speed])
 
 
-def replace_path(current: TimedPath, tau: float, xy: np.ndarray, limits: Limits, margin: float,
-                 tolerance: float) -> TimedPath:
+def replace_path(current: TimedPath, tau: float, xy: np.ndarray, settings: PathSettings) -> TimedPath:
     """A new path from the present reference of ``current`` at time ``tau``
     (its time 0 is ``tau``): the lead-in (:func:`lead_in`) and then the new
     points, those within the lead-in dropped. An empty ``xy`` stops the
@@ -475,10 +516,10 @@ def replace_path(current: TimedPath, tau: float, xy: np.ndarray, limits: Limits,
     speed = math.hypot(*v)
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     if len(xy) == 0:
-        return stop_path(current, tau, limits, margin, tolerance)
+        return stop_path(current, tau, settings)
     if not np.isfinite(xy).all():
         raise PathError("path: a point is not a finite number (NaN or inf)")
-    head = lead_in(p, v, limits, margin, tolerance)
+    head = lead_in(p, v, settings)
     reach = float(np.hypot(*(head[-1] - head[0])))
     far = np.hypot(*(xy - head[0]).T) > reach + 1e-6
     if speed > 1e-6:
@@ -489,25 +530,25 @@ def replace_path(current: TimedPath, tau: float, xy: np.ndarray, limits: Limits,
         rest = xy[far]
     pts = np.concatenate([head, rest]) if len(rest) else head
     if len(pts) < 2:
-        return stop_path(current, tau, limits, margin, tolerance)
-    return time_curve(round_corners(pts, tolerance), limits, margin, v_start=speed)
+        return stop_path(current, tau, settings)
+    return time_curve(round_corners(pts, settings.tolerance), settings, v_start=speed)
 
 
-def stop_path(current: TimedPath, tau: float, limits: Limits, margin: float, tolerance: float) -> TimedPath:
+def stop_path(current: TimedPath, tau: float, settings: PathSettings) -> TimedPath:
     """Come to rest from the present reference of ``current`` at ``tau``:
     along its own curve when it has one, else straight ahead."""
     ref = current.sample(tau)
     speed = math.hypot(ref.vxd, ref.vyd)
-    reach = speed * speed / (2.0 * margin * limits.du_max)
+    reach = speed * speed / (2.0 * settings.margin * settings.limits.du_max)
     if isinstance(current, CurveTiming) and speed > 1e-6:
         s = current.progress(tau)[0]
         end = min(current.curve.s1, s + 1.02 * reach + 0.01)
-        return time_curve(current.curve.part(s, end), limits, margin, v_start=speed)
+        return time_curve(current.curve.part(s, end), settings, v_start=speed)
     if speed < 1e-6:
         return HeldPoint(ref.xd, ref.yd)
     p = np.array([ref.xd, ref.yd])
-    return time_curve(round_corners(lead_in(p, (ref.vxd, ref.vyd), limits, margin, tolerance), tolerance),
-                      limits, margin, v_start=speed)
+    return time_curve(round_corners(lead_in(p, (ref.vxd, ref.vyd), settings), settings.tolerance), settings,
+                      v_start=speed)
 
 
 # ---------------------------------------------------------------------------

@@ -39,8 +39,8 @@ import os
 import numpy as np
 
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
-from ..core.model import Limits
-from ..core.path import HeldPoint, PathError, TimedPath, check_waypoints, load_path, replace_path
+from ..core.path import (HeldPoint, PathError, PathSettings, TimedPath, check_waypoints, load_path, replace_path,
+                         settings_from_params)
 from ..core.trajectory import RefSample, Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import reference_to_msg, stamp_ns
@@ -48,13 +48,10 @@ from .conversions import reference_to_msg, stamp_ns
 PATH_POINTS_MAX = 5000
 
 
-def limits_of(p) -> Limits:
-    return Limits(p["u_max"], p["w_max"], p["du_max"], p["dw_max"])
-
-
 @functools.lru_cache(maxsize=4)
-def _timed_file(file: str, mtime: float, limits: Limits, margin: float, tolerance: float) -> TimedPath:
-    return load_path(file, limits, margin, tolerance)
+def _timed_file(file: str, mtime: float, settings: PathSettings) -> TimedPath:
+    """The timed path of a file (cached: parameters are checked, then applied)."""
+    return load_path(file, settings)
 
 
 def trajectory_from(p) -> Trajectory | None:
@@ -69,7 +66,7 @@ def trajectory_from(p) -> Trajectory | None:
             mtime = os.stat(p["waypoints"]).st_mtime
         except OSError as exc:
             raise PathError(f"cannot read waypoints file {p['waypoints']!r}: {exc.strerror}") from None
-        path = _timed_file(p["waypoints"], mtime, limits_of(p), p["limit_margin"], p["corner_tolerance"])
+        path = _timed_file(p["waypoints"], mtime, settings_from_params(p))
     end = p["start_time"] + p["duration"] if p["duration"] > 0 else float("inf")
     return Trajectory(
         kind=p["trajectory"], radius=p["radius"], omega=p["omega"], start_time=p["start_time"], end_time=end,
@@ -181,7 +178,7 @@ class ReferenceTrajectory(ParameterizedNode):
                 current, tau = HeldPoint(*xy[0]), 0.0
             else:
                 return
-            self._path = replace_path(current, tau, xy, limits_of(p), p["limit_margin"], p["corner_tolerance"])
+            self._path = replace_path(current, tau, xy, settings_from_params(p))
         except PathError as exc:
             if self._path is not None:
                 self._rest = self._path.sample(t - self._path_t0)
