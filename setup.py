@@ -42,7 +42,8 @@ setup(
     ],
     extras_require={
         # The ROS 2 Jazzy runtime from PyPI wheels (a ROS install provides it instead).
-        "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<7.2", "ros-jazzy-common-interfaces>=5.3,<5.4"],
+        "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<7.2", "ros-jazzy-common-interfaces>=5.3,<5.4",
+                "ros-jazzy-domain-coordinator>=0.12,<0.13"],
         # unicycle-sweep / unicycle-tune / the saturation study: search and distribution.
         "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1"],
         "test": ["pytest>=8", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],

@@ -1,18 +1,28 @@
 """Shared fixtures: DDS isolation for every test process and its children.
 
-Each test session takes its own ROS_DOMAIN_ID (unless the user set one) and
-keeps discovery on localhost, so concurrent runs on one machine never see
-each other's topics."""
+Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
+with domain_coordinator, as unicycle-run does, and holds it until the
+session ends; discovery stays on localhost. So concurrent test sessions and
+runs on one machine never share a domain."""
 from __future__ import annotations
 
 import os
-import random
 
 import pytest
 
+_reservation = None
 if "ROS_DOMAIN_ID" not in os.environ:
-    # 1..101 keeps the DDS ports in range for the default participant counts.
-    os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+    try:
+        import domain_coordinator  # noqa: F401
+
+        from unicycle_control.tools.run_graph import reserved_domain
+    except ImportError:  # no domain_coordinator (a ROS install without it): unchecked
+        import random
+
+        os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 232))
+    else:
+        _reservation = reserved_domain(os.environ)
+        _reservation.__enter__()  # released when the session's process ends
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("MPLBACKEND", "Agg")
 

@@ -4,9 +4,7 @@ comparison, and one-line errors for what is not a usable bag."""
 from __future__ import annotations
 
 import json
-import math
 import os
-import random
 import shutil
 import subprocess
 import sys
@@ -241,62 +239,6 @@ def test_a_bag_without_the_needed_topics_names_them(tmp_path):
         for c, t, raw in reader.messages(connections=keep):
             writer.write(conns[c.id], t, raw)
     _one_line_error(analyze_cli(str(no_odom)), "ground_truth or odom")
-
-
-def test_fast_cdr_decoding_agrees_with_rosbags():
-    """The analysis reads its fields straight from the CDR bytes; check that
-    against the rosbags decoder on messages with odd string and array sizes."""
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    T = ts.types
-    rnd = random.Random(3)
-    V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
-    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-    Twist = T["geometry_msgs/msg/Twist"]
-
-    def f() -> float:
-        return rnd.uniform(-1e3, 1e3)
-
-    def header():
-        return Header(stamp=Time(sec=rnd.randint(0, 2**31 - 1), nanosec=rnd.randint(0, 999_999_999)),
-                      frame_id="x" * rnd.randint(0, 9))
-
-    def twist():
-        return Twist(linear=V3(x=f(), y=f(), z=f()), angular=V3(x=f(), y=f(), z=f()))
-
-    for _ in range(40):
-        odom = T["nav_msgs/msg/Odometry"](
-            header=header(), child_frame_id="b" * rnd.randint(0, 7),
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=f(), y=f(), z=f()),
-                                                 orientation=Q(x=f(), y=f(), z=f(), w=f())),
-                covariance=np.array([f() for _ in range(36)])),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist(), covariance=np.array([f() for _ in range(36)])))
-        tw = T["geometry_msgs/msg/TwistStamped"](header=header(), twist=twist())
-        points = [T["trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"](
-            transforms=[T["geometry_msgs/msg/Transform"](translation=V3(x=f(), y=f(), z=f()), rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0))
-                        for _ in range(rnd.randint(1, 2))],
-            velocities=[], accelerations=[], time_from_start=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=2))
-            for _ in range(rnd.randint(0, 2))]
-        ref = T["trajectory_msgs/msg/MultiDOFJointTrajectory"](
-            header=header(), joint_names=["j" * rnd.randint(0, 5) for _ in range(rnd.randint(0, 3))], points=points)
-        arr = T["std_msgs/msg/Float64MultiArray"](
-            layout=T["std_msgs/msg/MultiArrayLayout"](
-                dim=[T["std_msgs/msg/MultiArrayDimension"](label="l" * rnd.randint(0, 6), size=6, stride=6)
-                     for _ in range(rnd.randint(0, 2))], data_offset=rnd.randint(0, 3)),
-            data=np.array([f() for _ in range(rnd.randint(0, 8))]))
-        for msg, kind in ((odom, "odometry"), (tw, "twist_stamped"), (ref, "reference"), (arr, "float64_array")):
-            raw = ts.serialize_cdr(msg, msg.__msgtype__)
-            fast = B._FAST[kind](raw)
-            slow = B._slow(ts, msg.__msgtype__, raw, kind)
-            assert _same(fast, slow), (kind, fast, slow)
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, tuple):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    return a == b or (math.isnan(a) and math.isnan(b))
 
 
 def test_simulation_bag_reads_with_the_mcap_library_too(tmp_path):

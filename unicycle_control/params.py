@@ -329,13 +329,13 @@ def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[s
     the parameter. Raises ParamError with a one-line message on any problem."""
     import yaml
 
+    from .inputs import InputFileError, read_text
+
     path = Path(path)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ParamError(f"parameters file not found: {path}") from None
-    except OSError as exc:
-        raise ParamError(f"cannot read parameters file {path}: {exc.strerror}") from None
+        text = read_text(path, "parameters file")
+    except InputFileError as exc:
+        raise ParamError(str(exc)) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

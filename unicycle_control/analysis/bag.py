@@ -1,8 +1,8 @@
 """Bags of a run -> the time series and indexes of ``unicycle-sim``.
 
 A bag (rosbag2 directory or a bare ``.mcap``) holding the topics of
-docs/interfaces.md is read with the rosbags AnyReader (no ROS needed) and
-turned into the rows of :func:`unicycle_control.core.simulation.simulate`,
+docs/interfaces.md is read with the rosbags AnyReader and its CDR decoder
+(no ROS needed) and turned, by :func:`.series.tracking_series`, into the rows of :func:`unicycle_control.core.simulation.simulate`,
 with the same conventions:
 
 * rows k = 0..N-1 are the ground-truth stamps t_k < duration (the final state
@@ -12,7 +12,8 @@ with the same conventions:
   (:func:`~unicycle_control.core.geometry.h_from_base`, ``a`` of the plant);
 * d_k = |hd(t_k) - h(t_k)|, hd the reference with the same header stamp
   (a real-time run, stamped with wall clocks: the latest reference stamped
-  at or before t_k, and the commands sent during the step);
+  at or before t_k, and the commands sent during the step); t = 0 at
+  :func:`.series.time_origin`;
 * energy from the true u, w (the twist of ``ground_truth``);
 * indexes by :func:`~unicycle_control.core.metrics.performance_indexes`.
 
@@ -30,21 +31,23 @@ from __future__ import annotations
 
 import bisect
 import math
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
+from functools import lru_cache
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from .. import params as P
-from ..core.geometry import h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns
-from ..core.metrics import performance_indexes
+from ..core.geometry import ns_to_seconds, quaternion_to_yaw, step_time_ns
+from .series import SeriesError, is_sim_time, series_indexes, step_period, time_origin, tracking_series
 
 PARAMS_FILE = "params.yaml"
+#: odom messages decoded from the end of a run with ground_truth: the final
+#: state, the last two steps and room for resends (decoding all costs 1/6 of
+#: the analysis).
+ODOM_TAIL = 12
 TOPICS = ("reference", "ground_truth", "odom", "cmd_vel_desired", "cmd_vel", "theta_hat")
-#: Stamps below this are sim time (counted from 0); above, wall-clock epoch.
-_SIM_TIME_LIMIT_NS = 10**9 * 10**7
 
 
 class BagError(Exception):
@@ -72,12 +75,12 @@ def _topic_key(topic: str) -> str:
     return topic.rsplit("/", 1)[-1]
 
 
-def read_topics(path: Path, wanted: Iterable[str] = TOPICS) -> tuple[dict[str, list[tuple[str, bytes]]], list[str], Any]:
+def read_topics(path: Path, wanted: Iterable[str] = TOPICS) -> tuple[dict[str, list[tuple[str, bytes]]], list[str]]:
     """The raw CDR payloads of the ``wanted`` topics (matched by the last name
     component, so a namespaced run works too), in bag order.
 
-    Returns ``({name: [(msgtype, payload), ...]}, all topic names in the bag,
-    a rosbags type store that can decode them)``; raises BagError for
+    Returns ``({name: [(msgtype, payload), ...]}, all topic names in the
+    bag)``; raises BagError for
     anything that is not a readable bag.
     """
     from rosbags.highlevel import AnyReader
@@ -99,129 +102,69 @@ def read_topics(path: Path, wanted: Iterable[str] = TOPICS) -> tuple[dict[str, l
             conns = [c for c in reader.connections if _topic_key(c.topic) in wanted]
             for conn, _, raw in reader.messages(connections=conns):
                 out.setdefault(_topic_key(conn.topic), []).append((conn.msgtype, raw))
-            typestore = reader.typestore
     except Exception as exc:  # rosbags raises many kinds for a damaged file
         text = " ".join(str(exc).split()) or type(exc).__name__
         raise BagError(f"cannot read bag {path}: {text}") from None
-    return out, names, typestore
+    return out, names
 
 
 # -- decoding --------------------------------------------------------------------
-# The few fields the analysis needs, read straight from the CDR payload
-# (little-endian XCDR1, as every ROS 2 middleware here writes it; offsets are
-# aligned from the end of the 4-byte encapsulation header). Anything else
-# (big-endian data, an unexpected layout) goes through the rosbags decoder.
-# Tested against it field by field; about 20x faster, which is what keeps the
-# analysis of a 200 s run under a second.
-_I = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
-_D2 = struct.Struct("<2d")
-_D6 = struct.Struct("<6d")
-_D7 = struct.Struct("<7d")
-
-
-def _skip_header(buf: bytes) -> tuple[int, int]:
-    """(stamp [ns], offset after std_msgs/Header) of a payload that starts with one."""
-    sec, nsec = _STAMP.unpack_from(buf, 4)
-    (n,) = _I.unpack_from(buf, 12)
-    return sec * 1_000_000_000 + nsec, 12 + n  # offsets from the start of the data (buf[4:])
-
-
-def _align(off: int, n: int) -> int:
-    return (off + n - 1) & -n
-
-
-def _fast_odometry(buf: bytes) -> tuple[int, tuple[float, ...]]:
-    stamp, off = _skip_header(buf)
-    off = _align(off, 4)
-    (n,) = _I.unpack_from(buf, 4 + off)
-    off = _align(off + 4 + n, 8)
-    px, py, _, qx, qy, qz, qw = _D7.unpack_from(buf, 4 + off)
-    off += 56 + 288  # pose, covariance
-    lx, _, _, _, _, az = _D6.unpack_from(buf, 4 + off)
-    return stamp, (px, py, qx, qy, qz, qw, lx, az)
-
-
-def _fast_twist_stamped(buf: bytes) -> tuple[int, tuple[float, float]]:
-    stamp, off = _skip_header(buf)
-    lx, _, _, _, _, az = _D6.unpack_from(buf, 4 + _align(off, 8))
-    return stamp, (lx, az)
-
-
-def _fast_reference(buf: bytes) -> tuple[int, tuple[float, float]]:
-    stamp, off = _skip_header(buf)
-    off = _align(off, 4)
-    (names,) = _I.unpack_from(buf, 4 + off)
-    off += 4
-    for _ in range(names):
-        off = _align(off, 4)
-        (n,) = _I.unpack_from(buf, 4 + off)
-        off += 4 + n
-    off = _align(off, 4)
-    (points,) = _I.unpack_from(buf, 4 + off)
-    (transforms,) = _I.unpack_from(buf, 4 + off + 4) if points else (0,)
-    if not transforms:
-        return stamp, (math.nan, math.nan)
-    return stamp, _D2.unpack_from(buf, 4 + _align(off + 8, 8))
-
-
-def _fast_float64_array(buf: bytes) -> tuple[float, ...]:
-    (dims,) = _I.unpack_from(buf, 4)
-    off = 4
-    for _ in range(dims):
-        off = _align(off, 4)
-        (n,) = _I.unpack_from(buf, 4 + off)
-        off = _align(off + 4 + n, 4) + 8  # label, size, stride
-    off = _align(off, 4) + 4  # data_offset
-    (count,) = _I.unpack_from(buf, 4 + _align(off, 4))
-    off = _align(_align(off, 4) + 4, 8)
-    return struct.unpack_from(f"<{count}d", buf, 4 + off)
-
-
-def _slow(typestore, msgtype: str, raw: bytes, kind: str):
-    m = typestore.deserialize_cdr(raw, msgtype)
-    if kind == "odometry":
-        p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-        return _stamp(m), (p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.angular.z)
-    if kind == "twist_stamped":
-        return _stamp(m), (m.twist.linear.x, m.twist.angular.z)
-    if kind == "reference":
-        if not m.points or not m.points[0].transforms:
-            return _stamp(m), (math.nan, math.nan)
-        tr = m.points[0].transforms[0].translation
-        return _stamp(m), (tr.x, tr.y)
-    return tuple(float(v) for v in m.data)
-
-
-_FAST = {"odometry": _fast_odometry, "twist_stamped": _fast_twist_stamped, "reference": _fast_reference,
-         "float64_array": _fast_float64_array}
 _KIND_TYPES = {"odometry": "nav_msgs/msg/Odometry", "twist_stamped": "geometry_msgs/msg/TwistStamped",
                "reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
                "float64_array": "std_msgs/msg/Float64MultiArray"}
 
 
-def decode(items: Sequence[tuple[str, bytes]], kind: str, typestore) -> list:
-    """Decode the messages of one kind (others on the topic are skipped)."""
-    msgtype = _KIND_TYPES[kind]
-    fast = _FAST[kind]
-    out = []
-    for t, raw in items:
-        if t != msgtype:
-            continue
-        raw = bytes(raw)
-        if raw[1] == 1:  # CDR little-endian
-            try:
-                out.append(fast(raw))
-                continue
-            except struct.error:
-                pass
-        out.append(_slow(typestore, msgtype, raw, kind))
-    return out
+@lru_cache(maxsize=1)
+def _typestore():
+    """The rosbags Jazzy type store (it holds every type the analysis reads)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def _stamp(msg) -> int:
     s = msg.header.stamp
     return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+
+
+def _fields(msg, kind: str):
+    """The fields the analysis needs of one decoded message."""
+    if kind == "odometry":
+        p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        return _stamp(msg), (float(p.x), float(p.y), quaternion_to_yaw(q.x, q.y, q.z, q.w),
+                             float(tw.linear.x), float(tw.angular.z))
+    if kind == "twist_stamped":
+        return _stamp(msg), (float(msg.twist.linear.x), float(msg.twist.angular.z))
+    if kind == "reference":
+        if not msg.points or not msg.points[0].transforms:
+            raise ValueError("no point with a transform")
+        tr = msg.points[0].transforms[0].translation
+        return _stamp(msg), (float(tr.x), float(tr.y))
+    return tuple(float(v) for v in msg.data)
+
+
+def decode(items: Sequence[tuple[str, bytes]], topic: str, kind: str, start: int = 0) -> list:
+    """Decode the messages of one kind on ``topic`` (others are skipped) with
+    the rosbags CDR decoder. A message that does not decode, or whose pose,
+    twist or reference is not finite, is a BagError naming the topic and the
+    message's index on it (NaN would make every index NaN); ``items`` start
+    at message ``start`` of the topic."""
+    msgtype = _KIND_TYPES[kind]
+    deserialize = _typestore().deserialize_cdr
+    out = []
+    for index, (t, raw) in enumerate(items, start):
+        if t != msgtype:
+            continue
+        try:
+            value = _fields(deserialize(bytes(raw), msgtype), kind)
+        except Exception as exc:  # rosbags raises many kinds for a damaged payload
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            raise BagError(f"cannot decode message {index} on {topic} ({msgtype}, {len(raw)} bytes): {text}") from None
+        numbers = value[1] if kind != "float64_array" else ()
+        if not all(math.isfinite(v) for v in numbers):
+            raise BagError(f"message {index} on {topic} ({msgtype}) holds a non-finite value: {numbers}")
+        out.append(value)
+    return out
 
 
 def _first_by_stamp(items: Sequence[tuple[int, Any]]) -> dict[int, Any]:
@@ -244,6 +187,13 @@ def load_run_params(bag: Path) -> dict[str, dict[str, Any]] | None:
         raise BagError(f"{exc}") from None
 
 
+def run_duration(params: Mapping[str, Mapping[str, Any]]) -> float:
+    """The experiment's length [s]: the plant's duration, or (real time, where
+    the plant runs until stopped) the reference's; 0 = not known."""
+    sim_d = float(params["robot_sim"]["duration"])
+    return sim_d if sim_d > 0 else float(params["reference_trajectory"]["duration"])
+
+
 # -- analysis --------------------------------------------------------------------
 def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | None = None,
             window: tuple[float, float] | None = None) -> BagRun:
@@ -251,8 +201,18 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     the bag's params.yaml, which overrides the parameter table's defaults;
     ``window = (start, end)`` keeps the rows with start <= t < end."""
     path = Path(path)
-    topics, names, typestore = read_topics(path)
-    run_params = load_run_params(path)
+    topics, names = read_topics(path)
+    return analyze_topics(topics, load_run_params(path), path=path, names=names, a=a, adapt_start=adapt_start,
+                          window=window)
+
+
+def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params: Mapping | None, *,
+                   path: Path, names: Sequence[str] = (), a: float | None = None, adapt_start: float | None = None,
+                   window: tuple[float, float] | None = None) -> BagRun:
+    """The analysis of :func:`analyze` on raw payloads ``{topic: [(msgtype,
+    cdr), ...]}`` in arrival order: a bag's, or what ``unicycle-run``'s own
+    subscriptions received (so the launcher and ``unicycle-analyze`` give one
+    answer). ``run_params`` are the run's node parameters (None: defaults)."""
     notes: list[str] = []
     params = run_params or P.all_defaults()
     if run_params is None:
@@ -266,92 +226,85 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     def listing() -> str:
         return ", ".join(names) or "none"
 
-    refs = _first_by_stamp(decode(topics.get("reference", []), "reference", typestore))
+    refs = _first_by_stamp(decode(topics.get("reference", []), "reference", "reference"))
     if not refs:
         raise BagError(f"bag {path} has no messages on reference (needed for hd); topics in it: {listing()}")
     source = "ground_truth" if topics.get("ground_truth") else "odom"
-    truth = _first_by_stamp(decode(topics.get(source, []), "odometry", typestore))
+    truth = _first_by_stamp(decode(topics.get(source, []), source, "odometry"))
     if not truth:
         raise BagError(f"bag {path} has no messages on ground_truth or odom (needed for h); topics in it: {listing()}")
     if source == "odom":
         notes.append("no ground_truth in the bag: using the measured odom (noisy if the run had noise)")
-    odom = truth if source == "odom" else _first_by_stamp(decode(topics.get("odom", []), "odometry", typestore))
+    odom_items = topics.get("odom", [])
+    if source == "odom":
+        odom = truth
+    elif run_params is None:  # all of it, to tell whether the run had noise
+        odom = _first_by_stamp(decode(odom_items, "odom", "odometry"))
+    else:  # the last steps, for the last step of the adaptive law (_final_estimate)
+        tail = max(0, len(odom_items) - ODOM_TAIL)
+        odom = _first_by_stamp(decode(odom_items[tail:], "odom", "odometry", tail))
 
-    stamps = np.array(sorted(truth), dtype=np.int64)
     # Lockstep stamps are sim time from 0 and shared by the messages of a step;
-    # real-time stamps are wall clock (t counts from the first odometry) and
-    # each node stamps with its own clock, so messages are matched in time.
-    lockstep = int(stamps[0]) < _SIM_TIME_LIMIT_NS
-    origin = 0 if lockstep else int(stamps[0])
-    if run_params is not None and sim["duration"] > 0:
-        # simulate()'s N = round(duration / period) steps at t_k = k T
-        duration = float(sim["duration"])
-        end_ns = origin + step_time_ns(int(round(duration / sim["period"])), sim["period"])
-    else:  # the last ground-truth message is the final state, t_N
-        end_ns = int(stamps[-1])
-        duration = ns_to_seconds(end_ns - origin)
-        if run_params is None:
-            notes.append(f"duration taken from the last {source} stamp: {duration:g} s")
-    rows = stamps[stamps < end_ns]
-    if window is not None:
-        t_rows = (rows - origin) / 1e9
-        rows = rows[(t_rows >= window[0]) & (t_rows < window[1])]
-    keys = [int(s) for s in rows]
-    ref_of = _match(refs, keys, lockstep, within_step=False)
-    missing = [k for k, r in zip(keys, ref_of) if r is None]
-    if missing:
-        notes.append(f"{len(missing)} of {len(keys)} steps have no reference "
-                     f"{'with their stamp' if lockstep else 'before them'} (first at "
-                     f"t = {ns_to_seconds(missing[0] - origin):g} s): left out")
-        keys, ref_of = [k for k, r in zip(keys, ref_of) if r is not None], [r for r in ref_of if r is not None]
-    if not keys:
+    # real-time stamps are wall clock and each node stamps with its own
+    # clock, so messages are matched in time (series.tracking_series).
+    lockstep = is_sim_time(min(truth))
+    try:
+        origin = time_origin(truth, refs)
+    except SeriesError as exc:
+        raise BagError(f"bag {path}: {exc}") from None
+    duration = run_duration(params) if run_params is not None else 0.0
+    if duration <= 0:  # the last ground-truth message is the final state, t_N
+        duration = ns_to_seconds(max(truth) - origin)
+        notes.append(f"duration taken from the last {source} stamp: {duration:g} s")
+    candidates = [s_ for s_ in truth if 0.0 <= ns_to_seconds(s_ - origin) < duration - 1e-12]
+    try:
+        series = tracking_series(((k, *v) for k, v in refs.items()), ((k, *v) for k, v in truth.items()), a=a,
+                                 duration=duration, exact=lockstep, start_ns=origin)
+    except SeriesError:
         raise BagError(f"bag {path}: no step has both {source} and reference "
-                       f"{'with the same stamp' if lockstep else 'before it'}" + (" in the window" if window else ""))
-
+                       f"{'with the same stamp' if lockstep else 'before it'}") from None
+    if len(series["t"]) < len(candidates):
+        first = min(set(candidates) - set(series["stamp"].tolist()))
+        notes.append(f"{len(candidates) - len(series['t'])} of {len(candidates)} steps have no reference "
+                     f"{'with their stamp' if lockstep else 'before them'} (first at "
+                     f"t = {ns_to_seconds(first - origin):g} s): left out")
+    if window is not None:
+        keep = (series["t"] >= window[0]) & (series["t"] < window[1])
+        if not keep.any():
+            raise BagError(f"bag {path}: no step in the window {window[0]:g} .. {window[1]:g} s")
+        series = {k: v[keep] for k, v in series.items()}
+    keys = series.pop("stamp").tolist()
     n = len(keys)
-    gt = np.array([truth[k] for k in keys], dtype=float).reshape(n, 8)
-    xb, yb, qx, qy, qz, qw, u, w = (gt[:, i].copy() for i in range(8))
-    psi = np.array([quaternion_to_yaw(*q) for q in zip(qx.tolist(), qy.tolist(), qz.tolist(), qw.tolist())])
-    h = [h_from_base(x_, y_, p_, a) for x_, y_, p_ in zip(xb.tolist(), yb.tolist(), psi.tolist())]
-    hx = np.array([v[0] for v in h])
-    hy = np.array([v[1] for v in h])
-    ref = np.array(ref_of, dtype=float).reshape(n, 2)
-    xd, yd = ref[:, 0].copy(), ref[:, 1].copy()
-    hypot = math.hypot
-    d = np.array([hypot(xd_ - x_, yd_ - y_) for xd_, yd_, x_, y_ in zip(xd.tolist(), yd.tolist(), hx.tolist(), hy.tolist())])
-    t = np.array([ns_to_seconds(k - origin) for k in keys])
+    end_ns = origin + round(duration * 1e9)
 
     # Commands: (ud, wd) from cmd_vel_desired in Case III, from cmd_vel in I and II.
-    cmd_list = decode(topics.get("cmd_vel", []), "twist_stamped", typestore)
+    cmd_list = decode(topics.get("cmd_vel", []), "cmd_vel", "twist_stamped")
     cmd = _first_by_stamp(cmd_list)
-    desired = _first_by_stamp(decode(topics.get("cmd_vel_desired", []), "twist_stamped", typestore))
-    thetas = decode(topics.get("theta_hat", []), "float64_array", typestore)
+    desired = _first_by_stamp(decode(topics.get("cmd_vel_desired", []), "cmd_vel_desired", "twist_stamped"))
+    thetas = decode(topics.get("theta_hat", []), "theta_hat", "float64_array")
     case3 = bool(desired) or bool(thetas)
     kin_cmd = desired if desired else cmd
     if topics.get("cmd_vel") and not cmd:
         notes.append("cmd_vel is not stamped (Twist): u_ref, w_ref left empty")
-    period = float(sim["period"]) if run_params is not None and lockstep else _period(np.array(keys))
-    kin_of, cmd_of = _match(kin_cmd, keys, lockstep), _match(cmd, keys, lockstep)
-    series: dict[str, np.ndarray] = {
-        "t": t, "x": hx, "y": hy, "psi": psi, "u": u, "w": w, "xd": xd, "yd": yd,
-        "ud": _column(kin_of, 0), "wd": _column(kin_of, 1), "u_ref": _column(cmd_of, 0), "w_ref": _column(cmd_of, 1),
-        "d": d,
-    }
+    period = float(sim["period"]) if run_params is not None and lockstep else step_period(series["t"]) if n > 1 \
+        else float(P.spec("robot_sim", "period").default)
+    kin_of, cmd_of = _match(kin_cmd, keys, lockstep, end_ns=end_ns), _match(cmd, keys, lockstep, end_ns=end_ns)
+    series.update(ud=_column(kin_of, 0), wd=_column(kin_of, 1), u_ref=_column(cmd_of, 0), w_ref=_column(cmd_of, 1))
     theta_final: tuple[float, ...] = tuple(float(v) for v in comp["theta_hat0"])
     if case3:
         theta_by_stamp = _theta_by_stamp(thetas, [s_ for s_, _ in cmd_list], notes)
         if theta_by_stamp is not None:
+            matched = _match(theta_by_stamp, keys, lockstep, end_ns=end_ns)
             nan6 = (math.nan,) * 6
-            series["theta_hat"] = np.array([v if v is not None else nan6 for v in _match(theta_by_stamp, keys, lockstep)],
-                                           dtype=float).reshape(n, 6)
+            series["theta_hat"] = np.array([v if v is not None else nan6 for v in matched], dtype=float).reshape(n, 6)
             if lockstep:
                 theta_final = _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp, adapt_start, notes)
-            else:
-                theta_final = thetas[-1]
+            elif matched[-1] is not None:  # real time: the estimate sent in answer to the last step
+                theta_final = matched[-1]
         elif thetas:
             theta_final = thetas[-1]
 
-    indexes = performance_indexes(t, d, u, w, period, adapt_start)
+    indexes = series_indexes(series, adapt_start, period)
     case = _case(run_params, case3)
     summary: dict[str, Any] = dict(indexes)
     summary["theta_hat_final"] = [float(v) for v in theta_final]
@@ -368,23 +321,18 @@ def analyze(path: str | Path, *, a: float | None = None, adapt_start: float | No
     return BagRun(path, series, summary, notes, adapt_start, case)
 
 
-def _match(values: Mapping[int, Any], keys: Sequence[int], exact: bool, within_step: bool = True) -> list:
-    """The value for each row stamp, or None. Lockstep (``exact``): the value
-    with that stamp. Real time: the latest value stamped at or before the row
-    (the reference in force), or with ``within_step`` the latest stamped in
-    [this row, next row) -- what a node sent in answer to that step."""
+def _match(values: Mapping[int, Any], keys: Sequence[int], exact: bool, end_ns: int | None = None) -> list:
+    """What a node sent in answer to each row stamp, or None. Lockstep
+    (``exact``): the value with that stamp. Real time: the latest value
+    stamped in [this row, next row) (the last row: up to ``end_ns``)."""
     if exact:
         return [values.get(k) for k in keys]
     stamps = sorted(values)
     out = []
     for i, k in enumerate(keys):
-        if within_step:
-            end = keys[i + 1] if i + 1 < len(keys) else None
-            j = (bisect.bisect_left(stamps, end) if end is not None else len(stamps)) - 1
-            out.append(values[stamps[j]] if j >= 0 and stamps[j] >= k else None)
-        else:
-            j = bisect.bisect_right(stamps, k) - 1
-            out.append(values[stamps[j]] if j >= 0 else None)
+        end = keys[i + 1] if i + 1 < len(keys) else end_ns
+        j = (bisect.bisect_left(stamps, end) if end is not None else len(stamps)) - 1
+        out.append(values[stamps[j]] if j >= 0 and stamps[j] >= k else None)
     return out
 
 
@@ -430,16 +378,10 @@ def _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp_p, adapt_s
     earlier = [s for s in desired if s < last]
     if earlier:  # the previous step sets the time step and ud', wd' (estimate untouched)
         prev = max(earlier)
-        u_prev, w_prev = odom[prev][6:8] if prev in odom else (0.0, 0.0)
+        u_prev, w_prev = odom[prev][3:5] if prev in odom else (0.0, 0.0)
         comp.step(ns_to_seconds(prev - origin), *desired[prev], u_prev, w_prev, adapt_enabled=False)
-    comp.step(ns_to_seconds(last - origin), *desired[last], *odom[last][6:8])
+    comp.step(ns_to_seconds(last - origin), *desired[last], *odom[last][3:5])
     return tuple(float(v) for v in comp.theta_hat)
-
-
-def _period(stamps: np.ndarray) -> float:
-    if len(stamps) < 2:
-        return float(P.spec("robot_sim", "period").default)
-    return float(np.median(np.diff(stamps))) / 1e9
 
 
 def _case(params: Mapping[str, Mapping[str, Any]] | None, case3: bool) -> int | None:

@@ -29,10 +29,13 @@ callback takes every message waiting on its subscription (up to ``depth``)
 before it returns; the recorder then costs about 30 us of CPU per message
 and records 20,000 Odometry messages/s without loss (bench/bench_bag.py).
 
-Each change in the number of publishers matched on a recorded topic is
-logged (``matched N publisher(s) on /topic (type)``): a message sent before
-the recorder matched its publisher cannot be recorded, so a launcher that
-must miss nothing waits for these lines before it starts the run.
+Each change in the number of publishers matched on a recorded topic (the
+subscription's ``matched`` event) is logged (``matched N publisher(s) on
+/topic (type)``) and published on ``~/matched`` (diagnostic_msgs/
+DiagnosticStatus, latched: one key per recorded topic, the value the count
+of matched publishers): a message sent before the recorder matched its
+publisher cannot be recorded, so a launcher that must miss nothing waits
+for these counts before it starts the run (``unicycle-run`` does).
 
 Stop with SIGINT or SIGTERM at any time: the handlers only set a flag, so a
 write is never cut in half; the recorder then takes what had arrived before
@@ -53,6 +56,7 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .common import SIGNAL_POLL, ConfigError, ParameterizedNode, _one_line, run
@@ -61,6 +65,10 @@ PROG = "bag_recorder"
 DRAIN_QUIET = 0.1  # [s] on stop: take queued messages until none came for this long
 DRAIN_LIMIT = 3.0  # [s] ... but at most this long
 ROS_DISTRO = "jazzy"
+
+#: QoS of ``~/matched``: latched, so a launcher that subscribes late gets the last counts.
+MATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 _LE_STAMP = struct.Struct("<iI")
 _BE_STAMP = struct.Struct(">iI")
@@ -259,6 +267,10 @@ class BagRecorder(ParameterizedNode):
         except (WriterError, OSError) as exc:
             raise ConfigError(f"cannot create bag {self.path}: {_one_line(exc)}") from None
         self.writer = writer
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        self._pub_matched = self.create_publisher(DiagnosticStatus, "~/matched", MATCHED_QOS)
+        self._matched_sent: dict[str, int] | None = None
         for topic, types in self._wanted.items():
             for msgtype in types:
                 self._subscribe(topic, msgtype, None)
@@ -286,13 +298,28 @@ class BagRecorder(ParameterizedNode):
                 if key in self._recorded or key in self._skipped:
                     continue
                 self._subscribe(topic, msgtype, [p for p in publishers if p.topic_type == msgtype])
+        self._report_matched()
+
+    def _report_matched(self, _info=None) -> None:
+        """Log and publish (``~/matched``) the publishers matched on each
+        recorded topic when they change: a launcher waits for them before it
+        lets the run start. Called on every subscription's matched event."""
+        if self.writer is None:
+            return
+        counts: dict[str, int] = {topic: 0 for topic in self._wanted}
         for rec in self._recorded.values():
-            # Log when the set of matched publishers changes: a launcher can
-            # wait for "matched" before it lets the run start.
             count = rec.subscription.get_publisher_count() if rec.subscription is not None else 0
+            counts[rec.topic] = counts.get(rec.topic, 0) + count
             if count != rec.matched:
                 rec.matched = count
                 self.get_logger().info(f"matched {count} publisher(s) on {rec.topic} ({rec.msgtype})")
+        if counts != self._matched_sent:
+            from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+            self._matched_sent = counts
+            self._pub_matched.publish(DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=self.get_fully_qualified_name(), message="matched publishers",
+                values=[KeyValue(key=topic, value=str(n)) for topic, n in sorted(counts.items())]))
 
     def _subscribe(self, topic: str, msgtype: str, publishers: list | None) -> None:
         key = (topic, msgtype)
@@ -304,7 +331,9 @@ class BagRecorder(ParameterizedNode):
             self.get_logger().warning(f"not recording {topic} ({msgtype}): {_one_line(exc)}")
             return
         rec = Recorded(topic, msgtype, msg_class, bag_qos(self.p["depth"], publishers), self._types.stamped(msgtype))
-        rec.subscription = self.create_subscription(msg_class, topic, self._callback(rec), rec.qos, raw=True)
+        rec.subscription = self.create_subscription(
+            msg_class, topic, self._callback(rec), rec.qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(matched=self._report_matched))
         self._recorded[key] = rec
         if publishers is not None:
             self.get_logger().info(f"subscribed {topic} ({msgtype})")

@@ -288,16 +288,15 @@ def params_file_problem(argv: list[str]) -> str | None:
     several lines of parser internals)."""
     import yaml
 
+    from ..inputs import InputFileError, read_text
+
     for i, arg in enumerate(argv[:-1]):
         if arg == "--params-file":
             path = argv[i + 1]
             try:
-                with open(path) as fh:
-                    data = yaml.safe_load(fh)
-            except FileNotFoundError:
-                return f"parameters file not found: {path}"
-            except OSError as exc:
-                return f"cannot read parameters file {path}: {exc.strerror}"
+                data = yaml.safe_load(read_text(path, "parameters file"))
+            except InputFileError as exc:
+                return str(exc)
             except yaml.YAMLError as exc:
                 mark = getattr(exc, "problem_mark", None)
                 return f"parameters file {path} is not valid YAML" + (f" (line {mark.line + 1})" if mark else "")

@@ -25,13 +25,16 @@ def fail(prog: str, message: str, status: int = 2) -> NoReturn:
     sys.exit(status)
 
 
-def positive_float(text: str) -> float:
+def duration_seconds(text: str) -> float:
+    """--duration: a number of seconds in the parameter table's range of
+    ``duration`` (the nodes refuse the same values)."""
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value >= 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a non-negative number of seconds, got {text}")
+    spec = P.spec("robot_sim", "duration")
+    if not spec.min <= value <= spec.max:
+        raise argparse.ArgumentTypeError(f"must be between {spec.min:g} and {spec.max:g} seconds, got {text}")
     return value
 
 
@@ -46,7 +49,7 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
                        help="add the reference model's measurement noise (seeded)")
     noise.add_argument("--no-noise", dest="noise", action="store_false", help="no measurement noise (default)")
     parser.add_argument("--seed", type=int, default=None, help="noise seed (default 0)")
-    parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default 200)")
+    parser.add_argument("--duration", type=duration_seconds, default=None, help="simulated seconds (default 200)")
     parser.add_argument("--plant", choices=("model", "physics"), default=None,
                         help="plant: the paper's model of the case (default) or the MuJoCo base (physics)")
     parser.add_argument("--physics-preset", choices=P.PHYSICS_PRESETS, default=None,
@@ -114,9 +117,19 @@ def load_experiment(parser: argparse.ArgumentParser, args: argparse.Namespace):
 
     try:
         params = experiment_params(args)
+        check_durations(params)
         return params, Experiment.from_params(args.case, params)
     except (P.ParamError, ValueError) as exc:
         fail(parser.prog, str(exc))
+
+
+def check_durations(params: dict[str, dict[str, Any]]) -> None:
+    """The plant and the reference must run equally long (else the run ends
+    at the shorter and the other side waits for steps that never come)."""
+    sim_d, ref_d = params["robot_sim"]["duration"], params["reference_trajectory"]["duration"]
+    if sim_d != ref_d:
+        raise P.ParamError(f"robot_sim.duration ({sim_d:g} s) and reference_trajectory.duration ({ref_d:g} s) "
+                           "differ: give both the same value (or use --duration)")
 
 
 def print_summary(summary: dict[str, Any], as_json: bool = False, file=None) -> None:

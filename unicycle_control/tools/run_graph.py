@@ -2,8 +2,8 @@
 
 Starts the nodes of :mod:`unicycle_control.graph` (the same nodes and
 remappings as ``launch/tracking.launch.py``) with a generated parameters
-file, watches what crosses the topics, stops the nodes cleanly (SIGINT, then
-a timeout) when the experiment is over, and prints the indexes.
+file, watches what crosses the topics, stops the nodes cleanly when the
+experiment is over, and prints the indexes.
 
     unicycle-run --case 3 --json
     unicycle-run --case 1 --realtime --duration 20
@@ -11,9 +11,28 @@ a timeout) when the experiment is over, and prints the indexes.
 Lockstep (default): the plant is the clock; the run is deterministic and
 reproduces ``unicycle-sim`` with the same options. ``--realtime``: wall
 clock, as on a robot.
+
+One run goes through four phases (:func:`run_graph`): :func:`setup` (the
+parameters of the run, its parameters file), :func:`start_graph` (the
+processes, in order, each behind the gates that make the run complete),
+:func:`wait_for_end` and :func:`stop_graph` (SIGINT to the nodes, the plant
+first and the recorder last, then SIGKILL after a timeout).
+
+Signals: SIGINT, SIGTERM and SIGHUP stop the run the same way at any
+moment (exit status 128 + the signal: 130, 143, 129), also when SIGINT came
+in ignored (a background job of a non-interactive shell). If this process
+is killed outright, each node gets SIGTERM from the kernel
+(PR_SET_PDEATHSIG, Linux) and stops by itself: the controllers with one zero
+command, the recorder closing the bag.
+
+Isolation: unless ROS_DOMAIN_ID is set, each run reserves a free domain id
+(1..232) with ``domain_coordinator`` (as launch_testing does) for as long as
+it runs; discovery stays on localhost. A lockstep run that finds a
+publisher on its topics that is not its own refuses to go on.
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import random
 import signal
@@ -23,9 +42,10 @@ import sys
 import tempfile
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from .. import params as P
 from ..graph import NodeSpec, graph_nodes, odom_subscribers
@@ -34,21 +54,104 @@ from .options import ArgumentParser, add_experiment_args, fail, load_experiment,
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
+FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: Domain ids Fast DDS accepts (above, its ports pass 65535) and this tool reserves from.
+DOMAIN_IDS = range(0, 233)
+RESERVED_DOMAIN_IDS = range(1, 233)  # 0 is everyone's default domain: never taken for a run
+
+
+class RunError(Exception):
+    """The run failed (message is one line); exit status 1."""
+
+
+class Interrupted(Exception):
+    """A stop signal arrived; ``signum`` is which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class StopSignals:
+    """SIGINT, SIGTERM and SIGHUP as a stop request. The handlers are
+    installed explicitly, so an inherited SIG_IGN (SIGINT of a background job
+    of a non-interactive shell) is replaced; they only record the signal, and
+    the waits of the run raise :class:`Interrupted` (nothing is cut in half:
+    no process is left unrecorded between fork and bookkeeping)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        if self.signum is None:
+            self.signum = signum
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+
+# -- isolation ----------------------------------------------------------------------
+class _DomainSelector:
+    """domain_coordinator selector: the ids of RESERVED_DOMAIN_IDS from a
+    random start, so concurrent runs seldom try the same one first."""
+
+    def __init__(self) -> None:
+        self._i = random.SystemRandom().randrange(len(RESERVED_DOMAIN_IDS))
+
+    def __call__(self) -> int:
+        self._i += 1
+        return RESERVED_DOMAIN_IDS[self._i % len(RESERVED_DOMAIN_IDS)]
+
+
+def check_domain_id(text: str) -> int:
+    """A user-set ROS_DOMAIN_ID as an int; ValueError (one line) outside DOMAIN_IDS."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"ROS_DOMAIN_ID must be an integer, got {text!r}") from None
+    if value not in DOMAIN_IDS:
+        raise ValueError(f"ROS_DOMAIN_ID {value} is outside 0..{DOMAIN_IDS[-1]}, the ids Fast DDS accepts")
+    return value
+
+
+@contextmanager
+def reserved_domain(env: dict[str, str]) -> Iterator[int]:
+    """The run's domain id, set in ``env``: the user's ROS_DOMAIN_ID
+    (checked), else one reserved with domain_coordinator for the duration of
+    the block (it holds a local port per id, so no two concurrent runs or
+    tests get the same one)."""
+    if "ROS_DOMAIN_ID" in env:
+        yield check_domain_id(env["ROS_DOMAIN_ID"])
+        return
+    from domain_coordinator import domain_id
+
+    # Entered and left by hand, never with an exception: its generator
+    # retries on OSError, which would swallow one raised in the block.
+    reservation = domain_id(_DomainSelector())
+    value = reservation.__enter__()
+    try:
+        env["ROS_DOMAIN_ID"] = str(value)
+        yield value
+    finally:
+        reservation.__exit__(None, None, None)
 
 
 def ros_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     """The environment for the nodes: everything the ROS wheels need is
-    inherited; ROS_DOMAIN_ID and the discovery range are set unless the user
-    set them, so concurrent runs on one machine never see each other."""
+    inherited; discovery stays on localhost unless the user set otherwise
+    (the domain id: :func:`reserved_domain`)."""
     env = dict(os.environ if base is None else base)
-    if "ROS_DOMAIN_ID" not in env:
-        env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("PYTHONUNBUFFERED", "1")
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
 
 
+# -- the processes ------------------------------------------------------------------
 def node_command(spec: NodeSpec, params_file: Path, extra: dict[str, Any] | None = None) -> list[str]:
     cmd = [sys.executable, "-m", f"unicycle_control.nodes.{spec.executable}", "--ros-args",
            "--params-file", str(params_file)]
@@ -59,6 +162,25 @@ def node_command(spec: NodeSpec, params_file: Path, extra: dict[str, Any] | None
     return cmd
 
 
+_PR_SET_PDEATHSIG = 1
+_prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
+
+
+def _die_with_parent(parent: int):
+    """preexec_fn of a node: the kernel sends it SIGTERM when this process
+    dies, however it dies (Linux PR_SET_PDEATHSIG; the node stops cleanly on
+    SIGTERM). A parent already gone before the call: exit at once."""
+    if _prctl is None:
+        return None
+
+    def preexec() -> None:
+        _prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        if os.getppid() != parent:
+            os._exit(1)
+
+    return preexec
+
+
 @dataclass
 class Child:
     spec: NodeSpec
@@ -66,225 +188,339 @@ class Child:
     log: Path
 
 
-def _stamp_of(cdr: bytes) -> int:
+# -- watching the graph ---------------------------------------------------------------
+#: What the analysis reads, as the monitor subscribes it (name -> type).
+WATCHED = {
+    "reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    "ground_truth": "nav_msgs/msg/Odometry",
+    "odom": "nav_msgs/msg/Odometry",
+    "cmd_vel": "geometry_msgs/msg/TwistStamped",
+    "cmd_vel_desired": "geometry_msgs/msg/TwistStamped",
+    "theta_hat": "std_msgs/msg/Float64MultiArray",
+}
+
+
+_UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name of an endpoint whose node is not discovered yet
+
+
+def expected_publishers(case: int) -> dict[str, str]:
+    """The node publishing each topic of the run: any other publisher is foreign."""
+    out = {"/reference": "reference_trajectory", "/clock": "robot_sim", "/odom": "robot_sim",
+           "/ground_truth": "robot_sim", "/cmd_vel": "dynamic_compensator" if case == 3 else "kinematic_controller"}
+    if case == 3:
+        out.update({"/cmd_vel_desired": "kinematic_controller", "/theta_hat": "dynamic_compensator"})
+    return out
+
+
+def recorded_gate_topics(case: int, realtime: bool) -> list[str]:
+    """The controllers' topics the recorder must have matched before the
+    plant starts (real time: the reference starts after the plant, and waits
+    for its subscribers, the recorder among them, itself)."""
+    return ([] if realtime else ["/reference"]) + ["/cmd_vel"] + (["/cmd_vel_desired", "/theta_hat"] if case == 3 else [])
+
+
+def _header_stamp(cdr: bytes) -> int:
     """Header stamp [ns] of a serialized message whose first field is a
     std_msgs/Header (CDR: 4-byte encapsulation, int32 sec, uint32 nanosec)."""
-    sec, nanosec = struct.unpack_from("<iI", cdr, 4)
+    sec, nanosec = struct.unpack_from("<iI" if cdr[1] == 1 else ">iI", cdr, 4)
     return sec * 1_000_000_000 + nanosec
 
 
-@dataclass
 class Monitor:
-    """What crossed the topics, collected by a node in this process as the
-    serialized bytes (raw subscriptions: nothing is decoded while the run
-    goes, so the monitor costs the graph little); :meth:`decode` after it."""
+    """This process's node in the run's graph: raw subscriptions on the
+    analysed topics (nothing is decoded while the run goes; the payloads go
+    to :func:`~unicycle_control.analysis.bag.analyze_topics` afterwards, as a
+    bag's would), the recorder's ``matched`` status, and the graph queries
+    behind the gates. Spun by a thread of its own with its own Context."""
 
-    raw_truths: list = field(default_factory=list)
-    raw_references: list = field(default_factory=list)
-    raw_thetas: list = field(default_factory=list)
-    truths: list = field(default_factory=list)
-    references: list = field(default_factory=list)
-    thetas: list = field(default_factory=list)
+    def __init__(self, case: int, with_recorder: bool) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rclpy.executors import SingleThreadedExecutor
+
+        from ..nodes.bag_recorder import MATCHED_QOS, message_class
+        from ..nodes.common import RELIABLE_DEEP
+
+        self.case = case
+        self.topics: dict[str, list[tuple[str, bytes]]] = {name: [] for name in WATCHED}
+        self.recorder_matched: dict[str, int] = {}
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("unicycle_run_monitor", context=self.context)
+        self.subscriptions = {}
+        for name, msgtype in WATCHED.items():
+            if case != 3 and name in ("cmd_vel_desired", "theta_hat"):
+                continue
+            store = self.topics[name]
+            self.subscriptions[name] = self.node.create_subscription(
+                message_class(msgtype), name, lambda raw, store=store, t=msgtype: store.append((t, raw)),
+                RELIABLE_DEEP, raw=True)
+        if with_recorder:
+            self.node.create_subscription(DiagnosticStatus, "/bag_recorder/matched", self._on_matched, MATCHED_QOS)
+        # The Python executor: rclpy's events executor does not deliver here
+        # when spun from a background thread with its own context.
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_matched(self, msg) -> None:
+        self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
+
+    def count(self, name: str) -> int:
+        return len(self.topics[name])
+
+    def newest_truth(self) -> int:
+        truths = self.topics["ground_truth"]
+        return _header_stamp(truths[-1][1]) if truths else -1
+
+    def first_reference(self) -> int | None:
+        refs = self.topics["reference"]
+        return _header_stamp(refs[0][1]) if refs else None
+
+    def publishers(self, name: str) -> int:
+        return self.subscriptions[name].get_publisher_count()
+
+    def foreign_publisher(self, started: set[str]) -> str | None:
+        """The first publisher on the run's topics that is not the run's own
+        node ('/ns/name on /topic'), or None. Before a node is started, any
+        publisher of its topics is foreign; after, any but one of its own."""
+        for topic, owner in expected_publishers(self.case).items():
+            try:
+                infos = self.node.get_publishers_info_by_topic(topic)
+            except Exception:  # the graph is shutting down
+                return None
+            own_seen = False  # (a node not started yet has none)
+            for info in infos:
+                if info.node_name == _UNKNOWN_NODE:
+                    continue  # discovered before its node's name: judged once the name is known
+                if owner in started and not own_seen and info.node_name == owner and info.node_namespace == "/":
+                    own_seen = True
+                    continue
+                return f"{info.node_namespace.rstrip('/')}/{info.node_name} on {topic}"
+        return None
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+# -- the run ------------------------------------------------------------------------
+@dataclass
+class Run:
+    """What :func:`setup` decided for one run and what :func:`start_graph` started."""
+
+    case: int
+    realtime: bool
+    params: dict[str, dict[str, Any]]
+    run_dir: Path
+    env: dict[str, str]
+    bag: Path | None
+    params_file: Path
+    specs: list[NodeSpec]
+    signals: StopSignals
+    progress: bool = False
+    children: list[Child] = field(default_factory=list)
+    t_launch: float = field(default_factory=time.monotonic)
+    t_start: float = 0.0  # step 0 (lockstep) or the first reference (real time)
+    t_foreign_check: float = 0.0
+
+    @property
+    def duration(self) -> float:
+        return float(self.params["reference_trajectory"]["duration"])
+
+    @property
+    def period(self) -> float:
+        return float(self.params["robot_sim"]["period"])
 
     @property
     def steps(self) -> int:
-        return len(self.raw_truths)
-
-    def newest_truth(self) -> int:
-        return _stamp_of(self.raw_truths[-1]) if self.raw_truths else -1
-
-    def first_reference(self) -> int | None:
-        return _stamp_of(self.raw_references[0]) if self.raw_references else None
-
-    def decode(self) -> None:
-        from nav_msgs.msg import Odometry
-        from rclpy.serialization import deserialize_message
-        from std_msgs.msg import Float64MultiArray
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
-        from ..nodes.conversions import odom_from_msg, reference_from_msg
-
-        self.truths = [tuple(odom_from_msg(deserialize_message(b, Odometry))) for b in self.raw_truths]
-        self.references = []
-        for b in self.raw_references:
-            stamp, ref = reference_from_msg(deserialize_message(b, MultiDOFJointTrajectory))
-            self.references.append((stamp, ref.xd, ref.yd))
-        self.thetas = [tuple(deserialize_message(b, Float64MultiArray).data) for b in self.raw_thetas]
+        return int(round(self.duration / self.period))
 
 
-def run_graph(args, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
-              progress: bool, bag: Path | None = None) -> tuple[int, Monitor, list[Child]]:
-    """Start the graph (and the recorder when ``bag`` is given), wait for the
-    end of the experiment, stop it."""
-    import rclpy
-    from nav_msgs.msg import Odometry
-    from std_msgs.msg import Float64MultiArray
-    from trajectory_msgs.msg import MultiDOFJointTrajectory
-
-    from rclpy.executors import SingleThreadedExecutor
-
-    from ..nodes.common import RELIABLE_DEEP
-
-    case = args.case
+def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
+          bag: Path | None, signals: StopSignals, progress: bool = False) -> Run:
+    """The run's parameters (mode, the plant's start gates, the recorder),
+    written to ``run_dir/params.yaml``, and the nodes in start order."""
+    params = {node: dict(values) for node, values in params.items()}
+    record = bag is not None
     nodes = graph_nodes(case)
     P.set_lockstep(params, not realtime)  # explicit: the nodes default to real time
-    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + (bag is not None)  # + the recorder
-    params["robot_sim"]["wait_for_truth_subscribers"] = 1 + (bag is not None)  # this monitor, the recorder
+    # The plant's start gate counts its own run's subscribers: the graph's,
+    # this monitor's (odom, ground_truth) and the recorder's.
+    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1 + record
+    params["robot_sim"]["wait_for_truth_subscribers"] = 1 + record
     if not realtime:
         # /clock: the time source of every node (all use sim time), plus the
         # reference's own subscription and the recorder's.
-        params["robot_sim"]["wait_for_clock_subscribers"] = len(nodes) + (bag is not None) + 1 + (bag is not None)
-    if bag is not None:
+        params["robot_sim"]["wait_for_clock_subscribers"] = len(nodes) + record + 1 + record
+    if record:
         params["bag_recorder"]["bag"] = str(bag)
         # Lockstep: log each message at its step time (receive times on sim
         # time lag a few steps behind).
         params["bag_recorder"]["log_time"] = "receive" if realtime else "header"
+        nodes = [NodeSpec("bag_recorder")] + nodes  # first up, last down
     if realtime:
-        params["reference_trajectory"]["wait_for_subscribers"] = 2  # the controller and this monitor
+        params["reference_trajectory"]["wait_for_subscribers"] = 2 + record  # the controller, this monitor, the recorder
         params["robot_sim"]["duration"] = 0.0  # runs until stopped: this launcher times the experiment
+        # The plant first (it waits for its subscribers, then stands still on
+        # zero commands), the reference last: its t = 0 is the robot's start.
+        nodes = [n for n in nodes if n.executable != "reference_trajectory"] + \
+                [n for n in nodes if n.executable == "reference_trajectory"]
     params_file = run_dir / "params.yaml"
-    params_file.write_text(P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
-                                                header="Parameters of this run, written by unicycle-run."))
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    monitor = Monitor()
-    node = rclpy.create_node("unicycle_run_monitor", context=context)
+    write_file(params_file, P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
+                                                 header="Parameters of this run, written by unicycle-run."))
+    return Run(case, realtime, params, run_dir, env, bag, params_file, nodes, signals, progress)
 
-    node.create_subscription(Odometry, "ground_truth", monitor.raw_truths.append, RELIABLE_DEEP, raw=True)
-    ref_sub = node.create_subscription(MultiDOFJointTrajectory, "reference", monitor.raw_references.append,
-                                       RELIABLE_DEEP, raw=True)
-    theta_sub = None
-    if case == 3:
-        theta_sub = node.create_subscription(Float64MultiArray, "theta_hat", monitor.raw_thetas.append,
-                                             RELIABLE_DEEP, raw=True)
-    # The Python executor: rclpy's events executor does not deliver here
-    # when spun from a background thread with its own context.
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
 
-    children: list[Child] = []
-    status = 0
-    t_launch = time.monotonic()
+def write_file(path: Path, text: str) -> None:
+    """Write ``text`` to ``path``; RunError (one line) if it cannot, e.g. a full disk."""
     try:
-        if bag is not None:
-            nodes = [NodeSpec("bag_recorder")] + nodes  # first up, last down
-        if realtime:
-            # The plant first (it waits for its subscribers, then stands still
-            # on zero commands), the reference last: its t = 0 is then the
-            # robot's start too, as the lockstep run has it.
-            nodes = [n for n in nodes if n.executable != "reference_trajectory"] + \
-                    [n for n in nodes if n.executable == "reference_trajectory"]
-        for spec in nodes:
-            if spec.executable == "robot_sim" and not realtime:
-                # Everyone else must be listening before the plant starts the clock.
-                _wait(lambda: ref_sub.get_publisher_count() >= 1 and (theta_sub is None or theta_sub.get_publisher_count() >= 1),
-                      START_TIMEOUT, "the reference (and compensator) to connect", children)
-                if bag is not None:  # ... the recorder too, to the controllers' topics
-                    topics = ["/reference", "/cmd_vel"] + (["/cmd_vel_desired", "/theta_hat"] if case == 3 else [])
-                    rec_log = children[0].log
-                    _wait(lambda: all(f"matched 1 publisher(s) on {t} " in rec_log.read_text() for t in topics),
-                          START_TIMEOUT, "the recorder to match the controllers", children)
-            if spec.executable == "reference_trajectory" and realtime:
-                _wait(lambda: monitor.steps > 0, START_TIMEOUT, "the plant to start", children)
-            log = run_dir / f"{spec.name}.log"
-            fh = open(log, "w")
-            proc = subprocess.Popen(node_command(spec, params_file), stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                    start_new_session=True)
-            children.append(Child(spec, proc, log))
-        print(f"unicycle-run: started {', '.join(c.spec.name for c in children)} "
-              f"(ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}); logs in {run_dir}", file=sys.stderr)
-        duration = params["reference_trajectory"]["duration"]
-        steps = int(round(duration / params["robot_sim"]["period"]))
-        t_start = time.monotonic()
-        newest_seen, last_change = -1, time.monotonic()
-        while True:
-            failed = [c for c in children if c.proc.poll() is not None]
-            if failed:
-                c = failed[0]
-                raise RuntimeError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
-            now = time.monotonic()
-            if realtime:
-                # The experiment spans ``duration`` of the plant's own stamps.
-                # (with a wall-clock bound: early messages may be missed
-                # while discovery completes, and the plant stops at the end).
-                first = monitor.first_reference()
-                span = (monitor.newest_truth() - first) / 1e9 if first is not None and monitor.steps else 0.0
-                if span >= duration - 1e-9 or (monitor.steps and now - t_start > duration + 5.0):
-                    break
-                if not monitor.raw_references:
-                    t_start = now
-            else:
-                if not monitor.steps:
-                    t_start = now  # the run starts with step 0; before it, start-up
-                if monitor.steps >= steps + 1 and len(monitor.raw_references) >= steps and (theta_sub is None or len(monitor.raw_thetas) >= steps + 1):
-                    break
-                # Progress is a new step time (a republished step is no progress).
-                newest = monitor.newest_truth()
-                if newest != newest_seen:
-                    newest_seen, last_change = newest, now
-                elif now - last_change > (START_TIMEOUT if newest_seen < 0 else STALL_TIMEOUT):
-                    step = int(round(newest_seen / 1e9 / params["robot_sim"]["period"])) if newest_seen >= 0 else 0
-                    raise RuntimeError(f"lockstep stalled at step {step} (see the logs in {run_dir})")
-            if progress:
-                t_sim = max(0, monitor.steps - 1) * params["robot_sim"]["period"]
-                wall = now - t_start
-                print(f"\r  t = {t_sim:7.1f} / {duration:g} s  ({t_sim / wall if wall > 0 else 0:5.1f}x real time)",
-                      end="", file=sys.stderr, flush=True)
-            time.sleep(0.02)
-        if progress:
-            print(file=sys.stderr)
-        wall = time.monotonic() - t_start
-        if realtime:
-            print(f"unicycle-run: {duration:g} s of experiment in {wall:.2f} s wall", file=sys.stderr)
-        else:
-            print(f"unicycle-run: {steps} steps in {wall:.2f} s wall ({steps * params['robot_sim']['period'] / wall:.0f}x "
-                  f"real time; start-up {t_start - t_launch:.2f} s)", file=sys.stderr)
-            # The reference's last message (one step ahead of the final state)
-            # is still on its way: let it land before the nodes stop.
-            end = time.monotonic() + 2.0
-            while len(monitor.raw_references) < steps + 2 and time.monotonic() < end:
-                time.sleep(0.01)
-    except RuntimeError as exc:
-        print(f"\nunicycle-run: error: {exc}", file=sys.stderr)
-        status = 1
-    except KeyboardInterrupt:
-        print("\nunicycle-run: interrupted, stopping the nodes", file=sys.stderr)
-        status = 130
-    finally:
-        # The recorder last, once every publisher has stopped (it drains its
-        # queues and closes the bag on SIGINT).
-        recorders = [c for c in children if c.spec.executable == "bag_recorder"]
-        others = [c for c in children if c not in recorders]
-        codes_by = dict(zip(map(id, others), stop_children(others)))
-        codes_by.update(zip(map(id, recorders), stop_children(recorders)))
-        codes = [codes_by[id(c)] for c in children]
-        executor.shutdown(timeout_sec=2.0)
-        spinner.join(timeout=2.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    for child, code in zip(children, codes):
-        if code not in (0, None) and status == 0:
-            print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {_tail(child.log)}", file=sys.stderr)
-            status = 1
-    return status, monitor, children
+        path.write_text(text)
+    except OSError as exc:
+        raise RunError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
-def _wait(condition, timeout: float, what: str, children: list[Child]) -> None:
+def start_node(run: Run, spec: NodeSpec) -> Child:
+    log = run.run_dir / f"{spec.name}.log"
+    try:
+        fh = open(log, "w")
+    except OSError as exc:
+        raise RunError(f"cannot write {log}: {exc.strerror}") from None
+    with fh:
+        proc = subprocess.Popen(node_command(spec, run.params_file), stdout=fh, stderr=subprocess.STDOUT, env=run.env,
+                                start_new_session=True, preexec_fn=_die_with_parent(os.getpid()))
+    child = Child(spec, proc, log)
+    run.children.append(child)
+    return child
+
+
+def wait_until(run: Run, monitor: Monitor, condition, timeout: float, what: str) -> None:
+    """Wait for ``condition()``; meanwhile a stop signal raises Interrupted, a
+    node that exits or (lockstep) a foreign publisher raises RunError."""
     deadline = time.monotonic() + timeout
     while not condition():
-        for c in children:
-            if c.proc.poll() is not None:
-                raise RuntimeError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
+        check_running(run, monitor)
         if time.monotonic() > deadline:
-            raise RuntimeError(f"timed out after {timeout:g} s waiting for {what}")
+            raise RunError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(0.01)
 
 
-def stop_children(children: list[Child], timeout: float = STOP_TIMEOUT) -> list[int | None]:
-    """SIGINT to every child (plant first), then SIGKILL after ``timeout``."""
+def check_running(run: Run, monitor: Monitor) -> None:
+    run.signals.check()
+    for c in run.children:
+        if c.proc.poll() is not None:
+            raise RunError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
+    if not run.realtime and time.monotonic() - run.t_foreign_check > FOREIGN_CHECK_PERIOD:
+        run.t_foreign_check = time.monotonic()
+        foreign = monitor.foreign_publisher({c.spec.executable for c in run.children})
+        if foreign:
+            raise RunError(f"a publisher not of this run is on its topics: {foreign} "
+                           f"(another graph on ROS_DOMAIN_ID {run.env['ROS_DOMAIN_ID']}?); a lockstep run would mix with it")
+
+
+def start_graph(run: Run, monitor: Monitor) -> None:
+    """Start the nodes in order; before the plant, everyone it serves must be
+    listening (the reference and compensator matched by this monitor, the
+    recorder matched to the controllers' topics, as it reports on
+    ``/bag_recorder/matched``); in real time, the reference starts once the
+    plant runs."""
+    check_running(run, monitor)
+    for spec in run.specs:
+        if spec.executable == "robot_sim":
+            if not run.realtime:
+                wait_until(run, monitor, lambda: monitor.publishers("reference") >= 1
+                           and (run.case != 3 or monitor.publishers("theta_hat") >= 1),
+                           START_TIMEOUT, "the reference (and compensator) to connect")
+            if run.bag is not None:
+                topics = recorded_gate_topics(run.case, run.realtime)
+                wait_until(run, monitor, lambda: all(monitor.recorder_matched.get(t, 0) >= 1 for t in topics),
+                           START_TIMEOUT, "the recorder to match the controllers")
+                # The bag directory exists now: the parameters go next to it at once.
+                write_file(run.bag / "params.yaml", run.params_file.read_text())
+        if spec.executable == "reference_trajectory" and run.realtime:
+            wait_until(run, monitor, lambda: monitor.count("ground_truth") > 0, START_TIMEOUT, "the plant to start")
+        start_node(run, spec)
+    print(f"unicycle-run: started {', '.join(c.spec.name for c in run.children)} "
+          f"(ROS_DOMAIN_ID={run.env['ROS_DOMAIN_ID']}); logs in {run.run_dir}", file=sys.stderr)
+
+
+def _lockstep_complete(run: Run, monitor: Monitor) -> bool:
+    """Every message of the run's N steps seen: the states 0..N, the
+    references 0..N-1 and, Case III, the estimates 0..N."""
+    n = run.steps
+    return (monitor.count("ground_truth") >= n + 1 and monitor.count("reference") >= n
+            and (run.case != 3 or monitor.count("theta_hat") >= n + 1))
+
+
+def wait_for_end(run: Run, monitor: Monitor) -> None:
+    """Until the experiment is over (lockstep: its last step; real time:
+    ``duration`` and two steps of the plant's stamps after the reference
+    started, or ``duration`` of wall time plus 5 s), or a stall / failure (RunError)."""
+    run.t_start = time.monotonic()
+    newest_seen, last_change = -1, time.monotonic()
+    while True:
+        check_running(run, monitor)
+        now = time.monotonic()
+        if run.realtime:
+            first = monitor.first_reference()
+            if first is None:
+                run.t_start = now
+            # (two steps more: the answers to the last step are in too)
+            elif monitor.newest_truth() - first >= round((run.duration + 2 * run.period) * 1e9) \
+                    or now - run.t_start > run.duration + 5.0:
+                break
+        else:
+            if not monitor.count("ground_truth"):
+                run.t_start = now  # the run starts with step 0; before it, start-up
+            if _lockstep_complete(run, monitor):
+                break
+            # Progress is a new step time (a republished step is no progress).
+            newest = monitor.newest_truth()
+            if newest != newest_seen:
+                newest_seen, last_change = newest, now
+            elif now - last_change > (START_TIMEOUT if newest_seen < 0 else STALL_TIMEOUT):
+                step = int(round(newest_seen / 1e9 / run.period)) if newest_seen >= 0 else 0
+                raise RunError(f"lockstep stalled at step {step} (see the logs in {run.run_dir})")
+        if run.progress:
+            t_sim = max(0, monitor.count("ground_truth") - 1) * run.period
+            wall = now - run.t_start
+            print(f"\r  t = {t_sim:7.1f} / {run.duration:g} s  ({t_sim / wall if wall > 0 else 0:5.1f}x real time)",
+                  end="", file=sys.stderr, flush=True)
+        time.sleep(0.02)
+    if run.progress:
+        print(file=sys.stderr)
+    wall = time.monotonic() - run.t_start
+    if run.realtime:
+        print(f"unicycle-run: {run.duration:g} s of experiment in {wall:.2f} s wall", file=sys.stderr)
+        return
+    print(f"unicycle-run: {run.steps} steps in {wall:.2f} s wall ({run.steps * run.period / wall:.0f}x "
+          f"real time; start-up {run.t_start - run.t_launch:.2f} s)", file=sys.stderr)
+    # The reference's last message (one step ahead of the final state) is
+    # still on its way: let it land before the nodes stop.
+    end = time.monotonic() + 2.0
+    while monitor.count("reference") < run.steps + 2 and time.monotonic() < end:
+        run.signals.check()
+        time.sleep(0.01)
+
+
+def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
+    """Stop every node: SIGINT to all but the recorder (the plant first), then,
+    once they are gone, to the recorder (it takes what is queued and closes
+    the bag); SIGKILL to the process group of any that outlives ``timeout``.
+    Returns the exit statuses in start order."""
+    recorders = [c for c in run.children if c.spec.executable == "bag_recorder"]
+    others = [c for c in run.children if c not in recorders]
+    codes = dict(zip(map(id, others), _stop(others, timeout)))
+    codes.update(zip(map(id, recorders), _stop(recorders, timeout)))
+    return [codes[id(c)] for c in run.children]
+
+
+def _stop(children: list[Child], timeout: float) -> list[int | None]:
     for c in reversed(children):
         if c.proc.poll() is None:
             c.proc.send_signal(signal.SIGINT)
@@ -300,6 +536,32 @@ def stop_children(children: list[Child], timeout: float = STOP_TIMEOUT) -> list[
     return codes
 
 
+def run_graph(run: Run) -> tuple[int, Monitor]:
+    """Start, wait for the end, stop: the exit status (0, 1 for a failure,
+    128 + signal when stopped by one) and the monitor with what it received."""
+    # This process's node joins the run's domain and discovery range (rclpy reads them at init).
+    os.environ.update({k: run.env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    monitor = Monitor(run.case, run.bag is not None)
+    status = 0
+    try:
+        start_graph(run, monitor)
+        wait_for_end(run, monitor)
+    except RunError as exc:
+        print(f"\nunicycle-run: error: {exc}", file=sys.stderr)
+        status = 1
+    except Interrupted as exc:
+        print(f"\nunicycle-run: interrupted ({exc}), stopping the nodes", file=sys.stderr)
+        status = 128 + exc.signum
+    finally:
+        codes = stop_graph(run)
+        monitor.close()
+    for child, code in zip(run.children, codes):
+        if code not in (0, None) and status == 0:
+            print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {_tail(child.log)}", file=sys.stderr)
+            status = 1
+    return status, monitor
+
+
 def _tail(path: Path, lines: int = 3) -> str:
     try:
         text = path.read_text().strip().splitlines()
@@ -308,24 +570,15 @@ def _tail(path: Path, lines: int = 3) -> str:
     return " | ".join(text[-lines:]) if text else "(empty log)"
 
 
-def summarize(monitor: Monitor, params: dict[str, dict[str, Any]], case: int, *, realtime: bool) -> dict[str, Any]:
-    from ..analysis.series import series_indexes, tracking_series
+def summarize(monitor: Monitor, run: Run) -> dict[str, Any]:
+    """The indexes of what this process received, computed as
+    ``unicycle-analyze`` computes them from the run's bag (one function:
+    :func:`~unicycle_control.analysis.bag.analyze_topics`)."""
+    from ..analysis.bag import analyze_topics
 
-    sim = params["robot_sim"]
-    series = tracking_series(monitor.references, monitor.truths, a=sim["a"], duration=params["reference_trajectory"]["duration"],
-                             exact=not realtime,
-                             start_ns=min(r[0] for r in monitor.references) if realtime and monitor.references else None)
-    indexes = series_indexes(series, params["dynamic_compensator"]["adapt_start"],
-                             None if realtime else sim["period"])
-    # theta_hat of step k is the estimate used for that step's command; the
-    # estimate after the last step's update is the one sent with step N.
-    steps = len(series["t"])
-    theta = list(monitor.thetas[min(len(monitor.thetas) - 1, steps)]) if (case == 3 and monitor.thetas) \
-        else list(params["dynamic_compensator"]["theta_hat0"])
-    out: dict[str, Any] = dict(indexes)
-    out.update(theta_hat_final=theta, case=case, saturation=params["kinematic_controller"]["saturation"],
-               noise=sim["noise"], duration=params["reference_trajectory"]["duration"], steps=len(series["t"]),
-               mode="realtime" if realtime else "lockstep")
+    result = analyze_topics(monitor.topics, run.params, path=Path("unicycle-run"))
+    out = {k: v for k, v in result.summary.items() if k not in ("bag", "source", "period")}
+    out["mode"] = "realtime" if run.realtime else "lockstep"
     return out
 
 
@@ -341,11 +594,18 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    signals = StopSignals()  # first: a signal during start-up stops the run too
     parser = build_parser()
     args = parser.parse_args(argv)
     params, _ = load_experiment(parser, args)  # the same validation as unicycle-sim
     if args.realtime and params["robot_sim"]["duration"] <= 0:
         fail(parser.prog, "--realtime needs a positive --duration")
+    env = ros_environment()
+    try:
+        if "ROS_DOMAIN_ID" in env:
+            check_domain_id(env["ROS_DOMAIN_ID"])
+    except ValueError as exc:
+        fail(parser.prog, str(exc))
     run_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="unicycle-run-"))
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -354,25 +614,31 @@ def main(argv: list[str] | None = None) -> int:
     bag = None
     if not args.no_record:
         bag = Path(args.bag) if args.bag else Path("bags") / time.strftime("%Y%m%d-%H%M%S")
-        if bag.exists():
+        if bag.exists() or bag.is_symlink():
             fail(parser.prog, f"bag {bag} already exists: choose another --bag (nothing is overwritten)")
         try:
             bag.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             fail(parser.prog, f"cannot create {bag.parent}: {exc.strerror}")
         bag = bag.resolve()
-    env = ros_environment()
-    status, monitor, _ = run_graph(args, params, run_dir, env, realtime=args.realtime,
-                                   progress=sys.stderr.isatty() and not args.json, bag=bag)
+    with reserved_domain(env):
+        try:
+            run = setup(args.case, params, run_dir, env, realtime=args.realtime, bag=bag, signals=signals,
+                        progress=sys.stderr.isatty() and not args.json)
+        except RunError as exc:
+            fail(parser.prog, str(exc), status=1)
+        status, monitor = run_graph(run)
+    if status == 0 and signals.signum is not None:  # arrived while the nodes stopped
+        status = 128 + signals.signum
     if bag is not None and bag.is_dir():
-        (bag / "params.yaml").write_text((run_dir / "params.yaml").read_text())
         print(f"unicycle-run: recorded {bag}", file=sys.stderr)
     if status != 0:
         return status
+    from ..analysis.bag import BagError
+
     try:
-        monitor.decode()
-        summary = summarize(monitor, params, args.case, realtime=args.realtime)
-    except ValueError as exc:
+        summary = summarize(monitor, run)
+    except BagError as exc:
         fail(parser.prog, f"cannot compute the indexes: {exc}", status=1)
     print_summary(summary, args.json)
     return 0
