@@ -12,6 +12,11 @@
   <maintainer email="maintainers@unicycle-control.invalid">unicycle_control maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every key below resolves with upstream rosdep (ros/rosdistro: the Jazzy
+       distribution, rosdep/base.yaml, rosdep/python.yaml); "-pip" keys install
+       from PyPI. The Python mcap library has no key of its own: the
+       mcap-ros2-support key installs it (it depends on mcap). README, "The ROS
+       way", says how to install the dependencies by hand. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
@@ -22,13 +27,19 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- the launch files -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-toppra-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
