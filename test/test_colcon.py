@@ -3,7 +3,9 @@ installs what ``ros2 run`` and ``ros2 launch`` look for, and the installed
 tools run from the install space."""
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
+import re
 import json
 import os
 import shutil
@@ -15,10 +17,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = "unicycle_control"
-EXECUTABLES = (
-    "reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim",
-    "bag_recorder", "bag_player", "unicycle-sim", "unicycle-run", "unicycle-analyze",
-)
+# Every console script (nodes and tools): ``ros2 run`` finds them in lib/<package>.
+EXECUTABLES = tuple(sorted(ep.name for ep in importlib.metadata.distribution(PKG).entry_points
+                           if ep.group == "console_scripts"))
 # Not part of the package source: environments, build products, caches, recordings.
 IGNORE = shutil.ignore_patterns(".venv", "venv", "build", "install", "log", ".git", "__pycache__", "*.egg-info",
                                 ".pytest_cache", "out", "*.mcap", "*.db3", "figures")
@@ -53,8 +54,32 @@ def workspace(tmp_path_factory):
     return ws
 
 
+# The rosdep key of each runtime requirement of setup.py: upstream keys only
+# (checked against ros/rosdistro's rosdep/base.yaml and python.yaml; README,
+# "The ROS way"). mcap has no key of its own: mcap-ros2-support brings it.
+ROSDEP_KEYS = {
+    "numpy": "python3-numpy", "scipy": "python3-scipy", "pyyaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib", "toppra": "python3-toppra-pip", "mcap": "mcap-ros2-support",
+    "rosbags": "python3-rosbags-pip", "mujoco": "python3-mujoco-pip",
+}
+
+
+def test_every_runtime_requirement_has_its_rosdep_key_in_package_xml():
+    import xml.etree.ElementTree as ET
+
+    requirements = [re.match(r"[A-Za-z0-9_.-]+", r).group(0).lower()
+                    for r in importlib.metadata.requires(PKG) or [] if "extra ==" not in r]
+    assert requirements, "the package's metadata lists its requirements"
+    missing = [r for r in requirements if r not in ROSDEP_KEYS]
+    assert not missing, f"add the rosdep key of {missing} to ROSDEP_KEYS and package.xml"
+    depends = {e.text for e in ET.parse(ROOT / "package.xml").getroot() if e.tag in ("exec_depend", "depend")}
+    assert {ROSDEP_KEYS[r] for r in requirements} <= depends
+    assert "python3-mcap-pip" not in depends  # not a rosdep key
+
+
 def test_executables_are_installed_where_ros2_run_looks(workspace):
     lib = workspace / "install" / PKG / "lib" / PKG
+    assert {"kinematic_controller", "bag_player", "unicycle-run", "unicycle-analyze"} <= set(EXECUTABLES)
     for name in EXECUTABLES:
         exe = lib / name
         assert exe.is_file(), f"{name} missing from {lib}"
