@@ -158,3 +158,21 @@ def test_replay_follows_the_model_with_the_commands_held():
                    np.array([c[1] for c in cmds] + [0.0]))
     u, w = I.replay(theta, rec, Limits())
     assert u[1:].tolist() == pytest.approx([s.u for s in want]) and w[1:].tolist() == pytest.approx([s.w for s in want])
+
+
+def test_a_base_that_follows_within_a_period_has_an_unresolved_lag():
+    """u_k+1 = u_cmd_k: no lag this period can resolve; theta1, theta2 = k T / 10, with a note.
+    (Such a base has no acceleration limit the model could name: the checks are off.)"""
+    rng = np.random.default_rng(3)
+    n = 1200
+    t = np.arange(n) * 0.1
+    u_cmd = 0.35 + 0.2 * np.sin(0.3 * t) + 0.05 * np.sin(1.3 * t)
+    w_cmd = 0.6 * np.sin(0.17 * t) + 0.1 * np.sin(0.9 * t)
+    u = np.r_[0.35, u_cmd[:-1]] + 0.005 * rng.standard_normal(n)
+    w = np.r_[0.0, w_cmd[:-1]] + 0.005 * rng.standard_normal(n)
+    got = I.identify([I.Record(0.1, u, w, u_cmd, w_cmd)], limits=Limits(du_max=1e9, dw_max=1e9))
+    assert got.theta[3] == pytest.approx(1.0, rel=0.01) and got.theta[5] == pytest.approx(1.0, rel=0.01)
+    assert got.theta[0] == pytest.approx(got.theta[3] * 0.1 / I.UNRESOLVED_LAG)
+    assert math.isnan(got.theta_std[0]) and math.isnan(got.theta_std[1])
+    assert any("theta1: the base's velocity follows its command within one period" in n for n in got.notes)
+    assert got.summary()["theta_std"][0] is None

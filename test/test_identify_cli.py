@@ -136,3 +136,18 @@ def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path):
     proc = identify_cli(bag, "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["theta"][3] == pytest.approx(P.spec("robot_sim", "theta").default[3], rel=0.05)
+
+
+def test_limits_come_from_the_bag_and_the_physics_plant_has_no_acceleration_limit(tmp_path):
+    from unicycle_control.tools.identify import NO_LIMIT, bag_limits
+
+    params = excitation_params(10.0)
+    params["robot_sim"].update(u_max=0.5, du_max=0.7)
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "params.yaml").write_text(P.render_params_yaml(params))
+    assert bag_limits(tmp_path / "model") == I.Limits(0.5, 1.745, 0.7, 1.745)
+    params["robot_sim"]["model"] = "physics"
+    (tmp_path / "physics").mkdir()
+    (tmp_path / "physics" / "params.yaml").write_text(P.render_params_yaml(params))
+    assert bag_limits(tmp_path / "physics") == I.Limits(0.5, 1.745, NO_LIMIT, NO_LIMIT)
+    assert bag_limits(tmp_path) is None

@@ -45,6 +45,11 @@ periods, and the filter's half window around them, are left out: first by
 the measured (smoothed) velocities and accelerations, then by the
 accelerations the first fit predicts from the commands.
 
+Fast bases. A base whose velocity follows its command within one period
+(a sampled pole at or below zero) has a lag this period cannot resolve:
+theta1 (theta2) is then set to a time constant of T/10 with a note, and the
+rest of the fit stands (:func:`_lag`).
+
 Uncertainty. The filtered residuals are correlated over about one window, so
 the standard errors come from a Newey-West (Bartlett) covariance with that
 many lags, not from the textbook (X'X)^-1 s^2; theta1 and theta2 carry the
@@ -75,6 +80,8 @@ MIN_PERIODS = 100
 COND_MAX = 1e3
 #: Largest relative standard error of theta1, theta2, theta4, theta6 that counts as identified.
 REL_STD_MAX = 0.2
+#: An unresolved lag (the base follows within a period) is taken as theta = k T / this.
+UNRESOLVED_LAG = 10.0
 #: Share of a limit from which the plant counts as on it.
 LIMIT_MARGIN = 0.95
 THETA_NAMES = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
@@ -260,9 +267,13 @@ class Identification:
     notes: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
-        """A JSON-ready dictionary (the object of ``unicycle-identify --json``)."""
+        """A JSON-ready dictionary (the object of ``unicycle-identify --json``; NaN written as null)."""
+        def finite(v: float):
+            return v if math.isfinite(v) else None
+
         return {
-            "theta": list(self.theta), "theta_std": list(self.theta_std), "vaf": dict(self.vaf),
+            "theta": list(self.theta), "theta_std": [finite(v) for v in self.theta_std],
+            "vaf": {k: finite(v) for k, v in self.vaf.items()},
             "periods_used": self.periods_used, "periods_total": self.periods_total,
             "periods_on_limit": self.periods_on_limit, "periods_holdout": self.periods_holdout,
             "window": self.window, "period": self.period, "condition": list(self.condition),
@@ -276,7 +287,9 @@ def _window_samples(window: float, period: float) -> int:
 
 
 def _limit_mask(rec: Record, limits: Limits, half: int, window: int, fit=None) -> np.ndarray:
-    """True for each period k of ``rec`` (N-1) where the plant may be on a limit, widened by ``half``."""
+    """True for each period k of ``rec`` (N-1) where the plant may be on a limit, widened by ``half``.
+
+    ``fit``: None, or (theta, names of the unresolved lags) of a first fit."""
     su, sw = smooth(rec.u, window), smooth(rec.w, window)
     du, dw = np.diff(su) / rec.period, np.diff(sw) / rec.period
     m = LIMIT_MARGIN
@@ -284,10 +297,11 @@ def _limit_mask(rec: Record, limits: Limits, half: int, window: int, fit=None) -
     on |= (np.abs(sw[:-1]) >= m * limits.w_max) | (np.abs(sw[1:]) >= m * limits.w_max)
     on |= (np.abs(du) >= m * limits.du_max) | (np.abs(dw) >= m * limits.dw_max)
     if fit is not None:  # accelerations the model predicts right after each command
-        t1, t2, t3, t4, t5, t6 = fit
-        acc_u = (rec.u_cmd[:-1] + t3 * su[:-1] ** 2 - t4 * su[:-1]) / t1
-        acc_w = (rec.w_cmd[:-1] - t5 * su[:-1] * sw[:-1] - t6 * sw[:-1]) / t2
-        on |= (np.abs(acc_u) >= limits.du_max) | (np.abs(acc_w) >= limits.dw_max)
+        (t1, t2, t3, t4, t5, t6), unresolved = fit
+        if "theta1" not in unresolved:
+            on |= np.abs((rec.u_cmd[:-1] + t3 * su[:-1] ** 2 - t4 * su[:-1]) / t1) >= limits.du_max
+        if "theta2" not in unresolved:
+            on |= np.abs((rec.w_cmd[:-1] - t5 * su[:-1] * sw[:-1] - t6 * sw[:-1]) / t2) >= limits.dw_max
     if half > 0 and on.any():  # the two passes reach 2 * half periods
         on = np.convolve(on.astype(float), np.ones(2 * half + 1), mode="same") > 0.0
     return on
@@ -332,27 +346,46 @@ def _fit(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple:
                 f"no excitation on the {axis} axis: the regressors are nearly dependent (condition {ls.condition:.3g} > "
                 f"{COND_MAX:g}); drive an excitation run whose speed and turn rate vary (trajectory: excitation)")
     period = parts[0].period
-    c1, t3, t4 = lsu.coef
-    c2, t5, t6 = lsw.coef
+    t1, s1, fast1 = _lag(lsu, period, "theta1")
+    t2, s2, fast2 = _lag(lsw, period, "theta2")
+    theta = (t1, t2, lsu.coef[1], lsu.coef[2], lsw.coef[1], lsw.coef[2])
+    std = (s1, s2, *(math.sqrt(max(v, 0.0)) for v in (lsu.cov[1, 1], lsu.cov[2, 2], lsw.cov[1, 1], lsw.cov[2, 2])))
+    fast = tuple(name for name, f in (("theta1", fast1), ("theta2", fast2)) if f)
+    return theta, std, (used, total), (lsu.condition, lsw.condition), fast
+
+
+def _lag(ls: LeastSquares, period: float, name: str) -> tuple[float, float, bool]:
+    """(theta1 or theta2, its standard error, unresolved) from one axis's fit (c, theta3|5, theta4|6).
+
+    A fitted Tustin coefficient c at or below k T / 2 (a sampled pole <= 0) is
+    what a base gives whose velocity follows its command within a period: if
+    c is well determined (standard error below REL_STD_MAX of k T / 2) and
+    not above k T / 2 by more than two standard errors, the lag is taken as
+    unresolved, theta = k T / :data:`UNRESOLVED_LAG` (a time
+    constant of T/10, no different from none at this period) and its standard
+    error NaN; otherwise the data do not determine it (IdentificationError).
+    """
+    c, _, k = ls.coef
+    std_c = math.sqrt(max(ls.cov[0, 0], 0.0))
+    bound = 0.5 * k * period
+    if k > 0.0 and std_c < REL_STD_MAX * bound and c - 2.0 * std_c <= bound:
+        return k * period / UNRESOLVED_LAG, math.nan, True
     try:
-        t1, (j1c, j1k) = from_tustin(c1, t4, period)
-        t2, (j2c, j2k) = from_tustin(c2, t6, period)
+        theta, (jc, jk) = from_tustin(c, k, period)
     except IdentificationError as exc:
         raise IdentificationError(f"no excitation, or not this model: {exc}; drive an excitation run "
                                   "(trajectory: excitation)") from None
-    var1 = j1c**2 * lsu.cov[0, 0] + 2 * j1c * j1k * lsu.cov[0, 2] + j1k**2 * lsu.cov[2, 2]
-    var2 = j2c**2 * lsw.cov[0, 0] + 2 * j2c * j2k * lsw.cov[0, 2] + j2k**2 * lsw.cov[2, 2]
-    theta = (t1, t2, t3, t4, t5, t6)
-    std = tuple(math.sqrt(max(v, 0.0)) for v in (var1, var2, lsu.cov[1, 1], lsu.cov[2, 2], lsw.cov[1, 1], lsw.cov[2, 2]))
-    return theta, std, (used, total), (lsu.condition, lsw.condition)
+    var = jc**2 * ls.cov[0, 0] + 2.0 * jc * jk * ls.cov[0, 2] + jk**2 * ls.cov[2, 2]
+    return theta, math.sqrt(max(var, 0.0)), False
 
 
 def _two_pass(records: Sequence[Record], limits: Limits, window: int) -> tuple:
     """:func:`_fit` twice: the second pass also leaves out the periods where the
-    first fit predicts an acceleration beyond the limits."""
-    theta = _fit(records, limits, window, None)[0]
-    _check_physical(theta)
-    out = _fit(records, limits, window, theta)
+    first fit predicts an acceleration beyond the limits (on the axes whose lag
+    it resolved)."""
+    first = _fit(records, limits, window, None)
+    _check_physical(first[0])
+    out = _fit(records, limits, window, (first[0], first[4]))
     _check_physical(out[0])
     return out
 
@@ -420,13 +453,17 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
             f"no excitation: the measured velocities hardly vary (std u {std_u:.3g} m/s, w {std_w:.3g} rad/s); "
             "drive an excitation run (trajectory: excitation)")
     whole = [r for r in records if len(r.u) > steps]
-    theta, std, (used, total), cond = _two_pass(whole, limits, steps)
+    theta, std, (used, total), cond, fast = _two_pass(whole, limits, steps)
+    notes: list[str] = [
+        f"{name}: the base's velocity follows its command within one period (T = {period:g} s), faster than this "
+        f"period resolves; {name} set to {theta[THETA_NAMES.index(name)]:.3g} (a lag of T/{UNRESOLVED_LAG:g}, no "
+        "different from none at this period; its standard error is unknown). Record at a shorter period to resolve it"
+        for name in fast]
     for i in (0, 1, 3, 5):
         if std[i] > REL_STD_MAX * abs(theta[i]):
             raise IdentificationError(
                 f"no excitation: these data do not determine {THETA_NAMES[i]} (standard error {100 * std[i] / abs(theta[i]):.0f} % "
                 f"of its value, more than {100 * REL_STD_MAX:.0f} %); drive an excitation run (trajectory: excitation)")
-    notes: list[str] = []
     tests = [h for _, h in splits if h is not None and len(h.u) > 2]
     scores = {"u": math.nan, "w": math.nan}
     if tests:

@@ -30,6 +30,7 @@ from ..core.model import Limits
 PROG = "unicycle-identify"
 UNITS = ("s", "s", "s m/rad^2", "", "s/m", "")
 LIMIT_NAMES = ("u_max", "w_max", "du_max", "dw_max")
+NO_LIMIT = 1e9  # an acceleration limit no base reaches: the check is off
 
 
 def build_parser() -> ArgumentParser:
@@ -108,12 +109,18 @@ def read_record(path: str | Path, cmd_topic: str = "cmd_vel", odom_topic: str = 
 
 
 def bag_limits(path: str | Path) -> Limits | None:
-    """The plant's limits from the bag's params.yaml (robot_sim), or None."""
+    """The plant's limits from the bag's params.yaml (robot_sim), or None.
+
+    The physics plant (``model: physics``) clips only the commanded u, w; its
+    accelerations are limited by torques, not by du_max, dw_max, so those
+    checks are off (NO_LIMIT) for its bags."""
     path = Path(path)
     params = load_run_params(path) if path.exists() else None
     if params is None:
         return None
     sim = params["robot_sim"]
+    if sim.get("model") == "physics":
+        return Limits(float(sim["u_max"]), float(sim["w_max"]), NO_LIMIT, NO_LIMIT)
     return Limits(*(float(sim[n]) for n in LIMIT_NAMES))
 
 
@@ -135,6 +142,9 @@ def print_text(result: Identification, records: list[Record], file=None) -> None
     print(f"periods used {result.periods_used} of {result.periods_total} "
           f"({result.periods_on_limit} on a limit, left out); held out for the VAF: {result.periods_holdout}", file=file)
     for name, value, std, unit in zip(THETA_NAMES, result.theta, result.theta_std, UNITS):
+        if not math.isfinite(std):
+            print(f"  {name} = {value: .5g} {unit}  (unresolved at this period, see the note)", file=file)
+            continue
         rel = f"  ({100.0 * std / abs(value):.1f} %)" if value != 0.0 else ""
         print(f"  {name} = {value: .5g} +- {std:.2g} {unit}{rel}", file=file)
     print(f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %", file=file)
