@@ -81,23 +81,23 @@ def read_record(path: str | Path, cmd_topic: str = "cmd_vel", odom_topic: str = 
     """
     path = Path(path)
     cmd_key, odom_key = cmd_topic.rsplit("/", 1)[-1], odom_topic.rsplit("/", 1)[-1]
-    topics, names, typestore = read_topics(path, (cmd_key, odom_key))
+    topics, names = read_topics(path, (cmd_key, odom_key))
     listing = ", ".join(names) or "none"
     cmd_items = topics.get(cmd_key, [])
     if not cmd_items:
         raise BagError(f"bag {path} has no {cmd_key} (the commands to identify from); topics in it: {listing}")
-    cmds = decode(cmd_items, "twist_stamped", typestore)
+    cmds = decode(cmd_items, cmd_key, "twist_stamped")
     if not cmds:
         raise BagError(f"bag {path}: {cmd_key} is {cmd_items[0][0]}, not geometry_msgs/msg/TwistStamped: "
                        "unstamped commands cannot be timed (record with enable_stamped_cmd_vel: true)")
-    odoms = decode(topics.get(odom_key, []), "odometry", typestore)
+    odoms = decode(topics.get(odom_key, []), odom_key, "odometry")
     if not odoms:
         raise BagError(f"bag {path} has no {odom_key} (nav_msgs/msg/Odometry, the measured velocities); topics in it: {listing}")
     cmd_by, odom_by = {}, {}
     for stamp, value in cmds:
         cmd_by.setdefault(stamp, value)
     for stamp, value in odoms:
-        odom_by.setdefault(stamp, value[6:8])
+        odom_by.setdefault(stamp, value[3:5])  # (x, y, yaw, u, w)
     origin = min(odom_by)
     tc = np.array(sorted(cmd_by), dtype=np.int64)
     to = np.array(sorted(odom_by), dtype=np.int64)
