@@ -53,7 +53,7 @@ def test_arguments_convert_and_empty_means_the_parameters_files(tmp_path):
                                 "realtime": "false", "record": "FALSE", "bag": str(tmp_path / "new"), "json": "true"})
     assert values == {"case": 1, "saturation": "tanh", "noise": True, "seed": 7, "duration": 12.5, "realtime": False,
                       "record": False, "bag": str(tmp_path / "new"), "params_file": None, "json": True,
-                      "plant": None, "physics_preset": None}
+                      "plant": None, "physics_preset": None, "trajectory": None, "waypoints": None}
     assert L.parse_arguments({})["saturation"] is None and L.parse_arguments({})["case"] == 3
 
 
@@ -84,6 +84,14 @@ def test_the_physics_plant_is_chosen_by_argument(tmp_path):
     run = L.plan({"physics_preset": "heavy", "record": "false"}, ROOT, tmp_path)
     assert run.params["robot_sim"]["model"] == "physics" and run.params["robot_sim"]["physics_preset"] == "heavy"
     assert L.plan({"case": "1", "record": "false"}, ROOT, tmp_path).params["robot_sim"]["model"] == "kinematic"
+
+
+def test_a_waypoints_file_is_chosen_by_argument(tmp_path):
+    run = L.plan({"case": "1", "waypoints": str(ROOT / "config/paths/hairpin.csv"), "record": "false"}, ROOT, tmp_path)
+    ref = run.params["reference_trajectory"]
+    assert ref["trajectory"] == "waypoints" and ref["waypoints"] == str((ROOT / "config/paths/hairpin.csv").absolute())
+    with pytest.raises(L.LaunchArgumentError, match="waypoints takes an existing file"):
+        L.plan({"waypoints": str(tmp_path / "missing.csv")}, ROOT, tmp_path)
 
 
 @pytest.mark.parametrize("case", [1, 2, 3])

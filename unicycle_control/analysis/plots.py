@@ -72,6 +72,10 @@ def plot_run(series: Mapping[str, np.ndarray], out: Path, *, title: str, adapt_s
     ax.set_title("path tracking")
     save(fig, "path.png")
 
+    fig, axes = plt.subplots(2, 1, figsize=(6, 7), gridspec_kw={"height_ratios": (3, 1)})
+    _error_along_path(axes, series)
+    save(fig, "path_error.png")
+
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t, series["d"], lw=1)
     _mark_adaptation(ax, adapt_start if with_theta else None, float(t[-1]) if len(t) else 0.0)
@@ -115,6 +119,33 @@ def plot_run(series: Mapping[str, np.ndarray], out: Path, *, title: str, adapt_s
             ax.set_xlabel("t [s]")
         save(fig, "parameters.png")
     return written
+
+
+def _error_along_path(axes, series: Mapping[str, np.ndarray]) -> None:
+    """The reference path coloured by the distance error d, the robot's h
+    over it, and d against the distance s along the reference [m]."""
+    from matplotlib.collections import LineCollection
+
+    xd, yd, d = (np.asarray(series[k], dtype=float) for k in ("xd", "yd", "d"))
+    ax, ax_s = axes
+    pts = np.column_stack([xd, yd])
+    segments = np.stack([pts[:-1], pts[1:]], axis=1)
+    lines = LineCollection(segments, array=0.5 * (d[:-1] + d[1:]), cmap="viridis", lw=3)
+    ax.add_collection(lines)
+    ax.plot(series["x"], series["y"], color="k", lw=0.6, label="robot (point h)")
+    ax.plot(xd[:1], yd[:1], "o", color="tab:green", label="start")
+    ax.figure.colorbar(lines, ax=ax, label="distance error d [m]")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title("error along the path")
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xd), np.diff(yd)))])
+    ax_s.plot(s, d, lw=1)
+    ax_s.set_xlabel("distance along the reference s [m]")
+    ax_s.set_ylabel("d [m]")
+    ax_s.grid(alpha=0.3)
 
 
 def write_outputs(series: Mapping[str, np.ndarray], out: Path, *, case: int, adapt_start: float | None) -> list[Path]:

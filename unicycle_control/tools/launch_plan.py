@@ -25,6 +25,7 @@ from .. import graph as G
 from .. import params as P
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASES
+from ..core.trajectory import TRAJECTORIES
 from .options import apply_case
 
 MAX_DURATION = 1e6  # [s] the parameter table's bound on duration
@@ -83,6 +84,18 @@ def _params_file(text: str) -> str:
     raise ValueError
 
 
+def _trajectory(text: str) -> str:
+    if text in TRAJECTORIES:
+        return text
+    raise ValueError
+
+
+def _waypoints(text: str) -> str:
+    if Path(text).is_file():
+        return str(Path(text).absolute())
+    raise ValueError
+
+
 def _bag(text: str) -> str:
     if not Path(text).exists():
         return text
@@ -116,6 +129,10 @@ ARGUMENTS: tuple[Argument, ...] = (
              "empty: the parameters file's (the model in config/)", "model or physics", _plant),
     Argument("physics_preset", "", "the physics base (implies plant:=physics); empty: the parameters file's "
              "(light)", " or ".join(P.PHYSICS_PRESETS), _physics_preset),
+    Argument("trajectory", "", "reference of h: a built-in curve or waypoints (with waypoints:=FILE); empty: the "
+             "parameters file's (figure_eight in config/)", ", ".join(TRAJECTORIES), _trajectory),
+    Argument("waypoints", "", "CSV (header x,y or t,x,y) or YAML path of h, untimed points timed within the "
+             "robot's limits (implies trajectory:=waypoints; see config/paths/)", "an existing file", _waypoints),
     Argument("realtime", "false", "true: wall clock as on a robot; false: lockstep simulated time (reproduces "
              "unicycle-sim)", "true or false", _bool),
     Argument("record", "true", "keep the run's bag (false: it is recorded to a temporary directory for the "
@@ -190,6 +207,11 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
         params = P.load_params_file(source)
     except P.ParamError as exc:
         raise LaunchArgumentError(f"params_file:={source}: {exc}") from None
+    ref = params["reference_trajectory"]
+    if args["waypoints"]:
+        ref["waypoints"], ref["trajectory"] = args["waypoints"], "waypoints"
+    if args["trajectory"]:
+        ref["trajectory"] = args["trajectory"]
     try:
         params = apply_case(params, case, saturation=args["saturation"], noise=args["noise"], seed=args["seed"],
                             duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"])
