@@ -46,7 +46,7 @@ setup(
                 "ros-jazzy-domain-coordinator>=0.12,<0.13"],
         # unicycle-sweep / unicycle-tune / the saturation study: search and distribution.
         "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1"],
-        "test": ["pytest>=8", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
+        "test": ["pytest>=8", "hypothesis>=6", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
     },
     zip_safe=True,
     maintainer="unicycle_control maintainers",

@@ -14,7 +14,7 @@ from unicycle_control.core.compensator import CompensatorGains
 from unicycle_control.core.kinematic import KinematicGains
 from unicycle_control.core.metrics import INDEX_KEYS
 from unicycle_control.core.model import PIONEER_3DX_THETA, PlantState, RobotParams
-from unicycle_control.core.simulation import Experiment, simulate, simulate_batch, with_overrides
+from unicycle_control.core.simulation import Experiment, SimulationDiverged, simulate, simulate_batch, with_overrides
 from unicycle_control.core.trajectory import Trajectory
 
 
@@ -282,3 +282,43 @@ def test_batch_input_errors():
         simulate_batch(Experiment(), seeds=[0], overrides={"period": [0.1]})
     with pytest.raises(ValueError, match="kx must be a positive"):
         simulate_batch(Experiment(), overrides={"kx": [0.1, -1.0]})
+
+
+# --- finite runs, or a clear error ----------------------------------------------------------
+
+def test_gains_that_once_gave_nan_now_give_a_finite_run():
+    """kx = 100, lx = 1e-308 (both in range) made every command NaN; eq. 7 is now finite for any gain."""
+    result = simulate(experiment(3, kinematic=KinematicGains(kx=100.0, lx=1e-308)))
+    assert all(math.isfinite(v) for v in result.indexes.values())
+
+
+def test_a_run_that_goes_non_finite_raises_instead_of_returning_nan_indexes():
+    robot = RobotParams(theta=(5e-324, 0.25, 1.0, 1.0, 0.0, 1.0))  # 1/theta1 overflows: the plant itself goes NaN
+    for case in (2, 3):
+        with pytest.raises(SimulationDiverged, match="non-finite at t = 0.1 s"):
+            simulate(experiment(case, robot=robot))
+    with pytest.raises(SimulationDiverged, match=r"1 of 2 runs went non-finite \(runs \[0\]\)"):
+        simulate_batch(experiment(2), overrides={"theta": [robot.theta, PIONEER_3DX_THETA]})
+
+
+# --- parameter projection (issue 8, item 3) ------------------------------------------------
+
+def test_projection_is_off_by_default_and_a_box_that_is_never_reached_changes_nothing():
+    assert CompensatorGains().theta_min is None and CompensatorGains().theta_max is None
+    wide = CompensatorGains(theta_min=(-10.0,) * 6, theta_max=(10.0,) * 6)
+    a, b = run(3), simulate(experiment(3, compensator=wide))
+    assert a.indexes == b.indexes and a.theta_hat_final == b.theta_hat_final
+
+
+def test_projection_holds_every_estimate_in_its_box_on_a_long_noisy_run():
+    """The physics' signs (theta1, theta2, theta4, theta6 > 0) and a box
+    around the truth; 600 s with noise, adaptation from the start."""
+    theta = np.array(PIONEER_3DX_THETA)
+    lo = tuple(np.where(np.arange(6) % 2 == 0, 0.5, 0.8) * theta - 0.002)
+    hi = tuple(np.where(np.arange(6) % 2 == 0, 1.5, 1.2) * theta + 0.002)
+    exp = experiment(3, duration=600.0, noise=True, adapt_start=0.0,
+                     compensator=CompensatorGains(theta_min=lo, theta_max=hi))
+    exp = replace(exp, theta_hat0=tuple(np.clip(exp.theta_hat0, lo, hi)))
+    th = simulate(exp).series["theta_hat"]
+    assert np.all(th >= np.array(lo)) and np.all(th <= np.array(hi))
+    assert np.any(th == np.array(lo)) or np.any(th == np.array(hi)), "the test should reach a bound"

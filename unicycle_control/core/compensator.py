@@ -17,16 +17,43 @@ ud', wd' are numerical derivatives of the kinematic controller's outputs, as a
 discrete controller at the sampling time takes them: (vd_k - vd_{k-1}) / T,
 zero at the first step (and after :meth:`DynamicCompensator.reset_derivative`).
 
+Parameter projection (optional): after each update the estimate is
+projected onto the box [theta_min, theta_max] elementwise (clipped), the
+bounds of :class:`CompensatorGains` (default: none, so Cases I-III run as
+the paper's law). What it guarantees: the estimate stays in the box
+whatever the data (noise, unmodelled dynamics, a bad excitation); and when
+the box contains the true theta, a projected step is never farther from
+theta than the unprojected one, elementwise |P(x)_i - theta_i| <=
+|x_i - theta_i| (projection onto a convex set containing theta), so
+projection never adds parameter error. It bounds the estimate; it does not
+make it converge (that needs persistent excitation).
+
+Finite by construction: for finite inputs and gains within
+:data:`GAIN_ENVELOPE`, every intermediate is finite. The velocities
+entering the law are held within :data:`VELOCITY_ENVELOPE`, ud' and wd'
+within :data:`RATE_ENVELOPE`, the estimate within :data:`ESTIMATE_ENVELOPE`
+(a projection that is always on; all far beyond any robot, so no run of
+the paper's cases meets them), and the saturated terms use
+:func:`~unicycle_control.core.saturation.saturated`; then no product or sum
+can overflow (G entries <= 1e100, G theta_hat <= 4e200, the rates <= 2e300)
+and the command is finite. Non-finite inputs raise
+:class:`~unicycle_control.core.numeric.NonFiniteError` and leave the state
+as it was. :func:`finite_problem` says which parameter values fall outside
+the envelopes.
+
 The compensator is a system whose state is the estimate (and the previous
 desired velocities); :meth:`DynamicCompensator.step` is its update.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, NamedTuple, Sequence
 
+import numpy as np
+
 from .model import PIONEER_3DX_THETA
-from .numeric import number, six
+from .numeric import bounded, clip, number, require_finite, six
 from .saturation import SATURATIONS, get_saturation, saturated
 
 #: Adaptation gains of the published model.
@@ -34,6 +61,17 @@ DEFAULT_GAMMA = (1.7, 1.1, 0.5, 0.3, 0.01, 0.5)
 DEFAULT_GAMMA_SIGMA = (0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001)
 #: Initial estimate of the published model: theta / 1.5.
 DEFAULT_THETA_HAT0 = tuple(v / 1.5 for v in PIONEER_3DX_THETA)
+
+#: |ud|, |wd|, |u|, |w| entering the law are held within this [m/s, rad/s].
+VELOCITY_ENVELOPE = 1e30
+#: |ud'|, |wd'| are held within this [m/s^2, rad/s^2].
+RATE_ENVELOPE = 1e60
+#: |theta_hat_i| is held within this (theta_hat0 beyond it is refused).
+ESTIMATE_ENVELOPE = 1e100
+#: ku, kw, lu, lw, gamma_i, gamma_sigma_i at most this for the finite guarantee.
+GAIN_ENVELOPE = 1e100
+#: Time between two steps used by the law is held within this [s].
+PERIOD_ENVELOPE = 1e30
 
 
 @dataclass(frozen=True)
@@ -51,6 +89,11 @@ class CompensatorGains:
     sat: Callable[[float], float] = field(init=False, repr=False, compare=False)
     gamma: tuple[float, ...] = DEFAULT_GAMMA
     gamma_sigma: tuple[float, ...] = DEFAULT_GAMMA_SIGMA
+    #: Projection box of the estimate (None: no bound; entries may be +-inf).
+    theta_min: tuple[float, ...] | None = None
+    theta_max: tuple[float, ...] | None = None
+    #: (lower, upper) six-tuples the estimate is clipped to: the bounds within +-ESTIMATE_ENVELOPE.
+    box: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("ku", "kw", "lu", "lw"):
@@ -61,6 +104,59 @@ class CompensatorGains:
         object.__setattr__(self, "sat", get_saturation(self.saturation))
         object.__setattr__(self, "gamma", six("gamma", self.gamma, positive=True))
         object.__setattr__(self, "gamma_sigma", six("gamma_sigma", self.gamma_sigma, nonnegative=True))
+        problem = finite_problem({n: getattr(self, n) for n in ("ku", "kw", "lu", "lw", "gamma", "gamma_sigma")})
+        if problem:
+            raise ValueError(problem)
+        object.__setattr__(self, "box", _box(self.theta_min, self.theta_max))
+
+
+def _bounds(name: str, values, default: float) -> tuple:
+    """Six bounds (floats or +-inf, or arrays of one per run); None: all ``default``."""
+    if values is None:
+        return (default,) * 6
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__") or len(values) != 6:
+        raise ValueError(f"{name} must hold 6 numbers (or be unset), got {values!r}")
+    out = tuple(np.array(v, dtype=float) if isinstance(v, np.ndarray) else float(v) for v in values)
+    if any(np.any(np.isnan(v)) for v in out):
+        raise ValueError(f"{name} must not hold NaN, got {values!r}")
+    return out
+
+
+def _box(theta_min, theta_max) -> tuple:
+    """(lower, upper) of the projection: the bounds within +-ESTIMATE_ENVELOPE."""
+    lo = _bounds("theta_min", theta_min, -math.inf)
+    hi = _bounds("theta_max", theta_max, math.inf)
+    if any(np.any(a > b) for a, b in zip(lo, hi)):
+        raise ValueError(f"theta_min must not exceed theta_max, got {list(lo)} and {list(hi)}")
+    env = ESTIMATE_ENVELOPE
+    return tuple(clip(v, -env, env) for v in lo), tuple(clip(v, -env, env) for v in hi)
+
+
+def finite_problem(values) -> str | None:
+    """Why parameter values could give non-finite commands, or None.
+
+    ``values`` maps compensator parameter names (as in params.py: ku, kw,
+    lu, lw, gamma, gamma_sigma, theta_hat0) to their values (missing ones
+    are not checked). The law is finite for every finite input when ku, kw,
+    lu, lw, every gamma_i and gamma_sigma_i are at most GAIN_ENVELOPE and
+    |theta_hat0_i| at most ESTIMATE_ENVELOPE (with the positivity the
+    dataclasses check). Eq. 7 needs nothing: it is finite for every
+    positive finite kx, ky, lx, ly and a (e.g. kx = 100, lx = 1e-308).
+    """
+    limits = {"ku": GAIN_ENVELOPE, "kw": GAIN_ENVELOPE, "lu": GAIN_ENVELOPE, "lw": GAIN_ENVELOPE,
+              "gamma": GAIN_ENVELOPE, "gamma_sigma": GAIN_ENVELOPE, "theta_hat0": ESTIMATE_ENVELOPE}
+    for name, limit in limits.items():
+        if name in values and not np.all(np.abs(np.asarray(values[name], dtype=float)) <= limit):
+            return (f"{name} must be at most {limit:g} in magnitude (beyond it the compensator "
+                    f"could overflow), got {values[name]!r}")
+    return None
+
+
+def project(theta_hat: Sequence[float], box: tuple) -> tuple:
+    """theta_hat clipped elementwise to the box (lower, upper): the projection
+    onto [theta_min, theta_max] (see the module docstring)."""
+    lo, hi = box
+    return tuple(clip(th, a, b) for th, a, b in zip(theta_hat, lo, hi))
 
 
 def regressor(
@@ -123,6 +219,12 @@ class DynamicCompensator:
 
     def __post_init__(self) -> None:
         self.theta_hat = six("theta_hat", self.theta_hat)
+        problem = finite_problem({"theta_hat0": self.theta_hat})
+        if problem:
+            raise ValueError(problem)
+        lo, hi = self.gains.box
+        if not all(np.all((a <= th) & (th <= b)) for th, a, b in zip(self.theta_hat, lo, hi)):
+            raise ValueError(f"theta_hat0 must lie within [theta_min, theta_max], got {list(self.theta_hat)!r}")
 
     def reset_derivative(self) -> None:
         """Forget the previous vd: the next step takes ud' = wd' = 0."""
@@ -139,22 +241,27 @@ class DynamicCompensator:
                 while odometry is stale) without changing the configuration.
         Returns the command computed with the estimate held before the update;
         the estimate then moves by one Euler step of eq. 13 over the period
-        since the previous call.
+        since the previous call, and is projected onto the gains' box.
+        Non-finite inputs raise NonFiniteError (the state is left as it was).
         """
+        require_finite("compensator input", t=t, ud=ud, wd=wd, u=u, w=w)
+        v = VELOCITY_ENVELOPE
+        ud, wd, u, w = bounded(ud, v), bounded(wd, v), bounded(u, v), bounded(w, v)
         period = 0.0
         if self._prev is not None:
             t_prev, ud_prev, wd_prev = self._prev
-            period = t - t_prev
+            period = bounded(t - t_prev, PERIOD_ENVELOPE)
             if period > 0.0:
-                self._dvd = ((ud - ud_prev) / period, (wd - wd_prev) / period)
+                r = RATE_ENVELOPE
+                self._dvd = (bounded((ud - ud_prev) / period, r), bounded((wd - wd_prev) / period, r))
         self._prev = (t, ud, wd)
         g1, g2 = regressor(self.gains, ud, wd, self._dvd[0], self._dvd[1], u, w)
         th = self.theta_hat
         u_ref, w_ref = compensate(th, g1, g2)
         if self.adapt and adapt_enabled and t >= self.adapt_start and period > 0.0:
             rate = adaptation_rate(self.gains, th, g1, g2, ud - u, wd - w)
-            self.theta_hat = (
+            self.theta_hat = project((
                 th[0] + period * rate[0], th[1] + period * rate[1], th[2] + period * rate[2],
                 th[3] + period * rate[3], th[4] + period * rate[4], th[5] + period * rate[5],
-            )
+            ), self.gains.box)
         return CompensatorOutput(u_ref, w_ref, th)

@@ -35,9 +35,10 @@ def base_from_h(xh, yh, psi, a):
     return xh - a * c, yh - a * s
 
 
-def h_from_base(xb, yb, psi, a):
-    """Position of point h, ``a`` metres ahead of B along the heading."""
-    c, s = cos_sin(psi)
+def h_from_base(xb, yb, psi, a, cos_sin_psi=None):
+    """Position of point h, ``a`` metres ahead of B along the heading
+    (``cos_sin_psi``: (cos psi, sin psi) if already computed)."""
+    c, s = cos_sin(psi) if cos_sin_psi is None else cos_sin_psi
     return xb + a * c, yb + a * s
 
 

@@ -2,17 +2,25 @@
 class the plants apply to themselves and the controllers' output stage
 applies to its command.
 
-The output stage (:func:`limit_command`) is applied after the control law (the kinematic controller's eq. 7 or the
-compensator's eq. 10/11), in one place, in this order::
+The output stage (:func:`limit_command`) is applied after the control law
+(the kinematic controller's eq. 7 or the compensator's eq. 10/11), in one
+place, in this order::
 
     1. velocity:      u <- clip(u, -u_max, u_max),  w <- clip(w, -w_max, w_max)
-    2. acceleration:  u <- clip(u, u_prev - du_max dt, u_prev + du_max dt)
-                      w <- clip(w, w_prev - dw_max dt, w_prev + dw_max dt)
+    2. acceleration:  u <- clip(u, p_u - du_max dt, p_u + du_max dt)
+                      w <- clip(w, p_w - dw_max dt, p_w + dw_max dt)
 
-(u_prev, w_prev) is the previous output and dt [s] the time since it. As the
-previous output is within the velocity limits, so is the result. The two
-components are limited independently, as the reference model's plant does
-(a limited command can therefore turn on a different curvature than asked).
+where (p_u, p_w) is the previous output (u_prev, w_prev) clipped to the
+velocity limits and dt [s] the time since it. The result is always finite,
+within the velocity limits (both bounds of step 2 straddle a value within
+them), and within the acceleration limits of the previous output whenever
+that was within the velocity limits; a lowered velocity limit holds from
+the next command, the step down to it the only one beyond du_max. A
+non-finite command or previous output is a fault
+(:class:`~unicycle_control.core.numeric.NonFiniteError`), never limited
+into a command. The two components are limited independently, as the
+reference model's plant does (a limited command can therefore turn on a
+different curvature than asked).
 
 Defaults are the limits of the Pioneer 3-DX of the facts sheet (the same
 numbers the simulated plant applies to itself).
@@ -22,6 +30,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
+
+from .numeric import require_finite
 
 #: Names of the limits, as :attr:`LimitedCommand.bound` reports them.
 LIMIT_NAMES = ("u_max", "w_max", "du_max", "dw_max")
@@ -59,22 +69,26 @@ def limit_command(limits: Limits, u: float, w: float, u_prev: float, w_prev: flo
     previous output (u_prev, w_prev) over ``dt`` [s] (see the module docstring).
 
     Args:
-        u, w: command of the control law [m/s, rad/s] (finite).
-        u_prev, w_prev: previous output; should be within the velocity limits.
+        u, w: command of the control law [m/s, rad/s].
+        u_prev, w_prev: previous output.
         dt: time since the previous output [s], > 0.
-    Returns the limited command and which limits changed it.
+    Returns the limited command and which limits changed it. Raises
+    NonFiniteError when u, w, u_prev or w_prev is not finite.
     """
     if not (dt > 0.0 and math.isfinite(dt)):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
+    require_finite("command from the control law", u=u, w=w)
+    require_finite("previous output", u_prev=u_prev, w_prev=w_prev)
     bound = []
     uc, wc = clip_velocity(limits, u, w)
     if uc != u:
         bound.append("u_max")
     if wc != w:
         bound.append("w_max")
+    pu, pw = clip_velocity(limits, u_prev, w_prev)
     du, dw = limits.du_max * dt, limits.dw_max * dt
-    ua = min(max(uc, u_prev - du), u_prev + du)
-    wa = min(max(wc, w_prev - dw), w_prev + dw)
+    ua = min(max(uc, pu - du), pu + du)
+    wa = min(max(wc, pw - dw), pw + dw)
     if ua != uc:
         bound.append("du_max")
     if wa != wc:

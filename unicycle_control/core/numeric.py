@@ -99,3 +99,17 @@ def six(name: str, values, *, positive: bool = False, nonnegative: bool = False)
     if nonnegative and not all(np.all(v >= 0.0) for v in vals):
         raise ValueError(f"{name} must not be negative, got {values!r}")
     return vals
+
+
+class NonFiniteError(ArithmeticError):
+    """A non-finite value (NaN or inf) where the control chain needs a
+    finite one; ``str()`` is the cause, for a node to log as ``fault: ...``."""
+
+
+def require_finite(what: str, **values) -> None:
+    """Raise :class:`NonFiniteError` naming ``what`` and the non-finite
+    values among ``values`` (floats or arrays)."""
+    bad = {name: v for name, v in values.items() if not all_finite(v)}
+    if bad:
+        shown = ", ".join(f"{name} = {v!r}" if v.__class__ is not _ARRAY else f"{name} (an array)" for name, v in bad.items())
+        raise NonFiniteError(f"non-finite {what}: {shown}")

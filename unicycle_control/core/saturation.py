@@ -37,10 +37,15 @@ def tanh(x):
 
 def sinatan(x):
     """sin(arctan(x)) computed as x / hypot(1, x) (the seed paper), x held
-    within :data:`SINATAN_FLAT`: no overflow for any x, +-1 at +-inf."""
+    within :data:`SINATAN_FLAT`: no overflow for any x, +-1 at +-inf.
+
+    On arrays as x / sqrt(1 + x^2) (safe within SINATAN_FLAT; equal to
+    rounding): numpy's hypot costs 5x its sqrt (150 against 27 us for
+    10,000 values), a tenth of a batch step of 10,000 runs.
+    """
     if x.__class__ is np.ndarray:
         x = bounded(x, SINATAN_FLAT)
-        return x / np.hypot(1.0, x)
+        return x / np.sqrt(1.0 + x * x)
     x = SINATAN_FLAT if x > SINATAN_FLAT else (-SINATAN_FLAT if x < -SINATAN_FLAT else x)  # bounded(), inline: the hot path
     return x / math.hypot(1.0, x)
 

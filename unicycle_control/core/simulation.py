@@ -30,7 +30,7 @@ from .limits import LIMIT_NAMES, Limits
 from .metrics import INDEX_KEYS, performance_indexes
 from .model import PlantState, RobotParams, make_plant
 from .noise import MeasurementNoise, MeasurementNoiseBatch
-from .numeric import hypot
+from .numeric import NonFiniteError, cos_sin, hypot
 from .path import path_from_params
 from .trajectory import Trajectory
 
@@ -155,14 +155,32 @@ SERIES = ("t", "x", "y", "psi", "u", "w", "xd", "yd", "ud", "wd", "u_ref", "w_re
 
 def measure(state, noise, a_plant: float, a_ctrl: float) -> tuple:
     """What the controllers see: (xh, yh, psi, u, w) after the noise and the
-    conversions of the ROS graph (h -> B -> odom quaternion -> h again);
-    floats, or arrays of one run per element."""
+    conversions of the ROS graph (h -> B -> odom quaternion -> h again),
+    and (cos psi, sin psi) of that psi; floats, or arrays of one run per element."""
     x, y, psi_true, u, w = state
     nx, ny, nu, nw = noise
     xb, yb = base_from_h(x + nx, y + ny, psi_true, a_plant)
     psi = quaternion_to_yaw(*yaw_to_quaternion(psi_true))
-    xh, yh = h_from_base(xb, yb, psi, a_ctrl)
-    return xh, yh, psi, u + nu, w + nw
+    cs = cos_sin(psi)
+    xh, yh = h_from_base(xb, yb, psi, a_ctrl, cs)
+    return xh, yh, psi, u + nu, w + nw, cs
+
+
+class SimulationDiverged(ValueError):
+    """A run went non-finite (NaN or inf in the state, the commands or an
+    index): the message says when and where; no index of it is returned."""
+
+
+def _check_finite(series: Mapping[str, np.ndarray], what: str) -> None:
+    """Raise SimulationDiverged naming the first step and the series that are not finite."""
+    bad = {name: np.flatnonzero(~np.isfinite(values).reshape(len(values), -1).all(axis=1))
+           for name, values in series.items() if name != "t"}
+    bad = {name: rows for name, rows in bad.items() if rows.size}
+    if bad:
+        first = min(int(rows[0]) for rows in bad.values())
+        names = ", ".join(name for name, rows in bad.items() if rows[0] == first)
+        raise SimulationDiverged(f"{what} went non-finite at t = {series['t'][first]:g} s (step {first}: {names}); "
+                                 "no index of it is valid")
 
 
 def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompensator | None, noise, record) -> tuple:
@@ -187,13 +205,16 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
     state = plant.state
     for k in range(exp.steps):
         t = ns_to_seconds(step_time_ns(k, period))
-        xd, yd, vxd, vyd, _, _ = sample(t)
-        xh, yh, psi, um, wm = measure(plant.measured, draw(), a_plant, a_ctrl)
-        ud, wd = kinematic_control(kin, xd, yd, vxd, vyd, xh, yh, psi)
-        if comp is not None:
-            u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
-        else:
-            u_ref, w_ref, th = ud, wd, theta0
+        try:
+            xd, yd, vxd, vyd, _, _ = sample(t)
+            xh, yh, psi, um, wm, cs = measure(plant.measured, draw(), a_plant, a_ctrl)
+            ud, wd = kinematic_control(kin, xd, yd, vxd, vyd, xh, yh, psi, cs)
+            if comp is not None:
+                u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
+            else:
+                u_ref, w_ref, th = ud, wd, theta0
+        except NonFiniteError as exc:
+            raise SimulationDiverged(f"the run went non-finite at t = {t:g} s: {exc}") from None
         record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, hypot(xd - state[0], yd - state[1]))
         if limits_active is not None:
             bu, bw, bdu, bdw = limits_active(u_ref, w_ref, period)
@@ -203,7 +224,8 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
 
 
 def simulate(exp: Experiment) -> SimResult:
-    """Run one experiment and compute its indexes."""
+    """Run one experiment and compute its indexes; raises SimulationDiverged
+    when the run goes non-finite (never an index of NaN)."""
     plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps, exp.physics)
     noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
     comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start) if exp.case == 3 else None
@@ -219,6 +241,7 @@ def simulate(exp: Experiment) -> SimResult:
     table = np.array(rows, dtype=float).reshape(n, len(SERIES))
     series = {name: table[:, i] for i, name in enumerate(SERIES)}
     series["theta_hat"] = np.array(theta, dtype=float).reshape(n, 6)
+    _check_finite(series, "the run")
     indexes = performance_indexes(series["t"], series["d"], series["u"], series["w"], exp.period, exp.adapt_start)
     final = tuple(comp.theta_hat) if comp is not None else tuple(exp.theta_hat0)
     return SimResult(exp, series, indexes, final, _shares(on, n))
@@ -285,7 +308,9 @@ def simulate_batch(exp: Experiment, seeds=None, overrides: Mapping[str, Any] | N
     hold runs within 1e-9 relative).
 
     Returns a :class:`BatchResult`: per-run indexes, final estimates and the
-    share of steps each limit bound.
+    share of steps each limit bound. Raises SimulationDiverged when a run
+    goes non-finite (the control laws cannot, but a plant with an extreme
+    theta can).
     """
     if exp.case == 1 or exp.physics is not None:
         raise ValueError("simulate_batch runs Cases II and III on the model (the kinematic-only and physics plants are not batched)")
@@ -315,16 +340,23 @@ def simulate_batch(exp: Experiment, seeds=None, overrides: Mapping[str, Any] | N
     robot = replace(exp.robot, theta=pick("theta", exp.robot.theta, six=True))
     theta_hat0 = per_run(overrides.get("theta_hat0", exp.theta_hat0), six=True)
     initial = PlantState(*(np.full(count, float(v)) for v in exp.initial))
-    plant = make_plant(exp.model, robot, initial, exp.substeps)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # non-finite runs are reported below
+        plant = make_plant(exp.model, robot, initial, exp.substeps)
     comp = DynamicCompensator(gains("compensator", exp.compensator), theta_hat0, exp.adapt, exp.adapt_start) if exp.case == 3 else None
     if exp.noise:
         noise = MeasurementNoiseBatch(seeds, exp.noise_std_xy, exp.noise_std_uw)
     else:
         noise = MeasurementNoise(enabled=False)
     indexes = _BlockIndexes(exp, count)
-    on = closed_loop(exp, plant, gains("kinematic", exp.kinematic), comp, noise, indexes.record)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # non-finite runs are reported below
+        on = closed_loop(exp, plant, gains("kinematic", exp.kinematic), comp, noise, indexes.record)
     final = np.array(comp.theta_hat if comp is not None else theta_hat0).T.copy()
-    return BatchResult(indexes.totals(), final, _shares(on, exp.steps))
+    totals = indexes.totals()
+    bad = np.flatnonzero(~np.all([np.isfinite(v) for v in totals.values()], axis=0))
+    if bad.size:
+        raise SimulationDiverged(f"{bad.size} of {count} runs went non-finite (runs {bad[:10].tolist()}"
+                                 f"{', ...' if bad.size > 10 else ''}); no index of them is valid")
+    return BatchResult(totals, final, _shares(on, exp.steps))
 
 
 class _BlockIndexes:

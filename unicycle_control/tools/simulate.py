@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..core.simulation import simulate
+from ..core.simulation import SimulationDiverged, simulate
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 
@@ -24,7 +24,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _, exp = load_experiment(parser, args)
-    result = simulate(exp)
+    try:
+        result = simulate(exp)
+    except SimulationDiverged as exc:
+        fail(parser.prog, str(exc))
     summary = result.summary()
     if args.out:
         from ..analysis.plots import write_outputs
