@@ -71,6 +71,7 @@ class FakeBase:
         self.odom_mode = "valid"
         self.ref_mode = "valid"
         self.best_effort = False
+        self.odom_sent = 0
         self._ticker = Ticker(period, self._tick)
 
     def _tick(self) -> None:
@@ -82,6 +83,7 @@ class FakeBase:
             elif self.odom_mode == "quaternion":
                 msg.pose.pose.orientation.w = 2.0
             (self.odom_pub_be if self.best_effort else self.odom_pub).publish(msg)
+            self.odom_sent += 1
         if self.ref_mode != "paused":
             ref = REF if self.ref_mode == "valid" else REF._replace(xd=math.inf)
             self.ref_pub.publish(reference_to_msg(now, "odom", 0.0, ref))
@@ -390,20 +392,32 @@ def test_valid_parameter_change_takes_effect_on_the_next_step(tracking, base, pr
         set_params(probe, client, kx=0.1)
 
 
-def test_the_loop_reports_its_timing_in_the_log_and_on_diagnostics(tracking, probe):
-    from diagnostic_msgs.msg import DiagnosticArray
+def test_the_loop_reports_its_timing_in_the_log_and_on_diagnostics(tracking, base, probe):
+    """The report's figures agree with what the fake base sent (odometry at
+    20 Hz, each message one step at period 0.05 s), with each other, and with
+    the log line of the same report."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     diag = probe.record(DiagnosticArray, "/diagnostics", RELIABLE)
+    t0 = time.monotonic()
+    sent0 = base.odom_sent
 
     def ours():
-        return [s for m in diag.since(0.0) for s in m.status if "kinematic_controller" in s.name]
+        return [{**{kv.key: kv.value for kv in s.values}, "_level": s.level, "_message": s.message}
+                for m in diag.since(t0) for s in m.status if "kinematic_controller" in s.name]
 
-    wait_for(lambda: any(int({kv.key: kv.value for kv in s.values}["steps"]) > 0 for s in ours()), WAIT,
-             "a loop report with steps")
-    values = {kv.key: kv.value for kv in ours()[-1].values}
-    for key in ("rate_hz", "period_mean_ms", "compute_p50_ms", "compute_p99_ms", "compute_max_ms", "limited_steps"):
-        assert key in values
-    assert "loop:" in tracking.text() and "compute p50" in tracking.text()
+    # The second report after t0 covers a whole window of tracking.
+    wait_for(lambda: len(ours()) >= 2, WAIT, "two loop reports on /diagnostics")
+    report = ours()[1]
+    steps, rate = int(report["steps"]), float(report["rate_hz"])
+    assert 0 < steps <= base.odom_sent - sent0, "each step is one odometry message the base sent"
+    assert steps / rate == pytest.approx(1.0, rel=0.5), "rate = steps over the report window (report_period 1 s)"
+    assert 1000.0 / float(report["period_mean_ms"]) == pytest.approx(1.0 / PERIOD, rel=0.5), "steps at the odometry's 20 Hz"
+    assert float(report["period_mean_ms"]) <= float(report["period_max_ms"])
+    assert float(report["compute_p50_ms"]) <= float(report["compute_p99_ms"]) <= float(report["compute_max_ms"])
+    assert int(report["limited_steps"]) == 0  # the law's command is well inside BIG_LIMITS
+    assert (report["_level"], report["_message"]) == (DiagnosticStatus.OK, "tracking")
+    assert f"loop: {steps} steps ({rate:.1f} Hz)" in tracking.text()
 
 
 def test_remappings_alone_drive_a_base_in_real_time(probe, tmp_path):

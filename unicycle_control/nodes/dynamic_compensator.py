@@ -69,11 +69,12 @@ def check_finite_law(gains: CompensatorGains, theta_hat0, period: float) -> None
     for inputs in PROBE_INPUTS:
         comp = DynamicCompensator(gains, tuple(theta_hat0), True, 0.0)
         outs = [comp.step(k * period, *inputs) for k in range(2)]
-        values = [v for out in outs for v in (out.u_ref, out.w_ref)] + list(comp.theta_hat)
-        if not finite(*values):
-            raise P.ParamError(
-                f"ku={gains.ku:g}, kw={gains.kw:g}, lu={gains.lu:g}, lw={gains.lw:g}, gamma={list(gains.gamma)}: "
-                f"eq. 10/11/13 give non-finite values at (ud, wd, u, w) = {inputs} (k/l beyond the float range?); refused")
+        where = (f"ku={gains.ku:g}, kw={gains.kw:g}, lu={gains.lu:g}, lw={gains.lw:g}, gamma={list(gains.gamma)}, "
+                 f"gamma_sigma={list(gains.gamma_sigma)}: at (ud, wd, u, w) = {inputs}")
+        if not finite(*(v for out in outs for v in (out.u_ref, out.w_ref))):
+            raise P.ParamError(f"{where} eq. 10/11 gives a non-finite command (k/l beyond the float range?); refused")
+        if not finite(*comp.theta_hat):
+            raise P.ParamError(f"{where} one step of eq. 13 gives a non-finite estimate (gamma too large?); refused")
 
 
 def theta_msg(theta) -> Float64MultiArray:
@@ -89,8 +90,9 @@ class DynamicCompensatorNode(ParameterizedNode):
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
                            "cmd_vel_desired_qos_reliability", "report_period", "thread_priority"})
 
-    def __init__(self) -> None:
-        super().__init__("dynamic_compensator")
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
+        super().__init__("dynamic_compensator", **kwargs)
         p = self.p
         if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")

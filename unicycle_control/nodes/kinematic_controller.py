@@ -87,8 +87,9 @@ class KinematicController(ParameterizedNode):
     READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "trigger", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth", "report_period", "thread_priority"})
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
+        super().__init__(**kwargs)
         self.gains = gains_from(self.p)
         self.mode = LockstepTracking(self) if self.p["lockstep"] else RealtimeTracking(self)
         stamped = self.p["enable_stamped_cmd_vel"]

@@ -1,0 +1,123 @@
+"""Parameter validation of the controllers (nodes/common.py's
+ParameterizedNode and each node's check_parameters), in process as rclpy's
+own tests do it: each node in its own Context, set_parameters called
+directly, no spinning, no mocks. A refused value comes back with
+successful=False and a reason, and the old value is kept (in the node's
+parameter and in what it computes with)."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="the node tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+from rclpy.parameter import Parameter  # noqa: E402
+
+from unicycle_control import params as P  # noqa: E402
+from unicycle_control.nodes.common import ConfigError  # noqa: E402
+from unicycle_control.nodes.dynamic_compensator import DynamicCompensatorNode  # noqa: E402
+from unicycle_control.nodes.kinematic_controller import KinematicController  # noqa: E402
+
+NODES = {"kinematic_controller": KinematicController, "dynamic_compensator": DynamicCompensatorNode}
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def make(context):
+    made = []
+
+    def factory(name: str, **overrides):
+        node = NODES[name](context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        made.append(node)
+        return node
+
+    yield factory
+    for node in made:
+        node.destroy_node()
+
+
+def value(node, name: str):
+    v = node.get_parameter(name).value
+    return list(v) if not isinstance(v, (str, bytes, bool, int, float)) else v
+
+
+REFUSED = [
+    # node, parameter, value, a word of the reason
+    ("kinematic_controller", "a", 0.0, "'a' must be > 0.0"),
+    ("kinematic_controller", "kx", -0.1, "out of range Min: 0.0, Max: 100.0"),
+    ("kinematic_controller", "kx", math.nan, "kx"),
+    ("kinematic_controller", "w_max", math.inf, "w_max"),
+    ("kinematic_controller", "saturation", "cubic", "must be one of tanh, sinatan"),
+    ("kinematic_controller", "kx", "fast", "Wrong parameter type"),
+    ("kinematic_controller", "lockstep", True, "read-only"),
+    ("kinematic_controller", "trigger", "timer", "read-only"),
+    ("kinematic_controller", "odom_timeout", 0.0, "'odom_timeout' must be > 0.0"),
+    ("dynamic_compensator", "ku", 0.0, "'ku' must be > 0.0"),
+    ("dynamic_compensator", "gamma", [1.0, 1.0, -1.0, 1.0, 1.0, 1.0], "'gamma' entries must be > 0.0"),
+    ("dynamic_compensator", "gamma_sigma", [0.0] * 5, "must hold 6 numbers, got 5"),
+    ("dynamic_compensator", "gamma", [1e308] * 6, "non-finite estimate"),
+    ("dynamic_compensator", "theta_hat0", [1.0] * 6, "read-only"),
+    ("dynamic_compensator", "du_max", -2.0, "out of range"),
+]
+
+
+@pytest.mark.parametrize("node_name, name, bad, reason", REFUSED, ids=[f"{n}.{p}={v!r}" for n, p, v, _ in REFUSED])
+def test_an_invalid_value_is_refused_with_the_reason_and_the_old_value_kept(make, node_name, name, bad, reason):
+    node = make(node_name)
+    before = value(node, name)
+    (result,) = node.set_parameters([Parameter(name, value=bad)])
+    assert result.successful is False
+    assert reason in result.reason, result.reason
+    assert value(node, name) == before
+    assert node.p[name] == before
+
+
+def test_a_valid_gain_is_applied_to_the_law_and_a_refused_one_leaves_it(make):
+    node = make("kinematic_controller")
+    (ok,) = node.set_parameters([Parameter("kx", value=0.3)])
+    assert ok.successful and node.gains.kx == 0.3
+    (bad,) = node.set_parameters([Parameter("ky", value=-1.0)])
+    assert not bad.successful and node.gains.ky == 0.1
+
+
+def test_a_lowered_limit_reaches_the_output_stage(make):
+    node = make("kinematic_controller")
+    (ok,) = node.set_parameters([Parameter("u_max", value=0.2)])
+    assert ok.successful and node.mode.loop.output.limits.u_max == 0.2
+
+
+def test_a_batch_is_refused_whole_when_one_value_is_invalid(make):
+    node = make("dynamic_compensator")
+    result = node.set_parameters_atomically([Parameter("ku", value=2.0), Parameter("lw", value=0.0)])
+    assert not result.successful and "'lw' must be > 0.0" in result.reason
+    assert (value(node, "ku"), node.comp.gains.ku) == (4.0, 4.0)
+
+
+def test_gains_with_which_the_compensator_cannot_be_finite_are_refused_at_start_up(make):
+    with pytest.raises(ConfigError, match="non-finite estimate"):
+        make("dynamic_compensator", gamma=[1e308] * 6)
+
+
+def test_an_invalid_start_value_names_the_parameter(make):
+    with pytest.raises(ConfigError, match="'a' must be > 0.0"):
+        make("kinematic_controller", a=0.0)
+
+
+@pytest.mark.parametrize("node_name", NODES)
+def test_every_parameter_is_declared_with_its_table_default_and_descriptor(make, node_name):
+    node = make(node_name)
+    for spec in P.NODE_PARAMS[node_name]:
+        assert value(node, spec.name) == spec.default, spec.name
+        desc = node.describe_parameter(spec.name)
+        assert desc.description.startswith(spec.description), spec.name
+        if spec.type_name == "double" and spec.min is not None and spec.max is not None:
+            (rng,) = desc.floating_point_range
+            assert (rng.from_value, rng.to_value) == (spec.min, spec.max), spec.name
