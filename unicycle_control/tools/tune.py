@@ -18,7 +18,8 @@ the same runs (CMA-ES: infeasible candidates score worse than the published
 gains, by the excess; TPE: Optuna's constraints).
 
 Output: ``--out`` (a ROS 2 parameters file for every node, loadable by
-``unicycle-sim --params`` and the nodes), beside it ``<stem>.md`` (tables)
+``unicycle-sim --params`` and the nodes: the parameters of the options with
+the tuned gains, the time mode and the noise as the options leave them), beside it ``<stem>.md`` (tables)
 and ``<stem>_convergence.png``; and the indexes of the tuned and published
 gains on held-out seeds (``--holdout``; the nominal robot, as in the paper).
 """
@@ -168,8 +169,13 @@ class TuneResult:
 def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout: Sequence[int],
          objective: dict[str, float], spread: float = 0.3, sampler: str = "cmaes", sampler_seed: int = 0,
          tune_gamma: bool = False, scheduler: str | None = None, workers: int | None = None,
-         log=None) -> TuneResult:
-    """The search of the module docstring; ``log(text)`` gets one line per generation."""
+         log=None, client=None) -> TuneResult:
+    """The search of the module docstring, on ``client`` or a cluster of its
+    own; ``log(text)`` gets one line per generation."""
+    if client is None:
+        with open_client(scheduler, workers=workers) as own:
+            return tune(case, base, trials=trials, seeds=seeds, holdout=holdout, objective=objective, spread=spread,
+                        sampler=sampler, sampler_seed=sampler_seed, tune_gamma=tune_gamma, log=log, client=own)
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -178,53 +184,44 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
     published = published_gains(base, space)
     distributions = {k: optuna.distributions.FloatDistribution(lo, hi, log=True) for k, (lo, hi) in space.items()}
     thetas = training_thetas(base["robot_sim"]["theta"], seeds, spread) if spread > 0.0 else None
-    with open_client(scheduler, workers=workers) as client:
-        nworkers = max(1, len(client.scheduler_info()["workers"]))
-        reference = evaluate(client, case, [base], seeds, thetas, nworkers).mean[0]
-        limit = {k: v for k, v in reference.items() if k.startswith(LIMITS_KEY)}
-        objective_published = score(reference, objective)
-        if sampler == "cmaes":
-            popsize = 4 + int(3 * math.log(len(space)))
-            opt_sampler = optuna.samplers.CmaEsSampler(seed=sampler_seed, popsize=popsize)
-        else:
-            popsize = 2 * nworkers * 4
-            opt_sampler = optuna.samplers.TPESampler(seed=sampler_seed, multivariate=True,
-                                                     constraints_func=lambda t: t.user_attrs["constraint"])
-        study = optuna.create_study(direction="minimize", sampler=opt_sampler)
-        study.enqueue_trial(published)  # the first trial: the published gains (CMA-ES' start-up trial)
-        history: list[dict[str, Any]] = []
-        while len(history) < trials:
-            batch = [study.ask(distributions) for _ in range(min(popsize, trials - len(history)))]
-            gains = [dict(t.params) for t in batch]
-            result = evaluate(client, case, [apply_gains(base, g) for g in gains], seeds, thetas, nworkers)
-            for trial, g, mean in zip(batch, gains, result.mean):
-                value, excess = score(mean, objective), violation(mean, limit)
-                trial.set_user_attr("constraint", [excess])
-                penalised = value if excess == 0.0 or sampler != "cmaes" else max(value, objective_published) * (1.0 + 100.0 * excess)
-                study.tell(trial, penalised)
-                history.append({"trial": trial.number, "gains": g, "objective": value, "violation": excess,
-                                "feasible": excess == 0.0})
-            if log:
-                feasible = [h["objective"] for h in history if h["feasible"]]
-                log(f"trial {len(history)}/{trials}: best feasible {min(feasible) if feasible else math.nan:.4f} "
-                    f"(published {objective_published:.4f}), {time.perf_counter() - start:.1f} s")
-        feasible = [h for h in history if h["feasible"]]
-        best = min(feasible, key=lambda h: h["objective"])["gains"] if feasible else dict(published)
-        if not feasible or min(h["objective"] for h in feasible) >= objective_published:
-            best = dict(published)  # nothing beat the published gains within the limits
-        nominal = evaluate(client, case, [apply_gains(base, best), base], holdout, None, nworkers).per_run
-        held_thetas = training_thetas(base["robot_sim"]["theta"], holdout, spread) if spread > 0.0 else None
-        robust = evaluate(client, case, [apply_gains(base, best), base], holdout, held_thetas, nworkers).per_run
+    nworkers = max(1, len(client.scheduler_info()["workers"]))
+    reference = evaluate(client, case, [base], seeds, thetas, nworkers).mean[0]
+    limit = {k: v for k, v in reference.items() if k.startswith(LIMITS_KEY)}
+    objective_published = score(reference, objective)
+    if sampler == "cmaes":
+        popsize = 4 + int(3 * math.log(len(space)))
+        opt_sampler = optuna.samplers.CmaEsSampler(seed=sampler_seed, popsize=popsize)
+    else:
+        popsize = 2 * nworkers * 4
+        opt_sampler = optuna.samplers.TPESampler(seed=sampler_seed, multivariate=True,
+                                                 constraints_func=lambda t: t.user_attrs["constraint"])
+    study = optuna.create_study(direction="minimize", sampler=opt_sampler)
+    study.enqueue_trial(published)  # the first trial: the published gains (CMA-ES' start-up trial)
+    history: list[dict[str, Any]] = []
+    while len(history) < trials:
+        batch = [study.ask(distributions) for _ in range(min(popsize, trials - len(history)))]
+        gains = [dict(t.params) for t in batch]
+        result = evaluate(client, case, [apply_gains(base, g) for g in gains], seeds, thetas, nworkers)
+        for trial, g, mean in zip(batch, gains, result.mean):
+            value, excess = score(mean, objective), violation(mean, limit)
+            trial.set_user_attr("constraint", [excess])
+            penalised = value if excess == 0.0 or sampler != "cmaes" else max(value, objective_published) * (1.0 + 100.0 * excess)
+            study.tell(trial, penalised)
+            history.append({"trial": trial.number, "gains": g, "objective": value, "violation": excess,
+                            "feasible": excess == 0.0})
+        if log:
+            feasible = [h["objective"] for h in history if h["feasible"]]
+            log(f"trial {len(history)}/{trials}: best feasible {min(feasible) if feasible else math.nan:.4f} "
+                f"(published {objective_published:.4f}), {time.perf_counter() - start:.1f} s")
+    feasible = [h for h in history if h["feasible"]]
+    best = min(feasible, key=lambda h: h["objective"])["gains"] if feasible else dict(published)
+    if not feasible or min(h["objective"] for h in feasible) >= objective_published:
+        best = dict(published)  # nothing beat the published gains within the limits
+    nominal = evaluate(client, case, [apply_gains(base, best), base], holdout, None, nworkers).per_run
+    held_thetas = training_thetas(base["robot_sim"]["theta"], holdout, spread) if spread > 0.0 else None
+    robust = evaluate(client, case, [apply_gains(base, best), base], holdout, held_thetas, nworkers).per_run
     return TuneResult(best, published, history, objective_published, limit, nominal[0], nominal[1], list(holdout),
                       robust[0], robust[1], time.perf_counter() - start, nworkers)
-
-
-def tuned_params(base: Params, best: dict[str, float]) -> Params:
-    """The parameters file's content: every node, the tuned gains, use_sim_time as config/ has it (lockstep)."""
-    params = apply_gains(base, best)
-    for values in params.values():
-        values["use_sim_time"] = True
-    return params
 
 
 def render_report(result: TuneResult, *, case: int, objective: str, seeds: Sequence[int], spread: float,
@@ -316,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        file_base = experiment_params(args)  # what the parameters file is written over
         if args.noise is None:
             args.noise = True  # averaged over noise seeds unless --no-noise
         base = experiment_params(args)
@@ -351,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
               f"tuned {iae_t:.4f} m s, published {iae_p:.4f} m s.\nUse with: unicycle-sim --case {args.case} --params {out.name}")
     png = out.with_name(out.stem + "_convergence.png")
     try:
-        out.write_text(P.render_params_yaml(tuned_params(base, result.best), header=header))
+        out.write_text(P.render_params_yaml(apply_gains(file_base, result.best), header=header))
         plot_convergence(result, png, args.objective)
         out.with_suffix(".md").write_text(render_report(result, case=args.case, objective=args.objective, seeds=seeds,
                                                         spread=args.spread, png_name=png.name))

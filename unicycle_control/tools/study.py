@@ -1,0 +1,338 @@
+"""``docs/saturation_study.md``: where, if anywhere, sin(arctan) beats tanh.
+
+    python -m unicycle_control.tools.study [--out docs] [--workers N] [--scheduler ADDR]
+
+The seed paper's headline claim is that S(x) = sin(arctan(x)) tracks better
+than tanh (reference [16]). With the published gains the two differ by
+< 1 % (docs/results.md): at k/l = 1 they agree up to x^3/6. This study asks
+the question over the gain space, with measurement noise (the same noise
+seeds for both saturations, so each difference is paired):
+
+* Cases I and II: the IAE ratio sin(arctan)/tanh over a grid of (k, l) of
+  eq. 7 (kx = ky = k, lx = ly = l); the compensator (Case III) over a grid of
+  (ku, lu) of T() (kw = ku, lw = lu), the kinematic gains the published ones.
+* each saturation at its own tuned gains (``unicycle-tune``'s search, the
+  same budget for both), compared on held-out seeds.
+
+Every run goes through ``unicycle-sweep``'s batches on Dask. The markdown
+and heat maps (``OUT/figures/study/``) are written from the numbers; a test
+recomputes a few cells and the tuned comparison and holds them equal to the
+doc (the whole study takes minutes, too long for CI).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import params as P
+from .batch import RESULT_KEYS
+from .cluster import open_client
+from .options import apply_case
+from .plan import Params, Run
+from .sweep import sweep
+from .tune import apply_gains, tune
+
+SATURATIONS = ("sinatan", "tanh")
+PRACTICAL = 0.01  # a difference below 1 % of the IAE is reported as no practical difference
+ROMAN = {1: "I", 2: "II", 3: "III"}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything the study's numbers depend on (its checksum is in the doc)."""
+
+    duration: float = 200.0  # [s]
+    seeds: tuple[int, ...] = tuple(range(10))  # noise seeds of every grid cell
+    k_grid: tuple[float, ...] = tuple(float(v) for v in np.geomspace(0.05, 3.2, 7))  # [1/s] eq. 7
+    l_grid: tuple[float, ...] = tuple(float(v) for v in np.geomspace(0.025, 1.6, 7))  # [m/s]
+    ku_grid: tuple[float, ...] = tuple(float(v) for v in np.geomspace(0.5, 32.0, 7))  # [1/s] T()
+    lu_grid: tuple[float, ...] = tuple(float(v) for v in np.geomspace(0.125, 8.0, 7))  # [m/s^2]
+    tune_trials: int = 120
+    tune_seeds: tuple[int, ...] = tuple(range(10))
+    tune_spread: float = 0.0  # the nominal robot: the saturation question, not robustness
+    holdout: tuple[int, ...] = tuple(range(10000, 10020))
+
+    def checksum(self) -> str:
+        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def base_params(case: int, saturation: str, duration: float) -> Params:
+    """The facts-sheet parameters of ``case`` with noise and ``saturation`` in eq. 7 and T()."""
+    return apply_case(P.all_defaults(), case, saturation=saturation, noise=True, duration=duration)
+
+
+def cell_params(case: int, saturation: str, duration: float, gains: tuple[float, float]) -> Params:
+    """One grid cell: (k, l) of eq. 7 for Cases I, II; (ku, lu) of T() for Case III."""
+    params = base_params(case, saturation, duration)
+    a, b = gains
+    if case == 3:
+        params["dynamic_compensator"].update(ku=a, kw=a, lu=b, lw=b)
+    else:
+        params["kinematic_controller"].update(kx=a, ky=a, lx=b, ly=b)
+    return params
+
+
+@dataclass
+class Grid:
+    """IAE of every seed in every cell, per saturation: iae[sat] has shape (len(a), len(b), seeds)."""
+
+    case: int
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    iae: dict[str, np.ndarray]
+
+    def ratio(self) -> np.ndarray:
+        return self.iae["sinatan"].mean(axis=2) / self.iae["tanh"].mean(axis=2)
+
+    def significant(self) -> np.ndarray:
+        """Cells where the paired difference (sinatan - tanh) is more than 2 standard errors from 0."""
+        diff = self.iae["sinatan"] - self.iae["tanh"]
+        se = diff.std(axis=2, ddof=1) / math.sqrt(diff.shape[2])
+        return np.abs(diff.mean(axis=2)) > 2.0 * np.maximum(se, 1e-12)
+
+
+def grid_runs(case: int, settings: Settings, cells: Sequence[tuple[float, float]]) -> list[Run]:
+    """Runs of ``cells`` for both saturations: saturation, cell, seed."""
+    runs = []
+    for s, sat in enumerate(SATURATIONS):
+        for c, gains in enumerate(cells):
+            params = cell_params(case, sat, settings.duration, gains)
+            runs.extend(Run(params, seed, (), s * len(cells) + c) for seed in settings.seeds)
+    return runs
+
+
+def run_cells(client, case: int, settings: Settings, cells: Sequence[tuple[float, float]]) -> dict[str, np.ndarray]:
+    """IAE (len(cells), seeds) per saturation."""
+    result = sweep(case, grid_runs(case, settings, cells), client=client, batch_size=max(1, 2000), progress=False)
+    iae = result.results["iae"].reshape(len(SATURATIONS), len(cells), len(settings.seeds))
+    return {sat: iae[s] for s, sat in enumerate(SATURATIONS)}
+
+
+def run_grid(client, case: int, settings: Settings) -> Grid:
+    a, b = (settings.ku_grid, settings.lu_grid) if case == 3 else (settings.k_grid, settings.l_grid)
+    cells = [(x, y) for x in a for y in b]
+    iae = run_cells(client, case, settings, cells)
+    return Grid(case, a, b, {sat: v.reshape(len(a), len(b), -1) for sat, v in iae.items()})
+
+
+@dataclass
+class Tuned:
+    """Each saturation at its own tuned gains, on the held-out seeds."""
+
+    case: int
+    gains: dict[str, dict[str, float]]  # saturation -> gains
+    iae: dict[str, np.ndarray]  # saturation -> held-out IAE per seed (its own gains)
+    iae_published: dict[str, np.ndarray]  # saturation -> held-out IAE at the published gains
+
+
+def run_tuned(client, case: int, settings: Settings, log=None) -> Tuned:
+    """Tune each saturation's gains (the same search and budget), then evaluate
+    both, and the published gains, on the held-out seeds (:func:`evaluate_tuned`,
+    as the doc's test does)."""
+    gains = {}
+    for sat in SATURATIONS:
+        base = base_params(case, sat, settings.duration)
+        gains[sat] = tune(case, base, trials=settings.tune_trials, seeds=settings.tune_seeds, holdout=settings.holdout,
+                          objective={"iae": 1.0}, spread=settings.tune_spread, client=client, log=log).best
+    return Tuned(case, gains, evaluate_tuned(client, case, settings, gains),
+                 evaluate_tuned(client, case, settings, {sat: {} for sat in SATURATIONS}))
+
+
+def evaluate_tuned(client, case: int, settings: Settings, gains: dict[str, dict[str, float]]) -> dict[str, np.ndarray]:
+    """Held-out IAE of each saturation at the given gains (the doc's check)."""
+    runs = []
+    for s, sat in enumerate(SATURATIONS):
+        params = apply_gains(base_params(case, sat, settings.duration), gains[sat])
+        runs.extend(Run(params, seed, (), s) for seed in settings.holdout)
+    iae = sweep(case, runs, client=client, progress=False).results["iae"].reshape(len(SATURATIONS), -1)
+    return {sat: iae[s] for s, sat in enumerate(SATURATIONS)}
+
+
+def plot_grid(grid: Grid, path: Path) -> None:
+    """Two heat maps: the ratio sin(arctan)/tanh (blue: sin(arctan) better) and tanh's IAE."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm, TwoSlopeNorm
+
+    ratio, sig = grid.ratio(), grid.significant()
+    names = ("ku = kw [1/s]", "lu = lw [m/s^2]") if grid.case == 3 else ("k = kx = ky [1/s]", "l = lx = ly [m/s]")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    span = max(abs(ratio.max() - 1.0), abs(1.0 - ratio.min()), 1e-3)
+    im = axes[0].imshow(ratio.T, origin="lower", cmap="RdBu_r", norm=TwoSlopeNorm(1.0, 1.0 - span, 1.0 + span))
+    for i in range(len(grid.a)):
+        for j in range(len(grid.b)):
+            text = f"{(ratio[i, j] - 1.0) * 100:+.1f}%" + ("" if sig[i, j] else "\n(n.s.)")
+            axes[0].text(i, j, text, ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=axes[0], label="IAE sin(arctan) / IAE tanh")
+    axes[0].set_title(f"Case {ROMAN[grid.case]}: IAE ratio (blue: sin(arctan) better)")
+    tanh_iae = grid.iae["tanh"].mean(axis=2)
+    im2 = axes[1].imshow(tanh_iae.T, origin="lower", cmap="viridis", norm=LogNorm())
+    for i in range(len(grid.a)):
+        for j in range(len(grid.b)):
+            axes[1].text(i, j, f"{tanh_iae[i, j]:.3g}", ha="center", va="center", fontsize=7, color="white")
+    fig.colorbar(im2, ax=axes[1], label="IAE tanh [m s]")
+    axes[1].set_title(f"Case {ROMAN[grid.case]}: IAE with tanh (mean of {grid.iae['tanh'].shape[2]} seeds)")
+    for ax in axes:
+        ax.set_xticks(range(len(grid.a)), [f"{v:.3g}" for v in grid.a])
+        ax.set_yticks(range(len(grid.b)), [f"{v:.3g}" for v in grid.b])
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def cell_line(grid: Grid, i: int, j: int) -> str:
+    """A table row of one cell (the test recomputes some of these rows)."""
+    s, t = grid.iae["sinatan"][i, j], grid.iae["tanh"][i, j]
+    diff = s - t
+    se = diff.std(ddof=1) / math.sqrt(len(diff))
+    return (f"| {ROMAN[grid.case]} | {grid.a[i]:.4g} | {grid.b[j]:.4g} | {t.mean():.4f} | {s.mean():.4f} | "
+            f"{(s.mean() / t.mean() - 1.0) * 100:+.2f} % | {diff.mean():+.4f} +- {se:.4f} |")
+
+
+def classify(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """(win, loss) masks: sin(arctan) significantly better (worse) by more than PRACTICAL."""
+    ratio, sig = grid.ratio(), grid.significant()
+    return sig & (ratio < 1.0 - PRACTICAL), sig & (ratio > 1.0 + PRACTICAL)
+
+
+def verdict(grid: Grid) -> str:
+    """Where sin(arctan) wins, by how much, and how good those cells are."""
+    ratio = grid.ratio()
+    win, loss = classify(grid)
+    tanh_iae = grid.iae["tanh"].mean(axis=2)
+    best = float(np.minimum(tanh_iae, grid.iae["sinatan"].mean(axis=2)).min())
+    a, b = ("ku", "lu") if grid.case == 3 else ("k", "l")
+    text = (f"sin(arctan) is better by more than {PRACTICAL:.0%} (and by more than 2 standard errors) in "
+            f"{int(win.sum())} of {ratio.size} cells, worse by more than {PRACTICAL:.0%} in {int(loss.sum())}, "
+            f"within {PRACTICAL:.0%} or indistinguishable in {ratio.size - int(win.sum()) - int(loss.sum())}.")
+    if win.any():
+        i, j = np.unravel_index(np.where(win, ratio, np.inf).argmin(), ratio.shape)
+        good = win & (tanh_iae <= 2.0 * best)
+        text += (f" Its largest win: {(1 - ratio[i, j]) * 100:.1f} % lower IAE at {a} = {grid.a[i]:.3g}, "
+                 f"{b} = {grid.b[j]:.3g} (IAE {tanh_iae[i, j]:.3g} m s with tanh; the grid's best cell: {best:.3g} m s).")
+        if good.any():
+            text += (f" Among the cells within 2x of the grid's best IAE, {int(good.sum())} are wins, the largest "
+                     f"{(1 - ratio[good].min()) * 100:.1f} %.")
+        else:
+            text += " None of its wins is in a cell within 2x of the grid's best IAE."
+    if loss.any():
+        i, j = np.unravel_index(np.where(loss, ratio, -np.inf).argmax(), ratio.shape)
+        text += f" Its largest loss: {(ratio[i, j] - 1) * 100:.1f} % higher IAE at {a} = {grid.a[i]:.3g}, {b} = {grid.b[j]:.3g}."
+    return text
+
+
+def render(settings: Settings, grids: Sequence[Grid], tuned: Sequence[Tuned]) -> str:
+    lines = [
+        "# Saturation study: where, if anywhere, does sin(arctan) beat tanh?",
+        "",
+        "Generated by `python -m unicycle_control.tools.study --out docs` (a test recomputes some cells",
+        f"and the tuned comparison and holds them equal to this page). Settings checksum `{settings.checksum()}`.",
+        "",
+        f"Setup: the facts-sheet experiment of each case (docs/results.md), {settings.duration:g} s, measurement noise,",
+        f"{len(settings.seeds)} noise seeds per cell, the same seeds for both saturations (paired differences:",
+        "a cell is *significant* when the mean difference is more than 2 standard errors from 0).",
+        "Cases I and II vary the kinematic controller (eq. 7) with kx = ky = k and lx = ly = l; Case III",
+        "varies the compensator T() with ku = kw and lu = lw, the kinematic gains the published 0.1.",
+        "",
+        "Why the answer is expected to be small: both saturations have slope 1 at 0, and",
+        "sin(arctan(x)) = x / sqrt(1 + x^2) = x - x^3/2 + ... against tanh(x) = x - x^3/3 + ...: for the",
+        "same (k, l), sin(arctan) gives a smaller correction to every error, approaching l more slowly",
+        "(at k e / l = 1 it gives 0.707 l, tanh 0.762 l). They part only where k e / l is of order 1 or more.",
+        "",
+    ]
+    for grid in grids:
+        lines += [f"## Case {ROMAN[grid.case]}", "", f"Case {ROMAN[grid.case]}: {verdict(grid)}", "",
+                  f"![Case {ROMAN[grid.case]}](figures/study/case{grid.case}_ratio.png)", ""]
+    lines += [
+        "## Each saturation at its own tuned gains",
+        "",
+        f"`unicycle-tune`'s search (CMA-ES, {settings.tune_trials} trials each, objective mean IAE over noise seeds "
+        f"{settings.tune_seeds[0]}..{settings.tune_seeds[-1]}, the nominal robot, constraint: no limit binds on more",
+        "steps than with the published gains), then both compared on held-out seeds "
+        f"{settings.holdout[0]}..{settings.holdout[-1]}:",
+        "",
+        "| case | IAE tanh, own tuned gains | IAE sin(arctan), own tuned gains | sin(arctan) vs tanh | paired difference [m s] | published gains: tanh, sin(arctan) |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [tuned_line(t) for t in tuned]
+    lines += ["", "Tuned gains (the test re-evaluates them on the held-out seeds):", "",
+              "| case | saturation | gains |", "|---|---|---|"]
+    for t in tuned:
+        for sat in SATURATIONS:
+            lines.append(f"| {ROMAN[t.case]} | {sat} | `{json.dumps(t.gains[sat])}` |")
+    lines += ["", "## The answer", "", *answer(grids, tuned), "", "## Every cell", "",
+              "| case | k or ku | l or lu | IAE tanh | IAE sin(arctan) | ratio - 1 | paired difference [m s] |",
+              "|---|---|---|---|---|---|---|"]
+    for grid in grids:
+        lines += [cell_line(grid, i, j) for i in range(len(grid.a)) for j in range(len(grid.b))]
+    return "\n".join(lines) + "\n"
+
+
+def tuned_line(t: Tuned) -> str:
+    """A row of the tuned comparison (the test recomputes these rows)."""
+    s, h = t.iae["sinatan"], t.iae["tanh"]
+    diff = s - h
+    return (f"| {ROMAN[t.case]} | {h.mean():.4f} +- {h.std():.4f} | {s.mean():.4f} +- {s.std():.4f} | "
+            f"{(s.mean() / h.mean() - 1) * 100:+.2f} % | {diff.mean():+.4f} +- {diff.std(ddof=1) / math.sqrt(len(diff)):.4f} | "
+            f"{t.iae_published['tanh'].mean():.4f}, {t.iae_published['sinatan'].mean():.4f} |")
+
+
+def answer(grids: Sequence[Grid], tuned: Sequence[Tuned]) -> list[str]:
+    """The conclusion, from the numbers."""
+    out = []
+    for t in tuned:
+        s, h = t.iae["sinatan"].mean(), t.iae["tanh"].mean()
+        better = "sin(arctan)" if s < h else "tanh"
+        out.append(f"* Case {ROMAN[t.case]}, each at its own tuned gains: {better} is better by "
+                   f"{abs(s / h - 1) * 100:.2f} % (IAE {h:.4f} tanh, {s:.4f} sin(arctan) m s).")
+    for g in grids:
+        ratio, (win, _) = g.ratio(), classify(g)
+        out.append(f"* Case {ROMAN[g.case]} grid: sin(arctan) better by more than {PRACTICAL:.0%} in {int(win.sum())} "
+                   f"of {ratio.size} cells" + (f", at most {(1 - ratio[win].min()) * 100:.1f} %." if win.any() else "."))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m unicycle_control.tools.study", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="docs", help="directory of saturation_study.md (figures under figures/study/)")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    parser.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a local cluster)")
+    args = parser.parse_args(argv)
+    settings = Settings()
+    out = Path(args.out)
+    (out / "figures" / "study").mkdir(parents=True, exist_ok=True)
+
+    def log(text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
+
+    with open_client(args.scheduler, workers=args.workers) as client:
+        grids = []
+        for case in (1, 2, 3):
+            log(f"grid, Case {ROMAN[case]} ...")
+            grids.append(run_grid(client, case, settings))
+            plot_grid(grids[-1], out / "figures" / "study" / f"case{case}_ratio.png")
+        tuned = []
+        for case in (1, 2, 3):
+            log(f"tuning, Case {ROMAN[case]} ...")
+            tuned.append(run_tuned(client, case, settings))
+    (out / "saturation_study.md").write_text(render(settings, grids, tuned))
+    log(f"wrote {out / 'saturation_study.md'}")
+    return 0
+
+
+__all__ = ["Settings", "main", "render", "run_cells", "evaluate_tuned", "cell_line", "RESULT_KEYS"]
+
+if __name__ == "__main__":
+    sys.exit(main())
