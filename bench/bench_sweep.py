@@ -1,6 +1,7 @@
-"""Benchmark of unicycle-sweep on the local Dask cluster (prints, never fails).
+"""Benchmark of unicycle-sweep and unicycle-tune on the local Dask cluster (prints, never fails).
 
-    .venv/bin/python bench/bench_sweep.py [--runs 100000] [--batch-size 2000] [--skip-one-worker]
+    .venv/bin/python bench/bench_sweep.py [--runs 100000] [--batch-size 5000] [--skip-one-worker]
+                                          [--tune-trials 300] [--skip-sweep] [--skip-tune]
 
 A Monte Carlo of Case III (paper's setup, 200 s, measurement noise): noise
 seeds 0..999 times --runs/1000 robots, theta times an independent uniform
@@ -9,7 +10,14 @@ worker processes (wall time, cluster start-up included) and once on 1
 worker; the two sets of per-run results must be identical (bit for bit).
 The load average is printed beside the figures: the machine is shared.
 
-Target (issue 12): 100,000 runs in under 3 minutes on 2 cores.
+Then the gains of Case III tuned as ``unicycle-tune --case 3 --trials N
+--seeds 0:20`` does (noise, theta +-30 % on the training runs, clipped steps
+<= the published gains'), compared on 20 held-out seeds in the paper's setup
+(nominal robot, noise); and the same search without the clipping
+constraint (``--clip-rule none``), to show what the constraint costs.
+
+Targets (issue 12): 100,000 runs in under 3 minutes on 2 cores; tuned IAE at
+least 30 % below the published gains' with no more clipped steps.
 """
 from __future__ import annotations
 
@@ -27,8 +35,33 @@ from unicycle_control import params as P  # noqa: E402
 from unicycle_control.tools.options import apply_case  # noqa: E402
 from unicycle_control.tools.plan import expand, parse_set  # noqa: E402
 from unicycle_control.tools.sweep import DEFAULT_BATCH, sweep  # noqa: E402
+from unicycle_control.tools.tune import LIMITS_KEY, tune  # noqa: E402
 
 TARGET_S = 180.0  # 100,000 runs
+TARGET_GAIN = 0.30  # tuned IAE at least 30 % below the published gains'
+
+
+def bench_tune(trials: int, clip_rule: str) -> None:
+    """Case III tuned, then tuned vs published on 20 held-out seeds (paper's setup)."""
+    base = apply_case(P.all_defaults(), 3, noise=True)
+    t0 = time.perf_counter()
+    result = tune(3, base, trials=trials, seeds=range(20), holdout=range(10000, 10020), objective={"iae": 1.0},
+                  spread=0.3, clip_rule=clip_rule, workers=2)
+    tuned, pub = result.holdout_tuned, result.holdout_published
+    clip_t = sum(v for k, v in tuned.items() if k.startswith(LIMITS_KEY))
+    clip_p = sum(v for k, v in pub.items() if k.startswith(LIMITS_KEY))
+    iae_t, iae_p = tuned["iae"].mean(), pub["iae"].mean()
+    gain = 1.0 - iae_t / iae_p
+    print(f"tune Case III, constraint {clip_rule!r}: {trials} trials, {time.perf_counter() - t0:.1f} s; best gains "
+          + ", ".join(f"{k} {v:.4g}" for k, v in result.best.items()))
+    print(f"   held-out seeds 10000..10019, nominal robot, noise: IAE tuned {iae_t:.4f} +- {tuned['iae'].std():.4f}, "
+          f"published {iae_p:.4f} +- {pub['iae'].std():.4f} m s: {gain * 100:.1f} % lower "
+          f"(target >= {TARGET_GAIN * 100:.0f} %: {'met' if gain >= TARGET_GAIN else 'NOT met'})")
+    print(f"   clipped steps (limits' shares summed): tuned {clip_t.mean():.4f}, published {clip_p.mean():.4f} "
+          f"({'no more' if clip_t.mean() <= clip_p.mean() else 'MORE'}); per limit tuned/published: "
+          + ", ".join(f"{k[len(LIMITS_KEY):]} {tuned[k].mean():.4f}/{pub[k].mean():.4f}" for k in tuned if k.startswith(LIMITS_KEY)))
+    print(f"   robot theta x U(0.7, 1.3), same seeds: IAE tuned {result.robust_tuned['iae'].mean():.4f}, "
+          f"published {result.robust_published['iae'].mean():.4f}; load average after: {load()}")
 
 
 def load() -> str:
@@ -40,14 +73,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=100_000, help="runs (a multiple of 1000; default 100000)")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help=f"runs per task (default {DEFAULT_BATCH})")
     parser.add_argument("--skip-one-worker", action="store_true", help="no 1-worker run (no identity check)")
+    parser.add_argument("--tune-trials", type=int, default=300, help="trials of the Case III tuning (default 300)")
+    parser.add_argument("--skip-sweep", action="store_true", help="only the tuning")
+    parser.add_argument("--skip-tune", action="store_true", help="only the sweep")
     args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    if not args.skip_sweep:
+        bench_sweep(args)
+    if not args.skip_tune:
+        bench_tune(args.tune_trials, "total")  # the issue's target: no more clipped steps
+        bench_tune(args.tune_trials, "none")  # what the limit costs: the same search unconstrained
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
 
+
+def bench_sweep(args) -> None:
+    """The Monte Carlo of the module docstring on 2 workers, then on 1."""
     base = apply_case(P.all_defaults(), 3, noise=True)
     runs = expand(base, [parse_set("robot_sim.theta*=uniform:0.7:1.3")], range(1000),
                   samples=max(1, args.runs // 1000), sample_seed=0)
     print(f"{len(runs)} Case III runs of {base['robot_sim']['duration']:g} s (noise, theta x U(0.7, 1.3)), "
           f"batches of {args.batch_size}; {os.cpu_count()} cores; load average before: {load()}")
-    t0 = time.perf_counter()
     two = sweep(3, runs, workers=2, batch_size=args.batch_size)
     print(f"2 workers: {two.wall_s:.1f} s wall ({two.compute_s:.1f} s computing, {two.batches} batches), "
           f"{len(runs) / two.wall_s:,.0f} runs/s, {1e3 * two.wall_s / len(runs):.3f} ms/run; "
@@ -60,8 +106,6 @@ def main(argv: list[str] | None = None) -> int:
         same = all(np.array_equal(one.results[k], two.results[k]) for k in two.results)
         print(f"1 worker:  {one.wall_s:.1f} s wall; results identical to 2 workers: {'yes' if same else 'NO'} "
               f"({len(two.results)} outputs x {len(runs)} runs compared bit for bit); load average after: {load()}")
-    print(f"total {time.perf_counter() - t0:.1f} s")
-    return 0
 
 
 if __name__ == "__main__":

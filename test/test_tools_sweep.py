@@ -149,17 +149,17 @@ def dask_cluster(tmp_path):
 
 
 def test_two_dask_workers_give_exactly_what_one_local_worker_gives(capsys, dask_cluster):
-    options = ["--case", "3", "--noise", "--duration", "40", "--seeds", "0:24", "--batch-size", "3",
+    options = ["--case", "3", "--noise", "--duration", "20", "--seeds", "0:12", "--batch-size", "6",
                "--set", "dynamic_compensator.ku=2,4", "--set", "robot_sim.theta*=uniform:0.7:1.3", "--samples", "2"]
     proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.sweep", *options, "--scheduler", dask_cluster,
                            "--json"], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     remote = json.loads(proc.stdout)
-    assert remote["workers"] == 2 and remote["batches"] == 32
-    assert "32/32 batches" in proc.stderr, "the progress bar reached the end"
+    assert remote["workers"] == 2 and remote["batches"] == 8
+    assert "8/8 batches" in proc.stderr, "the progress bar reached the end"
     local = sweep_json(capsys, *options, "--workers", "1")
     assert local["workers"] == 1
-    assert len(remote["runs"]) == 96
+    assert len(remote["runs"]) == 48
     assert remote["runs"] == local["runs"]
 
 

@@ -16,6 +16,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..core.limits import LIMIT_NAMES
+from ..core.metrics import INDEX_KEYS
 from ..core.simulation import Experiment, simulate, simulate_batch
 from .plan import Params, Run
 
@@ -31,13 +33,14 @@ PER_RUN: dict[str, tuple[str, str]] = {
     "lw": ("dynamic_compensator", "lw"),
     "theta_hat0": ("dynamic_compensator", "theta_hat0"),
     "gamma": ("dynamic_compensator", "gamma"),
-    "sigma": ("dynamic_compensator", "gamma_sigma"),
+    "gamma_sigma": ("dynamic_compensator", "gamma_sigma"),
     "theta": ("robot_sim", "theta"),
     "seeds": ("robot_sim", "noise_seed"),
 }
 
-#: Per-run outputs: the indexes, then the final estimate (N, 6).
-RESULT_KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
+#: Per-run outputs: the indexes; besides them ``theta_hat_final`` (N, 6) and,
+#: for each limit of the plant, ``limited_<name>``: the share of steps it bound.
+RESULT_KEYS = INDEX_KEYS
 
 
 @dataclass(frozen=True)
@@ -93,45 +96,35 @@ def run_task(task: Task) -> dict[str, np.ndarray]:
 
 
 def _with_values(exp: Experiment, values: dict[str, Any]) -> Experiment:
-    """``exp`` with the scalar per-run values of one run (not the seed)."""
+    """``exp`` with the per-run values of one run."""
     kin = replace(exp.kinematic, **{k: float(values[k]) for k in ("kx", "ky", "lx", "ly")})
     comp = replace(exp.compensator, **{k: float(values[k]) for k in ("ku", "kw", "lu", "lw")},
-                   gamma=tuple(values["gamma"]), gamma_sigma=tuple(values["sigma"]))
+                   gamma=tuple(values["gamma"]), gamma_sigma=tuple(values["gamma_sigma"]))
     robot = replace(exp.robot, theta=tuple(values["theta"]))
-    return replace(exp, kinematic=kin, compensator=comp, robot=robot, theta_hat0=tuple(values["theta_hat0"]))
+    return replace(exp, kinematic=kin, compensator=comp, robot=robot, theta_hat0=tuple(values["theta_hat0"]),
+                   noise_seed=int(values["seeds"]))
 
 
 def evaluate_batch(exp: Experiment, per_run: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Indexes of N runs of ``exp``, run i with the i-th row of every entry of
-    ``per_run`` (the keys of :data:`PER_RUN`); each run equals
-    ``simulate(exp)`` with those values (to rounding, 1e-9 relative).
-
-    Today's ``simulate_batch`` takes only seeds and theta per run, so the
-    runs are grouped by their other values (one batch per group); Case I
-    and the physics plant (not batched) run one by one.
+    ``per_run`` (the keys of :data:`PER_RUN`): one ``simulate_batch`` call;
+    each run equals ``simulate(exp)`` with those values (to rounding, 1e-9
+    relative). Case I and the physics plant (not batched) run one by one.
     """
     count = len(per_run["seeds"])
-    out = {key: np.empty(count) for key in RESULT_KEYS}
-    out["theta_hat_final"] = np.empty((count, 6))
-    scalar_keys = [k for k in PER_RUN if k not in ("seeds", "theta")]
-    groups: dict[bytes, list[int]] = {}
-    for i in range(count):
-        groups.setdefault(b"".join(np.asarray(per_run[k][i], dtype=float).tobytes() for k in scalar_keys), []).append(i)
-    for rows in groups.values():
-        values = {k: per_run[k][rows[0]] for k in PER_RUN}
-        group_exp = _with_values(exp, values)
-        seeds = [int(s) for s in per_run["seeds"][rows]]
-        if exp.case == 1 or exp.model == "physics":
-            for i, seed in zip(rows, seeds):
-                result = simulate(replace(_with_values(exp, {k: per_run[k][i] for k in PER_RUN}), noise_seed=seed))
-                for key in RESULT_KEYS:
-                    out[key][i] = result.indexes[key]
-                out["theta_hat_final"][i] = result.theta_hat_final
-            continue
-        batch = simulate_batch(group_exp, seeds=seeds, overrides={"theta": per_run["theta"][rows]})
-        for key in RESULT_KEYS:
-            out[key][rows] = batch.indexes[key]
-        out["theta_hat_final"][rows] = batch.theta_hat_final
+    if exp.case != 1 and exp.model != "physics":
+        overrides = {k: v for k, v in per_run.items() if k != "seeds"}
+        batch = simulate_batch(exp, seeds=[int(s) for s in per_run["seeds"]], overrides=overrides)
+        out = {key: np.asarray(batch.indexes[key], dtype=float) for key in RESULT_KEYS}
+        out["theta_hat_final"] = np.asarray(batch.theta_hat_final, dtype=float)
+        out.update({f"limited_{k}": np.asarray(v, dtype=float) for k, v in (batch.limited or {}).items()})
+        return out
+    results = [simulate(_with_values(exp, {k: v[i] for k, v in per_run.items()})) for i in range(count)]
+    out = {key: np.array([r.indexes[key] for r in results]) for key in RESULT_KEYS}
+    out["theta_hat_final"] = np.array([r.theta_hat_final for r in results], dtype=float).reshape(count, 6)
+    for name in LIMIT_NAMES:
+        if all(name in r.limited for r in results):
+            out[f"limited_{name}"] = np.array([r.limited[name] for r in results])
     return out
 
 

@@ -25,8 +25,8 @@ from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Axis, Params, Run, describe, expand, parse_seeds, parse_set
 
 #: Runs per Dask task: a Case III 200 s run costs ~1 ms in a batch, so a task
-#: of 2000 runs takes ~2 s, far above Dask's ~1 ms per task.
-DEFAULT_BATCH = 2000
+#: of 5000 runs takes ~5 s, far above Dask's ~1 ms per task.
+DEFAULT_BATCH = 5000
 
 
 @dataclass

@@ -12,10 +12,13 @@ from the seed), then told. The gains (log scale): kx, ky, lx, ly of eq. 7;
 in Case III also ku, kw, lu, lw of T() and, with ``--tune-gamma``, one
 factor on the adaptation gains gamma. The objective is the mean over the
 training runs of an index or a weighted sum (``iae``, ``0.5*iae+0.5*itae``).
-Constraint: for each limit of the plant (velocity and acceleration), the
-share of steps in which it binds must not exceed the published gains' on
-the same runs (CMA-ES: infeasible candidates score worse than the published
-gains, by the excess; TPE: Optuna's constraints).
+Constraint: the clipped steps (per step, the number of the plant's limits
+|u|, |w|, |u'|, |w'| that bind, summed over the limits: ``--clip-rule
+total``) must not exceed the published gains' on the same runs; with
+``--clip-rule each`` every limit's share on its own (stricter); ``none``
+drops the constraint (to see what the limits cost). CMA-ES:
+infeasible candidates score worse than the published gains, by the excess;
+TPE: Optuna's constraints.
 
 Output: ``--out`` (a ROS 2 parameters file for every node, loadable by
 ``unicycle-sim --params`` and the nodes: the parameters of the options with
@@ -145,9 +148,22 @@ def score(mean: dict[str, float], weights: dict[str, float]) -> float:
     return sum(w * mean[k] for k, w in weights.items())
 
 
-def violation(mean: dict[str, float], limit: dict[str, float]) -> float:
-    """How far the limited-step shares exceed the bounds (0 = feasible)."""
-    return sum(max(0.0, mean[k] - bound) for k, bound in limit.items())
+CLIP_RULES = ("total", "each", "none")
+
+
+def clip_shares(mean: dict[str, float], rule: str) -> dict[str, float]:
+    """The constrained shares of a candidate: ``total`` = the sum of the
+    limits' shares of bound steps (clipped steps, a step counted once per
+    limit that binds), ``each`` = every limit's share."""
+    shares = {k: v for k, v in mean.items() if k.startswith(LIMITS_KEY)}
+    if rule == "none":
+        return {}
+    return {"limited_total": sum(shares.values())} if rule == "total" else shares
+
+
+def violation(shares: dict[str, float], limit: dict[str, float]) -> float:
+    """How far the shares exceed their bounds (0 = feasible)."""
+    return sum(max(0.0, shares[k] - bound) for k, bound in limit.items())
 
 
 @dataclass
@@ -168,14 +184,15 @@ class TuneResult:
 
 def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout: Sequence[int],
          objective: dict[str, float], spread: float = 0.3, sampler: str = "cmaes", sampler_seed: int = 0,
-         tune_gamma: bool = False, scheduler: str | None = None, workers: int | None = None,
-         log=None, client=None) -> TuneResult:
+         tune_gamma: bool = False, clip_rule: str = "total", scheduler: str | None = None,
+         workers: int | None = None, log=None, client=None) -> TuneResult:
     """The search of the module docstring, on ``client`` or a cluster of its
     own; ``log(text)`` gets one line per generation."""
     if client is None:
         with open_client(scheduler, workers=workers) as own:
             return tune(case, base, trials=trials, seeds=seeds, holdout=holdout, objective=objective, spread=spread,
-                        sampler=sampler, sampler_seed=sampler_seed, tune_gamma=tune_gamma, log=log, client=own)
+                        sampler=sampler, sampler_seed=sampler_seed, tune_gamma=tune_gamma, clip_rule=clip_rule,
+                        log=log, client=own)
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -186,7 +203,7 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
     thetas = training_thetas(base["robot_sim"]["theta"], seeds, spread) if spread > 0.0 else None
     nworkers = max(1, len(client.scheduler_info()["workers"]))
     reference = evaluate(client, case, [base], seeds, thetas, nworkers).mean[0]
-    limit = {k: v for k, v in reference.items() if k.startswith(LIMITS_KEY)}
+    limit = clip_shares(reference, clip_rule)
     objective_published = score(reference, objective)
     if sampler == "cmaes":
         popsize = 4 + int(3 * math.log(len(space)))
@@ -203,7 +220,7 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
         gains = [dict(t.params) for t in batch]
         result = evaluate(client, case, [apply_gains(base, g) for g in gains], seeds, thetas, nworkers)
         for trial, g, mean in zip(batch, gains, result.mean):
-            value, excess = score(mean, objective), violation(mean, limit)
+            value, excess = score(mean, objective), violation(clip_shares(mean, clip_rule), limit)
             trial.set_user_attr("constraint", [excess])
             penalised = value if excess == 0.0 or sampler != "cmaes" else max(value, objective_published) * (1.0 + 100.0 * excess)
             study.tell(trial, penalised)
@@ -228,16 +245,19 @@ def render_report(result: TuneResult, *, case: int, objective: str, seeds: Seque
                   png_name: str) -> str:
     """Markdown: settings, gains (tuned, published), held-out indexes of both."""
     def row(name: str, a: np.ndarray, b: np.ndarray) -> str:
-        return (f"| {name} | {np.mean(a):.4g} +- {np.std(a):.2g} | {np.mean(b):.4g} +- {np.std(b):.2g} | "
-                f"{(np.mean(a) / np.mean(b) - 1.0) * 100.0 if np.mean(b) else math.nan:+.1f} % |")
+        change = f"{(np.mean(a) / np.mean(b) - 1.0) * 100.0:+.1f} %" if np.mean(b) else "n/a"
+        return f"| {name} | {np.mean(a):.4g} +- {np.std(a):.2g} | {np.mean(b):.4g} +- {np.std(b):.2g} | {change} |"
+
+    def total(per_run: dict[str, np.ndarray]) -> np.ndarray:
+        return sum((v for k, v in per_run.items() if k.startswith(LIMITS_KEY)), np.zeros(len(result.holdout_seeds)))
 
     lines = [
         f"# Tuned gains, Case {case}",
         "",
         f"Objective: mean `{objective}` over {len(seeds)} training runs (noise seeds {seeds[0]}..{seeds[-1]}, "
         f"theta x U({1 - spread:g}, {1 + spread:g}) per element); {len(result.history)} trials, "
-        f"{result.wall_s:.1f} s on {result.workers} workers. Constraint: each limit's share of bound steps "
-        f"<= the published gains' on the same runs ({', '.join(f'{k[len(LIMITS_KEY):]} {v:.4f}' for k, v in result.limit.items()) or 'not available'}).",
+        f"{result.wall_s:.1f} s on {result.workers} workers. Constraint: clipped steps "
+        f"<= the published gains' on the same runs ({', '.join(f'{k[len(LIMITS_KEY):]} {v:.4f}' for k, v in result.limit.items()) or 'not available'}; clipped steps = the limits' shares of bound steps, summed).",
         "",
         "| gain | tuned | published |",
         "|---|---|---|",
@@ -250,6 +270,7 @@ def render_report(result: TuneResult, *, case: int, objective: str, seeds: Seque
         "|---|---|---|---|",
         *[row(k, result.holdout_tuned[k], result.holdout_published[k]) for k in result.holdout_tuned
           if result.holdout_tuned[k].ndim == 1],
+        row("clipped steps (limits' shares summed)", total(result.holdout_tuned), total(result.holdout_published)),
         "",
         f"The same seeds with theta x U({1 - spread:g}, {1 + spread:g}) (robustness):",
         "",
@@ -301,6 +322,8 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--spread", type=float, default=0.3, help="theta perturbation of the training runs, +- share (default 0.3)")
     parser.add_argument("--sampler", choices=("cmaes", "tpe"), default="cmaes", help="Optuna sampler (default cmaes)")
     parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler (default 0)")
+    parser.add_argument("--clip-rule", choices=CLIP_RULES, default="total",
+                        help="constraint: total clipped steps (summed over the limits, default) or each limit's share <= the published gains', or none")
     parser.add_argument("--tune-gamma", action="store_true", help="Case III: also search one factor on gamma")
     parser.add_argument("--scheduler", metavar="ADDR", default=None, help="Dask scheduler address; default: a local cluster")
     parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
@@ -339,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = tune(args.case, base, trials=args.trials, seeds=seeds, holdout=holdout, objective=weights,
                       spread=args.spread, sampler=args.sampler, sampler_seed=args.sampler_seed,
-                      tune_gamma=args.tune_gamma, scheduler=args.scheduler, workers=args.workers,
+                      tune_gamma=args.tune_gamma, clip_rule=args.clip_rule, scheduler=args.scheduler, workers=args.workers,
                       log=lambda text: print(text, file=sys.stderr, flush=True))
     except ClusterError as exc:
         fail(parser.prog, str(exc))
