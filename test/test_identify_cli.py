@@ -17,7 +17,7 @@ from unicycle_control.analysis import bag as B
 from unicycle_control.tools.options import apply_case
 from unicycle_control.core import identification as I
 from unicycle_control.core.simulation import Experiment, simulate
-from unicycle_control.tools.identify import read_record
+from unicycle_control.tools.identify import main, read_record
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,12 +38,16 @@ def identify_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProces
                           capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
 
 
-def assert_one_line_error(proc: subprocess.CompletedProcess, needle: str) -> None:
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("unicycle-identify: error: "), proc.stderr
+def assert_one_line_error(capsys, args, needle: str) -> None:
+    """main(args) ends with exit status 2 and one line on stderr naming the problem (in-process: cheap)."""
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    assert exit_info.value.code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("unicycle-identify: error: "), err
     assert needle in lines[0], lines[0]
-    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert out == ""
 
 
 @pytest.fixture(scope="module")
@@ -81,15 +85,15 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     assert [p.name for p in pngs] == ["identify_excitation.png"] and pngs[0].stat().st_size > 10_000
 
 
-def test_text_output_names_every_theta_with_its_standard_error(excitation_bag):
-    proc = identify_cli(excitation_bag[0])
-    assert proc.returncode == 0, proc.stderr
+def test_text_output_names_every_theta_with_its_standard_error(excitation_bag, capsys):
+    assert main([str(excitation_bag[0])]) == 0
+    out = capsys.readouterr().out
     for i in range(1, 7):
-        assert f"theta{i} = " in proc.stdout and "+-" in proc.stdout
-    assert "held-out VAF: u " in proc.stdout
+        assert f"theta{i} = " in out and "+-" in out
+    assert "held-out VAF: u " in out
 
 
-def test_a_bag_without_cmd_vel_is_refused(tmp_path):
+def test_a_bag_without_cmd_vel_is_refused(tmp_path, capsys):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -99,33 +103,32 @@ def test_a_bag_without_cmd_vel_is_refused(tmp_path):
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection("/clock", "rosgraph_msgs/msg/Clock", typestore=ts)
         writer.write(conn, 1, ts.serialize_cdr(clock, "rosgraph_msgs/msg/Clock"))
-    assert_one_line_error(identify_cli(path), "has no cmd_vel")
+    assert_one_line_error(capsys, [path], "has no cmd_vel")
 
 
-def test_too_short_a_bag_is_refused(tmp_path):
+def test_too_short_a_bag_is_refused(tmp_path, capsys):
     path, _ = sim_bag(tmp_path / "short", excitation_params(10.0))
-    assert_one_line_error(identify_cli(path), "too short")
+    assert_one_line_error(capsys, [path], "too short")
 
 
-def test_a_bag_without_excitation_is_refused(tmp_path):
+def test_a_bag_without_excitation_is_refused(tmp_path, capsys):
     params = excitation_params(60.0, trajectory="fixed_point")
     params["reference_trajectory"]["point"] = [0.2, 0.0]  # where h starts: the robot never moves
     path, _ = sim_bag(tmp_path / "still", params)
-    assert_one_line_error(identify_cli(path), "no excitation")
+    assert_one_line_error(capsys, [path], "no excitation")
 
 
-def test_no_such_bag_and_bad_options(tmp_path):
-    assert_one_line_error(identify_cli(tmp_path / "missing"), "no such bag")
-    proc = identify_cli(tmp_path, "--holdout", "1.5")
-    assert proc.returncode == 2 and "--holdout" in proc.stderr
+def test_no_such_bag_and_bad_options(tmp_path, capsys):
+    assert_one_line_error(capsys, [tmp_path / "missing"], "no such bag")
+    assert_one_line_error(capsys, [tmp_path, "--holdout", "1.5"], "--holdout must be in [0, 1)")
 
 
-def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path):
+def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path, capsys):
     """The lockstep graph over real DDS records what the offline run computes:
     the same samples, so the same theta (the bag also holds the final state)."""
     bag = tmp_path / "run"
     run = subprocess.run([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "2", "--trajectory", "excitation",
-                          "--duration", "40", "--noise", "--bag", str(bag), "--json"],
+                          "--duration", "25", "--noise", "--bag", str(bag), "--json"],
                          cwd=ROOT, capture_output=True, text=True, timeout=300, env=os.environ.copy())
     assert run.returncode == 0, run.stderr[-2000:]
     rec = read_record(bag)
@@ -133,9 +136,9 @@ def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path):
     n = len(want.u)
     for name in ("u", "w", "u_cmd", "w_cmd"):
         assert getattr(rec, name)[:n] == pytest.approx(getattr(want, name), abs=1e-12), name
-    proc = identify_cli(bag, "--json")
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["theta"][3] == pytest.approx(P.spec("robot_sim", "theta").default[3], rel=0.05)
+    assert main([str(bag), "--json"]) == 0
+    theta = json.loads(capsys.readouterr().out)["theta"]
+    assert theta[3] == pytest.approx(P.spec("robot_sim", "theta").default[3], rel=0.05)
 
 
 def test_limits_come_from_the_bag_and_the_physics_plant_has_no_acceleration_limit(tmp_path):
