@@ -8,8 +8,10 @@ simulated, adaptation from 100 s, the facts-sheet setup) with
 loop over numpy arrays of N runs, one noise seed each). Each figure is the
 best of ``--repeat`` timings (wall clock, ``time.perf_counter``), the usual
 way to take the noise of other processes out of a timing; the process CPU
-time of the same best run is printed too. The batch is timed once per size
-at 10,000 runs (about ten seconds a timing), best of ``--repeat`` below.
+time of the same best run is printed too (with other jobs on the cores,
+wall time punishes the long batch more than the short single run; CPU
+time does not). The batch is timed once at 10,000 runs (about ten
+seconds a timing), best of ``--repeat`` below.
 
 Targets (issue 13): one run at least 4000x real time (200 s in under
 0.05 s); the batch's per-run cost reported at 1,000 and 10,000 runs, at
@@ -73,13 +75,14 @@ def main(argv: list[str] | None = None) -> int:
         one, one_cpu = best_of(args.repeat, lambda: simulate(noisy))  # side by side with the batch
         repeat = 1 if runs >= TARGET_RUNS else args.repeat
         wall, cpu = best_of(repeat, lambda: simulate_batch(noisy, seeds=seeds))
-        per_run = wall / runs / one
+        per_run, per_run_cpu = wall / runs / one, cpu / runs / one_cpu
         verdict = ""
         if runs == TARGET_RUNS:
-            verdict = f" ({'meets' if per_run <= TARGET_PER_RUN else 'misses'} the <= 1/{1 / TARGET_PER_RUN:.0f} target)"
+            verdict = (f" (wall {'meets' if per_run <= TARGET_PER_RUN else 'misses'}, cpu "
+                       f"{'meets' if per_run_cpu <= TARGET_PER_RUN else 'misses'} the <= 1/{1 / TARGET_PER_RUN:.0f} target)")
         print(f"  simulate_batch, {runs} noise seeds: {wall:6.3f} s wall ({cpu:.3f} s cpu), "
-              f"{wall / runs * 1e3:.3f} ms per run = 1/{1 / per_run:.1f} of one run with noise "
-              f"({one * 1e3:.1f} ms wall, {one_cpu * 1e3:.1f} ms cpu){verdict}")
+              f"{wall / runs * 1e3:.3f} ms per run = 1/{1 / per_run:.1f} of one run with noise in wall time, "
+              f"1/{1 / per_run_cpu:.1f} in cpu time (one run: {one * 1e3:.1f} ms wall, {one_cpu * 1e3:.1f} ms cpu){verdict}")
 
         def noise_only():
             blocks = MeasurementNoiseBatch(seeds, noisy.noise_std_xy, noisy.noise_std_uw)

@@ -156,7 +156,7 @@ def project(theta_hat: Sequence[float], box: tuple) -> tuple:
     """theta_hat clipped elementwise to the box (lower, upper): the projection
     onto [theta_min, theta_max] (see the module docstring)."""
     lo, hi = box
-    return tuple(clip(th, a, b) for th, a, b in zip(theta_hat, lo, hi))
+    return tuple(map(clip, theta_hat, lo, hi))
 
 
 def regressor(

@@ -109,6 +109,8 @@ class NonFiniteError(ArithmeticError):
 def require_finite(what: str, **values) -> None:
     """Raise :class:`NonFiniteError` naming ``what`` and the non-finite
     values among ``values`` (floats or arrays)."""
+    if all_finite(*values.values()):
+        return
     bad = {name: v for name, v in values.items() if not all_finite(v)}
     if bad:
         shown = ", ".join(f"{name} = {v!r}" if v.__class__ is not _ARRAY else f"{name} (an array)" for name, v in bad.items())
