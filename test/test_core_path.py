@@ -179,3 +179,28 @@ def test_unicycle_sim_runs_a_waypoints_file_and_refuses_a_bad_one(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--waypoints",
                           str(write(tmp_path, "one.csv", "x,y\n0,0\n"))], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "at least two points" in bad.stderr
+
+
+def test_at_rest_a_plan_starting_at_the_base_behind_h_is_joined_forwards():
+    from unicycle_control.core.path import HeldPoint
+
+    h = HeldPoint(1.2, 0.0)  # stopped; the base is 0.2 m behind, where a planner's path starts
+    plan = np.array([[1.0 + 0.05 * i, 0.0] for i in range(9)] + [[1.4, 0.5], [1.4, 1.5]])
+    new = replace_path(h, 0.0, plan, SETTINGS)
+    t, ref = sampled(new, 0.05)
+    assert math.hypot(ref[0, 0] - 1.2, ref[0, 1]) < 1e-9
+    assert ref[:, 0].min() >= 1.2 - 1e-6, "never back towards the base"
+    assert math.hypot(ref[-1, 0] - 1.4, ref[-1, 1] - 1.5) < 1e-9
+
+
+def test_a_replacement_turning_sharply_right_away_gets_a_lead_in_long_enough_to_slow_down():
+    old = time_curve(round_corners(np.array([[0.0, 0.0], [10.0, 0.0]]), 0.2), SETTINGS)
+    tau = 6.0
+    before = old.sample(tau)
+    assert math.hypot(before.vxd, before.vyd) > 0.55
+    ahead = before.xd + 0.5
+    new = replace_path(old, tau, np.array([[ahead, 0.0], [ahead + 0.1, -2.0]]), SETTINGS)  # a 93 deg turn 0.5 m ahead
+    t, ref = sampled(new, 0.1)
+    usage = limit_usage(t, *ref[:, 2:].T, LIMITS, 0.2)
+    assert max(usage[k] for k in ("u_max", "w_max", "du_max", "dw_max")) <= 1.0
+    assert math.hypot(ref[-1, 0] - ahead - 0.1, ref[-1, 1] + 2.0) < 1e-9

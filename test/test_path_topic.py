@@ -50,7 +50,7 @@ def test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_anothe
     rt = {"lockstep": False, "use_sim_time": False, "period": PERIOD}
     nodes = [
         NodeProcess("reference_trajectory", tmp_path / "reference.log",
-                    {**rt, "trajectory": "path", "duration": 0.0, "wait_for_subscribers": 1}, remap=[("path", "/plan")]),
+                    {**rt, "trajectory": "path", "duration": 0.0, "wait_for_subscribers": 2}, remap=[("path", "/plan")]),
         NodeProcess("kinematic_controller", tmp_path / "kinematic.log", rt),
         NodeProcess("robot_sim", tmp_path / "robot_sim.log", {**rt, "model": "kinematic", "duration": 0.0}),
     ]
@@ -61,6 +61,7 @@ def test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_anothe
         return h_from_base(o.xb, o.yb, o.psi, 0.2)
 
     try:
+        # wait_for_subscribers 2: the reference starts once the controller and this probe listen.
         wait_for(lambda: plan.get_subscription_count() > 0 and len(truth) > 0, 60.0, "the graph")
         plan.publish(path_msg(FIRST))
         wait_for(lambda: refs.last() is not None and reference_from_msg(refs.last())[1].xd > 1.0, 60.0,

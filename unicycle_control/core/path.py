@@ -377,7 +377,7 @@ class CurveTiming:
     def progress(self, tau: float) -> tuple[float, float, float]:
         """(s, s', s'') at time tau [s] (held at the ends)."""
         if tau <= 0.0:
-            return float(self.s[0]), 0.0 if self.sd[0] == 0.0 else float(self.sd[0]), 0.0
+            return float(self.s[0]), float(self.sd[0]), 0.0
         if tau >= self.t[-1]:
             return float(self.s[-1]), float(self.sd[-1]), 0.0
         i = int(np.searchsorted(self.t, tau, side="right")) - 1
@@ -493,24 +493,39 @@ def path_from_params(ref) -> TimedPath:
 # Replacing a path while it is followed
 
 
-def lead_in(position: Sequence[float], velocity: Sequence[float], settings: PathSettings) -> np.ndarray:
+def lead_in(position: Sequence[float], velocity: Sequence[float], length: float) -> np.ndarray:
     """The points that start a replacement path at the present reference:
-    the point itself, and while moving a point straight ahead along the
-    velocity, far enough to stop on (v^2 / (2 m du_max)) and to round the
-    corner into the new path, so position and velocity stay continuous."""
+    the point itself and, while moving, a point ``length`` [m] straight
+    ahead along the velocity, so the new curve leaves in the direction the
+    reference moves (position and velocity continuous)."""
     p, v = np.asarray(position, dtype=float), np.asarray(velocity, dtype=float)
     speed = float(np.hypot(*v))
     if speed < 1e-6:
         return p[None, :]
-    reach = speed * speed / (2.0 * settings.margin * settings.limits.du_max) + _corner_cut(math.pi / 2.0, settings.tolerance)
-    return np.array([p, p + reach * v / speed])
+    return np.array([p, p + length * v / speed])
+
+
+def _joined(head: np.ndarray, xy: np.ndarray, reach: float) -> np.ndarray:
+    """``head`` then the new points ``xy`` from the first one farther than
+    ``reach`` from head[0], after the one nearest head[0] (among those no
+    farther along the new path than the distance to its start plus reach: a
+    planner's path starts at the robot's base, behind h)."""
+    gap = np.hypot(*(xy - head[0]).T)
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    nearest = int(np.argmin(np.where(along <= gap[0] + reach, gap, np.inf)))
+    beyond = np.flatnonzero(gap[nearest:] > reach + 1e-6)
+    return np.concatenate([head, xy[nearest + beyond[0]:]]) if len(beyond) else head
 
 
 def replace_path(current: TimedPath, tau: float, xy: np.ndarray, settings: PathSettings) -> TimedPath:
     """A new path from the present reference of ``current`` at time ``tau``
-    (its time 0 is ``tau``): the lead-in (:func:`lead_in`) and then the new
-    points, those within the lead-in dropped. An empty ``xy`` stops the
-    reference along ``current`` as soon as the limits allow."""
+    (its time 0 is ``tau``). At rest: from the reference point to the new
+    points, those within ``tolerance`` of it skipped. Moving: a straight
+    lead-in along the present velocity (:func:`lead_in`), 2 x ``tolerance``
+    long, or if no speed profile exists from the present speed (a sharp
+    turn right after it), long enough to stop on (v^2 / (2 m du_max)) plus
+    a 90 deg corner; the new points within the lead-in are skipped. An empty
+    ``xy`` stops the reference along ``current`` as soon as the limits allow."""
     ref = current.sample(tau)
     p, v = (ref.xd, ref.yd), (ref.vxd, ref.vyd)
     speed = math.hypot(*v)
@@ -519,19 +534,18 @@ def replace_path(current: TimedPath, tau: float, xy: np.ndarray, settings: PathS
         return stop_path(current, tau, settings)
     if not np.isfinite(xy).all():
         raise PathError("path: a point is not a finite number (NaN or inf)")
-    head = lead_in(p, v, settings)
-    reach = float(np.hypot(*(head[-1] - head[0])))
-    far = np.hypot(*(xy - head[0]).T) > reach + 1e-6
-    if speed > 1e-6:
-        # Only the points beyond the lead-in, from the first one there on.
-        first = int(np.argmax(far)) if far.any() else len(xy)
-        rest = xy[first:]
-    else:
-        rest = xy[far]
-    pts = np.concatenate([head, rest]) if len(rest) else head
-    if len(pts) < 2:
-        return stop_path(current, tau, settings)
-    return time_curve(round_corners(pts, settings.tolerance), settings, v_start=speed)
+    if speed < 1e-6:
+        pts = _joined(lead_in(p, v, 0.0), xy, settings.tolerance)
+        return time_curve(round_corners(pts, settings.tolerance), settings) if len(pts) > 1 else HeldPoint(*p)
+    stop = speed * speed / (2.0 * settings.margin * settings.limits.du_max)
+    leads = (2.0 * settings.tolerance, stop + _corner_cut(math.pi / 2.0, settings.tolerance))
+    for length in leads:
+        pts = _joined(lead_in(p, v, length), xy, length)
+        try:
+            return time_curve(round_corners(pts, settings.tolerance), settings, v_start=speed)
+        except PathError:
+            if length == leads[-1]:
+                raise
 
 
 def stop_path(current: TimedPath, tau: float, settings: PathSettings) -> TimedPath:
@@ -546,9 +560,8 @@ def stop_path(current: TimedPath, tau: float, settings: PathSettings) -> TimedPa
         return time_curve(current.curve.part(s, end), settings, v_start=speed)
     if speed < 1e-6:
         return HeldPoint(ref.xd, ref.yd)
-    p = np.array([ref.xd, ref.yd])
-    return time_curve(round_corners(lead_in(p, (ref.vxd, ref.vyd), settings), settings.tolerance), settings,
-                      v_start=speed)
+    ahead = lead_in((ref.xd, ref.yd), (ref.vxd, ref.vyd), 1.02 * reach + 0.01)
+    return time_curve(round_corners(ahead, settings.tolerance), settings, v_start=speed)
 
 
 # ---------------------------------------------------------------------------
