@@ -1,0 +1,170 @@
+"""Issue 8's evaluation on the physics plant (not a test: it prints, it never fails).
+
+    .venv/bin/python bench/bench_physics_identify.py [--realtime] [--seed N] [--keep DIR]
+
+For each preset (light, heavy, slow_servo):
+
+1. Excitation: ``unicycle-run --case 2 --trajectory excitation --duration 180
+   --noise --physics-preset P`` (the ROS graph in lockstep, recorded), then
+   ``unicycle-identify BAG --json``: theta, or the tool's one-line refusal.
+   From the same bag: the odometry's delay against the physics' true
+   velocity (the lag that best aligns odom's u with ground_truth's u).
+2. What the identified model says: the time constants theta1/theta4 and
+   theta2/theta6 against the control period T and that delay.
+3. Tracking, 60 s figure eights r = 0.5 m W = 0.2 rad/s and r = 1 m W = 0.25
+   rad/s, odometry noise on (seed ``--seed``), mean distance error after 20 s:
+   kinematic_controller alone (Case II config) against kinematic_controller
+   + dynamic_compensator started from the identified theta (adapt_start 0;
+   with adaptation, the default, and with adaptation off). Lockstep offline
+   (``unicycle-sim``, equal to the graph to 1e-9); ``--realtime`` also runs
+   each as the ROS graph in real time (``unicycle-run --realtime``, 60 s of
+   wall clock per run) and reads the error from its bag.
+
+The issue's "Done when": the compensator never worse than the kinematic
+controller alone by more than 10 %, at least 30 % better on slow_servo. A
+preset the tool refuses to identify has no identified theta to start from:
+that is printed as such.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from bench_physics import FIGURE_EIGHTS, SETTLE, experiment, mean_error_after  # noqa: E402
+from unicycle_control.core.physics import PRESETS  # noqa: E402
+from unicycle_control.core.simulation import simulate  # noqa: E402
+
+BIN = Path(sys.executable).parent
+EXCITATION = 180.0  # [s]
+RUN = 60.0  # [s]
+
+
+def tool(name: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / name), *args], cwd=ROOT, capture_output=True, text=True, timeout=1800)
+
+
+def excitation_bag(preset: str, where: Path, seed: int) -> Path:
+    bag = where / f"excitation_{preset}"
+    proc = tool("unicycle-run", "--case", "2", "--trajectory", "excitation", "--duration", f"{EXCITATION:g}", "--noise",
+                "--seed", str(seed), "--physics-preset", preset, "--bag", str(bag), "--json")
+    if proc.returncode != 0:
+        raise RuntimeError(f"excitation run on {preset} failed: {proc.stderr.strip().splitlines()[-1:]}")
+    return bag
+
+
+def identify(bag: Path) -> tuple[dict | None, str]:
+    """(unicycle-identify's JSON, '') or (None, its error line)."""
+    proc = tool("unicycle-identify", str(bag), "--json")
+    if proc.returncode != 0:
+        return None, proc.stderr.strip()
+    return json.loads(proc.stdout), ""
+
+
+def bag_series(bag: Path) -> dict[str, np.ndarray]:
+    """Per step of a lockstep bag: odom u, true u, commands (one value per stamp)."""
+    from unicycle_control.analysis.bag import decode, read_topics
+
+    topics, _ = read_topics(bag, ("odom", "ground_truth", "cmd_vel"))
+    out = {}
+    for key, kind in (("odom", "odometry"), ("ground_truth", "odometry"), ("cmd_vel", "twist_stamped")):
+        by = {}
+        for stamp, value in decode(topics[key], key, kind):
+            by.setdefault(stamp, value)
+        out[key] = by
+    stamps = sorted(set(out["odom"]) & set(out["ground_truth"]) & set(out["cmd_vel"]))
+    return {  # odometry values: (x, y, psi, u, w); commands: (u, w)
+        "u_odom": np.array([out["odom"][s][3] for s in stamps]), "w_odom": np.array([out["odom"][s][4] for s in stamps]),
+        "u_true": np.array([out["ground_truth"][s][3] for s in stamps]),
+        "u_cmd": np.array([out["cmd_vel"][s][0] for s in stamps]), "w_cmd": np.array([out["cmd_vel"][s][1] for s in stamps]),
+    }
+
+
+def odometry_delay(s: dict[str, np.ndarray], period: float = 0.1) -> float:
+    """The lag [s] minimising the mean square of u_odom(t) - u_true(t - lag),
+    u_true linearly interpolated between the steps (the noise-free truth vs the noisy odometry)."""
+    t = np.arange(len(s["u_true"])) * period
+    lags = np.arange(0.0, 0.2001, 0.001)
+    cost = [np.mean((s["u_odom"][20:] - np.interp(t[20:] - lag, t, s["u_true"])) ** 2) for lag in lags]
+    return float(lags[int(np.argmin(cost))])
+
+
+def realtime_error(case: int, preset: str, r: float, w: float, seed: int, where: Path, theta=None) -> float:
+    """Mean distance error after SETTLE of a real-time graph run, from its bag."""
+    from unicycle_control import params as P
+    from unicycle_control.analysis.bag import analyze
+
+    params = {"reference_trajectory": {"radius": r, "omega": w}, "dynamic_compensator": {"adapt_start": 0.0}}
+    if theta is not None:
+        params["dynamic_compensator"]["theta_hat0"] = list(theta)
+    file = where / f"params_{case}_{preset}_{r:g}.yaml"
+    file.write_text(P.render_params_yaml(params))
+    bag = where / f"rt_{case}_{preset}_{r:g}_{'id' if theta is not None else 'default'}"
+    proc = tool("unicycle-run", "--case", str(case), "--physics-preset", preset, "--realtime", "--duration", f"{RUN:g}",
+                "--noise", "--seed", str(seed), "--params", str(file), "--bag", str(bag), "--json")
+    if proc.returncode != 0:
+        raise RuntimeError(f"real-time run failed: {proc.stderr.strip().splitlines()[-1:]}")
+    series = analyze(bag).series
+    return float(np.mean(series["d"][series["t"] >= SETTLE]))
+
+
+def verdict(ratio: float, preset: str) -> str:
+    if preset == "slow_servo":
+        return "ok (>= 30 % better)" if ratio <= 0.7 else ("NOT 30 % better" if ratio <= 1.1 else "NOT: worse by > 10 %")
+    return "ok (not worse by > 10 %)" if ratio <= 1.1 else "NOT: worse by > 10 %"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--realtime", action="store_true", help="also run each comparison as the real-time ROS graph")
+    parser.add_argument("--seed", type=int, default=0, help="noise seed of the excitation and tracking runs (default 0)")
+    parser.add_argument("--keep", metavar="DIR", default=None, help="keep the bags here (default: a temporary directory)")
+    args = parser.parse_args(argv)
+    where = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-physics-identify-"))
+    where.mkdir(parents=True, exist_ok=True)
+    print(f"python {platform.python_version()}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}; bags in {where}")
+    for preset in PRESETS:
+        print(f"\n== {preset}")
+        bag = excitation_bag(preset, where, args.seed)
+        s = bag_series(bag)
+        delay = odometry_delay(s)
+        result, error = identify(bag)
+        print(f"odometry delay against the true speed: {1000 * delay:.0f} ms")
+        if result is None:
+            print(f"unicycle-identify refuses: {error.split(': ', 1)[-1]}; no identified theta to start from")
+            continue
+        theta = result["theta"]
+        print("identified theta: " + ", ".join(f"{v:.4g} +- {e:.2g}" for v, e in zip(theta, result["theta_std"]))
+              + f"; held-out VAF u {result['vaf']['u']:.1f} %, w {result['vaf']['w']:.1f} %")
+        print(f"time constants theta1/theta4 = {1000 * theta[0] / theta[3]:.0f} ms, theta2/theta6 = "
+              f"{1000 * theta[1] / theta[5]:.0f} ms; control period 100 ms, odometry delay {1000 * delay:.0f} ms")
+        for r, w in FIGURE_EIGHTS:
+            kin = mean_error_after(simulate(experiment(2, preset, r, w, noise=True, seed=args.seed)))
+            comp = mean_error_after(simulate(experiment(3, preset, r, w, noise=True, seed=args.seed, theta_hat0=theta)))
+            fixed = mean_error_after(simulate(replace(experiment(3, preset, r, w, noise=True, seed=args.seed,
+                                                                 theta_hat0=theta), adapt=False)))
+            print(f"  lockstep r {r:g} W {w:g}: kinematic alone {100 * kin:.2f} cm; compensator from the identified "
+                  f"theta: adapting {100 * comp:.2f} cm ({comp / kin:.2f}x) -> {verdict(comp / kin, preset)}; "
+                  f"not adapting {100 * fixed:.2f} cm ({fixed / kin:.2f}x)")
+            if args.realtime:
+                kin_rt = realtime_error(2, preset, r, w, args.seed, where)
+                comp_rt = realtime_error(3, preset, r, w, args.seed, where, theta)
+                print(f"  real time r {r:g} W {w:g}: kinematic alone {100 * kin_rt:.2f} cm; compensator (adapting) "
+                      f"{100 * comp_rt:.2f} cm ({comp_rt / kin_rt:.2f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
