@@ -27,6 +27,8 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- unicycle-run reserves its ROS_DOMAIN_ID with it -->
+  <exec_depend>domain_coordinator</exec_depend>
   <!-- the launch files -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>

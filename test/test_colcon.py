@@ -75,6 +75,11 @@ def test_every_runtime_requirement_has_its_rosdep_key_in_package_xml():
     depends = {e.text for e in ET.parse(ROOT / "package.xml").getroot() if e.tag in ("exec_depend", "depend")}
     assert {ROSDEP_KEYS[r] for r in requirements} <= depends
     assert "python3-mcap-pip" not in depends  # not a rosdep key
+    # The ROS wheels of the "ros" extra are ROS packages (keys of the Jazzy distribution).
+    ros = [re.match(r"ros-jazzy-([a-z0-9-]+)", r).group(1).replace("-", "_")
+           for r in importlib.metadata.requires(PKG) if r.startswith("ros-jazzy-")]
+    assert {"rclpy", "domain_coordinator"} <= set(ros)
+    assert {name for name in ros if name != "common_interfaces"} <= depends  # the messages are named one by one
 
 
 def test_executables_are_installed_where_ros2_run_looks(workspace):

@@ -87,10 +87,10 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
     parameters: the time mode of every node, and the counts the plant (and in
     real time the reference) wait for before the first step, so that nothing
     of the run is sent before everyone listens. ``monitor``: a launcher's own
-    node subscribes ``ground_truth`` and ``reference`` (unicycle-run's)."""
+    node subscribes ``odom``, ``ground_truth`` and ``reference`` (unicycle-run's)."""
     P.set_lockstep(params, not realtime)
     sim = params["robot_sim"]
-    sim["wait_for_subscribers"] = odom_subscribers(case) + recorder  # odom: the controllers, the recorder
+    sim["wait_for_subscribers"] = odom_subscribers(case) + monitor + recorder
     sim["wait_for_truth_subscribers"] = monitor + recorder
     if not realtime:
         # /clock: the time source of every node (all use sim time), plus the

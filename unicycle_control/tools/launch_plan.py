@@ -118,10 +118,10 @@ class Argument:
 ARGUMENTS: tuple[Argument, ...] = (
     Argument("case", "3", "paper case: 1 kinematic model only, 2 with dynamics, 3 with adaptive compensation",
              "1, 2 or 3", _case),
-    Argument("saturation", "", "saturation of eq. 7 and of T(): sinatan (the paper's) or tanh ([16]); "
-             "empty: the parameters file's (sinatan in config/)", "sinatan or tanh", _saturation),
-    Argument("noise", "", "add the reference model's measurement noise (seeded): true or false; empty: the "
-             "parameters file's (false in config/)", "true or false", _bool),
+    Argument("saturation", "", "saturation of eq. 7 and of T(), the paper's sinatan = sin(arctan) or "
+             "[16]'s tanh; empty: the parameters file's (sinatan in config/)", "sinatan or tanh", _saturation),
+    Argument("noise", "", "add the reference model's measurement noise (seeded); empty: the parameters "
+             "file's (false in config/)", "true or false", _bool),
     Argument("seed", "", "noise seed; empty: the parameters file's (0 in config/)", "an integer >= 0", _seed),
     Argument("duration", "", "simulated seconds; empty: the parameters file's (200 in config/)",
              f"a number of seconds in (0, {MAX_DURATION:g}]", _duration),
@@ -133,8 +133,8 @@ ARGUMENTS: tuple[Argument, ...] = (
              "parameters file's (figure_eight in config/)", ", ".join(TRAJECTORIES), _trajectory),
     Argument("waypoints", "", "CSV (header x,y or t,x,y) or YAML path of h, untimed points timed within the "
              "robot's limits (implies trajectory:=waypoints; see config/paths/)", "an existing file", _waypoints),
-    Argument("realtime", "false", "true: wall clock as on a robot; false: lockstep simulated time (reproduces "
-             "unicycle-sim)", "true or false", _bool),
+    Argument("realtime", "false", "wall clock as on a robot (true), or lockstep simulated time, which "
+             "reproduces unicycle-sim (false)", "true or false", _bool),
     Argument("record", "true", "keep the run's bag (false: it is recorded to a temporary directory for the "
              "summary and removed)", "true or false", _bool),
     Argument("bag", "", "bag directory to create (default bags/<date-time>); never overwritten",

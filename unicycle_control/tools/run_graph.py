@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from .. import params as P
-from ..graph import NodeSpec, graph_nodes, odom_subscribers
+from ..graph import NodeSpec, run_parameters, start_order
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
@@ -348,29 +348,15 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     written to ``run_dir/params.yaml``, and the nodes in start order."""
     params = {node: dict(values) for node, values in params.items()}
     record = bag is not None
-    nodes = graph_nodes(case)
-    P.set_lockstep(params, not realtime)  # explicit: the nodes default to real time
-    # The plant's start gate counts its own run's subscribers: the graph's,
-    # this monitor's (odom, ground_truth) and the recorder's.
-    params["robot_sim"]["wait_for_subscribers"] = odom_subscribers(case) + 1 + record
-    params["robot_sim"]["wait_for_truth_subscribers"] = 1 + record
-    if not realtime:
-        # /clock: the time source of every node (all use sim time), plus the
-        # reference's own subscription and the recorder's.
-        params["robot_sim"]["wait_for_clock_subscribers"] = len(nodes) + record + 1 + record
+    # The plant's start gates count this run's subscribers: the graph's, this
+    # monitor's (odom, ground_truth, reference) and the recorder's; the same
+    # function sets tracking.launch.py's (which has no monitor).
+    run_parameters(params, case, realtime=realtime, recorder=record, monitor=True)
     if record:
         params["bag_recorder"]["bag"] = str(bag)
-        # Lockstep: log each message at its step time (receive times on sim
-        # time lag a few steps behind).
-        params["bag_recorder"]["log_time"] = "receive" if realtime else "header"
-        nodes = [NodeSpec("bag_recorder")] + nodes  # first up, last down
-    if realtime:
-        params["reference_trajectory"]["wait_for_subscribers"] = 2 + record  # the controller, this monitor, the recorder
-        params["robot_sim"]["duration"] = 0.0  # runs until stopped: this launcher times the experiment
-        # The plant first (it waits for its subscribers, then stands still on
-        # zero commands), the reference last: its t = 0 is the robot's start.
-        nodes = [n for n in nodes if n.executable != "reference_trajectory"] + \
-                [n for n in nodes if n.executable == "reference_trajectory"]
+    # The recorder first, last down; lockstep: the plant last (it starts the
+    # clock); real time: the reference last, its t = 0 the robot's start.
+    nodes = start_order(case, realtime=realtime, recorder=record)
     params_file = run_dir / "params.yaml"
     write_file(params_file, P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
                                                  header="Parameters of this run, written by unicycle-run."))
