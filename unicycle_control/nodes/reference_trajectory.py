@@ -94,8 +94,9 @@ class ReferenceTrajectory(ParameterizedNode):
     TABLE = "reference_trajectory"
     READ_ONLY = frozenset({"lockstep", "period", "trajectory"})
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, **kwargs) -> None:
+        """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
+        super().__init__(**kwargs)
         self._traj = trajectory_from(self.p)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", RELIABLE_DEEP)
         self.pub_path = self.create_publisher(Path, "reference_path", LATCHED)
