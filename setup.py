@@ -11,6 +11,7 @@ TOOLS = {
     "unicycle-sim": "unicycle_control.tools.simulate:main",
     "unicycle-run": "unicycle_control.tools.run_graph:main",
     "unicycle-analyze": "unicycle_control.tools.analyze:main",
+    "unicycle-bag": "unicycle_control.tools.bag:main",
     "unicycle-sweep": "unicycle_control.tools.sweep:main",
     "unicycle-tune": "unicycle_control.tools.tune:main",
     "unicycle-identify": "unicycle_control.tools.identify:main",

@@ -40,6 +40,7 @@ import numpy as np
 
 from .. import params as P
 from ..core.geometry import ns_to_seconds, quaternion_to_yaw, step_time_ns
+from .bagfile import bag_path_problem, reindex_hint
 from .series import SeriesError, is_sim_time, series_indexes, step_period, time_origin, tracking_series
 
 PARAMS_FILE = "params.yaml"
@@ -86,14 +87,9 @@ def read_topics(path: Path, wanted: Iterable[str] = TOPICS) -> tuple[dict[str, l
     from rosbags.highlevel import AnyReader
 
     path = Path(path)
-    if not path.exists():
-        raise BagError(f"no such bag: {path}")
-    if path.is_dir() and not (path / "metadata.yaml").exists():
-        mcaps = sorted(path.glob("*.mcap"))
-        hint = f" (it holds {mcaps[0].name}: pass that file)" if len(mcaps) == 1 else ""
-        raise BagError(f"{path} is not a bag: no metadata.yaml{hint}")
-    if path.is_file() and path.suffix != ".mcap":
-        raise BagError(f"{path} is not a bag: expected a rosbag2 directory or an .mcap file")
+    problem = bag_path_problem(path)
+    if problem:
+        raise BagError(problem)
     wanted = set(wanted)
     out: dict[str, list[tuple[str, bytes]]] = {}
     try:
@@ -104,7 +100,7 @@ def read_topics(path: Path, wanted: Iterable[str] = TOPICS) -> tuple[dict[str, l
                 out.setdefault(_topic_key(conn.topic), []).append((conn.msgtype, raw))
     except Exception as exc:  # rosbags raises many kinds for a damaged file
         text = " ".join(str(exc).split()) or type(exc).__name__
-        raise BagError(f"cannot read bag {path}: {text}") from None
+        raise BagError(f"cannot read bag {path}: {text}; {reindex_hint(path)}") from None
     return out, names
 
 

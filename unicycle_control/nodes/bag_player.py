@@ -31,6 +31,7 @@ from typing import Any, Callable
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..analysis.bagfile import bag_path_problem, reindex_hint
 from .bag_recorder import message_class
 from .common import ConfigError, ParameterizedNode, _one_line, run
 
@@ -66,15 +67,14 @@ class BagPlayer(ParameterizedNode):
         if not p["bag"]:
             raise ConfigError("parameter 'bag' is required: the bag to play (-p bag:=bags/<name>)")
         self.path = Path(p["bag"])
-        if not self.path.exists():
-            raise ConfigError(f"no such bag: {self.path}")
-        if self.path.is_dir() and not (self.path / "metadata.yaml").exists():
-            raise ConfigError(f"{self.path} is not a bag: no metadata.yaml")
+        problem = bag_path_problem(self.path)
+        if problem:
+            raise ConfigError(problem)
         try:
             self.reader = AnyReader([self.path])
             self.reader.open()
         except Exception as exc:
-            raise ConfigError(f"cannot read bag {self.path}: {_one_line(exc)}") from None
+            raise ConfigError(f"cannot read bag {self.path}: {_one_line(exc)}; {reindex_hint(self.path)}") from None
         try:
             self.connections = self._select(self.reader.connections)
             self.publishers_: dict[int, Any] = {}
@@ -129,7 +129,7 @@ class BagPlayer(ParameterizedNode):
         publishers = self.publishers_
         start_wall = time.monotonic()
         first: int | None = None
-        for conn, stamp, raw in self.reader.messages(connections=self.connections):
+        for conn, stamp, raw in self._messages():
             if first is None:
                 first = stamp
             due = start_wall + (stamp - first) / 1e9 / rate
@@ -150,6 +150,20 @@ class BagPlayer(ParameterizedNode):
             if not pub.wait_for_all_acked(timeout):
                 self.get_logger().warning(f"{pub.topic_name}: not every message was acknowledged "
                                           f"within {self.p['wait_timeout']:g} s")
+
+    def _messages(self):
+        """The selected messages in log-time order; a damaged bag (bad
+        chunk, flipped bytes) ends the playback with one line (ConfigError)."""
+        messages = self.reader.messages(connections=self.connections)
+        while True:
+            try:
+                item = next(messages)
+            except StopIteration:
+                return
+            except Exception as exc:  # rosbags' ReaderError, zstd, struct, ...
+                raise ConfigError(f"cannot read bag {self.path} after {self.played} messages: {_one_line(exc)}; "
+                                  f"{reindex_hint(self.path)}") from None
+            yield item
 
     def on_shutdown(self) -> None:
         self.close()

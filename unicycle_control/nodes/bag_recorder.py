@@ -39,8 +39,11 @@ for these counts before it starts the run (``unicycle-run`` does).
 
 Stop with SIGINT or SIGTERM at any time: the handlers only set a flag, so a
 write is never cut in half; the recorder then takes what had arrived before
-the signal and is still queued, closes the MCAP (index, summary) and writes
-``metadata.yaml``.
+the signal and is still queued on every subscription, closes the MCAP
+(index, summary) and writes ``metadata.yaml``. A crash (SIGKILL, power cut)
+or a full disk loses at most the last FLUSH_PERIOD (1 s) of messages: the
+open chunk is closed and flushed that often; ``unicycle-bag reindex BAG``
+rebuilds the summary and ``metadata.yaml`` from what was written.
 """
 from __future__ import annotations
 
@@ -59,11 +62,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..analysis.bagfile import rewrite_metadata
 from .common import SIGNAL_POLL, ConfigError, ParameterizedNode, _one_line, run
 
 PROG = "bag_recorder"
-DRAIN_QUIET = 0.1  # [s] on stop: take queued messages until none came for this long
+DRAIN_QUIET = 0.1  # [s] on stop: take queued messages until none was written for this long
 DRAIN_LIMIT = 3.0  # [s] ... but at most this long
+FLUSH_PERIOD = 1.0  # [s] the open MCAP chunk is closed and flushed this often: what a crash can lose
 ROS_DISTRO = "jazzy"
 
 #: QoS of ``~/matched``: latched, so a launcher that subscribes late gets the last counts.
@@ -200,6 +205,7 @@ class Recorded:
     connection: Any = None
     count: int = 0
     matched: int = 0  # publishers matched, as last logged
+    past_cutoff: bool = False  # on stop: a message received after the stop request was seen
 
 
 @dataclass
@@ -255,7 +261,6 @@ class BagRecorder(ParameterizedNode):
         self._stats = _Stats()
         self._ros_clock = self.get_clock()
         self._cutoff: int | None = None  # set by drain(): wall-clock ns of the stop request
-        self._past_cutoff = False
         self.error: str | None = None
 
         from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
@@ -274,8 +279,9 @@ class BagRecorder(ParameterizedNode):
         for topic, types in self._wanted.items():
             for msgtype in types:
                 self._subscribe(topic, msgtype, None)
-        self._discovery = self.create_timer(p["discovery_period"], self._discover,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery = self.create_timer(p["discovery_period"], self._discover, clock=steady)
+        self._flush_timer = self.create_timer(FLUSH_PERIOD, self._flush, clock=steady)
         self._discover()
         subscribed = sorted({r.topic for r in self._recorded.values()})
         waiting = sorted(set(self._wanted) - set(subscribed))
@@ -366,7 +372,7 @@ class BagRecorder(ParameterizedNode):
                 while item is not None:
                     received = item[1].get("received_timestamp") or 0
                     if cutoff is not None and received > cutoff:
-                        self._past_cutoff = True  # arrived after the stop request: not ours
+                        rec.past_cutoff = True  # arrived after the stop request: not ours
                         break
                     buf = item[0]
                     if by_header:  # header.stamp (Clock.clock): the first 8 bytes of the data
@@ -385,8 +391,7 @@ class BagRecorder(ParameterizedNode):
                     # subscription is only destroyed in close(), after spinning)
                     item = take(msg_class, True)
             except Exception as exc:  # disk full, ...: stop recording, keep what is written
-                self.error = f"cannot write to {self.path}: {_one_line(exc)}"
-                self.get_logger().error(self.error)
+                self._fail(exc)
             finally:
                 stats.last_stamp = last
                 rec.count += written
@@ -410,27 +415,69 @@ class BagRecorder(ParameterizedNode):
         return self._stats.received
 
     def drain(self, executor) -> None:
-        """Take what had arrived when the stop was requested and is still queued:
-        spin until a message received later shows up, or nothing comes for
-        DRAIN_QUIET (at most DRAIN_LIMIT)."""
+        """Take what had arrived when the stop was requested and is still
+        queued, on every subscription: spin until each has shown a message
+        received later, or nothing was written for DRAIN_QUIET (at most
+        DRAIN_LIMIT). (Stopping at the first later message on any topic lost
+        the queued tails of the others: issue 9.)"""
         self._cutoff = time.time_ns()  # the clock of the rmw receive time stamps
         self._discovery.cancel()
+        self._flush_timer.cancel()
+        recorded = [r for r in self._recorded.values() if r.subscription is not None]
         deadline = time.monotonic() + DRAIN_LIMIT
+        last_write = time.monotonic()
         while (time.monotonic() < deadline and self.writer is not None and self.error is None
-               and not self._past_cutoff):
+               and not all(r.past_cutoff for r in recorded)):
             before = self.received
-            t0 = time.monotonic()
-            executor.spin_once(timeout_sec=DRAIN_QUIET)
-            if self.received == before and time.monotonic() - t0 >= 0.9 * DRAIN_QUIET:
+            executor.spin_once(timeout_sec=DRAIN_QUIET / 2)
+            now = time.monotonic()
+            if self.received != before:
+                last_write = now
+            elif now - last_write >= DRAIN_QUIET:
                 break
 
+    def _flush(self) -> None:
+        """Close the open MCAP chunk and hand it to the OS (every
+        FLUSH_PERIOD): a crash then loses at most that much of the recording,
+        and ``unicycle-bag reindex`` recovers the rest. (rosbags' MCAP writer
+        has no public call for it; ``close_chunk`` is what its ``write``
+        calls at 1 MiB.)"""
+        storage = getattr(self.writer, "storage", None)
+        if storage is None or self.error is not None or not storage.chunk.bio.tell():
+            return
+        try:
+            storage.close_chunk()
+            storage.bio.flush()
+        except Exception as exc:  # disk full, ...
+            self._fail(exc)
+
+    def _fail(self, exc: BaseException) -> None:
+        """A write failed (disk full, ...): one line, recording stops; what is
+        on disk stays (closing would fail again) for ``unicycle-bag reindex``."""
+        self.error = (f"cannot write to {self.path}: {_one_line(exc)}; recording stopped, "
+                      f"to read what was written: unicycle-bag reindex {self.path}")
+        self.get_logger().error(self.error)
+
     def on_shutdown(self) -> int | None:
+        if self.error is not None:  # said already; the partial bag is left for reindex
+            self._abandon()
+            return 1
         try:
             self.close()
         except Exception as exc:
             print(f"{PROG}: error: cannot finish the bag {self.path}: {_one_line(exc)}", file=sys.stderr)
             return 1
         return 1 if self.error else None
+
+    def _abandon(self) -> None:
+        """Close the bag's file without the summary (after a write error)."""
+        writer, self.writer = self.writer, None
+        if writer is None:
+            return
+        try:
+            writer.storage.bio.close()
+        except Exception:  # the same error again: nothing more can be written
+            pass
 
     def close(self) -> None:
         """Finish the bag (MCAP summary, metadata.yaml); safe to call twice."""
@@ -451,44 +498,6 @@ class BagRecorder(ParameterizedNode):
         self.get_logger().info(
             f"wrote {self.received} messages on {len(counts)} topics to {self.path}"
             + (f"; nothing received on {', '.join(silent)}" if silent else ""))
-
-
-_ORDER = ("version", "storage_identifier", "duration", "starting_time", "message_count", "topics_with_message_count",
-          "compression_format", "compression_mode", "relative_file_paths", "files", "custom_data", "ros_distro")
-_TOPIC_ORDER = ("name", "type", "serialization_format", "offered_qos_profiles", "type_description_hash")
-_QOS_ORDER = ("history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
-              "liveliness_lease_duration", "avoid_ros_namespace_conventions")
-_TIME_ORDER = ("sec", "nsec")
-_FILE_ORDER = ("path", "starting_time", "duration", "message_count")
-
-
-def _ordered(d: dict, order: tuple[str, ...]) -> dict:
-    return {**{k: d[k] for k in order if k in d}, **{k: v for k, v in d.items() if k not in order}}
-
-
-def rewrite_metadata(metadata: Path, distro: str) -> None:
-    """Write ``metadata.yaml`` as rosbag2 Jazzy does: its key order, one value
-    per line, and ``ros_distro`` set to the distro (rosbags writes ``rosbags``)."""
-    import yaml
-
-    info = yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]
-    info["ros_distro"] = distro
-    topics = []
-    for entry in info.get("topics_with_message_count") or []:
-        meta = _ordered(entry["topic_metadata"], _TOPIC_ORDER)
-        qos = meta.get("offered_qos_profiles")
-        if isinstance(qos, list):
-            meta["offered_qos_profiles"] = [
-                {k: (_ordered(v, _TIME_ORDER) if isinstance(v, dict) else v) for k, v in _ordered(q, _QOS_ORDER).items()}
-                for q in qos]
-        topics.append({"topic_metadata": meta, "message_count": entry["message_count"]})
-    info["topics_with_message_count"] = topics
-    info["files"] = [_ordered(f, _FILE_ORDER) for f in info.get("files") or []]
-    text = yaml.safe_dump({"rosbag2_bagfile_information": _ordered(info, _ORDER)}, sort_keys=False, width=1 << 20,
-                          default_flow_style=False)
-    tmp = metadata.with_suffix(".yaml.tmp")
-    tmp.write_text(text)
-    tmp.replace(metadata)
 
 
 def _record(recorder: BagRecorder, stopping) -> int:

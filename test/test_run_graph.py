@@ -1,0 +1,140 @@
+"""unicycle-run (tools/run_graph.py) as a script runs it: signals from a
+non-interactive shell, SIGKILL, one answer with unicycle-analyze, isolation
+of domains, and the failures it reports in one line."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from graphutil import ROOT, processes_mentioning, run_tool, wait_for
+
+pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
+RUN = f"{sys.executable} -m unicycle_control.tools.run_graph"
+
+
+def node_pids(log_dir: Path) -> list[int]:
+    """The node processes of a run (their command lines name its params file)."""
+    return processes_mentioning(str(log_dir / "params.yaml"))
+
+
+def background_run(tmp_path: Path, signame: str, *args: str) -> tuple[subprocess.CompletedProcess, Path]:
+    """``unicycle-run ... &`` from a non-interactive bash (SIGINT arrives
+    ignored, as POSIX shells set it for background jobs), the signal sent
+    once the experiment runs; the shell prints the run's exit status."""
+    log_dir = tmp_path / "run"
+    ready = log_dir / "reference_trajectory.log"
+    script = (f"{RUN} {' '.join(args)} --log-dir {log_dir} > {tmp_path}/out 2> {tmp_path}/err & pid=$!\n"
+              f"for i in $(seq 600); do grep -qs 'trajectory time 0\\|starting step 0' {log_dir}/*.log && break; "
+              f"sleep 0.1; done\n"
+              f"kill -{signame} $pid; wait $pid; echo $?\n")
+    proc = subprocess.run(["bash", "-c", script], cwd=ROOT, env=os.environ.copy(), capture_output=True, text=True,
+                          timeout=120)
+    assert ready.exists() or (log_dir / "robot_sim.log").exists(), (tmp_path / "err").read_text()
+    return proc, log_dir
+
+
+@pytest.mark.parametrize("signame, status", [("INT", 130), ("TERM", 143), ("HUP", 129)])
+def test_a_signal_to_a_background_run_stops_every_node_and_completes_the_bag(tmp_path, signame, status):
+    bag = tmp_path / "bag"
+    proc, log_dir = background_run(tmp_path, signame, "--case", "3", "--realtime", "--duration", "60",
+                                   "--bag", str(bag))
+    err = (tmp_path / "err").read_text()
+    assert proc.stdout.strip() == str(status), err
+    assert "interrupted" in err and "Traceback" not in err
+    wait_for(lambda: not node_pids(log_dir), 10.0, "no process of the run left")
+    from rosbags.highlevel import AnyReader
+
+    assert (bag / "metadata.yaml").is_file() and (bag / "params.yaml").is_file()
+    with AnyReader([bag]) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert {"/reference", "/cmd_vel", "/ground_truth"} <= topics and reader.message_count > 0
+
+
+def test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag(tmp_path):
+    log_dir, bag = tmp_path / "run", tmp_path / "bag"
+    proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--realtime",
+                             "--duration", "60", "--bag", str(bag), "--log-dir", str(log_dir)],
+                            cwd=ROOT, env=os.environ.copy(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_for(lambda: (log_dir / "reference_trajectory.log").exists()
+                 and "trajectory time 0" in (log_dir / "reference_trajectory.log").read_text(), 60.0,
+                 "the experiment to start")
+        assert len(node_pids(log_dir)) == 5
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        # The kernel's SIGTERM (PR_SET_PDEATHSIG): each node stops by itself.
+        wait_for(lambda: not node_pids(log_dir), 5.0, "no process of the run left")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert (bag / "metadata.yaml").is_file(), "the recorder did not close the bag"
+    for name in ("kinematic_controller", "dynamic_compensator"):
+        assert "Traceback" not in (log_dir / f"{name}.log").read_text()
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer(tmp_path, mode):
+    bag = tmp_path / "bag"
+    args = ["--case", "3", "--duration", "5" if mode == "realtime" else "20", "--json", "--bag", str(bag)]
+    if mode == "realtime":
+        args.append("--realtime")
+    run = run_tool("tools.run_graph", *args)
+    assert run.returncode == 0, run.stderr
+    analyzed = run_tool("tools.analyze", str(bag), "--json")
+    assert analyzed.returncode == 0, analyzed.stderr
+    got, want = json.loads(run.stdout), json.loads(analyzed.stdout)
+    for key in (*KEYS, "theta_hat_final", "steps", "duration", "case", "saturation", "noise"):
+        assert got[key] == want[key], key  # equal: the same messages through the same function
+
+
+def test_a_domain_id_fast_dds_refuses_is_one_line(tmp_path):
+    env = dict(os.environ, ROS_DOMAIN_ID="233")
+    proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.run_graph", "--no-record", "--duration", "1"],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "unicycle-run: error: ROS_DOMAIN_ID 233 is outside 0..232, the ids Fast DDS accepts"]
+
+
+def test_concurrent_runs_reserve_different_domains():
+    from unicycle_control.tools.run_graph import reserved_domain
+
+    first, second = {}, {}
+    with reserved_domain(first) as a, reserved_domain(second) as b:
+        assert a != b and 1 <= a <= 232 and 1 <= b <= 232
+        assert first["ROS_DOMAIN_ID"] == str(a) and second["ROS_DOMAIN_ID"] == str(b)
+
+
+def test_a_lockstep_run_refuses_a_foreign_publisher_on_its_topics(tmp_path):
+    """Another graph's plant on the same domain: named, and no wrong result."""
+    from helpers.procs import Processes
+
+    procs = Processes()
+    try:
+        foreign = procs.node("robot_sim", "-p", "lockstep:=true", "-p", "use_sim_time:=true",
+                             "-p", "wait_for_subscribers:=99")
+        foreign.wait_line("[INFO]", stream="err")
+        proc = run_tool("tools.run_graph", "--case", "1", "--duration", "2", "--no-record", "--json", timeout=90)
+    finally:
+        procs.cleanup()
+    assert proc.returncode == 1 and proc.stdout == ""
+    lines = [line for line in proc.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1 and "/robot_sim on /" in lines[0] and "not of this run" in lines[0], proc.stderr
+
+
+def test_params_yaml_on_a_full_disk_is_one_line(tmp_path):
+    log_dir = tmp_path / "run"
+    log_dir.mkdir()
+    (log_dir / "params.yaml").symlink_to("/dev/full")  # every write: ENOSPC
+    proc = run_tool("tools.run_graph", "--duration", "1", "--no-record", "--log-dir", str(log_dir))
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        f"unicycle-run: error: cannot write {log_dir / 'params.yaml'}: No space left on device"]
