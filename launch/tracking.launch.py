@@ -106,12 +106,15 @@ class Run:
         return [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(self.recorder)))]
 
     def on_recorder_exit(self, event, context):
-        """The bag is closed: its params.yaml, then the summary."""
+        """The bag is closed: its params.yaml, then the summary (after
+        Ctrl-C: the params.yaml only, the bag holds the run until then)."""
+        if self.run.bag.is_dir():
+            shutil.copyfile(self.run_dir + "/params.yaml", self.run.bag / "params.yaml")
         if context.is_shutdown:
+            shutil.rmtree(self.run_dir, ignore_errors=True)
             return None
         if event.returncode != 0 or self.running:
             raise RuntimeError(f"bag_recorder exited with status {event.returncode} before the end of the experiment")
-        shutil.copyfile(self.run_dir + "/params.yaml", self.run.bag / "params.yaml")
         said = [LogInfo(msg=f"recorded {self.run.bag}")] if self.run.keep_bag else []
         return said + [self.summary]
 

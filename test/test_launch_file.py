@@ -313,3 +313,15 @@ def test_robot_launch_refuses_a_bad_argument_in_one_line(robot_module, name, tex
     allowed = {a.name: a.allowed for a in L.ROBOT_ARGUMENTS}[name]
     with pytest.raises(L.LaunchArgumentError, match=rf"^{name}:={re.escape(text)} is not valid: {name} takes {allowed}$"):
         function({name: text})
+
+
+def test_after_ctrl_c_the_bag_gets_its_parameters_and_no_summary_runs(launch_module, tmp_path):
+    opaque = launch_module.generate_launch_description().args[0][-1]
+    actions = opaque.kwargs["function"]({"case": "1", "bag": str(tmp_path / "bag")})
+    on_exit = [r.args[0].kwargs["on_exit"] for r in _of(actions, "RegisterEventHandler")
+               if "on_exit" in r.args[0].kwargs and r.args[0].kwargs["target_action"].kwargs.get("executable") == "bag_recorder"][0]
+    (tmp_path / "bag").mkdir()  # the recorder closed it on SIGINT
+    stopping = _Context()
+    stopping.is_shutdown = True
+    assert on_exit(_Event(returncode=0), stopping) is None
+    assert P.load_params_file(tmp_path / "bag" / "params.yaml")["robot_sim"]["model"] == "kinematic"
