@@ -40,7 +40,9 @@ where the robot starts and on the controller), so the settled base is the
 model; the benchmark checks the exact ideal commands along the published
 reference too (:func:`limit_usage`). The u constraints matter: without them
 the base's u' reached 1.07-1.18x du_max at the corner spirals of the
-examples and 3-5 % of the Case I commands were limited; with them 0-3 %.
+examples and 3-5 % of the Case I commands were limited; with them 0-3 %
+(the exact base's u' still reaches 1.00-1.12x du_max for a moment, while
+its heading turns in).
 
 Time parameterisation by toppra (TOPP-RA, reachability analysis): the path
 is handed to it as the "joints" q = (s, theta(s), b(s)), b the settled
