@@ -77,7 +77,6 @@ from pathlib import Path as FilePath
 from typing import Protocol, Sequence
 
 import numpy as np
-from scipy.interpolate import BSpline, CubicSpline, make_interp_spline
 
 from .limits import Limits
 from .trajectory import RefSample
@@ -202,7 +201,7 @@ def check_waypoints(xy: np.ndarray, t: np.ndarray | None = None, where: str = "p
 class Curve:
     """r(s) on [s0, s1]: a planar spline parameterised by arc length s [m]."""
 
-    spline: BSpline
+    spline: "scipy.interpolate.BSpline"
     s0: float
     s1: float
 
@@ -285,6 +284,8 @@ def round_corners(xy: np.ndarray, tolerance: float) -> Curve:
     pts = pts[np.concatenate([[True], step > 1e-9])]
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     k = min(5, len(pts) - 1)
+    from scipy.interpolate import make_interp_spline  # here: 2-3 s of every node's start-up under load otherwise
+
     return Curve(make_interp_spline(s, pts, k=k), 0.0, float(s[-1]))
 
 
@@ -430,7 +431,7 @@ def time_curve(curve: Curve, settings: PathSettings, v_start: float = 0.0) -> Cu
 class TimedPoints:
     """Points timed by the user: a C2 cubic spline through (t_i, x_i, y_i), t from t_0."""
 
-    spline: CubicSpline
+    spline: "scipy.interpolate.CubicSpline"
     t0: float
     duration: float
 
@@ -459,6 +460,8 @@ def timed_points(t: np.ndarray, xy: np.ndarray) -> TimedPoints:
     """Follow (t, x, y) as given: time 0 of the path is t_0."""
     t = np.asarray(t, dtype=float)
     check_waypoints(xy, t)
+    from scipy.interpolate import CubicSpline
+
     return TimedPoints(CubicSpline(t, np.asarray(xy, dtype=float)), float(t[0]), float(t[-1] - t[0]))
 
 
