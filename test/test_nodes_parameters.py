@@ -15,6 +15,8 @@ rclpy = pytest.importorskip("rclpy", reason="the node tests need rclpy (pip inst
 from rclpy.parameter import Parameter  # noqa: E402
 
 from unicycle_control import params as P  # noqa: E402
+from unicycle_control.core.compensator import CompensatorGains  # noqa: E402
+from unicycle_control.core.simulation import Experiment  # noqa: E402
 from unicycle_control.nodes.common import ConfigError  # noqa: E402
 from unicycle_control.nodes.dynamic_compensator import DynamicCompensatorNode  # noqa: E402
 from unicycle_control.nodes.kinematic_controller import KinematicController  # noqa: E402
@@ -63,7 +65,12 @@ REFUSED = [
     ("dynamic_compensator", "ku", 0.0, "'ku' must be > 0.0"),
     ("dynamic_compensator", "gamma", [1.0, 1.0, -1.0, 1.0, 1.0, 1.0], "'gamma' entries must be > 0.0"),
     ("dynamic_compensator", "gamma_sigma", [0.0] * 5, "must hold 6 numbers, got 5"),
-    ("dynamic_compensator", "gamma", [1e308] * 6, "non-finite estimate"),
+    ("dynamic_compensator", "gamma", [1e308] * 6, "gamma must be at most 1e+100"),  # the core's envelope
+    ("dynamic_compensator", "theta_min", [1e100] * 6, "theta_min[0] = 1e+100 must be less than theta_max[0] = 1e+100"),
+    ("dynamic_compensator", "theta_max", [-2e100] * 6, "theta_min[0] = -1e+100 must be less than theta_max[0] = -2e+100"),
+    ("dynamic_compensator", "theta_max", [0.2] * 6, "theta_hat0 must lie within"),
+    ("dynamic_compensator", "theta_min", [0.0] * 5, "must hold 6 numbers, got 5"),
+    ("dynamic_compensator", "theta_min", ["x"] * 6, "must hold finite numbers"),
     ("dynamic_compensator", "theta_hat0", [1.0] * 6, "read-only"),
     ("dynamic_compensator", "du_max", -2.0, "out of range"),
 ]
@@ -102,8 +109,28 @@ def test_a_batch_is_refused_whole_when_one_value_is_invalid(make):
 
 
 def test_gains_with_which_the_compensator_cannot_be_finite_are_refused_at_start_up(make):
-    with pytest.raises(ConfigError, match="non-finite estimate"):
+    with pytest.raises(ConfigError, match="gamma must be at most"):
         make("dynamic_compensator", gamma=[1e308] * 6)
+
+
+def test_the_projection_box_reaches_the_core_and_integer_arrays_are_accepted(make):
+    """theta_min/theta_max as a YAML or command line writes them ([0, 0, -1, ...]
+    is an integer array) reach the compensator's projection, at start-up and at runtime."""
+    node = make("dynamic_compensator", theta_min=[0, 0, -1, 0, 0, 0])
+    assert node.p["theta_min"] == [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
+    assert node.comp.gains.box[0] == (0.0, 0.0, -1.0, 0.0, 0.0, 0.0)
+    (ok,) = node.set_parameters([Parameter("theta_max", value=[1, 1, 1, 1, 1, 1])])
+    assert ok.successful, ok.reason
+    assert node.comp.gains.box[1] == (1.0,) * 6
+    # The offline simulation reads the same parameters into the same box (lockstep == offline).
+    params = P.all_defaults()
+    params["dynamic_compensator"].update(node.p)
+    assert Experiment.from_params(3, params).compensator.box == node.comp.gains.box
+
+
+def test_without_bounds_the_estimate_adapts_as_the_paper_s_law(make):
+    node = make("dynamic_compensator")
+    assert node.comp.gains.box == CompensatorGains().box  # default +-1e100: the core's envelope, no bound
 
 
 def test_an_invalid_start_value_names_the_parameter(make):

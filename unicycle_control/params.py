@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0
+from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0, ESTIMATE_ENVELOPE
 from .core.model import PIONEER_3DX_THETA
 from .core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY
 from .core.physics import PRESETS as _PHYSICS_PRESETS
@@ -218,6 +218,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("lu", 1.0, "Saturation level l_u of T().", "m/s^2", min=0.0, min_exclusive=True, max=1000.0),
         _p("lw", 1.0, "Saturation level l_w of T().", "rad/s^2", min=0.0, min_exclusive=True, max=1000.0),
         _p("theta_hat0", [float(v) for v in DEFAULT_THETA_HAT0], "Initial estimate of theta (default: Pioneer 3-DX theta / 1.5).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _p("theta_min", [-ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: lower bound of each theta_hat_i, applied after every update of eq. 13 (default -1e100: no bound beyond the core's envelope); each < theta_max, theta_hat0 within.", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _p("theta_max", [ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: upper bound of each theta_hat_i (default 1e100: no bound).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _p("adapt", True, "Run the adaptive law (eq. 13); false keeps theta_hat0."),
         _p("adapt_start", 100.0, "Time from which the estimate adapts.", "s", min=0.0, max=1e9),
         _p("gamma", list(DEFAULT_GAMMA), "Adaptation gains gamma (diagonal, > 0).", "", length=6, min=0.0, min_exclusive=True),

@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .compensator import CompensatorGains, DynamicCompensator
+from .compensator import ESTIMATE_ENVELOPE, CompensatorGains, DynamicCompensator
 from .geometry import base_from_h, h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
 from .kinematic import KinematicGains, kinematic_control
 from .limits import LIMIT_NAMES, Limits
@@ -36,6 +36,15 @@ from .trajectory import Trajectory
 
 CASES = (1, 2, 3)
 CASE_MODEL = {1: "kinematic", 2: "dynamic", 3: "dynamic"}
+
+
+def _bound(values, sign: float) -> tuple[float, ...] | None:
+    """A projection bound of the parameters (theta_min: ``sign`` -1, theta_max:
+    +1) for CompensatorGains: None when it bounds nothing (every entry at
+    or beyond the estimate envelope, the parameters' default)."""
+    if values is None or all(sign * v >= ESTIMATE_ENVELOPE for v in values):
+        return None
+    return tuple(float(v) for v in values)
 
 
 @dataclass(frozen=True)
@@ -100,6 +109,7 @@ class Experiment:
             compensator=CompensatorGains(
                 ku=comp["ku"], kw=comp["kw"], lu=comp["lu"], lw=comp["lw"], saturation=comp["saturation"],
                 gamma=tuple(comp["gamma"]), gamma_sigma=tuple(comp["gamma_sigma"]),
+                theta_min=_bound(comp.get("theta_min"), -1.0), theta_max=_bound(comp.get("theta_max"), 1.0),
             ),
             theta_hat0=tuple(comp["theta_hat0"]),
             adapt=comp["adapt"],

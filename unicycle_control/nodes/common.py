@@ -42,6 +42,10 @@ def descriptor(spec: P.ParamSpec, read_only: bool = False) -> ParameterDescripto
         d.floating_point_range = [FloatingPointRange(from_value=float(spec.min), to_value=float(spec.max), step=0.0)]
     elif kind == "integer" and spec.min is not None and spec.max is not None:
         d.integer_range = [IntegerRange(from_value=int(spec.min), to_value=int(spec.max), step=0)]
+    elif kind == "double[]":
+        # A YAML or command-line [1, 2] is an integer array: accepted (the table's check converts it
+        # and refuses anything but numbers), so rclpy's own type check is off for arrays.
+        d.dynamic_typing = True
     return d
 
 
@@ -78,11 +82,11 @@ class ParameterizedNode(Node):
                     raise ConfigError(str(exc)) from None
             else:
                 value = spec.default
-            try:
-                self.declare_parameter(spec.name, value, descriptor(spec, spec.name in self.READ_ONLY))
-            except Exception as exc:  # rclpy's own range/type checks
-                hint = " (write floats with a decimal point, e.g. 1.0)" if "INTEGER" in str(exc) else ""
-                raise ConfigError(f"parameter {spec.name!r}: {_one_line(exc).rsplit(':', 1)[0]}{hint}") from None
+            try:  # the checked value, converted (e.g. [1, 2] -> [1.0, 2.0]), rather than rclpy's raw override
+                self.declare_parameter(spec.name, value, descriptor(spec, spec.name in self.READ_ONLY),
+                                       ignore_override=True)
+            except Exception as exc:  # rclpy's own range checks
+                raise ConfigError(f"parameter {spec.name!r}: {_one_line(exc).rsplit(':', 1)[0]}") from None
             self.p[spec.name] = value
         self._check_all(self.p)
         self.add_on_set_parameters_callback(self._validate)

@@ -14,8 +14,12 @@ docs/interfaces.md; nothing else below applies) or
 never published: it is a fault (one zero command, the cause logged, then
 quiet; nodes/output.py), and the compensator's state goes back to what it
 was before that step (estimate kept, derivative forgotten), so the next
-finite input is compensated as after a stop. Gains that make eq. 10/11 or
-eq. 13 non-finite are refused when set.
+finite input is compensated as after a stop. Gains the core cannot keep
+finite (core.compensator.finite_problem) are refused when set.
+
+The estimate is projected onto the box [``theta_min``, ``theta_max``] after
+every update of eq. 13 (default +-1e100: no bound beyond the core's
+envelope); theta_hat0 must lie in it.
 
 Real time (``lockstep: false``): computes on each desired command with the
 latest odometry; t is the desired command's stamp (the node clock's time for
@@ -45,6 +49,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from .. import params as P
 from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
 from ..core.geometry import seconds_to_ns
+from ..core.numeric import NonFiniteError
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, OdomState, odom_from_msg, stamp_ns
 from .lockstep import StampJoin
@@ -53,28 +58,22 @@ from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 DESIRED_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
-#: (ud, wd, u, w) at which gains are tried before they are accepted: zero error, and a large one.
-PROBE_INPUTS = ((0.3, 0.2, 0.3, 0.2), (10.0, -10.0, -10.0, 10.0))
 
 
 def gains_from(p) -> CompensatorGains:
+    """The compensator's gains and projection box; ValueError when the core
+    refuses them (e.g. beyond the envelopes within which eq. 10/11/13 are
+    finite by construction, or theta_min > theta_max)."""
     return CompensatorGains(ku=p["ku"], kw=p["kw"], lu=p["lu"], lw=p["lw"], saturation=p["saturation"],
-                            gamma=tuple(p["gamma"]), gamma_sigma=tuple(p["gamma_sigma"]))
+                            gamma=tuple(p["gamma"]), gamma_sigma=tuple(p["gamma_sigma"]),
+                            theta_min=tuple(p["theta_min"]), theta_max=tuple(p["theta_max"]))
 
 
-def check_finite_law(gains: CompensatorGains, theta_hat0, period: float) -> None:
-    """Refuse gains with which eq. 10/11 or one step of eq. 13 is not finite
-    at zero or huge velocity errors (e.g. ku/lu beyond the float range):
-    ParamError."""
-    for inputs in PROBE_INPUTS:
-        comp = DynamicCompensator(gains, tuple(theta_hat0), True, 0.0)
-        outs = [comp.step(k * period, *inputs) for k in range(2)]
-        where = (f"ku={gains.ku:g}, kw={gains.kw:g}, lu={gains.lu:g}, lw={gains.lw:g}, gamma={list(gains.gamma)}, "
-                 f"gamma_sigma={list(gains.gamma_sigma)}: at (ud, wd, u, w) = {inputs}")
-        if not finite(*(v for out in outs for v in (out.u_ref, out.w_ref))):
-            raise P.ParamError(f"{where} eq. 10/11 gives a non-finite command (k/l beyond the float range?); refused")
-        if not finite(*comp.theta_hat):
-            raise P.ParamError(f"{where} one step of eq. 13 gives a non-finite estimate (gamma too large?); refused")
+def check_box(p) -> None:
+    """theta_min < theta_max in every entry (ParamError naming the first that is not)."""
+    for i, (lo, hi) in enumerate(zip(p["theta_min"], p["theta_max"])):
+        if not lo < hi:
+            raise P.ParamError(f"theta_min[{i}] = {lo:g} must be less than theta_max[{i}] = {hi:g}")
 
 
 def theta_msg(theta) -> Float64MultiArray:
@@ -104,7 +103,9 @@ class DynamicCompensatorNode(ParameterizedNode):
             f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}; {self.mode.describe()}")
 
     def check_parameters(self, values) -> None:
-        check_finite_law(gains_from(values), values["theta_hat0"], values["period"])
+        check_box(values)
+        # The core's own checks: gains and box (CompensatorGains), theta_hat0 finite-safe and in the box.
+        DynamicCompensator(gains_from(values), tuple(values["theta_hat0"]))
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
@@ -117,13 +118,19 @@ class DynamicCompensatorNode(ParameterizedNode):
         self.mode.shutdown()
 
     def compensate(self, t: float, ud: float, wd: float, odom: OdomState, adapt_enabled: bool = True
-                   ) -> tuple[CompensatorOutput, str | None]:
+                   ) -> tuple[CompensatorOutput | None, str | None]:
         """One step of the compensator at ``t`` [s]: its output and None, or,
-        when the command or the new estimate is not finite, the cause (the
-        state is then put back: estimate as before the step, derivative
-        forgotten)."""
+        when an input, the command or the new estimate is not finite, the
+        cause (the state is then put back: estimate as before the step,
+        derivative forgotten). The core computes finite values for finite
+        inputs (core/compensator.py); this holds the node to it whatever
+        the core does."""
         theta_before = self.comp.theta_hat
-        out = self.comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=adapt_enabled)
+        try:
+            out = self.comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=adapt_enabled)
+        except NonFiniteError as exc:  # non-finite input: the core left its state as it was
+            self.comp.reset_derivative()
+            return None, f"{exc}; derivative reset"
         if finite(out.u_ref, out.w_ref, *self.comp.theta_hat):
             return out, None
         new_theta = self.comp.theta_hat

@@ -13,7 +13,8 @@ The node picks its mode once, at start-up: :class:`LockstepTracking`
 the command with it; docs/interfaces.md; nothing else below applies) or
 :class:`RealtimeTracking`. In both, a non-finite command is never published
 (a fault: one zero command, the cause logged, then quiet; nodes/output.py),
-and gains that make eq. 7 non-finite are refused when set.
+and the core computes eq. 7 finite for every valid gain (kx = 100, lx =
+1e-308 included).
 
 Real time (``lockstep: false``), on the wall clock:
 
@@ -39,36 +40,19 @@ from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from .. import params as P
 from ..core.geometry import h_from_base, period_ns
 from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, OdomState, odom_from_msg, reference_from_msg
 from .lockstep import StampJoin
-from .output import LockstepOutput, finite
+from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
-#: Tracking errors [m] at which gains are tried before they are accepted (zero, and beyond any real one).
-PROBE_ERRORS = (0.0, 1e300)
-
-
 def gains_from(p) -> KinematicGains:
     return KinematicGains(kx=p["kx"], ky=p["ky"], lx=p["lx"], ly=p["ly"], a=p["a"], saturation=p["saturation"])
-
-
-def check_finite_law(gains: KinematicGains) -> None:
-    """Refuse gains with which eq. 7 gives a non-finite command at zero or
-    huge tracking errors (e.g. kx/lx beyond the float range): ParamError."""
-    for e in PROBE_ERRORS:
-        for psi in (0.0, 0.7):
-            ud, wd = kinematic_control(gains, e, -e, 1.0, 1.0, 0.0, 0.0, psi)
-            if not finite(ud, wd):
-                raise P.ParamError(
-                    f"kx={gains.kx:g}, ky={gains.ky:g}, lx={gains.lx:g}, ly={gains.ly:g}, a={gains.a:g}: eq. 7 gives "
-                    f"({ud}, {wd}) at a tracking error of {e:g} m (k/l beyond the float range?); refused")
 
 
 def law(gains: KinematicGains, odom: OdomState, ref) -> tuple[float, float]:
@@ -98,7 +82,7 @@ class KinematicController(ParameterizedNode):
             f"{self.mode.topic_name}; saturation {self.p['saturation']}, {self.mode.describe()}")
 
     def check_parameters(self, values) -> None:
-        check_finite_law(gains_from(values))
+        gains_from(values)  # eq. 7 is finite for every gain the core accepts (core/kinematic.py)
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
