@@ -1,8 +1,8 @@
 """The lockstep stage of the controllers (nodes/lockstep.py, nodes/output.py)
-through a live kinematic_controller process over real DDS: inputs joined by
-stamp in any order, a resent step answered again with the same command,
-and a step whose inputs make the law non-finite answered with a finite
-command (a zero: the fault), never NaN."""
+through live node processes over real DDS: inputs joined by stamp in any
+order, a resent step answered again with the same command, inputs at the
+ends of the float range answered with finite commands, and a non-finite
+input to the compensator a fault (one zero, then quiet), never NaN."""
 from __future__ import annotations
 
 import math
@@ -13,6 +13,7 @@ rclpy = pytest.importorskip("rclpy", reason="the lockstep tests need rclpy (pip 
 
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
@@ -20,7 +21,7 @@ from helpers.live import NodeProcess, Probe, wait_for  # noqa: E402
 from unicycle_control.core.geometry import h_from_base  # noqa: E402
 from unicycle_control.core.kinematic import KinematicGains, kinematic_control  # noqa: E402
 from unicycle_control.core.trajectory import RefSample  # noqa: E402
-from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg, stamp_ns  # noqa: E402
+from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg, stamp_ns, twist_stamped  # noqa: E402
 
 WAIT = 30.0  # [s]
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -66,13 +67,46 @@ def test_kinematic_controller_joins_by_stamp_resends_and_never_answers_nan(probe
         odom_pub.publish(odom_to_msg(1 * STEP, "odom", "base_link", 0.0, 0.0, 0.0, 0.0, 0.0))  # step 1 resent
         wait_for(lambda: len(answers(1)) == 2, WAIT, "the answer to the resent step 1")
         assert answers(1)[1] == answers(1)[0]
-        send(2, odom_x=-1e308, ref_x=1e308)  # eq. 7 overflows unless the core bounds it
+        send(2, odom_x=-1e308, ref_x=1e308)  # the tracking error overflows to inf
         wait_for(lambda: len(answers(2)) == 1, WAIT, "the answer to step 2")
-        assert all(math.isfinite(v) for v in answers(2)[0]), answers(2)
+        assert all(math.isfinite(v) for v in answers(2)[0]) and answers(2)[0] != (0.0, 0.0), answers(2)
         send(3)
         wait_for(lambda: len(answers(3)) == 1, WAIT, "the answer to step 3")
         assert answers(3) == [pytest.approx(law(), abs=1e-15)]
     finally:
         assert node.stop() == 0, node.text()
-    if answers(2)[0] == (0.0, 0.0):
-        assert "fault:" in node.text() and "fault cleared" in node.text()
+    assert "fault" not in node.text()
+
+
+def test_compensator_answers_a_nan_desired_velocity_with_one_zero_then_nothing(probe, tmp_path):
+    desired_pub = probe.node.create_publisher(TwistStamped, "cmd_vel_desired", RELIABLE)
+    odom_pub = probe.node.create_publisher(Odometry, "odom", RELIABLE)
+    cmd = probe.record(TwistStamped, "cmd_vel", RELIABLE)
+    theta = probe.record(Float64MultiArray, "theta_hat", RELIABLE)
+    node = NodeProcess("dynamic_compensator", tmp_path / "dynamic_compensator.log",
+                       {"lockstep": True, "use_sim_time": True})
+
+    def send(k: int, ud: float, wd: float) -> None:
+        desired_pub.publish(twist_stamped(k * STEP, "base_link", ud, wd))
+        odom_pub.publish(odom_to_msg(k * STEP, "odom", "base_link", 0.0, 0.0, 0.0, 0.1, 0.05))
+
+    def answers(k: int) -> list[tuple[float, float]]:
+        return [(m.twist.linear.x, m.twist.angular.z) for m in cmd.since(0.0) if stamp_ns(m.header.stamp) == k * STEP]
+
+    try:
+        wait_for(lambda: desired_pub.get_subscription_count() >= 1 and odom_pub.get_subscription_count() >= 1
+                 and probe.node.count_publishers("cmd_vel") >= 1, WAIT, "the compensator to connect")
+        send(1, 0.3, 0.2)
+        wait_for(lambda: len(answers(1)) == 1, WAIT, "the answer to step 1")
+        send(2, math.nan, 0.2)  # a non-finite input: the core refuses it, the node faults
+        wait_for(lambda: len(answers(2)) == 1, WAIT, "the answer to step 2")
+        assert answers(2) == [(0.0, 0.0)]
+        send(3, math.nan, 0.2)  # still faulty: quiet (the plant would wait)
+        send(4, 0.3, 0.2)
+        wait_for(lambda: len(answers(4)) == 1, WAIT, "the answer to step 4")
+        assert answers(3) == [] and all(math.isfinite(v) for v in answers(4)[0])
+        assert all(all(math.isfinite(v) for v in m.data) for m in theta.since(0.0))
+    finally:
+        assert node.stop() == 0, node.text()
+    log = node.text()
+    assert "fault:" in log and "nan" in log.lower() and "fault cleared: 2 non-finite command(s) withheld" in log

@@ -258,7 +258,7 @@ def test_valid_limit_change_takes_effect_on_the_next_step(flowing, probe):
 def test_desired_velocities_at_the_float_limit_never_give_a_non_finite_command(probe, tmp_path):
     """Desired (1e308, 1e308), then (0.3, 0.2): no NaN is ever published
     (commands within the default limits, estimates finite) and the later
-    output is the compensator's for (0.3, 0.2), as after a stop."""
+    output settles on the compensator's steady answer to (0.3, 0.2)."""
     ns = "/extreme"
     odom_pub = probe.node.create_publisher(Odometry, f"{ns}/odom", RELIABLE)
     desired_pub = probe.node.create_publisher(TwistStamped, f"{ns}/cmd_vel_desired", RELIABLE)
@@ -281,8 +281,7 @@ def test_desired_velocities_at_the_float_limit_never_give_a_non_finite_command(p
     replica.step(0.0, 0.3, 0.2, U, W)
     steady = replica.step(PERIOD, 0.3, 0.2, U, W)
     try:
-        wait_for(lambda: "fault:" in node.text() or len(cmd) >= 10 or not node.alive(), 60.0,
-                 "a fault or ten commands from (1e308, 1e308)")
+        wait_for(lambda: len(cmd) >= 10 or not node.alive(), 60.0, "ten commands from (1e308, 1e308)")
         n = ticks[0]
         wait_for(lambda: ticks[0] >= n + 10, WAIT, "ten more desired velocities of (1e308, 1e308)")
         assert node.alive(), node.text()

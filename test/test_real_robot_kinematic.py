@@ -303,32 +303,29 @@ def test_a_lowered_velocity_limit_holds_from_the_next_command(tracking, base, pr
         assert all(r.successful for r in results)
 
 
-def test_gains_that_overflow_eq7_give_no_non_finite_command(tracking, base, probe):
-    """kx = 100, lx = 1e-308 (each within its range): refused as non-finite,
-    or, with a core that computes eq. 7 without overflow, accepted with
-    finite commands within the limits."""
+def test_gains_that_once_overflowed_eq7_give_finite_commands(tracking, base, probe):
+    """kx = 100, lx = 1e-308 (each within its range; kx/lx beyond the float
+    range): accepted, since the core computes eq. 7 without overflow, and
+    every command is finite and within the limits."""
     client = param_client(probe)
-    t0 = time.monotonic()
     try:
         (first,) = set_params(probe, client, kx=100.0)
-        assert first.successful  # kx/lx = 1000 alone is fine
-        (result,) = set_params(probe, client, lx=1e-308)
-        if result.successful:
-            wait_for(lambda: len(base.cmd.since(t0)) >= 5, WAIT, "commands with the new gains")
-        else:
-            assert "non-finite" in result.reason or "refused" in result.reason, result.reason
-            assert get_param(client, "lx") == 0.1
+        (second,) = set_params(probe, client, lx=1e-308)
+        assert first.successful and second.successful, (first.reason, second.reason)
+        t0 = time.monotonic()
+        wait_for(lambda: len(base.cmd.since(t0)) >= 5, WAIT, "commands with the new gains")
         for m in base.cmd.since(t0):
             u, w = uw(m)
             assert math.isfinite(u) and math.isfinite(w) and abs(u) <= 10.0 and abs(w) <= 10.0, (u, w)
+        assert "fault" not in tracking.text()
     finally:
         assert all(r.successful for r in set_params(probe, client, lx=0.1, kx=0.1))
 
 
 def test_odometry_and_reference_at_opposite_ends_of_the_float_range_never_give_a_non_finite_command(probe, tmp_path):
-    """Odometry at x = -1e308, reference at x = 1e308 (both finite): every
-    command finite and within the default limits (a fault: one zero, then
-    quiet); with sane inputs again the command is the law's."""
+    """Odometry at x = -1e308, reference at x = 1e308 (both finite; the
+    error overflows to inf): every command finite and within the default
+    limits; with sane inputs again the command is the law's."""
     ns = "/extreme"
     huge = FakeBase(probe, ns=ns)
     odom_x, ref_x = [-1e308], [1e308]
@@ -345,8 +342,7 @@ def test_odometry_and_reference_at_opposite_ends_of_the_float_range_never_give_a
     node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log",
                        {"period": PERIOD, "odom_timeout": 5.0, "reference_timeout": 5.0}, remap=[("__ns", ns)])
     try:
-        wait_for(lambda: "fault:" in node.text() or len(huge.cmd) >= 10 or not node.alive(), 60.0,
-                 "a fault or ten commands from the extreme inputs")
+        wait_for(lambda: len(huge.cmd) >= 10 or not node.alive(), 60.0, "ten commands from the extreme inputs")
         n = ticks[0]
         wait_for(lambda: ticks[0] >= n + 10, WAIT, "ten more extreme inputs")
         assert node.alive(), node.text()
