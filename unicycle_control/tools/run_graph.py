@@ -233,7 +233,9 @@ class Monitor:
     bag's would), the recorder's ``matched`` status, and the graph queries
     behind the gates. Spun by a thread of its own with its own Context."""
 
-    def __init__(self, case: int, with_recorder: bool) -> None:
+    def __init__(self, case: int, with_recorder: bool, defer_truth: bool = False) -> None:
+        """``defer_truth``: ``ground_truth`` is subscribed only by
+        :meth:`listen_truth` (lockstep: the plant's step 0 waits for it)."""
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from rclpy.executors import SingleThreadedExecutor
@@ -248,13 +250,12 @@ class Monitor:
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node("unicycle_run_monitor", context=self.context)
         self.subscriptions = {}
+        self._subscribe = lambda name, msgtype, store: self.node.create_subscription(
+            message_class(msgtype), name, lambda raw: store.append((msgtype, raw)), RELIABLE_DEEP, raw=True)
         for name, msgtype in WATCHED.items():
-            if case != 3 and name in ("cmd_vel_desired", "theta_hat"):
+            if (case != 3 and name in ("cmd_vel_desired", "theta_hat")) or (defer_truth and name == "ground_truth"):
                 continue
-            store = self.topics[name]
-            self.subscriptions[name] = self.node.create_subscription(
-                message_class(msgtype), name, lambda raw, store=store, t=msgtype: store.append((t, raw)),
-                RELIABLE_DEEP, raw=True)
+            self.subscriptions[name] = self._subscribe(name, msgtype, self.topics[name])
         if with_recorder:
             self.node.create_subscription(DiagnosticStatus, "/bag_recorder/matched", self._on_matched, MATCHED_QOS)
         # The Python executor: rclpy's events executor does not deliver here
@@ -263,6 +264,12 @@ class Monitor:
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
+
+    def listen_truth(self) -> None:
+        """Subscribe ``ground_truth`` (after ``defer_truth``)."""
+        if "ground_truth" not in self.subscriptions:
+            self.subscriptions["ground_truth"] = self._subscribe("ground_truth", WATCHED["ground_truth"],
+                                                                 self.topics["ground_truth"])
 
     def _on_matched(self, msg) -> None:
         self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
@@ -410,29 +417,38 @@ def check_running(run: Run, monitor: Monitor) -> None:
 
 
 def start_graph(run: Run, monitor: Monitor) -> None:
-    """Start the nodes in order; before the plant, everyone it serves must be
-    listening (the reference and compensator matched by this monitor, the
-    recorder matched to the controllers' topics, as it reports on
-    ``/bag_recorder/matched``); in real time, the reference starts once the
-    plant runs."""
+    """Start the nodes. Lockstep: all at once; the plant's step 0 waits for
+    its subscribers (``wait_for_*``), this monitor's ``ground_truth`` among
+    them, which is subscribed only once everyone else it serves listens (the
+    reference and compensator matched by this monitor, the recorder matched
+    to the controllers' topics, as it reports on ``/bag_recorder/matched``).
+    Real time, in order: the plant, then the reference once the plant runs."""
     check_running(run, monitor)
     for spec in run.specs:
-        if spec.executable == "robot_sim":
-            if not run.realtime:
-                wait_until(run, monitor, lambda: monitor.publishers("reference") >= 1
-                           and (run.case != 3 or monitor.publishers("theta_hat") >= 1),
-                           START_TIMEOUT, "the reference (and compensator) to connect")
-            if run.bag is not None:
-                topics = recorded_gate_topics(run.case, run.realtime)
-                wait_until(run, monitor, lambda: all(monitor.recorder_matched.get(t, 0) >= 1 for t in topics),
-                           START_TIMEOUT, "the recorder to match the controllers")
-                # The bag directory exists now: the parameters go next to it at once.
-                write_file(run.bag / "params.yaml", run.params_file.read_text())
+        if spec.executable == "robot_sim" and run.realtime:
+            wait_for_recorder(run, monitor)
         if spec.executable == "reference_trajectory" and run.realtime:
             wait_until(run, monitor, lambda: monitor.count("ground_truth") > 0, START_TIMEOUT, "the plant to start")
         start_node(run, spec)
     print(f"unicycle-run: started {', '.join(c.spec.name for c in run.children)} "
           f"(ROS_DOMAIN_ID={run.env['ROS_DOMAIN_ID']}); logs in {run.run_dir}", file=sys.stderr)
+    if not run.realtime:
+        wait_until(run, monitor, lambda: monitor.publishers("reference") >= 1
+                   and (run.case != 3 or monitor.publishers("theta_hat") >= 1),
+                   START_TIMEOUT, "the reference (and compensator) to connect")
+        wait_for_recorder(run, monitor)
+        monitor.listen_truth()
+
+
+def wait_for_recorder(run: Run, monitor: Monitor) -> None:
+    """Until the recorder (if any) has matched the controllers' topics; then
+    the run's parameters go next to the bag (its directory exists now)."""
+    if run.bag is None:
+        return
+    topics = recorded_gate_topics(run.case, run.realtime)
+    wait_until(run, monitor, lambda: all(monitor.recorder_matched.get(t, 0) >= 1 for t in topics),
+               START_TIMEOUT, "the recorder to match the controllers")
+    write_file(run.bag / "params.yaml", run.params_file.read_text())
 
 
 def _lockstep_complete(run: Run, monitor: Monitor) -> bool:
@@ -527,7 +543,7 @@ def run_graph(run: Run) -> tuple[int, Monitor]:
     128 + signal when stopped by one) and the monitor with what it received."""
     # This process's node joins the run's domain and discovery range (rclpy reads them at init).
     os.environ.update({k: run.env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    monitor = Monitor(run.case, run.bag is not None)
+    monitor = Monitor(run.case, run.bag is not None, defer_truth=not run.realtime)
     status = 0
     try:
         start_graph(run, monitor)
