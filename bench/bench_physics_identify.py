@@ -20,6 +20,9 @@ For each preset (light, heavy, slow_servo):
    each as the ROS graph in real time (``unicycle-run --realtime``, 60 s of
    wall clock per run) and reads the error from its bag.
 
+4. Diagnosis: light's identified theta, adaptation off, on the light base
+   without the odometry's rolling mean and with P-only wheel servos.
+
 The issue's "Done when": the compensator never worse than the kinematic
 controller alone by more than 10 %, at least 30 % better on slow_servo. A
 preset the tool refuses to identify has no identified theta to start from:
@@ -120,6 +123,23 @@ def realtime_error(case: int, preset: str, r: float, w: float, seed: int, where:
     return float(np.mean(series["d"][series["t"] >= SETTLE]))
 
 
+def diagnose(theta, seed: int) -> None:
+    """What makes the compensator hurt on ``light``: the same identified theta, adaptation off, on
+    the light base with the odometry's rolling mean removed (window 1) and with P-only wheel servos
+    (no integral action), lockstep offline with noise."""
+    light = PRESETS["light"]
+    variants = (("light", light), ("light, odom_window 1", replace(light, odom_window=1)),
+                ("light, servo_ki 0 (P only)", replace(light, servo_ki=0.0)))
+    print("\nwhat makes the difference (light's identified theta, adaptation off):")
+    for label, physics in variants:
+        for r, w in FIGURE_EIGHTS:
+            kin = mean_error_after(simulate(replace(experiment(2, "light", r, w, noise=True, seed=seed), physics=physics)))
+            comp = mean_error_after(simulate(replace(experiment(3, "light", r, w, noise=True, seed=seed, theta_hat0=theta),
+                                                     physics=physics, adapt=False)))
+            print(f"  {label:27s} r {r:g} W {w:g}: kinematic alone {100 * kin:.2f} cm, compensator {100 * comp:.2f} cm "
+                  f"({comp / kin:.2f}x)")
+
+
 def verdict(ratio: float, preset: str) -> str:
     if preset == "slow_servo":
         return "ok (>= 30 % better)" if ratio <= 0.7 else ("NOT 30 % better" if ratio <= 1.1 else "NOT: worse by > 10 %")
@@ -135,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     where = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-physics-identify-"))
     where.mkdir(parents=True, exist_ok=True)
     print(f"python {platform.python_version()}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}; bags in {where}")
+    identified = {}
     for preset in PRESETS:
         print(f"\n== {preset}")
         bag = excitation_bag(preset, where, args.seed)
@@ -145,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         if result is None:
             print(f"unicycle-identify refuses: {error.split(': ', 1)[-1]}; no identified theta to start from")
             continue
-        theta = result["theta"]
+        theta = identified[preset] = result["theta"]
         print("identified theta: " + ", ".join(f"{v:.4g} +- {e:.2g}" for v, e in zip(theta, result["theta_std"]))
               + f"; held-out VAF u {result['vaf']['u']:.1f} %, w {result['vaf']['w']:.1f} %")
         print(f"time constants theta1/theta4 = {1000 * theta[0] / theta[3]:.0f} ms, theta2/theta6 = "
@@ -163,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
                 comp_rt = realtime_error(3, preset, r, w, args.seed, where, theta)
                 print(f"  real time r {r:g} W {w:g}: kinematic alone {100 * kin_rt:.2f} cm; compensator (adapting) "
                       f"{100 * comp_rt:.2f} cm ({comp_rt / kin_rt:.2f}x)")
+    if "light" in identified:
+        diagnose(identified["light"], args.seed)
     return 0
 
 
