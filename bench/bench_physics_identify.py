@@ -21,7 +21,8 @@ For each preset (light, heavy, slow_servo):
    wall clock per run) and reads the error from its bag.
 
 4. Diagnosis: light's identified theta, adaptation off, on the light base
-   without the odometry's rolling mean and with P-only wheel servos.
+   without the odometry's rolling mean and with P-only wheel servos; and
+   the compensator's gains ku = kw from 0.25 to 16 on light.
 
 The issue's "Done when": the compensator never worse than the kinematic
 controller alone by more than 10 %, at least 30 % better on slow_servo. A
@@ -138,6 +139,14 @@ def diagnose(theta, seed: int) -> None:
                                                      physics=physics, adapt=False)))
             print(f"  {label:27s} r {r:g} W {w:g}: kinematic alone {100 * kin:.2f} cm, compensator {100 * comp:.2f} cm "
                   f"({comp / kin:.2f}x)")
+    r, w = FIGURE_EIGHTS[0]
+    kin = mean_error_after(simulate(experiment(2, "light", r, w, noise=True, seed=seed)))
+    ratios = []
+    for k in (0.25, 1.0, 4.0, 16.0):
+        exp = experiment(3, "light", r, w, noise=True, seed=seed, theta_hat0=theta)
+        exp = replace(exp, adapt=False, compensator=replace(exp.compensator, ku=k, kw=k))
+        ratios.append(f"ku = kw = {k:g}: {mean_error_after(simulate(exp)) / kin:.2f}x")
+    print(f"  light r {r:g} W {w:g}, the compensator's gains: " + ", ".join(ratios))
 
 
 def verdict(ratio: float, preset: str) -> str:
