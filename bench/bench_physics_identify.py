@@ -1,6 +1,6 @@
 """Issue 8's evaluation on the physics plant (not a test: it prints, it never fails).
 
-    .venv/bin/python bench/bench_physics_identify.py [--realtime] [--seed N] [--keep DIR]
+    .venv/bin/python bench/bench_physics_identify.py [--realtime] [--long] [--seed N] [--keep DIR]
 
 For each preset (light, heavy, slow_servo):
 
@@ -10,15 +10,25 @@ For each preset (light, heavy, slow_servo):
    From the same bag: the odometry's delay against the physics' true
    velocity (the lag that best aligns odom's u with ground_truth's u).
 2. What the identified model says: the time constants theta1/theta4 and
-   theta2/theta6 against the control period T and that delay.
+   theta2/theta6 against the control period T and that delay, and the
+   configuration ``unicycle-identify`` recommends from them (compensation
+   ``adaptive``, ``fixed`` or ``off``; core.identification.recommend).
 3. Tracking, 60 s figure eights r = 0.5 m W = 0.2 rad/s and r = 1 m W = 0.25
    rad/s, odometry noise on (seed ``--seed``), mean distance error after 20 s:
    kinematic_controller alone (Case II config) against kinematic_controller
    + dynamic_compensator started from the identified theta (adapt_start 0;
-   with adaptation, the default, and with adaptation off). Lockstep offline
+   with adaptation, the default, with adaptation off, and as recommended:
+   the Done-when's verdict is on the recommended one). Lockstep offline
    (``unicycle-sim``, equal to the graph to 1e-9); ``--realtime`` also runs
    each as the ROS graph in real time (``unicycle-run --realtime``, 60 s of
-   wall clock per run) and reads the error from its bag.
+   wall clock per run, kinematic alone and the recommended configuration)
+   and reads the error from its bag.
+5. ``--long``: 600 s figure eights (both), noise on, lockstep offline,
+   the compensator adapting from the identified theta with the projection
+   box the tool writes (core.identification.projection_box): whether every
+   estimate stayed in its box, and the share of steps whose command change
+   reaches the output limits dw_max (and du_max) of dynamic_compensator
+   (|w_ref_k - w_ref_k-1| >= 0.95 dw_max T: where a real-time limiter binds).
 
 4. Diagnosis: light's identified theta, adaptation off, on the light base
    without the odometry's rolling mean and with P-only wheel servos; and
@@ -48,12 +58,15 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_physics import FIGURE_EIGHTS, SETTLE, experiment, mean_error_after  # noqa: E402
+from unicycle_control import params as P  # noqa: E402
 from unicycle_control.core.physics import PRESETS  # noqa: E402
 from unicycle_control.core.simulation import simulate  # noqa: E402
 
 BIN = Path(sys.executable).parent
 EXCITATION = 180.0  # [s]
 RUN = 60.0  # [s]
+LONG = 600.0  # [s]
+LIMIT_MARGIN = 0.95  # a command change from this share of a limit counts as on it
 
 
 def tool(name: str, *args: str) -> subprocess.CompletedProcess:
@@ -105,12 +118,12 @@ def odometry_delay(s: dict[str, np.ndarray], period: float = 0.1) -> float:
     return float(lags[int(np.argmin(cost))])
 
 
-def realtime_error(case: int, preset: str, r: float, w: float, seed: int, where: Path, theta=None) -> float:
-    """Mean distance error after SETTLE of a real-time graph run, from its bag."""
-    from unicycle_control import params as P
+def realtime_error(case: int, preset: str, r: float, w: float, seed: int, where: Path, theta=None, extra=None) -> float:
+    """Mean distance error after SETTLE of a real-time graph run, from its bag
+    (``extra``: more dynamic_compensator parameters, e.g. the recommended ones)."""
     from unicycle_control.analysis.bag import analyze
 
-    params = {"reference_trajectory": {"radius": r, "omega": w}, "dynamic_compensator": {"adapt_start": 0.0}}
+    params = {"reference_trajectory": {"radius": r, "omega": w}, "dynamic_compensator": {"adapt_start": 0.0, **(extra or {})}}
     if theta is not None:
         params["dynamic_compensator"]["theta_hat0"] = list(theta)
     file = where / f"params_{case}_{preset}_{r:g}.yaml"
@@ -149,6 +162,35 @@ def diagnose(theta, seed: int) -> None:
     print(f"  light r {r:g} W {w:g}, the compensator's gains: " + ", ".join(ratios))
 
 
+def recommended(exp, rec: dict):
+    """``exp`` (Case III from the identified theta) run as unicycle-identify recommends."""
+    return replace(exp, compensate=rec["compensate"], adapt=rec["adapt"])
+
+
+def long_run(preset: str, r: float, w: float, theta, rec: dict, seed: int) -> str:
+    """LONG s adapting from ``theta`` within the recommended box: bounds kept, shares on dw_max, du_max."""
+    exp = experiment(3, preset, r, w, noise=True, seed=seed, theta_hat0=theta, duration=LONG)
+    exp = replace(exp, adapt=True, compensate=True,
+                  compensator=replace(exp.compensator, theta_min=tuple(rec["theta_min"]), theta_max=tuple(rec["theta_max"])))
+    res = simulate(exp)
+    th = res.series["theta_hat"]
+    lo, hi = np.array(rec["theta_min"]), np.array(rec["theta_max"])
+    inside = bool(np.all((th >= lo) & (th <= hi)))
+    on_box = int(np.sum(np.any((th <= lo) | (th >= hi), axis=1)))
+    spec = {n: P.spec("dynamic_compensator", n).default for n in ("du_max", "dw_max")}
+    dw = np.abs(np.diff(res.series["w_ref"])) / exp.period
+    du = np.abs(np.diff(res.series["u_ref"])) / exp.period
+    share_w = float(np.mean(dw >= LIMIT_MARGIN * spec["dw_max"]))
+    share_u = float(np.mean(du >= LIMIT_MARGIN * spec["du_max"]))
+    kin = mean_error_after(simulate(experiment(2, preset, r, w, noise=True, seed=seed, duration=LONG)))
+    err = mean_error_after(res)
+    return (f"  long {LONG:g} s r {r:g} W {w:g}: estimates within their bounds: {'yes' if inside else 'NO'} "
+            f"(steps with an estimate on a bound {100 * on_box / len(th):.1f} %); on dw_max {100 * share_w:.2f} % "
+            f"{'ok (< 5 %)' if share_w < 0.05 else 'NOT < 5 %'}, on du_max {100 * share_u:.2f} %; error after 20 s "
+            f"{100 * err:.2f} cm vs kinematic alone {100 * kin:.2f} cm ({err / kin:.2f}x); final estimate "
+            + ", ".join(f"{v:.4g}" for v in th[-1]))
+
+
 def verdict(ratio: float, preset: str) -> str:
     if preset == "slow_servo":
         return "ok (>= 30 % better)" if ratio <= 0.7 else ("NOT 30 % better" if ratio <= 1.1 else "NOT: worse by > 10 %")
@@ -158,6 +200,9 @@ def verdict(ratio: float, preset: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--realtime", action="store_true", help="also run each comparison as the real-time ROS graph")
+    parser.add_argument("--preset", action="append", choices=tuple(PRESETS), default=None,
+                        help="only this preset (repeatable; default all)")
+    parser.add_argument("--long", action="store_true", help=f"also the {LONG:g} s adapting runs within the bounds")
     parser.add_argument("--seed", type=int, default=0, help="noise seed of the excitation and tracking runs (default 0)")
     parser.add_argument("--keep", metavar="DIR", default=None, help="keep the bags here (default: a temporary directory)")
     args = parser.parse_args(argv)
@@ -165,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     where.mkdir(parents=True, exist_ok=True)
     print(f"python {platform.python_version()}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}; bags in {where}")
     identified = {}
-    for preset in PRESETS:
+    for preset in args.preset or PRESETS:
         print(f"\n== {preset}")
         bag = excitation_bag(preset, where, args.seed)
         s = bag_series(bag)
@@ -180,19 +225,27 @@ def main(argv: list[str] | None = None) -> int:
               + f"; held-out VAF u {result['vaf']['u']:.1f} %, w {result['vaf']['w']:.1f} %")
         print(f"time constants theta1/theta4 = {1000 * theta[0] / theta[3]:.0f} ms, theta2/theta6 = "
               f"{1000 * theta[1] / theta[5]:.0f} ms; control period 100 ms, odometry delay {1000 * delay:.0f} ms")
+        rec = result["recommendation"]
+        print(f"recommended: compensation {rec['mode']} (compensate {str(rec['compensate']).lower()}, adapt "
+              f"{str(rec['adapt']).lower()}); box theta_min " + ", ".join(f"{v:.4g}" for v in rec["theta_min"])
+              + "; theta_max " + ", ".join(f"{v:.4g}" for v in rec["theta_max"]))
+        mode = {"compensate": rec["compensate"], "adapt": rec["adapt"]}
         for r, w in FIGURE_EIGHTS:
             kin = mean_error_after(simulate(experiment(2, preset, r, w, noise=True, seed=args.seed)))
-            comp = mean_error_after(simulate(experiment(3, preset, r, w, noise=True, seed=args.seed, theta_hat0=theta)))
-            fixed = mean_error_after(simulate(replace(experiment(3, preset, r, w, noise=True, seed=args.seed,
-                                                                 theta_hat0=theta), adapt=False)))
-            print(f"  lockstep r {r:g} W {w:g}: kinematic alone {100 * kin:.2f} cm; compensator from the identified "
-                  f"theta: adapting {100 * comp:.2f} cm ({comp / kin:.2f}x) -> {verdict(comp / kin, preset)}; "
-                  f"not adapting {100 * fixed:.2f} cm ({fixed / kin:.2f}x)")
+            base = experiment(3, preset, r, w, noise=True, seed=args.seed, theta_hat0=theta)
+            comp = mean_error_after(simulate(base))
+            fixed = mean_error_after(simulate(replace(base, adapt=False)))
+            chosen = mean_error_after(simulate(recommended(base, rec)))
+            print(f"  lockstep r {r:g} W {w:g}: kinematic alone {100 * kin:.2f} cm; from the identified theta: "
+                  f"adapting {100 * comp:.2f} cm ({comp / kin:.2f}x), fixed {100 * fixed:.2f} cm ({fixed / kin:.2f}x); "
+                  f"recommended ({rec['mode']}) {100 * chosen:.2f} cm ({chosen / kin:.2f}x) -> {verdict(chosen / kin, preset)}")
             if args.realtime:
                 kin_rt = realtime_error(2, preset, r, w, args.seed, where)
-                comp_rt = realtime_error(3, preset, r, w, args.seed, where, theta)
-                print(f"  real time r {r:g} W {w:g}: kinematic alone {100 * kin_rt:.2f} cm; compensator (adapting) "
-                      f"{100 * comp_rt:.2f} cm ({comp_rt / kin_rt:.2f}x)")
+                comp_rt = realtime_error(3, preset, r, w, args.seed, where, theta, mode)
+                print(f"  real time r {r:g} W {w:g}: kinematic alone {100 * kin_rt:.2f} cm; recommended ({rec['mode']}) "
+                      f"{100 * comp_rt:.2f} cm ({comp_rt / kin_rt:.2f}x) -> {verdict(comp_rt / kin_rt, preset)}")
+            if args.long:
+                print(long_run(preset, r, w, theta, rec, args.seed))
     if "light" in identified:
         diagnose(identified["light"], args.seed)
     return 0

@@ -149,6 +149,28 @@ def test_adapt_false_or_adapt_enabled_false_keeps_the_estimate():
     assert comp.theta_hat != THETA
 
 
+def test_compensate_false_passes_the_desired_velocities_through_and_holds_the_estimate():
+    comp = DynamicCompensator(CompensatorGains(), THETA, adapt_start=0.0, compensate=False)
+    for k in range(5):
+        out = comp.step(0.1 * k, UD + k, WD - k, U, W)
+        assert (out.u_ref, out.w_ref) == (UD + k, WD - k) and out.theta_hat == THETA
+    assert comp.theta_hat == THETA
+    # switched on again, it starts as after a stop: zero derivatives at its first step
+    comp.compensate = True
+    out = comp.step(0.5, UD, WD, U, W)
+    g1, g2 = regressor(comp.gains, UD, WD, 0.0, 0.0, U, W)
+    assert (out.u_ref, out.w_ref) == pytest.approx(compensate(THETA, g1, g2), rel=1e-14)
+
+
+def test_fixed_compensation_is_eq_11_with_the_estimate_held():
+    comp = DynamicCompensator(CompensatorGains(), THETA, adapt=False, adapt_start=0.0)
+    comp.step(0.0, UD - DUD * 0.1, WD - DWD * 0.1, U, W)
+    out = comp.step(0.1, UD, WD, U, W)
+    g1, g2 = regressor(comp.gains, UD, WD, DUD, DWD, U, W)
+    assert (out.u_ref, out.w_ref) == pytest.approx(compensate(THETA, g1, g2), rel=1e-9)
+    assert comp.theta_hat == THETA
+
+
 def test_defaults_are_the_published_ones():
     g = CompensatorGains()
     assert (g.ku, g.kw, g.lu, g.lw) == (4.0, 4.0, 1.0, 1.0)

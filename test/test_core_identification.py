@@ -176,3 +176,43 @@ def test_a_base_that_follows_within_a_period_has_an_unresolved_lag():
     assert math.isnan(got.theta_std[0]) and math.isnan(got.theta_std[1])
     assert any("theta1: the base's velocity follows its command within one period" in n for n in got.notes)
     assert got.summary()["theta_std"][0] is None
+
+
+PERIOD = 0.1  # [s]
+
+
+def lagging(tau_u: float, tau_w: float) -> tuple[float, ...]:
+    """A synthetic theta with time constants tau_u = theta1/theta4 and tau_w = theta2/theta6 [s]."""
+    return (tau_u * 0.9, tau_w * 1.1, -0.01, 0.9, 0.002, 1.1)
+
+
+STD = (0.004, 0.004, 0.003, 0.004, 0.01, 0.004)
+
+
+@pytest.mark.parametrize("tau_u, tau_w, mode", [
+    (0.25, 0.25, "fixed"),  # the Pioneer: lags over more than a period
+    (0.1, 0.15, "fixed"),  # exactly one period still compensates
+    (0.05, 0.05, "off"),  # follows within half a period
+    (0.2, 0.06, "off"),  # one axis faster than the period: its terms would overshoot
+])
+def test_recommendation_compares_the_time_constants_with_the_period(tau_u, tau_w, mode):
+    rec = I.recommend(lagging(tau_u, tau_w), STD, PERIOD)
+    assert rec.mode == mode and rec.compensate == (mode == "fixed") and not rec.adapt
+    assert rec.time_constants == pytest.approx((tau_u, tau_w))
+    assert f"{1000 * PERIOD:.0f} ms" in rec.reason
+    assert rec.params()["compensate"] is rec.compensate
+
+
+def test_projection_box_holds_theta_with_the_physical_signs():
+    theta = lagging(0.2, 0.2)
+    lo, hi = I.projection_box(theta, STD)
+    for i, (a, v, b) in enumerate(zip(lo, theta, hi)):
+        assert a < v < b, i
+    # time-constant and gain terms: at least +-50 %, never below zero
+    assert lo[0] == pytest.approx(0.5 * theta[0]) and hi[3] == pytest.approx(1.5 * theta[3])
+    assert min(lo[i] for i in (0, 1, 3, 5)) >= 0.0
+    # the small terms: +-max(4 std, |theta|): theta3 = -0.01 with std 0.003 -> +-0.012
+    assert (lo[2], hi[2]) == pytest.approx((-0.022, 0.002))
+    # an unresolved lag (std NaN): [0, 2 theta]
+    lo, hi = I.projection_box(theta, (math.nan,) + STD[1:])
+    assert (lo[0], hi[0]) == pytest.approx((0.0, 2 * theta[0]))

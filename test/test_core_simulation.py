@@ -322,3 +322,15 @@ def test_projection_holds_every_estimate_in_its_box_on_a_long_noisy_run():
     th = simulate(exp).series["theta_hat"]
     assert np.all(th >= np.array(lo)) and np.all(th <= np.array(hi))
     assert np.any(th == np.array(lo)) or np.any(th == np.array(hi)), "the test should reach a bound"
+
+
+def test_case3_with_compensate_false_is_the_kinematic_controller_alone():
+    """dynamic_compensator compensate: false (from the parameters) passes vd through: the run is Case II's."""
+    params = P.all_defaults()
+    params["robot_sim"]["duration"] = 5.0
+    params["dynamic_compensator"].update(compensate=False, adapt_start=0.0)
+    off = simulate(Experiment.from_params(3, params))
+    alone = simulate(replace(Experiment.from_params(3, params), case=2))
+    for key in ("x", "y", "u_ref", "w_ref", "d"):
+        np.testing.assert_array_equal(off.series[key], alone.series[key], err_msg=key)
+    assert np.all(off.series["theta_hat"] == off.series["theta_hat"][0]), "the estimate is held"

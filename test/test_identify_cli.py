@@ -81,6 +81,12 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     loaded = P.load_params_file(out)
     assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
     assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(summary["theta"], rel=1e-12)
+    # the Pioneer lags ~0.25 s, more than the 0.1 s period: compensate, estimate held, box around theta
+    rec = summary["recommendation"]
+    assert rec["mode"] == "fixed" and rec["period"] == pytest.approx(0.1)
+    comp = loaded["dynamic_compensator"]
+    assert comp["compensate"] is True and comp["adapt"] is False
+    assert np.all(np.array(comp["theta_min"]) <= theta) and np.all(theta <= np.array(comp["theta_max"]))
     pngs = sorted(plots.glob("*.png"))
     assert [p.name for p in pngs] == ["identify_excitation.png"] and pngs[0].stat().st_size > 10_000
 
@@ -91,6 +97,7 @@ def test_text_output_names_every_theta_with_its_standard_error(excitation_bag, c
     for i in range(1, 7):
         assert f"theta{i} = " in out and "+-" in out
     assert "held-out VAF: u " in out
+    assert "compensation: fixed -- time constants " in out
 
 
 def test_a_bag_without_cmd_vel_is_refused(tmp_path, capsys):

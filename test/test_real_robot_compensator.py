@@ -255,6 +255,28 @@ def test_valid_limit_change_takes_effect_on_the_next_step(flowing, probe):
         wait_for(future.done, WAIT, "set_parameters")
 
 
+def test_compensate_false_passes_the_desired_velocity_through_and_true_compensates_again(flowing, probe):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    base, node = flowing
+    client = AsyncParameterClient(probe.node, "dynamic_compensator")
+    assert client.wait_for_services(timeout_sec=WAIT)
+    try:
+        future = client.set_parameters([Parameter("compensate", value=False)])
+        wait_for(future.done, WAIT, "set_parameters")
+        assert future.result().results[0].successful
+        t0 = time.monotonic()
+        wait_for(lambda: len(base.cmd.since(t0)) >= 3, WAIT, "commands after the change")
+        assert all(uw(m) == (0.2, 0.1) for m in base.cmd.since(t0)[1:]), "the desired (0.2, 0.1) passed through"
+    finally:
+        future = client.set_parameters([Parameter("compensate", value=True)])
+        wait_for(future.done, WAIT, "set_parameters")
+    t1 = time.monotonic()
+    wait_for(lambda: any(uw(m) != (0.2, 0.1) and not is_zero(m) for m in base.cmd.since(t1)), WAIT,
+             "compensated commands again")
+
+
 def test_desired_velocities_at_the_float_limit_never_give_a_non_finite_command(probe, tmp_path):
     """Desired (1e308, 1e308), then (0.3, 0.2): no NaN is ever published
     (commands within the default limits, estimates finite) and the later

@@ -370,7 +370,7 @@ def _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp_p, adapt_s
     gains = CompensatorGains(ku=comp_p["ku"], kw=comp_p["kw"], lu=comp_p["lu"], lw=comp_p["lw"],
                              saturation=comp_p["saturation"], gamma=tuple(comp_p["gamma"]),
                              gamma_sigma=tuple(comp_p["gamma_sigma"]))
-    comp = DynamicCompensator(gains, th, comp_p["adapt"], adapt_start)
+    comp = DynamicCompensator(gains, th, comp_p["adapt"], adapt_start, comp_p.get("compensate", True))
     earlier = [s for s in desired if s < last]
     if earlier:  # the previous step sets the time step and ud', wd' (estimate untouched)
         prev = max(earlier)

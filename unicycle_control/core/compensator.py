@@ -43,6 +43,14 @@ the envelopes.
 
 The compensator is a system whose state is the estimate (and the previous
 desired velocities); :meth:`DynamicCompensator.step` is its update.
+
+Modes (what ``unicycle-identify`` recommends, core.identification.recommend):
+``compensate`` and ``adapt`` (the default) is eq. 10/11 with eq. 13;
+``compensate`` without ``adapt`` is eq. 10/11 with the estimate held
+("fixed"); without ``compensate`` the desired velocities pass through
+unchanged, (u_ref, w_ref) = (ud, wd), and the estimate is held ("off": the
+kinematic controller alone; output limits, where the node applies them,
+still apply).
 """
 from __future__ import annotations
 
@@ -214,6 +222,8 @@ class DynamicCompensator:
     theta_hat: tuple[float, ...] = DEFAULT_THETA_HAT0
     adapt: bool = True
     adapt_start: float = 100.0  # [s] adaptation switched on from this time
+    #: False: pass the desired velocities through, estimate held (mode "off", module docstring).
+    compensate: bool = True
     _prev: tuple[float, float, float] | None = field(default=None, repr=False)
     _dvd: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
 
@@ -239,12 +249,16 @@ class DynamicCompensator:
             u, w: measured robot velocities.
             adapt_enabled: ``False`` freezes the estimate for this step (e.g.
                 while odometry is stale) without changing the configuration.
-        Returns the command computed with the estimate held before the update;
+        Returns the command computed with the estimate held before the update
+        (without ``compensate``: (ud, wd) and the estimate, unchanged);
         the estimate then moves by one Euler step of eq. 13 over the period
         since the previous call, and is projected onto the gains' box.
         Non-finite inputs raise NonFiniteError (the state is left as it was).
         """
         require_finite("compensator input", t=t, ud=ud, wd=wd, u=u, w=w)
+        if not self.compensate:
+            self.reset_derivative()  # switched back on, it starts as after a stop
+            return CompensatorOutput(ud, wd, self.theta_hat)
         v = VELOCITY_ENVELOPE
         ud, wd, u, w = bounded(ud, v), bounded(wd, v), bounded(u, v), bounded(w, v)
         period = 0.0

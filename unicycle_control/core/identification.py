@@ -496,3 +496,96 @@ def record_from_simulation(result, label: str = "simulation") -> Record:
     draws = np.array([noise.draw() for _ in range(len(s["t"]))], dtype=float).reshape(-1, 4)
     return Record(exp.period, s["u"] + draws[:, 2], s["w"] + draws[:, 3], s["u_ref"].copy(), s["w_ref"].copy(),
                   float(s["t"][0]) if len(s["t"]) else 0.0, label)
+
+
+#: Half-width of the projection box of a well-determined theta_i, in standard errors.
+BOUND_STDS = 4.0
+#: Smallest half-width of the box of theta1, theta2, theta4, theta6, as a share of the value.
+BOUND_REL = 0.5
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """How to run dynamic_compensator on the identified base (:func:`recommend`)."""
+
+    compensate: bool  # dynamic_compensator.compensate
+    adapt: bool  # dynamic_compensator.adapt
+    time_constants: tuple[float, float]  # [s] theta1/theta4, theta2/theta6
+    period: float  # [s] control period T
+    theta_min: tuple[float, ...]  # projection box, should adaptation be switched on
+    theta_max: tuple[float, ...]
+    reason: str  # one sentence: the rule and its physical reason
+
+    @property
+    def mode(self) -> str:
+        """'adaptive', 'fixed' (eq. 10/11, estimate held) or 'off' (pass-through)."""
+        return "off" if not self.compensate else ("adaptive" if self.adapt else "fixed")
+
+    def params(self) -> dict:
+        """dynamic_compensator's parameters for this recommendation."""
+        return {"compensate": self.compensate, "adapt": self.adapt,
+                "theta_min": list(self.theta_min), "theta_max": list(self.theta_max)}
+
+
+def projection_box(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Bounds for the adaptive law around an identified theta.
+
+    theta1, theta2, theta4, theta6 (time-constant and gain terms, positive
+    for any base that moves forward when told to): theta_i +- max(BOUND_STDS
+    std_i, BOUND_REL theta_i), so within [theta_i / 2, 3 theta_i / 2] at
+    least, and never below zero; an unresolved lag (std NaN) gets
+    [0, 2 theta_i]. theta3, theta5 (the small Coriolis-like terms, either
+    sign): theta_i +- max(BOUND_STDS std_i, |theta_i|).
+    """
+    lo, hi = [], []
+    for i, (v, s) in enumerate(zip(theta, theta_std)):
+        signed = i in (0, 1, 3, 5)
+        if not math.isfinite(s):
+            half = abs(v)
+        else:
+            half = max(BOUND_STDS * float(s), BOUND_REL * v if signed else abs(v))
+        lo.append(max(v - half, 0.0) if signed else v - half)
+        hi.append(v + half)
+    return tuple(lo), tuple(hi)
+
+
+def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float) -> Recommendation:
+    """Whether dynamic compensation helps this base, from its identified model.
+
+    The rule compares the base's time constants tau_u = theta1/theta4 and
+    tau_w = theta2/theta6 with the control period T:
+
+    * min(tau_u, tau_w) >= T: compensate, with the estimate held at the
+      identified theta (``fixed``). The base's lag spans a control period or
+      more, so the kinematic controller alone tracks with a velocity that
+      trails its command over several periods, and eq. 10/11 (a feed-forward
+      of the model's inverse plus feedback on the velocity error) can take
+      that lag out at this sampling rate. Held, not adapting: theta is
+      already the least-squares estimate of the data; the gradient law on a
+      base that is not exactly the model (wheel servos, odometry filtering)
+      moves theta_hat to absorb what the model lacks, not toward theta.
+    * otherwise: ``off`` (pass the desired velocity through). Within one
+      period the base reaches more than 1 - 1/e of any command (sampled
+      pole exp(-T/tau) < 0.37): at this period it is a unit gain, which is
+      what the kinematic controller assumes. The compensator's lead terms
+      theta1 ud', theta2 wd' (a backward difference over the period) and its
+      feedback on the (lagged) odometry then push the velocity ahead of the
+      command: nothing is left to compensate that a period can resolve.
+
+    The rule uses no tracking figure; the odometry's delay is not
+    identified (it is folded into the fitted lag). The box (for switching
+    adaptation on, e.g. for a payload) is :func:`projection_box`.
+    """
+    tau = (theta[0] / theta[3], theta[1] / theta[5])
+    lo, hi = projection_box(theta, theta_std)
+    tau_min = min(tau)
+    if tau_min >= period:
+        reason = (f"time constants {1000 * tau[0]:.0f} ms (linear) and {1000 * tau[1]:.0f} ms (angular) are at least "
+                  f"the control period {1000 * period:.0f} ms: the base lags over a period or more, which eq. 10/11 "
+                  "can take out at this rate; compensate with the identified theta held (adapt: false)")
+        return Recommendation(True, False, tau, period, lo, hi, reason)
+    reason = (f"time constant {1000 * tau_min:.0f} ms is below the control period {1000 * period:.0f} ms: the base "
+              "follows its command within a period (what the kinematic controller assumes), and the compensator's "
+              "lead and velocity feedback would only push it ahead of the command; pass the command through "
+              "(compensate: false)")
+    return Recommendation(False, False, tau, period, lo, hi, reason)

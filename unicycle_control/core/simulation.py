@@ -60,6 +60,8 @@ class Experiment:
     theta_hat0: tuple[float, ...] = tuple(v / 1.5 for v in RobotParams().theta)
     adapt: bool = True
     adapt_start: float = 100.0  # [s]
+    #: Case III: False passes vd through (dynamic_compensator compensate: false).
+    compensate: bool = True
     robot: RobotParams = field(default_factory=RobotParams)
     initial: PlantState = field(default_factory=lambda: PlantState(0.2, 0.0, 0.0))
     substeps: int = 1
@@ -114,6 +116,7 @@ class Experiment:
             theta_hat0=tuple(comp["theta_hat0"]),
             adapt=comp["adapt"],
             adapt_start=comp["adapt_start"],
+            compensate=comp.get("compensate", True),
             robot=RobotParams(
                 theta=tuple(sim["theta"]), a=sim["a"],
                 limits=Limits(sim["u_max"], sim["w_max"], sim["du_max"], sim["dw_max"]),
@@ -238,7 +241,7 @@ def simulate(exp: Experiment) -> SimResult:
     when the run goes non-finite (never an index of NaN)."""
     plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps, exp.physics)
     noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
-    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start) if exp.case == 3 else None
+    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start, exp.compensate) if exp.case == 3 else None
     rows: list[tuple[float, ...]] = []
     theta: list[tuple[float, ...]] = []
 
@@ -352,7 +355,8 @@ def simulate_batch(exp: Experiment, seeds=None, overrides: Mapping[str, Any] | N
     initial = PlantState(*(np.full(count, float(v)) for v in exp.initial))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # non-finite runs are reported below
         plant = make_plant(exp.model, robot, initial, exp.substeps)
-    comp = DynamicCompensator(gains("compensator", exp.compensator), theta_hat0, exp.adapt, exp.adapt_start) if exp.case == 3 else None
+    comp = DynamicCompensator(gains("compensator", exp.compensator), theta_hat0, exp.adapt, exp.adapt_start,
+                              exp.compensate) if exp.case == 3 else None
     if exp.noise:
         noise = MeasurementNoiseBatch(seeds, exp.noise_std_xy, exp.noise_std_uw)
     else:

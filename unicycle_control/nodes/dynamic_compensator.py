@@ -17,6 +17,11 @@ was before that step (estimate kept, derivative forgotten), so the next
 finite input is compensated as after a stop. Gains the core cannot keep
 finite (core.compensator.finite_problem) are refused when set.
 
+With ``compensate: false`` the desired velocities pass through (the
+estimate held, theta_hat still published): the kinematic controller alone,
+for a base that follows its command within a control period
+(``unicycle-identify`` says which; everything below applies unchanged).
+
 The estimate is projected onto the box [``theta_min``, ``theta_max``] after
 every update of eq. 13 (default +-1e100: no bound beyond the core's
 envelope); theta_hat0 must lie in it.
@@ -95,12 +100,19 @@ class DynamicCompensatorNode(ParameterizedNode):
         p = self.p
         if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
-        self.comp = DynamicCompensator(gains_from(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"])
+        self.comp = DynamicCompensator(gains_from(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"],
+                                       p["compensate"])
         self.mode = LockstepCompensation(self) if p["lockstep"] else RealtimeCompensation(self)
         self.get_logger().info(
             f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.mode.topic_name} "
             f"({'geometry_msgs/TwistStamped' if p['enable_stamped_cmd_vel'] else 'geometry_msgs/Twist'}); "
-            f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}; {self.mode.describe()}")
+            f"{self._mode_text()}; {self.mode.describe()}")
+
+    def _mode_text(self) -> str:
+        p = self.p
+        if not p["compensate"]:
+            return "compensation off (compensate: false): desired velocities passed through"
+        return f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}"
 
     def check_parameters(self, values) -> None:
         check_box(values)
@@ -111,6 +123,7 @@ class DynamicCompensatorNode(ParameterizedNode):
     def on_parameters(self, changed) -> None:
         self.comp.gains = gains_from(self.p)
         self.comp.adapt = self.p["adapt"]
+        self.comp.compensate = self.p["compensate"]
         self.comp.adapt_start = self.p["adapt_start"]
         self.mode.apply(self.p, changed)
 

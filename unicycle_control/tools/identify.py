@@ -8,8 +8,11 @@ and the velocities it measured (the twist of odom, nav_msgs/Odometry) and
 fits the model of reference [16] by least squares
 (:mod:`unicycle_control.core.identification`). Prints each theta_i with its
 standard error and the variance accounted for on the held-out end of the
-data; ``--out`` writes a parameters file for robot_sim (theta) and
-dynamic_compensator (theta_hat0).
+data; says whether dynamic compensation helps this base
+(:func:`~unicycle_control.core.identification.recommend`: its time
+constants against the control period); ``--out`` writes a parameters file
+for robot_sim (theta) and dynamic_compensator (theta_hat0 and the
+recommended compensate, adapt, theta_min, theta_max).
 """
 from __future__ import annotations
 
@@ -24,7 +27,8 @@ import numpy as np
 from .. import params as P
 from ..analysis.bag import BagError, decode, load_run_params, read_topics
 from .options import ArgumentParser, fail
-from ..core.identification import THETA_NAMES, Identification, IdentificationError, Record, identify, replay, resample
+from ..core.identification import (THETA_NAMES, Identification, IdentificationError, Recommendation, Record, identify,
+                                   recommend, replay, resample)
 from ..core.model import Limits
 
 PROG = "unicycle-identify"
@@ -48,6 +52,9 @@ def build_parser() -> ArgumentParser:
                         help="odometry topic, matched by its last name component (default odom)")
     parser.add_argument("--window", type=float, default=3.0, metavar="S",
                         help="Savitzky-Golay filter window [s] (default 3)")
+    parser.add_argument("--period", type=float, default=None, metavar="S",
+                        help="the control period the compensator will run at [s] (default: dynamic_compensator's in "
+                             "the bag's params.yaml, else the odometry's period)")
     parser.add_argument("--holdout", type=float, default=0.25, metavar="F",
                         help="share of each bag (its end) held out of the fit to score the model (default 0.25; 0 = none)")
     for name in LIMIT_NAMES:
@@ -60,6 +67,8 @@ def build_parser() -> ArgumentParser:
 def _check_args(parser: ArgumentParser, args: argparse.Namespace) -> None:
     if not (math.isfinite(args.window) and args.window > 0.0):
         parser.error(f"--window must be a positive number of seconds, got {args.window:g}")
+    if args.period is not None and not (math.isfinite(args.period) and args.period > 0.0):
+        parser.error(f"--period must be a positive number of seconds, got {args.period:g}")
     if not 0.0 <= args.holdout < 1.0:
         parser.error(f"--holdout must be in [0, 1), got {args.holdout:g}")
     for name in LIMIT_NAMES:
@@ -124,18 +133,27 @@ def bag_limits(path: str | Path) -> Limits | None:
     return Limits(*(float(sim[n]) for n in LIMIT_NAMES))
 
 
-def render_yaml(result: Identification, bags: list[str]) -> str:
+def control_period(path: str | Path) -> float | None:
+    """dynamic_compensator's period from the bag's params.yaml, or None."""
+    path = Path(path)
+    params = load_run_params(path) if path.exists() else None
+    return float(params["dynamic_compensator"]["period"]) if params is not None else None
+
+
+def render_yaml(result: Identification, advice: Recommendation, bags: list[str]) -> str:
     """The parameters file of ``--out`` (standard ROS 2 format)."""
     theta = [float(v) for v in result.theta]
     header = (f"theta identified by {PROG} from {', '.join(bags)}\n"
               "standard errors: " + ", ".join(f"{s:.3g}" for s in result.theta_std) + "\n"
               f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %\n"
+              f"recommended compensation: {advice.mode}: {advice.reason}\n"
               "Use: robot_sim --ros-args --params-file THIS (a simulated twin of the robot), or\n"
               "     dynamic_compensator --ros-args --params-file robot.yaml --params-file THIS")
-    return P.render_params_yaml({"robot_sim": {"theta": theta}, "dynamic_compensator": {"theta_hat0": theta}}, header=header)
+    comp = {"theta_hat0": theta, **advice.params()}
+    return P.render_params_yaml({"robot_sim": {"theta": theta}, "dynamic_compensator": comp}, header=header)
 
 
-def print_text(result: Identification, records: list[Record], file=None) -> None:
+def print_text(result: Identification, advice: Recommendation, records: list[Record], file=None) -> None:
     file = file or sys.stdout
     dur = sum(r.duration for r in records)
     print(f"{len(records)} bag(s), {dur:.1f} s at {result.period:g} s; filter window {result.window:g} s", file=file)
@@ -150,6 +168,7 @@ def print_text(result: Identification, records: list[Record], file=None) -> None
     print(f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %", file=file)
     for note in result.notes:
         print(f"note: {note}", file=file)
+    print(f"compensation: {advice.mode} -- {advice.reason}", file=file)
 
 
 def write_plots(result: Identification, records: list[Record], limits: Limits, holdout: float, directory: Path) -> list[Path]:
@@ -194,11 +213,13 @@ def main(argv: list[str] | None = None) -> int:
         base = next((lim for lim in given if lim is not None), None) or Limits()
         limits = Limits(*(getattr(args, n) if getattr(args, n) is not None else getattr(base, n) for n in LIMIT_NAMES))
         result = identify(records, limits=limits, window=args.window, holdout=args.holdout)
+        period = args.period or next((p for p in map(control_period, args.bags) if p is not None), result.period)
     except (BagError, IdentificationError, P.ParamError) as exc:
         fail(PROG, str(exc))
+    advice = recommend(result.theta, result.theta_std, period)
     if args.out:
         try:
-            Path(args.out).write_text(render_yaml(result, args.bags))
+            Path(args.out).write_text(render_yaml(result, advice, args.bags))
         except OSError as exc:
             fail(PROG, f"cannot write {args.out}: {exc.strerror}")
     if args.plots:
@@ -210,9 +231,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         summary = result.summary()
         summary["bags"] = list(args.bags)
+        summary["recommendation"] = {"mode": advice.mode, **advice.params(), "period": period,
+                                     "time_constants": list(advice.time_constants), "reason": advice.reason}
         print(json.dumps(summary))
     else:
-        print_text(result, records)
+        print_text(result, advice, records)
     return 0
 
 
