@@ -2,8 +2,10 @@
 
     python echo_subscriber.py OUT TOPIC:TYPE [TOPIC:TYPE ...]
 
-Writes one line per message to OUT: ``<topic> <monotonic receive time [s]>
-<payload hex>``, flushed per message; prints "subscribed" once the
+Writes one line per message to OUT: ``<topic> <receive time [s]> <payload
+hex>``, flushed per message; the receive time is the middleware's (rmw
+``received_timestamp``, the system clock, as ``time.time()``): when the sample
+arrived, however late this process takes it; prints "subscribed" once the
 subscriptions exist. Runs until SIGINT/SIGTERM.
 """
 from __future__ import annotations
@@ -11,7 +13,6 @@ from __future__ import annotations
 import importlib
 import signal
 import sys
-import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -30,8 +31,8 @@ def main() -> int:
     out = open(out_path, "w")
 
     def callback(topic):
-        def on_message(data: bytes) -> None:
-            out.write(f"{topic} {time.monotonic():.6f} {data.hex()}\n")
+        def on_message(data: bytes, info) -> None:
+            out.write(f"{topic} {info['received_timestamp'] / 1e9:.6f} {data.hex()}\n")
             out.flush()
         return on_message
 

@@ -142,6 +142,10 @@ class BagPlayer(ParameterizedNode):
                 time.sleep(min(delay, SLEEP_SLICE))
             publishers[conn.id].publish(bytes(raw))
             self.played += 1
+        expected = sum(c.msgcount for c in self.connections)
+        if self.played != expected:  # the index promised more than the data held: damaged
+            raise ConfigError(f"cannot read bag {self.path}: {self.played} of its {expected} messages could be read; "
+                              f"{reindex_hint(self.path)}")
         self.get_logger().info(f"played {self.played} messages in {time.monotonic() - start_wall:.2f} s")
         timeout = Duration(nanoseconds=int(self.p["wait_timeout"] * 1e9))
         for pub in publishers.values():

@@ -38,7 +38,7 @@ publisher cannot be recorded, so a launcher that must miss nothing waits
 for these counts before it starts the run (``unicycle-run`` does).
 
 Stop with SIGINT or SIGTERM at any time: the handlers only set a flag, so a
-write is never cut in half; the recorder then takes what had arrived before
+write is never cut in half; the recorder then takes every message sent before
 the signal and is still queued on every subscription, closes the MCAP
 (index, summary) and writes ``metadata.yaml``. A crash (SIGKILL, power cut)
 or a full disk loses at most the last FLUSH_PERIOD (1 s) of messages: the
@@ -66,8 +66,9 @@ from ..analysis.bagfile import rewrite_metadata
 from .common import SIGNAL_POLL, ConfigError, ParameterizedNode, _one_line, run
 
 PROG = "bag_recorder"
-DRAIN_QUIET = 0.1  # [s] on stop: take queued messages until none was written for this long
-DRAIN_LIMIT = 3.0  # [s] ... but at most this long
+DRAIN_QUIET = 0.1  # [s] on stop: a topic whose publishers are gone is done after this long without a message
+DRAIN_LIMIT = 4.0  # [s] on stop: at most this long for every topic to show a message sent after the stop
+#                    (more than Fast DDS's 3 s heartbeat period, which paces the repair of lost samples)
 FLUSH_PERIOD = 1.0  # [s] the open MCAP chunk is closed and flushed this often: what a crash can lose
 ROS_DISTRO = "jazzy"
 
@@ -205,7 +206,7 @@ class Recorded:
     connection: Any = None
     count: int = 0
     matched: int = 0  # publishers matched, as last logged
-    past_cutoff: bool = False  # on stop: a message received after the stop request was seen
+    past_cutoff: bool = False  # on stop: a message sent after the stop request was seen
 
 
 @dataclass
@@ -371,8 +372,8 @@ class BagRecorder(ParameterizedNode):
                 # subscription (see the module docstring).
                 while item is not None:
                     received = item[1].get("received_timestamp") or 0
-                    if cutoff is not None and received > cutoff:
-                        rec.past_cutoff = True  # arrived after the stop request: not ours
+                    if cutoff is not None and (item[1].get("source_timestamp") or received) > cutoff:
+                        rec.past_cutoff = True  # sent after the stop request: not ours
                         break
                     buf = item[0]
                     if by_header:  # header.stamp (Clock.clock): the first 8 bytes of the data
@@ -415,26 +416,35 @@ class BagRecorder(ParameterizedNode):
         return self._stats.received
 
     def drain(self, executor) -> None:
-        """Take what had arrived when the stop was requested and is still
-        queued, on every subscription: spin until each has shown a message
-        received later, or nothing was written for DRAIN_QUIET (at most
-        DRAIN_LIMIT). (Stopping at the first later message on any topic lost
-        the queued tails of the others: issue 9.)"""
-        self._cutoff = time.time_ns()  # the clock of the rmw receive time stamps
+        """Take every message sent before the stop request, on every
+        subscription: spin until each has shown one sent later (the
+        publisher's source timestamp; one publisher's samples arrive in
+        order) or, its publishers gone, nothing came for DRAIN_QUIET; at most
+        DRAIN_LIMIT (a topic whose live publisher is silent costs that much).
+        (Issue 9: stopping at the first later message on any topic lost the
+        queued tails of the others; judging by this process's receive time
+        lost what its middleware took late under load.)"""
+        self._cutoff = time.time_ns()  # the clock of the rmw source/receive time stamps
         self._discovery.cancel()
         self._flush_timer.cancel()
         recorded = [r for r in self._recorded.values() if r.subscription is not None]
         deadline = time.monotonic() + DRAIN_LIMIT
         last_write = time.monotonic()
-        while (time.monotonic() < deadline and self.writer is not None and self.error is None
-               and not all(r.past_cutoff for r in recorded)):
+
+        def done(rec: Recorded, now: float) -> bool:
+            # A live publisher may still owe samples (a reliable writer repairs
+            # what the transport dropped on its heartbeat): wait for a later
+            # one. Publishers gone: nothing more can come.
+            return rec.past_cutoff or (rec.subscription.get_publisher_count() == 0 and now - last_write >= DRAIN_QUIET)
+
+        while self.writer is not None and self.error is None:
+            now = time.monotonic()
+            if now >= deadline or all(done(r, now) for r in recorded):
+                break
             before = self.received
             executor.spin_once(timeout_sec=DRAIN_QUIET / 2)
-            now = time.monotonic()
             if self.received != before:
-                last_write = now
-            elif now - last_write >= DRAIN_QUIET:
-                break
+                last_write = time.monotonic()
 
     def _flush(self) -> None:
         """Close the open MCAP chunk and hand it to the OS (every

@@ -1,0 +1,220 @@
+"""bag_recorder stopped by SIGINT/SIGTERM at random moments, crashed, or out
+of disk: what was received before the signal is in the bag (counted per
+topic against an independent subscriber process), a crash loses at most
+about a second, and ``unicycle-bag reindex`` makes what was written
+readable again."""
+from __future__ import annotations
+
+import os
+import random
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from helpers.procs import ROOT, Processes, wait_for
+
+pytest.importorskip("rclpy", reason="the recorder tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+TOPICS = ("/n0", "/n1", "/n2")
+TYPED = " ".join(f"{t}:std_msgs/msg/UInt64" for t in TOPICS)
+ROUNDS = 7
+PER_ROUND = 3  # recorders at once: 21 interrupted recordings
+#: A message the independent subscriber took this long before the signal must
+#: be in the bag (the two subscriptions receive each sample within a few ms).
+SLACK = 0.05  # [s]
+SETTLE = 0.05  # [s] after the publisher matched the recorder, before what it must hold starts
+
+
+@pytest.fixture
+def procs():
+    p = Processes()
+    yield p
+    p.cleanup()
+
+
+def bag_numbers(bag: Path) -> dict[str, list[int]]:
+    """Per topic, the numbers (std_msgs/UInt64 data) of the recorded messages in bag order."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list[int]] = {t: [] for t in TOPICS}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            out[conn.topic].append(int.from_bytes(bytes(raw)[4:12], "little"))
+    return out
+
+
+def echo_log(path: Path) -> dict[str, list[tuple[float, int]]]:
+    """Per topic, (receive time [s, system clock], number) as the independent subscriber logged them."""
+    out: dict[str, list[tuple[float, int]]] = {t: [] for t in TOPICS}
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        if len(parts) == 3:
+            out[parts[0]].append((float(parts[1]), int.from_bytes(bytes.fromhex(parts[2])[4:12], "little")))
+    return out
+
+
+def recorder(procs: Processes, bag: Path):
+    rec = procs.node("bag_recorder", "-p", f"bag:={bag}", "-p", f"topics:={TYPED}")
+    return rec
+
+
+def subscribers(pub) -> int:
+    """The publisher's last "subscribers K" line (writer-side matches)."""
+    lines = [line for line in pub.out if line.startswith("subscribers ")]
+    return int(lines[-1].split()[1]) if lines else 0
+
+
+def matched_all(rec) -> bool:
+    return all(any(f"matched 1 publisher(s) on {t} " in line for line in rec.err) for t in TOPICS)
+
+
+def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path):
+    log = tmp_path / "echo.log"
+    echo = procs.helper("echo_subscriber.py", str(log), *(f"{t}:std_msgs/msg/UInt64" for t in TOPICS))
+    echo.wait_line("subscribed")
+    # 500 messages/s per topic in bursts of 5: the subscriptions hold queues
+    # at any moment, and the independent subscriber keeps up.
+    pub = procs.helper("publish_numbered.py", *TOPICS, "--burst", "5", "--period", "0.01")
+    pub.wait_line("publishing")
+    rng = random.Random(2026)
+    runs, expected_total, lost_total, late_total = 0, 0, 0, 0
+    for r in range(ROUNDS):
+        recs = [(tmp_path / f"bag{r}_{i}", recorder(procs, tmp_path / f"bag{r}_{i}")) for i in range(PER_ROUND)]
+        # The recorders matched on the publisher's side (the writer sends to a
+        # subscription only from then on): what they must hold starts here.
+        wait_for(lambda: subscribers(pub) == 1 + PER_ROUND, 30.0, "the publisher to match the recorders")
+        t_ready = time.time() + SETTLE
+        sent = []
+        for bag, rec in recs:
+            time.sleep(rng.uniform(0.2, 0.6))
+            sent.append(time.time())  # the clock of the middleware's receive times
+            rec.signal(rng.choice((signal.SIGINT, signal.SIGTERM)))
+        for (bag, rec), t_signal in zip(recs, sent):
+            assert rec.wait(20) == 0, rec.stderr_text()
+            got = bag_numbers(bag)
+            last = {t: max(got[t], default=-1) for t in TOPICS}
+            wait_for(lambda: all(any(n >= last[t] for _, n in echo_log(log)[t]) for t in TOPICS), 30.0,
+                     "the independent subscriber to catch up", interval=0.2)
+            seen = echo_log(log)
+            runs += 1
+            for topic in TOPICS:
+                numbers = got[topic]
+                before = {n for t, n in seen[topic] if t_ready < t < t_signal - SLACK}
+                assert before, f"{bag}: the independent subscriber got nothing on {topic} before the signal"
+                lost = before - set(numbers)
+                expected_total += len(before)
+                lost_total += len(lost)
+                late_total += len({n for t, n in seen[topic] if t_ready < t < t_signal} - set(numbers))
+                tail = [n for n in numbers if n >= min(before)]
+                assert tail == list(range(min(before), min(before) + len(tail))), f"{bag}: a gap on {topic}"
+        wait_for(lambda: subscribers(pub) == 1, 30.0, "the publisher to see the recorders gone")
+    print(f"\n{runs} interrupted recordings: {expected_total} messages received by the independent subscriber "
+          f"more than {SLACK * 1e3:.0f} ms before the signal, {lost_total} of them not in the bag "
+          f"({late_total} not in the bag among those received before the signal at all)")
+    assert runs >= 20
+    assert lost_total == 0
+
+
+def test_after_sigkill_reindex_recovers_all_but_the_last_second(procs, tmp_path):
+    bag = tmp_path / "killed"
+    pub = procs.helper("publish_numbered.py", *TOPICS, "--burst", "10", "--period", "0.01")
+    pub.wait_line("publishing")
+    rec = recorder(procs, bag)
+    wait_for(lambda: matched_all(rec), 30.0, "the recorder to match the publisher")
+    time.sleep(2.5)
+    rec.signal(signal.SIGKILL)
+    rec.wait(10)
+    assert not (bag / "metadata.yaml").exists()
+    analyze = subprocess.run([sys.executable, "-m", "unicycle_control.tools.analyze", str(bag)], cwd=ROOT,
+                             capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert analyze.returncode == 2 and f"unicycle-bag reindex {bag}" in analyze.stderr
+    assert len(analyze.stderr.strip().splitlines()) == 1
+    fixed = subprocess.run([sys.executable, "-m", "unicycle_control.tools.bag", "reindex", str(bag)], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert fixed.returncode == 0, fixed.stderr
+    assert (bag / "metadata.yaml").is_file()
+    got = bag_numbers(bag)
+    # 2.5 s at 1000 messages/s per topic; chunks closed every second: at
+    # least the first second (allowing the scheduler half a second more).
+    for topic in TOPICS:
+        numbers = got[topic]
+        assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))
+        assert len(numbers) >= 500, (topic, len(numbers))
+
+
+def test_reindex_rebuilds_a_truncated_run_bag_that_analysis_then_reads(tmp_path):
+    from unicycle_control import params as P
+    from unicycle_control.analysis.bag import analyze, write_simulation_bag
+    from unicycle_control.analysis.bagfile import reindex
+    from unicycle_control.core.simulation import Experiment, simulate
+    from unicycle_control.tools.options import apply_case
+
+    params = apply_case(P.all_defaults(), 3, duration=100.0)  # 2.3 MB: chunks of 1 MiB
+    bag = write_simulation_bag(tmp_path / "run", simulate(Experiment.from_params(3, params)), params)
+    full = analyze(bag).summary
+    (mcap,) = bag.glob("*.mcap")
+    (bag / "metadata.yaml").unlink()
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: int(len(data) * 0.9)])  # the summary and part of the last chunk gone
+    directory, kept, found = reindex(bag)
+    assert directory == bag and not found.complete and 0 < kept
+    run = analyze(bag)
+    assert 0 < run.summary["steps"] <= full["steps"]
+
+
+def test_flipped_bytes_in_a_bag_are_one_line_for_the_player(procs, tmp_path):
+    from unicycle_control import params as P
+    from unicycle_control.analysis.bag import write_simulation_bag
+    from unicycle_control.core.simulation import Experiment, simulate
+    from unicycle_control.tools.options import apply_case
+
+    params = apply_case(P.all_defaults(), 1, duration=5.0)
+    bag = write_simulation_bag(tmp_path / "run", simulate(Experiment.from_params(1, params)), params)
+    (mcap,) = bag.glob("*.mcap")
+    data = bytearray(mcap.read_bytes())
+    rnd = random.Random(5)
+    for i in rnd.sample(range(200, len(data) // 2), 64):
+        data[i] ^= 0xFF
+    mcap.write_bytes(bytes(data))
+    player = procs.node("bag_player", "-p", f"bag:={bag}", "-p", "rate:=100.0")
+    status = player.wait(60)
+    lines = [line for line in player.err if line and "[INFO]" not in line]
+    assert status != 0 and len(lines) == 1 and str(bag) in lines[0] and "Traceback" not in player.stderr_text(), \
+        player.stderr_text()
+
+
+def test_a_full_disk_is_one_line_and_the_partial_bag_reindexes(procs, tmp_path):
+    """The disk fills up (here: the file size limit, RLIMIT_FSIZE, which fails
+    writes the same way with EFBIG) while recording."""
+    bag = tmp_path / "full"
+    limit = 400_000
+
+    def small_disk() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    pub = procs.helper("publish_numbered.py", *TOPICS, "--burst", "10", "--period", "0.01")
+    pub.wait_line("publishing")
+    cmd = [sys.executable, "-m", "unicycle_control.nodes.bag_recorder", "--ros-args", "-p", f"bag:={bag}",
+           "-p", f"topics:={TYPED}"]
+    rec = subprocess.Popen(cmd, cwd=ROOT, env=os.environ.copy(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, preexec_fn=small_disk)
+    try:
+        _, err = rec.communicate(timeout=60)  # it stops by itself once a write fails
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+    errors = [line for line in err.splitlines() if "ERROR" in line or "error" in line]
+    assert rec.returncode == 1 and len(errors) == 1 and "Traceback" not in err, err
+    assert "File too large" in errors[0] and f"unicycle-bag reindex {bag}" in errors[0]
+    fixed = subprocess.run([sys.executable, "-m", "unicycle_control.tools.bag", "reindex", str(bag)], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert fixed.returncode == 0, fixed.stderr
+    got = bag_numbers(bag)
+    assert all(got[t] == list(range(got[t][0], got[t][0] + len(got[t]))) for t in TOPICS if got[t])
+    assert sum(map(len, got.values())) > 0
