@@ -4,8 +4,9 @@ until stopped.
     python publish_numbered.py TOPIC [TOPIC ...] [--burst N] [--period S]
 
 Every --period seconds, N messages go out on each topic in turn (data = the
-message's number on its topic, counting from 0), reliably (keep last 1000),
-so that several subscriptions hold queued messages at any moment. Prints
+message's number on its topic, counting from 0), reliably, keep last 10,000
+(20 s at the tests' rate: a subscription stalled by the load is repaired, not
+overwritten), so that several subscriptions hold queued messages at any moment. Prints
 "publishing" once started, and "subscribers K" whenever the fewest
 subscriptions matched by its publishers (the writer side: only then does a
 subscription get the samples) changes. Runs until SIGINT/SIGTERM.
@@ -34,7 +35,7 @@ def main() -> int:
         signal.signal(sig, lambda *_: stop.append(1))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("publish_numbered")
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
     pubs = [node.create_publisher(UInt64, t, qos) for t in args.topics]
     print("publishing", flush=True)
     n = 0

@@ -403,12 +403,14 @@ def wait_until(run: Run, monitor: Monitor, condition, timeout: float, what: str)
         time.sleep(0.01)
 
 
-def check_running(run: Run, monitor: Monitor) -> None:
+def check_running(run: Run, monitor: Monitor, *, force: bool = False) -> None:
+    """A stop signal, a node that exited or (lockstep; every
+    FOREIGN_CHECK_PERIOD, or now with ``force``) a foreign publisher: raise."""
     run.signals.check()
     for c in run.children:
         if c.proc.poll() is not None:
             raise RunError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
-    if not run.realtime and time.monotonic() - run.t_foreign_check > FOREIGN_CHECK_PERIOD:
+    if not run.realtime and (force or time.monotonic() - run.t_foreign_check > FOREIGN_CHECK_PERIOD):
         run.t_foreign_check = time.monotonic()
         foreign = monitor.foreign_publisher({c.spec.executable for c in run.children})
         if foreign:
@@ -500,6 +502,8 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     if run.realtime:
         print(f"unicycle-run: {run.duration:g} s of experiment in {wall:.2f} s wall", file=sys.stderr)
         return
+    # Every node of the run is discovered by now: a publisher beyond them is foreign.
+    check_running(run, monitor, force=True)
     print(f"unicycle-run: {run.steps} steps in {wall:.2f} s wall ({run.steps * run.period / wall:.0f}x "
           f"real time; start-up {run.t_start - run.t_launch:.2f} s)", file=sys.stderr)
     # The reference's last message (one step ahead of the final state) is
