@@ -288,3 +288,43 @@ def test_real_time_bag_matches_by_time_not_by_equal_stamps(tmp_path):
     for key in ("t", "xd", "ud", "wd", "u_ref", "w_ref"):
         assert np.allclose(run.series[key], result.series[key], rtol=1e-12, atol=1e-12), key
     assert np.allclose(run.series["theta_hat"], result.series["theta_hat"])
+
+
+def _rewrite(src: Path, dst: Path, topic: str, index: int, change) -> None:
+    """Copy a bag, passing message ``index`` of ``topic`` through ``change(raw, typestore, msgtype)``."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with AnyReader([src]) as reader, Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=reader.typestore) for c in reader.connections}
+        seen = 0
+        for c, t, raw in reader.messages():
+            if c.topic == topic:
+                if seen == index:
+                    raw = change(bytes(raw), reader.typestore, c.msgtype)
+                seen += 1
+            writer.write(conns[c.id], t, raw)
+    shutil.copy(src / B.PARAMS_FILE, dst / B.PARAMS_FILE)
+
+
+def _with_nan(raw: bytes, ts, msgtype: str) -> bytes:
+    msg = ts.deserialize_cdr(raw, msgtype)
+    if msgtype.endswith("Odometry"):
+        msg.pose.pose.position.x = float("nan")
+    else:
+        msg.points[0].transforms[0].translation.y = float("nan")
+    return ts.serialize_cdr(msg, msgtype)
+
+
+@pytest.mark.parametrize("topic, change, needle", [
+    ("/ground_truth", lambda raw, ts, t: b"", "cannot decode message 7 on ground_truth"),
+    ("/ground_truth", lambda raw, ts, t: raw[:4] + bytes(reversed(raw[4:40])), "message 7 on ground_truth"),
+    ("/ground_truth", _with_nan, "message 7 on ground_truth (nav_msgs/msg/Odometry) holds a non-finite value"),
+    ("/reference", _with_nan, "message 7 on reference (trajectory_msgs/msg/MultiDOFJointTrajectory) holds a non-finite"),
+], ids=["empty", "garbage", "nan-truth", "nan-reference"])
+def test_a_bad_message_is_one_line_naming_its_topic_and_index(tmp_path, topic, change, needle):
+    path, _ = sim_bag(tmp_path, "good", 2, 3.0)
+    bad = tmp_path / "bad"
+    _rewrite(path, bad, topic, 7, change)
+    proc = analyze_cli(str(bad), "--json")
+    _one_line_error(proc, needle)

@@ -91,3 +91,65 @@ def test_out_writes_csv_and_pngs(tmp_path):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     header = (tmp_path / "series.csv").read_text().splitlines()[0]
     assert header.startswith("t,x,y")
+
+
+def _one_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize("tool", ["simulate", "run_graph"])
+def test_a_duration_beyond_the_tables_cap_is_refused_by_both_tools(tool):
+    proc = subprocess.run([sys.executable, "-m", f"unicycle_control.tools.{tool}", "--duration", "1e7", "--no-record"]
+                          if tool == "run_graph" else [sys.executable, "-m", f"unicycle_control.tools.{tool}",
+                                                       "--duration", "1e7"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    _one_line(proc, "--duration", "1e+06")
+
+
+def test_params_that_are_not_a_regular_text_file_are_one_line_naming_it(tmp_path):
+    fifo = tmp_path / "params.fifo"
+    os.mkfifo(fifo)
+    binary = tmp_path / "params.bin"
+    binary.write_bytes(bytes(range(256)) * 4)
+    _one_line(run_sim("--params", "/dev/zero", timeout=30), "/dev/zero", "device")
+    _one_line(run_sim("--params", str(fifo), timeout=30), str(fifo), "FIFO")  # no hang
+    _one_line(run_sim("--params", str(binary), timeout=30), str(binary), "not a text file")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "binary"])
+def test_a_node_given_such_a_params_file_says_so_in_one_line(tmp_path, kind):
+    pytest.importorskip("rclpy", reason="the nodes need rclpy")
+    path = tmp_path / "params"
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path.write_bytes(b"\xff\xfe\x00binary" * 50)
+    proc = subprocess.run([sys.executable, "-m", "unicycle_control.nodes.kinematic_controller", "--ros-args",
+                           "--params-file", str(path)], cwd=ROOT, capture_output=True, text=True, timeout=60,
+                          env=os.environ.copy())
+    _one_line(proc, str(path))
+
+
+def test_plant_and_reference_of_different_lengths_are_refused_at_once(tmp_path):
+    params = tmp_path / "p.yaml"
+    params.write_text("robot_sim:\n  ros__parameters:\n    duration: 3.0\n"
+                      "reference_trajectory:\n  ros__parameters:\n    duration: 10.0\n")
+    for tool in ("simulate", "run_graph"):
+        proc = subprocess.run([sys.executable, "-m", f"unicycle_control.tools.{tool}", "--params", str(params)],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60, env=os.environ.copy())
+        _one_line(proc, "robot_sim.duration", "reference_trajectory.duration")
+
+
+def test_json_into_a_closed_pipe_is_no_traceback():
+    """``unicycle-sim --json | head -c 100`` when head is gone before the write."""
+    proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.simulate", "--duration", "5", "--json"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=os.environ.copy())
+    proc.stdout.close()  # the reader is gone
+    _, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err and b"BrokenPipeError" not in err, err
+    assert proc.returncode == 1

@@ -3,6 +3,7 @@ options of ``unicycle-sim`` and ``unicycle-run``, and their parameters."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
@@ -136,11 +137,20 @@ def print_summary(summary: dict[str, Any], as_json: bool = False, file=None) -> 
     """The result of one run, for every tool: one JSON object (``--json``)
     or a table (a bag's summary also names the bag, its steps and the source
     of h)."""
+    file = file or sys.stdout
+    try:
+        _print_summary(summary, as_json, file)
+        file.flush()
+    except BrokenPipeError:  # the reader went away (``| head``): nothing more to say, no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), file.fileno())
+        sys.exit(1)
+
+
+def _print_summary(summary: dict[str, Any], as_json: bool, file) -> None:
     import json
 
     from ..core.metrics import INDEX_KEYS
 
-    file = file or sys.stdout
     if as_json:
         print(json.dumps(summary), file=file)
         return
