@@ -13,8 +13,8 @@ The load average is printed beside the figures: the machine is shared.
 Then the gains of Case III tuned as ``unicycle-tune --case 3 --trials N
 --seeds 0:20`` does (noise, theta +-30 % on the training runs, clipped steps
 <= the published gains'), compared on 20 held-out seeds in the paper's setup
-(nominal robot, noise); and the same search without the clipping
-constraint (``--clip-rule none``), to show what the constraint costs.
+(nominal robot, noise); again with ``--tune-gamma``; and that search without
+the clipping constraint (``--clip-rule none``), to show what it costs.
 
 Targets (issue 12): 100,000 runs in under 3 minutes on 2 cores; tuned IAE at
 least 30 % below the published gains' with no more clipped steps.
@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from unicycle_control import params as P  # noqa: E402
 from unicycle_control.tools.options import apply_case  # noqa: E402
 from unicycle_control.tools.plan import expand, parse_set  # noqa: E402
+from unicycle_control.tools.cluster import open_client  # noqa: E402
 from unicycle_control.tools.sweep import DEFAULT_BATCH, sweep  # noqa: E402
 from unicycle_control.tools.tune import LIMITS_KEY, tune  # noqa: E402
 
@@ -41,18 +42,18 @@ TARGET_S = 180.0  # 100,000 runs
 TARGET_GAIN = 0.30  # tuned IAE at least 30 % below the published gains'
 
 
-def bench_tune(trials: int, clip_rule: str) -> None:
+def bench_tune(trials: int, clip_rule: str, tune_gamma: bool) -> None:
     """Case III tuned, then tuned vs published on 20 held-out seeds (paper's setup)."""
     base = apply_case(P.all_defaults(), 3, noise=True)
     t0 = time.perf_counter()
     result = tune(3, base, trials=trials, seeds=range(20), holdout=range(10000, 10020), objective={"iae": 1.0},
-                  spread=0.3, clip_rule=clip_rule, workers=2)
+                  spread=0.3, clip_rule=clip_rule, tune_gamma=tune_gamma, workers=2)
     tuned, pub = result.holdout_tuned, result.holdout_published
     clip_t = sum(v for k, v in tuned.items() if k.startswith(LIMITS_KEY))
     clip_p = sum(v for k, v in pub.items() if k.startswith(LIMITS_KEY))
     iae_t, iae_p = tuned["iae"].mean(), pub["iae"].mean()
     gain = 1.0 - iae_t / iae_p
-    print(f"tune Case III, constraint {clip_rule!r}: {trials} trials, {time.perf_counter() - t0:.1f} s; best gains "
+    print(f"tune Case III, constraint {clip_rule!r}{', with gamma' if tune_gamma else ''}: {trials} trials, {time.perf_counter() - t0:.1f} s; best gains "
           + ", ".join(f"{k} {v:.4g}" for k, v in result.best.items()))
     print(f"   held-out seeds 10000..10019, nominal robot, noise: IAE tuned {iae_t:.4f} +- {tuned['iae'].std():.4f}, "
           f"published {iae_p:.4f} +- {pub['iae'].std():.4f} m s: {gain * 100:.1f} % lower "
@@ -62,6 +63,22 @@ def bench_tune(trials: int, clip_rule: str) -> None:
           + ", ".join(f"{k[len(LIMITS_KEY):]} {tuned[k].mean():.4f}/{pub[k].mean():.4f}" for k in tuned if k.startswith(LIMITS_KEY)))
     print(f"   robot theta x U(0.7, 1.3), same seeds: IAE tuned {result.robust_tuned['iae'].mean():.4f}, "
           f"published {result.robust_published['iae'].mean():.4f}; load average after: {load()}")
+
+
+def worker_cpu(client) -> float:
+    """CPU seconds the cluster's worker processes have used so far (all threads)."""
+    return sum(client.run(time.process_time).values())
+
+
+def timed_sweep(runs, workers: int, batch_size: int):
+    """(SweepResult, worker CPU seconds) on a new local cluster of ``workers``."""
+    t0 = time.perf_counter()
+    with open_client(None, workers=workers) as client:
+        cpu0 = worker_cpu(client)
+        result = sweep(3, runs, client=client, batch_size=batch_size)
+        cpu = worker_cpu(client) - cpu0
+    result.wall_s = time.perf_counter() - t0  # cluster start-up and shut-down included
+    return result, cpu
 
 
 def load() -> str:
@@ -81,8 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_sweep:
         bench_sweep(args)
     if not args.skip_tune:
-        bench_tune(args.tune_trials, "total")  # the issue's target: no more clipped steps
-        bench_tune(args.tune_trials, "none")  # what the limit costs: the same search unconstrained
+        bench_tune(args.tune_trials, "total", False)  # the issue's target: no more clipped steps; 8 gains
+        bench_tune(args.tune_trials, "total", True)  # the same and one factor on gamma
+        bench_tune(args.tune_trials, "none", True)  # what the constraint costs: the same search unconstrained
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -94,15 +112,16 @@ def bench_sweep(args) -> None:
                   samples=max(1, args.runs // 1000), sample_seed=0)
     print(f"{len(runs)} Case III runs of {base['robot_sim']['duration']:g} s (noise, theta x U(0.7, 1.3)), "
           f"batches of {args.batch_size}; {os.cpu_count()} cores; load average before: {load()}")
-    two = sweep(3, runs, workers=2, batch_size=args.batch_size)
-    print(f"2 workers: {two.wall_s:.1f} s wall ({two.compute_s:.1f} s computing, {two.batches} batches), "
+    two, cpu = timed_sweep(runs, 2, args.batch_size)
+    print(f"2 workers: {two.wall_s:.1f} s wall ({two.compute_s:.1f} s computing, {two.batches} batches; "
+          f"workers' CPU {cpu:.1f} s = {1e3 * cpu / len(runs):.3f} ms per run, i.e. {cpu / 2:.0f} s on 2 free cores), "
           f"{len(runs) / two.wall_s:,.0f} runs/s, {1e3 * two.wall_s / len(runs):.3f} ms/run; "
           f"target for 100,000: < {TARGET_S:.0f} s -> {'met' if two.wall_s * 100_000 / len(runs) < TARGET_S else 'NOT met'}; "
           f"load average after: {load()}")
     print(f"   IAE over the runs: mean {two.results['iae'].mean():.4f}, std {two.results['iae'].std():.4f}, "
           f"min {two.results['iae'].min():.4f}, max {two.results['iae'].max():.4f} m s")
     if not args.skip_one_worker:
-        one = sweep(3, runs, workers=1, batch_size=args.batch_size)
+        one, _ = timed_sweep(runs, 1, args.batch_size)
         same = all(np.array_equal(one.results[k], two.results[k]) for k in two.results)
         print(f"1 worker:  {one.wall_s:.1f} s wall; results identical to 2 workers: {'yes' if same else 'NO'} "
               f"({len(two.results)} outputs x {len(runs)} runs compared bit for bit); load average after: {load()}")

@@ -10,5 +10,6 @@ output in :mod:`.options`):
   with :mod:`.plan` (the ``--set`` syntax), :mod:`.batch` (runs into vectorised
   batches) and :mod:`.cluster` (the Dask client, tasks, progress);
 * :mod:`.tune` — ``unicycle-tune``: the gains searched with Optuna on the same batches;
+* :mod:`.study` — ``docs/saturation_study.md``: sin(arctan) against tanh over the gain space;
 * :mod:`.identify` — ``unicycle-identify``: theta of a robot from bags of an excitation run.
 """

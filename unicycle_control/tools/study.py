@@ -259,8 +259,8 @@ def render(settings: Settings, grids: Sequence[Grid], tuned: Sequence[Tuned]) ->
         "## Each saturation at its own tuned gains",
         "",
         f"`unicycle-tune`'s search (CMA-ES, {settings.tune_trials} trials each, objective mean IAE over noise seeds "
-        f"{settings.tune_seeds[0]}..{settings.tune_seeds[-1]}, the nominal robot, constraint: no limit binds on more",
-        "steps than with the published gains), then both compared on held-out seeds "
+        f"{settings.tune_seeds[0]}..{settings.tune_seeds[-1]}, the nominal robot, constraint: no more clipped steps",
+        "(the shares of steps in which each plant limit binds, summed) than with the published gains), then both compared on held-out seeds "
         f"{settings.holdout[0]}..{settings.holdout[-1]}:",
         "",
         "| case | IAE tanh, own tuned gains | IAE sin(arctan), own tuned gains | sin(arctan) vs tanh | paired difference [m s] | published gains: tanh, sin(arctan) |",
@@ -295,13 +295,63 @@ def answer(grids: Sequence[Grid], tuned: Sequence[Tuned]) -> list[str]:
     for t in tuned:
         s, h = t.iae["sinatan"].mean(), t.iae["tanh"].mean()
         better = "sin(arctan)" if s < h else "tanh"
+        same = all(np.array_equal(t.iae[sat], t.iae_published[sat]) for sat in SATURATIONS)  # tune kept the published gains
         out.append(f"* Case {ROMAN[t.case]}, each at its own tuned gains: {better} is better by "
-                   f"{abs(s / h - 1) * 100:.2f} % (IAE {h:.4f} tanh, {s:.4f} sin(arctan) m s).")
+                   f"{abs(s / h - 1) * 100:.2f} % (IAE {h:.4f} tanh, {s:.4f} sin(arctan) m s)"
+                   + (": the search found nothing better than the published gains within the clipping constraint."
+                      if same else "."))
+    big_w = big_l = 0.0
+    wins_total = wins_useful = 0
     for g in grids:
-        ratio, (win, _) = g.ratio(), classify(g)
-        out.append(f"* Case {ROMAN[g.case]} grid: sin(arctan) better by more than {PRACTICAL:.0%} in {int(win.sum())} "
-                   f"of {ratio.size} cells" + (f", at most {(1 - ratio[win].min()) * 100:.1f} %." if win.any() else "."))
+        ratio, (win, loss) = g.ratio(), classify(g)
+        tanh_iae, sin_iae = g.iae["tanh"].mean(axis=2), g.iae["sinatan"].mean(axis=2)
+        best = float(np.minimum(tanh_iae, sin_iae).min())
+        useful = np.minimum(tanh_iae, sin_iae) <= 2.0 * best
+        text = (f"* Case {ROMAN[g.case]} grid: sin(arctan) better by more than {PRACTICAL:.0%} in {int(win.sum())} "
+                f"of {ratio.size} cells")
+        if win.any():
+            i, j = np.unravel_index(np.where(win, ratio, np.inf).argmin(), ratio.shape)
+            text += (f", by up to {(1 - ratio[i, j]) * 100:.1f} % where tanh's IAE is {tanh_iae[i, j]:.3g} m s "
+                     f"({tanh_iae[i, j] / best:.1f}x the grid's best)")
+        uw, ul = win & useful, loss & useful
+        text += (f"; of the {int(useful.sum())} cells within 2x of the grid's best IAE, sin(arctan) is better in "
+                 f"{int(uw.sum())}" + (f" (at most {(1 - ratio[uw].min()) * 100:.1f} %)" if uw.any() else "")
+                 + f" and worse in {int(ul.sum())}" + (f" (at most {(ratio[ul].max() - 1) * 100:.1f} %)" if ul.any() else "")
+                 + f" (by more than {PRACTICAL:.0%} and 2 standard errors).")
+        out.append(text)
+        wins_total, wins_useful = wins_total + int(win.sum()), wins_useful + int(uw.sum())
+        big_w = max(big_w, float(1 - ratio[uw].min()) if uw.any() else 0.0)
+        big_l = max(big_l, float(ratio[ul].max() - 1) if ul.any() else 0.0)
+    worst = max(abs(t.iae["sinatan"].mean() / t.iae["tanh"].mean() - 1.0) for t in tuned)
+    out.append(f"* In short: over the three grids sin(arctan) wins (by more than {PRACTICAL:.0%}, significantly) in "
+               f"{wins_total} cells, {wins_total - wins_useful} of them at gains where the loop is far from its best "
+               f"(IAE more than 2x the grid's best: near instability, where the softer sin(arctan) damps what tanh "
+               f"drives); at gains within 2x of the best its largest win is {big_w * 100:.1f} % and its largest loss "
+               f"{big_l * 100:.1f} % (it corrects less than tanh for the same k and l, and loses where k e / l is "
+               f"large). Each at its own tuned gains, within the clipping constraint, the two differ by at most "
+               f"{worst * 100:.2f} %. "
+               + ("The paper's claim that sin(arctan) greatly improves accuracy is not supported anywhere a user "
+                  "would set the gains." if big_w < 0.10 else
+                  f"Near the best gains sin(arctan) does improve IAE, by up to {big_w * 100:.1f} %."))
     return out
+
+
+def save(path: Path, settings: Settings, grids: Sequence[Grid], tuned: Sequence[Tuned]) -> None:
+    """The raw numbers (every seed of every cell, the tuned gains and their
+    held-out IAE) as JSON, so the page can be re-rendered without rerunning."""
+    data = {"checksum": settings.checksum(),
+            "grids": [{"case": g.case, "a": g.a, "b": g.b, "iae": {k: v.tolist() for k, v in g.iae.items()}} for g in grids],
+            "tuned": [{"case": t.case, "gains": t.gains, "iae": {k: v.tolist() for k, v in t.iae.items()},
+                       "iae_published": {k: v.tolist() for k, v in t.iae_published.items()}} for t in tuned]}
+    path.write_text(json.dumps(data))
+
+
+def load(path: Path) -> tuple[list[Grid], list[Tuned]]:
+    data = json.loads(path.read_text())
+    grids = [Grid(g["case"], tuple(g["a"]), tuple(g["b"]), {k: np.array(v) for k, v in g["iae"].items()}) for g in data["grids"]]
+    tuned = [Tuned(t["case"], t["gains"], {k: np.array(v) for k, v in t["iae"].items()},
+                   {k: np.array(v) for k, v in t["iae_published"].items()}) for t in data["tuned"]]
+    return grids, tuned
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -309,6 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="docs", help="directory of saturation_study.md (figures under figures/study/)")
     parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
     parser.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a local cluster)")
+    parser.add_argument("--render-only", action="store_true",
+                        help="re-render the page and heat maps from OUT/figures/study/study_data.json (no runs)")
     args = parser.parse_args(argv)
     settings = Settings()
     out = Path(args.out)
@@ -317,16 +369,22 @@ def main(argv: list[str] | None = None) -> int:
     def log(text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
-    with open_client(args.scheduler, workers=args.workers) as client:
-        grids = []
-        for case in (1, 2, 3):
-            log(f"grid, Case {ROMAN[case]} ...")
-            grids.append(run_grid(client, case, settings))
-            plot_grid(grids[-1], out / "figures" / "study" / f"case{case}_ratio.png")
-        tuned = []
-        for case in (1, 2, 3):
-            log(f"tuning, Case {ROMAN[case]} ...")
-            tuned.append(run_tuned(client, case, settings))
+    data = out / "figures" / "study" / "study_data.json"
+    if args.render_only:
+        grids, tuned = load(data)
+    else:
+        with open_client(args.scheduler, workers=args.workers) as client:
+            grids = []
+            for case in (1, 2, 3):
+                log(f"grid, Case {ROMAN[case]} ...")
+                grids.append(run_grid(client, case, settings))
+            tuned = []
+            for case in (1, 2, 3):
+                log(f"tuning, Case {ROMAN[case]} ...")
+                tuned.append(run_tuned(client, case, settings))
+        save(data, settings, grids, tuned)
+    for grid in grids:
+        plot_grid(grid, out / "figures" / "study" / f"case{grid.case}_ratio.png")
     (out / "saturation_study.md").write_text(render(settings, grids, tuned))
     log(f"wrote {out / 'saturation_study.md'}")
     return 0

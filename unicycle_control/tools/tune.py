@@ -8,9 +8,10 @@ Search (Optuna ask-and-tell): each generation's candidates are asked at
 once, evaluated together as batches on Dask (every candidate on every
 training run: the noise seeds of ``--seeds``, each with the robot's theta
 times an independent factor in [1 - spread, 1 + spread] per element, drawn
-from the seed), then told. The gains (log scale): kx, ky, lx, ly of eq. 7;
-in Case III also ku, kw, lu, lw of T() and, with ``--tune-gamma``, one
-factor on the adaptation gains gamma. The objective is the mean over the
+from the seed), then told. The gains (log scale, each within a factor 20 of
+the base value, the published gains unless ``--params`` says otherwise):
+kx, ky, lx, ly of eq. 7; in Case III also ku, kw, lu, lw of T() and, with
+``--tune-gamma``, one factor on the adaptation gains gamma. The objective is the mean over the
 training runs of an index or a weighted sum (``iae``, ``0.5*iae+0.5*itae``).
 Constraint: the clipped steps (per step, the number of the plant's limits
 |u|, |w|, |u'|, |w'| that bind, summed over the limits: ``--clip-rule
@@ -44,30 +45,37 @@ from .batch import RESULT_KEYS, make_tasks
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Params, Run, parse_seeds
 
-#: Searched gains: name -> (node, parameter, low, high), all log-uniform.
-KINEMATIC_SPACE = {
-    "kx": ("kinematic_controller", "kx", 0.02, 5.0),
-    "ky": ("kinematic_controller", "ky", 0.02, 5.0),
-    "lx": ("kinematic_controller", "lx", 0.02, 2.0),
-    "ly": ("kinematic_controller", "ly", 0.02, 2.0),
+#: Searched gains: name -> (node, parameter).
+GAINS = {
+    "kx": ("kinematic_controller", "kx"),
+    "ky": ("kinematic_controller", "ky"),
+    "lx": ("kinematic_controller", "lx"),
+    "ly": ("kinematic_controller", "ly"),
+    "ku": ("dynamic_compensator", "ku"),
+    "kw": ("dynamic_compensator", "kw"),
+    "lu": ("dynamic_compensator", "lu"),
+    "lw": ("dynamic_compensator", "lw"),
 }
-COMPENSATOR_SPACE = {
-    "ku": ("dynamic_compensator", "ku", 0.2, 50.0),
-    "kw": ("dynamic_compensator", "kw", 0.2, 50.0),
-    "lu": ("dynamic_compensator", "lu", 0.05, 20.0),
-    "lw": ("dynamic_compensator", "lw", 0.05, 20.0),
-}
-GAMMA_RANGE = (0.1, 10.0)  # factor on every element of gamma
+#: Each gain is searched in [g / SPAN, g * SPAN] around its base value g (log
+#: scale, so CMA-ES starts at the base gains), within the parameter table's range.
+SPAN = 20.0
 LIMITS_KEY = "limited_"  # per-run outputs 'limited_<limit>': share of steps the limit binds
 
 
-def search_space(case: int, tune_gamma: bool) -> dict[str, tuple[float, float]]:
-    """Name -> (low, high) of the searched values for ``case``."""
-    space = {k: v[2:] for k, v in KINEMATIC_SPACE.items()}
-    if case == 3:
-        space.update({k: v[2:] for k, v in COMPENSATOR_SPACE.items()})
-        if tune_gamma:
-            space["gamma_scale"] = GAMMA_RANGE
+def search_space(case: int, tune_gamma: bool, base: Params) -> dict[str, tuple[float, float]]:
+    """Name -> (low, high) of the searched values for ``case``, centred (log
+    scale) on the base gains; ``gamma_scale`` multiplies every gamma."""
+    names = [k for k in GAINS if case == 3 or GAINS[k][0] == "kinematic_controller"]
+    space = {}
+    for name in names:
+        node, param = GAINS[name]
+        spec, g = P.spec(node, param), float(base[node][param])
+        low, high = g / SPAN, g * SPAN
+        if spec.max is not None:
+            high = min(high, float(spec.max))
+        space[name] = (low, high)
+    if case == 3 and tune_gamma:
+        space["gamma_scale"] = (1.0 / SPAN, SPAN)
     return space
 
 
@@ -93,15 +101,14 @@ def apply_gains(base: Params, gains: dict[str, float]) -> Params:
         if name == "gamma_scale":
             out["dynamic_compensator"]["gamma"] = [g * value for g in base["dynamic_compensator"]["gamma"]]
             continue
-        node, param = (KINEMATIC_SPACE | COMPENSATOR_SPACE)[name][:2]
+        node, param = GAINS[name]
         out[node][param] = float(value)
     return out
 
 
 def published_gains(base: Params, space: Sequence[str]) -> dict[str, float]:
     """The base parameters' values of the searched gains (gamma factor 1)."""
-    table = KINEMATIC_SPACE | COMPENSATOR_SPACE
-    return {k: 1.0 if k == "gamma_scale" else float(base[table[k][0]][table[k][1]]) for k in space}
+    return {k: 1.0 if k == "gamma_scale" else float(base[GAINS[k][0]][GAINS[k][1]]) for k in space}
 
 
 def training_thetas(theta: Sequence[float], seeds: Sequence[int], spread: float) -> np.ndarray:
@@ -197,7 +204,7 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
-    space = search_space(case, tune_gamma)
+    space = search_space(case, tune_gamma, base)
     published = published_gains(base, space)
     distributions = {k: optuna.distributions.FloatDistribution(lo, hi, log=True) for k, (lo, hi) in space.items()}
     thetas = training_thetas(base["robot_sim"]["theta"], seeds, spread) if spread > 0.0 else None
