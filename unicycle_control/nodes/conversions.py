@@ -50,9 +50,14 @@ def odom_from_msg(msg: Odometry) -> OdomState:
     return OdomState(stamp_ns(msg.header.stamp), p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w), tw.linear.x, tw.angular.z)
 
 
-def odom_to_msg(stamp: int, frame_id: str, child_frame_id: str, xb: float, yb: float, psi: float, u: float, w: float) -> Odometry:
-    msg = Odometry()
-    msg.header.stamp = ns_stamp(stamp)
+def odom_to_msg(stamp: int, frame_id: str, child_frame_id: str, xb: float, yb: float, psi: float, u: float, w: float,
+                msg: Odometry | None = None) -> Odometry:
+    """The Odometry of a base pose and twist; ``msg``: a message to fill in
+    place (a publisher's own, reused each step: an Odometry costs as much to
+    build as to publish)."""
+    msg = Odometry() if msg is None else msg
+    stamp_msg = msg.header.stamp
+    stamp_msg.sec, stamp_msg.nanosec = divmod(stamp, 1_000_000_000)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     msg.pose.pose.position.x = xb

@@ -29,7 +29,7 @@ from ..core.model import Limits, PlantState, RobotParams, make_plant
 from ..core.noise import MeasurementNoise
 from ..core.simulation import physics_params
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
-from .conversions import ns_stamp, odom_to_msg, stamp_ns
+from .conversions import odom_to_msg, stamp_ns
 
 COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
 
@@ -52,6 +52,7 @@ class RobotSim(ParameterizedNode):
         self._cmd = (0.0, 0.0)
         self._cmd_wall = None
         self._pending: tuple[Clock, Odometry, Odometry] | None = None
+        self._msgs = (Clock(), Odometry(), Odometry())  # filled in place each step (_messages)
         self._last_sent = 0.0
         self.pub_odom = self.create_publisher(Odometry, "odom", RELIABLE_DEEP)
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", RELIABLE_DEEP)
@@ -109,18 +110,22 @@ class RobotSim(ParameterizedNode):
         nx, ny, nu, nw = self._noise.draw()
         a = p["a"]
         xb, yb = base_from_h(x + nx, y + ny, psi, a)
-        odom = odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xb, yb, psi, u + nu, w + nw)
+        clock, odom, truth = self._msgs
+        odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xb, yb, psi, u + nu, w + nw, msg=odom)
         x, y, psi, u, w = self._plant.state
         xt, yt = base_from_h(x, y, psi, a)
-        truth = odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xt, yt, psi, u, w)
-        return Clock(clock=ns_stamp(stamp)), odom, truth
+        odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xt, yt, psi, u, w, msg=truth)
+        clock.clock.sec, clock.clock.nanosec = divmod(stamp, 1_000_000_000)
+        return self._msgs
 
     def _send(self, msgs: tuple[Clock, Odometry, Odometry]) -> None:
+        """odom first: the controllers wait for it (the reference answers
+        /clock one step ahead, the ground truth only goes to observers)."""
         clock, odom, truth = msgs
+        self.pub_odom.publish(odom)
         if self.p["lockstep"]:
             self.pub_clock.publish(clock)
         self.pub_truth.publish(truth)
-        self.pub_odom.publish(odom)
         self._last_sent = time.monotonic()
 
     # -- lockstep -----------------------------------------------------------------

@@ -54,6 +54,9 @@ from .options import ArgumentParser, add_experiment_args, fail, load_experiment,
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
+#: [s] lockstep: after the gates' reader-side matches, before step 0 is released (start_graph); what
+#: the plant's process start gave when it was started only then. A margin, not a guarantee.
+WRITER_MATCH_MARGIN = 0.3
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Domain ids Fast DDS accepts (above, its ports pass 65535) and this tool reserves from.
@@ -233,9 +236,7 @@ class Monitor:
     bag's would), the recorder's ``matched`` status, and the graph queries
     behind the gates. Spun by a thread of its own with its own Context."""
 
-    def __init__(self, case: int, with_recorder: bool, defer_truth: bool = False) -> None:
-        """``defer_truth``: ``ground_truth`` is subscribed only by
-        :meth:`listen_truth` (lockstep: the plant's step 0 waits for it)."""
+    def __init__(self, case: int, with_recorder: bool) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from rclpy.executors import SingleThreadedExecutor
@@ -246,6 +247,7 @@ class Monitor:
         self.case = case
         self.topics: dict[str, list[tuple[str, bytes]]] = {name: [] for name in WATCHED}
         self.recorder_matched: dict[str, int] = {}
+        self._release = None  # the /clock subscription of release_step0
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node("unicycle_run_monitor", context=self.context)
@@ -253,7 +255,7 @@ class Monitor:
         self._subscribe = lambda name, msgtype, store: self.node.create_subscription(
             message_class(msgtype), name, lambda raw: store.append((msgtype, raw)), RELIABLE_DEEP, raw=True)
         for name, msgtype in WATCHED.items():
-            if (case != 3 and name in ("cmd_vel_desired", "theta_hat")) or (defer_truth and name == "ground_truth"):
+            if case != 3 and name in ("cmd_vel_desired", "theta_hat"):
                 continue
             self.subscriptions[name] = self._subscribe(name, msgtype, self.topics[name])
         if with_recorder:
@@ -265,11 +267,16 @@ class Monitor:
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
 
-    def listen_truth(self) -> None:
-        """Subscribe ``ground_truth`` (after ``defer_truth``)."""
-        if "ground_truth" not in self.subscriptions:
-            self.subscriptions["ground_truth"] = self._subscribe("ground_truth", WATCHED["ground_truth"],
-                                                                 self.topics["ground_truth"])
+    def release_step0(self) -> None:
+        """Subscribe ``/clock``: the plant counts this subscription among the
+        ones its step 0 waits for (:func:`setup`); nothing is read from it.
+        (A token, not one of the analysed topics: a reader created just
+        before step 0 may not have matched its writer yet, and a volatile
+        reader skips what was sent before it did.)"""
+        if self._release is None:
+            from rosgraph_msgs.msg import Clock
+
+            self._release = self.node.create_subscription(Clock, "/clock", lambda _msg: None, 1)
 
     def _on_matched(self, msg) -> None:
         self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
@@ -335,6 +342,7 @@ class Run:
     t_launch: float = field(default_factory=time.monotonic)
     t_start: float = 0.0  # step 0 (lockstep) or the first reference (real time)
     t_foreign_check: float = 0.0
+    t_matched: float = 0.0  # lockstep: when the gates of start_graph held
 
     @property
     def duration(self) -> float:
@@ -359,6 +367,8 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     # monitor's (odom, ground_truth, reference) and the recorder's; the same
     # function sets tracking.launch.py's (which has no monitor).
     run_parameters(params, case, realtime=realtime, recorder=record, monitor=True)
+    if not realtime:  # and this monitor's /clock subscription, made once its gates hold (start_graph)
+        params["robot_sim"]["wait_for_clock_subscribers"] += 1
     if record:
         params["bag_recorder"]["bag"] = str(bag)
     # The recorder first, last down; lockstep: the plant last (it starts the
@@ -420,10 +430,11 @@ def check_running(run: Run, monitor: Monitor, *, force: bool = False) -> None:
 
 def start_graph(run: Run, monitor: Monitor) -> None:
     """Start the nodes. Lockstep: all at once; the plant's step 0 waits for
-    its subscribers (``wait_for_*``), this monitor's ``ground_truth`` among
-    them, which is subscribed only once everyone else it serves listens (the
-    reference and compensator matched by this monitor, the recorder matched
-    to the controllers' topics, as it reports on ``/bag_recorder/matched``).
+    its subscribers (``wait_for_*``), among them this monitor's ``/clock``
+    subscription (:meth:`Monitor.release_step0`), made once everyone else the
+    plant serves listens (the reference and compensator matched by this
+    monitor, the recorder matched to the controllers' topics, as it reports
+    on ``/bag_recorder/matched``).
     Real time, in order: the plant, then the reference once the plant runs."""
     check_running(run, monitor)
     for spec in run.specs:
@@ -435,11 +446,16 @@ def start_graph(run: Run, monitor: Monitor) -> None:
     print(f"unicycle-run: started {', '.join(c.spec.name for c in run.children)} "
           f"(ROS_DOMAIN_ID={run.env['ROS_DOMAIN_ID']}); logs in {run.run_dir}", file=sys.stderr)
     if not run.realtime:
-        wait_until(run, monitor, lambda: monitor.publishers("reference") >= 1
-                   and (run.case != 3 or monitor.publishers("theta_hat") >= 1),
-                   START_TIMEOUT, "the reference (and compensator) to connect")
+        controllers = [t for t in monitor.subscriptions if t not in ("odom", "ground_truth")]
+        wait_until(run, monitor, lambda: all(monitor.publishers(t) >= 1 for t in controllers),
+                   START_TIMEOUT, "the reference and controllers to connect")
         wait_for_recorder(run, monitor)
-        monitor.listen_truth()
+        run.t_matched = time.monotonic()
+        # These are the readers' matches; each writer matches its readers on
+        # its own side a moment later, and sends nothing to a reader before.
+        wait_until(run, monitor, lambda: time.monotonic() - run.t_matched > WRITER_MATCH_MARGIN, 60.0,
+                   "the writers' matches")
+        monitor.release_step0()
 
 
 def wait_for_recorder(run: Run, monitor: Monitor) -> None:
@@ -547,7 +563,7 @@ def run_graph(run: Run) -> tuple[int, Monitor]:
     128 + signal when stopped by one) and the monitor with what it received."""
     # This process's node joins the run's domain and discovery range (rclpy reads them at init).
     os.environ.update({k: run.env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    monitor = Monitor(run.case, run.bag is not None, defer_truth=not run.realtime)
+    monitor = Monitor(run.case, run.bag is not None)
     status = 0
     try:
         start_graph(run, monitor)
