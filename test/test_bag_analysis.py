@@ -328,3 +328,14 @@ def test_a_bad_message_is_one_line_naming_its_topic_and_index(tmp_path, topic, c
     _rewrite(path, bad, topic, 7, change)
     proc = analyze_cli(str(bad), "--json")
     _one_line_error(proc, needle)
+
+
+def test_a_fifo_as_a_bag_is_refused_without_hanging(tmp_path):
+    fifo = tmp_path / "run.mcap"
+    os.mkfifo(fifo)
+    _one_line_error(analyze_cli(str(fifo)), str(fifo), "FIFO")
+    directory = tmp_path / "dir"
+    directory.mkdir()
+    (directory / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    os.mkfifo(directory / "dir.mcap")
+    _one_line_error(analyze_cli(str(directory)), "FIFO")

@@ -134,6 +134,9 @@ def test_after_sigkill_reindex_recovers_all_but_the_last_second(procs, tmp_path)
                              capture_output=True, text=True, timeout=60, env=os.environ.copy())
     assert analyze.returncode == 2 and f"unicycle-bag reindex {bag}" in analyze.stderr
     assert len(analyze.stderr.strip().splitlines()) == 1
+    player = procs.node("bag_player", "-p", f"bag:={bag}")
+    assert player.wait(30) == 2
+    assert len(player.err) == 1 and f"unicycle-bag reindex {bag}" in player.err[0], player.stderr_text()
     fixed = subprocess.run([sys.executable, "-m", "unicycle_control.tools.bag", "reindex", str(bag)], cwd=ROOT,
                            capture_output=True, text=True, timeout=60, env=os.environ.copy())
     assert fixed.returncode == 0, fixed.stderr
