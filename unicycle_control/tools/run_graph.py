@@ -143,12 +143,29 @@ def reserved_domain(env: dict[str, str]) -> Iterator[int]:
         reservation.__exit__(None, None, None)
 
 
+#: The Fast DDS profile of local runs: faster initial announcements (see the file).
+FASTDDS_PROFILE = Path(__file__).resolve().parents[1] / "fastdds_local.xml"
+#: The node environment variables this process's monitor takes over too (rclpy reads them at init).
+MONITOR_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")
+
+
+def uses_default_fastdds_profile(env: dict[str, str]) -> bool:
+    """True when Fast DDS would run without a user profile: the RMW is Fast
+    DDS (the default) and no profile file is set or in the working directory."""
+    return (env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
+            and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE") and not env.get("FASTDDS_DEFAULT_PROFILES_FILE")
+            and not Path("DEFAULT_FASTRTPS_PROFILES.xml").exists())
+
+
 def ros_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     """The environment for the nodes: everything the ROS wheels need is
     inherited; discovery stays on localhost unless the user set otherwise
-    (the domain id: :func:`reserved_domain`)."""
+    (the domain id: :func:`reserved_domain`); Fast DDS gets the package's
+    profile (:data:`FASTDDS_PROFILE`) unless the user has one."""
     env = dict(os.environ if base is None else base)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if uses_default_fastdds_profile(env):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
     env.setdefault("PYTHONUNBUFFERED", "1")
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
@@ -562,7 +579,7 @@ def run_graph(run: Run) -> tuple[int, Monitor]:
     """Start, wait for the end, stop: the exit status (0, 1 for a failure,
     128 + signal when stopped by one) and the monitor with what it received."""
     # This process's node joins the run's domain and discovery range (rclpy reads them at init).
-    os.environ.update({k: run.env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    os.environ.update({k: run.env[k] for k in MONITOR_ENV if k in run.env})
     monitor = Monitor(run.case, run.bag is not None)
     status = 0
     try:
