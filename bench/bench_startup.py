@@ -202,11 +202,12 @@ def main() -> int:
     parser.add_argument("--base", type=Path, default=None, help="another checkout to measure beside this tree")
     parser.add_argument("--no-timeline", action="store_true", help="figures only")
     args = parser.parse_args()
-    from unicycle_control.tools.run_graph import reserved_domain, ros_environment
+    from unicycle_control.tools.run_graph import reserved_domain
 
     trees = [("this tree", ROOT)] + ([("base " + args.base.name, args.base.resolve())] if args.base else [])
-    env = ros_environment()
-    env.pop("PYTHONPATH", None)
+    # The user's environment: each tree's launcher adds what it adds (this one a Fast DDS profile).
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     load0 = os.getloadavg()
     results: dict[tuple[str, bool], list[dict]] = {}
     floors = []
