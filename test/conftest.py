@@ -6,21 +6,20 @@ session ends; discovery stays on localhost. So concurrent test sessions and
 runs on one machine never share a domain."""
 from __future__ import annotations
 
+import importlib.util
 import os
 
 import pytest
 
 _reservation = None
 if "ROS_DOMAIN_ID" not in os.environ:
-    try:
-        import domain_coordinator  # noqa: F401
-
-        from unicycle_control.tools.run_graph import reserved_domain
-    except ImportError:  # no domain_coordinator (a ROS install without it): unchecked
+    if importlib.util.find_spec("domain_coordinator") is None:  # a ROS install without it: unchecked
         import random
 
         os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 232))
     else:
+        from unicycle_control.tools.run_graph import reserved_domain
+
         _reservation = reserved_domain(os.environ)
         _reservation.__enter__()  # released when the session's process ends
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -12,7 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from helpers.procs import ROOT, wait_for  # noqa: F401 (re-exported for the tests)
+from helpers.procs import ROOT
 
 
 def start_node(executable: str, *ros_args: str, log: Path | None = None) -> subprocess.Popen:

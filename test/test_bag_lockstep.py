@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from helpers.live import context_node
 from helpers.procs import Processes, wait_for
 from unicycle_control.core.metrics import INDEX_KEYS
 from unicycle_control import params as P
@@ -51,14 +52,8 @@ def stamps(bag: Path) -> tuple[dict[str, list[int]], dict[str, list[int]]]:
 def probe():
     """An rclpy node in the test process: its odom subscription is the last
     one robot_sim waits for, so the test decides when step 0 goes out."""
-    import rclpy
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("test_bag_probe", context=context)
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    with context_node("test_bag_probe") as node:
+        yield node
 
 
 def wait_matched(rec, *topics: str) -> None:

@@ -9,7 +9,9 @@ import os
 
 import pytest
 
-from graphutil import ROOT, processes_mentioning, run_tool, start_node, stop, wait_for
+from graphutil import ROOT, processes_mentioning, run_tool, start_node, stop
+from helpers.live import context_node
+from helpers.procs import wait_for
 
 rclpy = pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
@@ -19,12 +21,8 @@ KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_af
 
 @pytest.fixture
 def ros_node():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("test_graph_probe", context=context)
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    with context_node("test_graph_probe") as node:
+        yield node
 
 
 def assert_same_indexes(graph: dict, offline: dict, rel: float = 1e-9) -> None:

@@ -14,6 +14,7 @@ rclpy = pytest.importorskip("rclpy", reason="the node tests need rclpy (pip inst
 
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 
+from helpers.live import context_node  # noqa: E402
 from unicycle_control.core.limits import Limits  # noqa: E402
 from unicycle_control.nodes.output import RealtimeOutput  # noqa: E402
 
@@ -37,13 +38,9 @@ class Sent:
 
 @pytest.fixture
 def stage():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("output_stage_test", context=ctx)
-    sent = Sent(node.create_publisher(TwistStamped, "cmd_vel", 10))
-    yield RealtimeOutput(node, sent, stamped=True, limits=LIMITS, period=PERIOD), sent.messages
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+    with context_node("output_stage_test") as node:
+        sent = Sent(node.create_publisher(TwistStamped, "cmd_vel", 10))
+        yield RealtimeOutput(node, sent, stamped=True, limits=LIMITS, period=PERIOD), sent.messages
 
 
 def test_a_non_finite_command_gives_one_zero_then_nothing_until_a_finite_one(stage):

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from graphutil import ROOT, processes_mentioning, run_tool, wait_for
+from graphutil import ROOT, processes_mentioning, run_tool
+from helpers.procs import wait_for
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 

@@ -11,22 +11,18 @@ subscriptions exist. Runs until SIGINT/SIGTERM.
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
+
+from script_node import start  # test/helpers/ (sys.path[0] when run as a script)
 
 
 def main() -> int:
     out_path, specs = sys.argv[1], sys.argv[2:]
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(1))
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("echo_subscriber")
+    node, stop = start("echo_subscriber")
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     out = open(out_path, "w")
 

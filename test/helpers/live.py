@@ -7,6 +7,7 @@ with timeouts, never fixed sleeps.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -14,7 +15,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 from .procs import ROOT, wait_for  # noqa: F401 (re-exported for the tests)
 
@@ -96,6 +97,22 @@ class Recorder:
     def last(self):
         with self.lock:
             return self.items[-1][1] if self.items else None
+
+
+@contextlib.contextmanager
+def context_node(name: str) -> Iterator[Any]:
+    """An rclpy node in its own Context, not spun (the test calls into it or
+    asks the graph through it); destroyed and the Context shut down on exit."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 class Probe:

@@ -14,14 +14,14 @@ subscription get the samples) changes. Runs until SIGINT/SIGTERM.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import UInt64
+
+from script_node import start  # test/helpers/ (sys.path[0] when run as a script)
 
 
 def main() -> int:
@@ -30,11 +30,7 @@ def main() -> int:
     parser.add_argument("--burst", type=int, default=10)
     parser.add_argument("--period", type=float, default=0.01)
     args = parser.parse_args()
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(1))
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("publish_numbered")
+    node, stop = start("publish_numbered")
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
     pubs = [node.create_publisher(UInt64, t, qos) for t in args.topics]
     print("publishing", flush=True)

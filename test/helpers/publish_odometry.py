@@ -14,7 +14,6 @@ Runs until done or SIGINT/SIGTERM.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 
@@ -23,7 +22,8 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
+
+from script_node import start  # test/helpers/ (sys.path[0] when run as a script)
 
 
 def main() -> int:
@@ -37,11 +37,7 @@ def main() -> int:
     parser.add_argument("--keep-all", action="store_true",
                         help="publisher history keep-all: a sample is never overwritten before every reader has it")
     args = parser.parse_args()
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(1))
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("publish_odometry")
+    node, stop = start("publish_odometry")
     if args.keep_all:
         qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
     else:

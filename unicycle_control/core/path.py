@@ -74,12 +74,15 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
-from typing import Protocol, Sequence
+from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
 from .limits import Limits
 from .trajectory import RefSample
+
+if TYPE_CHECKING:  # imported where the splines are made (start-up time)
+    import scipy.interpolate
 
 #: Sample spacing of the rounded polyline before the spline fit [m].
 SPACING = 0.02
@@ -201,7 +204,7 @@ def check_waypoints(xy: np.ndarray, t: np.ndarray | None = None, where: str = "p
 class Curve:
     """r(s) on [s0, s1]: a planar spline parameterised by arc length s [m]."""
 
-    spline: "scipy.interpolate.BSpline"
+    spline: scipy.interpolate.BSpline
     s0: float
     s1: float
 
@@ -431,7 +434,7 @@ def time_curve(curve: Curve, settings: PathSettings, v_start: float = 0.0) -> Cu
 class TimedPoints:
     """Points timed by the user: a C2 cubic spline through (t_i, x_i, y_i), t from t_0."""
 
-    spline: "scipy.interpolate.CubicSpline"
+    spline: scipy.interpolate.CubicSpline
     t0: float
     duration: float
 

@@ -56,8 +56,8 @@ from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompe
 from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
-from .conversions import InvalidMessage, OdomState, odom_from_msg, stamp_ns
-from .lockstep import StampJoin
+from .conversions import OdomState, stamp_ns
+from .lockstep import OdomInput, StampJoin
 from .output import LockstepOutput, finite
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
@@ -164,10 +164,10 @@ class LockstepCompensation:
         self.output = LockstepOutput(node, node.create_publisher(TwistStamped, "cmd_vel", RELIABLE_DEEP), stamped=True)
         self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
         self.join = StampJoin(self._step, self.output.resend)
-        self.child_frame = "base_link"
+        self.odom = OdomInput(node.get_logger(), self.join, 1)
         self.origin_ns: int | None = None  # stamp of t = 0
         node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP)
-        node.create_subscription(Odometry, "odom", self._take_odom, RELIABLE_DEEP)
+        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
         announce_lockstep(node, f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
                                 "stamped with the same simulated step (from kinematic_controller and robot_sim)")
 
@@ -178,15 +178,6 @@ class LockstepCompensation:
     def describe(self) -> str:
         return "lockstep"
 
-    def _take_odom(self, msg: Odometry) -> None:
-        try:
-            odom = odom_from_msg(msg)
-        except InvalidMessage as exc:
-            self._node.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
-            return
-        self.child_frame = msg.child_frame_id or self.child_frame
-        self.join.offer(1, odom.stamp_ns, odom)
-
     def _take_desired(self, msg: TwistStamped) -> None:
         tw = msg.twist
         self.join.offer(0, stamp_ns(msg.header.stamp), (tw.linear.x, tw.angular.z))
@@ -195,7 +186,7 @@ class LockstepCompensation:
         if self.origin_ns is None:
             self.origin_ns = stamp
         out, fault = self._node.compensate((stamp - self.origin_ns) / 1e9, vd[0], vd[1], odom)
-        frame = self._node.p["base_frame_id"] or self.child_frame
+        frame = self._node.p["base_frame_id"] or self.odom.child_frame
         if fault is not None:
             self.output.report_fault(stamp, frame, fault, ((self.pub_theta, theta_msg(self._node.comp.theta_hat)),))
             return

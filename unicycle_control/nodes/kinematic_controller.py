@@ -44,8 +44,8 @@ from ..core.geometry import h_from_base, period_ns
 from ..core.kinematic import KinematicGains, kinematic_control
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
-from .conversions import InvalidMessage, OdomState, odom_from_msg, reference_from_msg
-from .lockstep import StampJoin
+from .conversions import InvalidMessage, OdomState, reference_from_msg
+from .lockstep import OdomInput, StampJoin
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
@@ -102,8 +102,8 @@ class LockstepTracking:
         self.output = LockstepOutput(node, node.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP),
                                      stamped=node.p["enable_stamped_cmd_vel"])
         self.join = StampJoin(self._step, self.output.resend)
-        self.child_frame = "base_link"
-        node.create_subscription(Odometry, "odom", self._take_odom, RELIABLE_DEEP)
+        self.odom = OdomInput(node.get_logger(), self.join, 0)
+        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
         node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP)
         announce_lockstep(node, f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
                                 "stamped with the same simulated step (from robot_sim and reference_trajectory)")
@@ -115,15 +115,6 @@ class LockstepTracking:
     def describe(self) -> str:
         return "lockstep"
 
-    def _take_odom(self, msg: Odometry) -> None:
-        try:
-            odom = odom_from_msg(msg)
-        except InvalidMessage as exc:
-            self._node.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
-            return
-        self.child_frame = msg.child_frame_id or self.child_frame
-        self.join.offer(0, odom.stamp_ns, odom)
-
     def _take_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             stamp, ref = reference_from_msg(msg)
@@ -134,7 +125,7 @@ class LockstepTracking:
 
     def _step(self, stamp: int, odom: OdomState, ref) -> None:
         ud, wd = law(self._node.gains, odom, ref)
-        self.output.answer(stamp, self._node.p["base_frame_id"] or self.child_frame, ud, wd,
+        self.output.answer(stamp, self._node.p["base_frame_id"] or self.odom.child_frame, ud, wd,
                            inputs=lambda: inputs_text(odom, ref))
 
     def apply(self, p: dict[str, Any], changed) -> None:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from .conversions import InvalidMessage, odom_from_msg
+
 
 class StampJoin:
     """Pairs input ``0`` and input ``1`` by stamp [ns].
@@ -43,3 +45,26 @@ class StampJoin:
                     del buf[old]
             self.last_stamp = stamp
             self._step(stamp, first, second)
+
+
+class OdomInput:
+    """Odometry messages as input ``which`` of a :class:`StampJoin` (call it
+    with each message): converted to ``OdomState``, a message that fails is
+    logged (throttled) and dropped. ``child_frame`` is the last message's
+    ``child_frame_id``: the frame commands are stamped in when the node's
+    ``base_frame_id`` is empty."""
+
+    def __init__(self, logger: Any, join: StampJoin, which: int) -> None:
+        self._logger = logger
+        self._join = join
+        self._which = which
+        self.child_frame = "base_link"
+
+    def __call__(self, msg: Any) -> None:
+        try:
+            odom = odom_from_msg(msg)
+        except InvalidMessage as exc:
+            self._logger.warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.child_frame = msg.child_frame_id or self.child_frame
+        self._join.offer(self._which, odom.stamp_ns, odom)

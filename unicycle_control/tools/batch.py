@@ -18,19 +18,18 @@ import numpy as np
 
 from ..core.limits import LIMIT_NAMES
 from ..core.metrics import INDEX_KEYS
-from ..core.simulation import Experiment, simulate, simulate_batch
+from ..core.simulation import BATCH_GAINS, Experiment, simulate, simulate_batch
 from .plan import Params, Run
+
+#: The batch's per-run gains (:data:`~..core.simulation.BATCH_GAINS`): name -> (node, parameter).
+GAINS: dict[str, tuple[str, str]] = {
+    name: (node, name)
+    for group, node in (("kinematic", "kinematic_controller"), ("compensator", "dynamic_compensator"))
+    for name in BATCH_GAINS[group]}
 
 #: Per-run inputs of the batch: name -> (node, parameter).
 PER_RUN: dict[str, tuple[str, str]] = {
-    "kx": ("kinematic_controller", "kx"),
-    "ky": ("kinematic_controller", "ky"),
-    "lx": ("kinematic_controller", "lx"),
-    "ly": ("kinematic_controller", "ly"),
-    "ku": ("dynamic_compensator", "ku"),
-    "kw": ("dynamic_compensator", "kw"),
-    "lu": ("dynamic_compensator", "lu"),
-    "lw": ("dynamic_compensator", "lw"),
+    **GAINS,
     "theta_hat0": ("dynamic_compensator", "theta_hat0"),
     "gamma": ("dynamic_compensator", "gamma"),
     "gamma_sigma": ("dynamic_compensator", "gamma_sigma"),

@@ -15,11 +15,14 @@ import logging
 import os
 import sys
 import time
-from typing import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 import numpy as np
 
 from .batch import Task, run_task
+
+if TYPE_CHECKING:  # imported where the client is made (dask is slow to import)
+    import distributed
 
 
 class ClusterError(RuntimeError):
@@ -27,7 +30,7 @@ class ClusterError(RuntimeError):
 
 
 @contextlib.contextmanager
-def open_client(scheduler: str | None = None, *, workers: int | None = None) -> Iterator["distributed.Client"]:
+def open_client(scheduler: str | None = None, *, workers: int | None = None) -> Iterator[distributed.Client]:
     """A ``distributed.Client``: to ``scheduler`` (``tcp://HOST:PORT``) or to
     a new LocalCluster of ``workers`` processes (default: one per core), one
     thread each (the batch is single-threaded numpy), its HTTP server on a free

@@ -19,7 +19,7 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Collection, Mapping
 
 from .. import graph as G
 from .. import params as P
@@ -41,27 +41,24 @@ def _bool(text: str) -> bool:
     raise ValueError
 
 
+def _one_of(choices: Collection[str]) -> Callable[[str], str]:
+    """A parser of an argument that takes one of ``choices`` (ValueError otherwise)."""
+    def parse(text: str) -> str:
+        if text in choices:
+            return text
+        raise ValueError
+    return parse
+
+
+_saturation = _one_of(SATURATIONS)
+_plant = _one_of(("model", "physics"))
+_physics_preset = _one_of(P.PHYSICS_PRESETS)
+_trajectory = _one_of(TRAJECTORIES)
+
+
 def _case(text: str) -> int:
     if text in {str(c) for c in CASES}:
         return int(text)
-    raise ValueError
-
-
-def _saturation(text: str) -> str:
-    if text in SATURATIONS:
-        return text
-    raise ValueError
-
-
-def _plant(text: str) -> str:
-    if text in ("model", "physics"):
-        return text
-    raise ValueError
-
-
-def _physics_preset(text: str) -> str:
-    if text in P.PHYSICS_PRESETS:
-        return text
     raise ValueError
 
 
@@ -80,12 +77,6 @@ def _duration(text: str) -> float:
 
 def _params_file(text: str) -> str:
     if Path(text).is_file():
-        return text
-    raise ValueError
-
-
-def _trajectory(text: str) -> str:
-    if text in TRAJECTORIES:
         return text
     raise ValueError
 

@@ -41,21 +41,10 @@ import numpy as np
 
 from .. import params as P
 from .options import ArgumentParser, add_experiment_args, experiment_params, fail
-from .batch import RESULT_KEYS, make_tasks
+from .batch import GAINS, RESULT_KEYS, make_tasks  # GAINS: the searched gains, name -> (node, parameter)
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Params, Run, parse_seeds
 
-#: Searched gains: name -> (node, parameter).
-GAINS = {
-    "kx": ("kinematic_controller", "kx"),
-    "ky": ("kinematic_controller", "ky"),
-    "lx": ("kinematic_controller", "lx"),
-    "ly": ("kinematic_controller", "ly"),
-    "ku": ("dynamic_compensator", "ku"),
-    "kw": ("dynamic_compensator", "kw"),
-    "lu": ("dynamic_compensator", "lu"),
-    "lw": ("dynamic_compensator", "lw"),
-}
 #: Each gain is searched in [g / SPAN, g * SPAN] around its base value g (log
 #: scale, so CMA-ES starts at the base gains), within the parameter table's range.
 SPAN = 20.0
