@@ -143,6 +143,8 @@ def reserved_domain(env: dict[str, str]) -> Iterator[int]:
         reservation.__exit__(None, None, None)
 
 
+#: Nodes that read no clock in lockstep: unicycle-run runs them without use_sim_time (setup).
+CLOCKLESS_IN_LOCKSTEP = ("robot_sim", "kinematic_controller", "dynamic_compensator")
 #: The Fast DDS profile of local runs: faster initial announcements (see the file).
 FASTDDS_PROFILE = Path(__file__).resolve().parents[1] / "fastdds_local.xml"
 #: The node environment variables this process's monitor takes over too (rclpy reads them at init).
@@ -384,8 +386,16 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     # monitor's (odom, ground_truth, reference) and the recorder's; the same
     # function sets tracking.launch.py's (which has no monitor).
     run_parameters(params, case, realtime=realtime, recorder=record, monitor=True)
-    if not realtime:  # and this monitor's /clock subscription, made once its gates hold (start_graph)
+    if not realtime:
+        # This monitor's /clock subscription counts too, made once its gates hold (start_graph).
         params["robot_sim"]["wait_for_clock_subscribers"] += 1
+        # The plant and the controllers read no clock in lockstep (their
+        # stamps are the steps'): without use_sim_time, /clock goes only to
+        # the reference and the recorder (three deliveries and callbacks a
+        # step fewer: about 15 % of the lockstep's speed here).
+        for node in CLOCKLESS_IN_LOCKSTEP:
+            params[node]["use_sim_time"] = False
+        params["robot_sim"]["wait_for_clock_subscribers"] -= len(CLOCKLESS_IN_LOCKSTEP)
     if record:
         params["bag_recorder"]["bag"] = str(bag)
     # The recorder first, last down; lockstep: the plant last (it starts the
