@@ -29,11 +29,12 @@ def node_pids(log_dir: Path) -> list[int]:
 def background_run(tmp_path: Path, signame: str, *args: str) -> tuple[subprocess.CompletedProcess, Path]:
     """``unicycle-run ... &`` from a non-interactive bash (SIGINT arrives
     ignored, as POSIX shells set it for background jobs), the signal sent
-    once the experiment runs; the shell prints the run's exit status."""
+    once commands go out (the compensator logs the line "compensating" at its first
+    command); the shell prints the run's exit status."""
     log_dir = tmp_path / "run"
     ready = log_dir / "reference_trajectory.log"
     script = (f"{RUN} {' '.join(args)} --log-dir {log_dir} > {tmp_path}/out 2> {tmp_path}/err & pid=$!\n"
-              f"for i in $(seq 600); do grep -qs 'trajectory time 0' {log_dir}/reference_trajectory.log && break; "
+              f"for i in $(seq 600); do grep -qsE ': compensating$' {log_dir}/dynamic_compensator.log && break; "
               f"sleep 0.1; done\n"
               f"kill -{signame} $pid; wait $pid; echo $?\n")
     proc = subprocess.run(["bash", "-c", script], cwd=ROOT, env=os.environ.copy(), capture_output=True, text=True,
@@ -56,7 +57,7 @@ def test_a_signal_to_a_background_run_stops_every_node_and_completes_the_bag(tmp
     assert (bag / "metadata.yaml").is_file() and (bag / "params.yaml").is_file()
     with AnyReader([bag]) as reader:
         topics = {c.topic for c in reader.connections}
-        assert {"/reference", "/ground_truth"} <= topics and reader.message_count > 0
+        assert {"/reference", "/cmd_vel", "/ground_truth"} <= topics and reader.message_count > 0
 
 
 def test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag(tmp_path):
