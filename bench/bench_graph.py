@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import re
 import subprocess
 import sys
@@ -25,8 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_once(record: bool) -> tuple[float, float, float, dict]:
     env = os.environ.copy()
-    env.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # unicycle-run reserves a free ROS_DOMAIN_ID and keeps discovery on
+    # localhost unless they are set (tools/run_graph.py).
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--json"]
         cmd += ["--bag", str(Path(tmp) / "bag")] if record else ["--no-record"]

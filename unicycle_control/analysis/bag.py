@@ -39,7 +39,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .. import params as P
-from ..core.geometry import ns_to_seconds, quaternion_to_yaw, step_time_ns
+from ..core.geometry import ns_to_seconds, quaternion_to_yaw, seconds_to_ns, step_time_ns
 from .bagfile import bag_path_problem, reindex_hint
 from .series import SeriesError, is_sim_time, series_indexes, step_period, time_origin, tracking_series
 
@@ -271,7 +271,7 @@ def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params
         series = {k: v[keep] for k, v in series.items()}
     keys = series.pop("stamp").tolist()
     n = len(keys)
-    end_ns = origin + round(duration * 1e9)
+    end_ns = origin + seconds_to_ns(duration)
 
     # Commands: (ud, wd) from cmd_vel_desired in Case III, from cmd_vel in I and II.
     cmd_list = decode(topics.get("cmd_vel", []), "cmd_vel", "twist_stamped")
@@ -367,9 +367,7 @@ def _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp_p, adapt_s
     if last not in desired or last not in odom:
         notes.append("no cmd_vel_desired or odom for the last step: theta_hat_final is the last estimate published")
         return th
-    gains = CompensatorGains(ku=comp_p["ku"], kw=comp_p["kw"], lu=comp_p["lu"], lw=comp_p["lw"],
-                             saturation=comp_p["saturation"], gamma=tuple(comp_p["gamma"]),
-                             gamma_sigma=tuple(comp_p["gamma_sigma"]))
+    gains = CompensatorGains.from_params(comp_p)
     comp = DynamicCompensator(gains, th, comp_p["adapt"], adapt_start, comp_p.get("compensate", True))
     earlier = [s for s in desired if s < last]
     if earlier:  # the previous step sets the time step and ud', wd' (estimate untouched)

@@ -82,6 +82,14 @@ GAIN_ENVELOPE = 1e100
 PERIOD_ENVELOPE = 1e30
 
 
+def _bound(values, sign: float) -> tuple[float, ...] | None:
+    """A projection bound (theta_min: ``sign`` -1, theta_max: +1): None when
+    it bounds nothing (every entry at or beyond the estimate envelope)."""
+    if values is None or all(sign * v >= ESTIMATE_ENVELOPE for v in values):
+        return None
+    return tuple(float(v) for v in values)
+
+
 @dataclass(frozen=True)
 class CompensatorGains:
     """Gains of T() and of the adaptive law.
@@ -102,6 +110,15 @@ class CompensatorGains:
     theta_max: tuple[float, ...] | None = None
     #: (lower, upper) six-tuples the estimate is clipped to: the bounds within +-ESTIMATE_ENVELOPE.
     box: tuple = field(init=False, repr=False, compare=False)
+
+    @classmethod
+    def from_params(cls, p) -> "CompensatorGains":
+        """From the dynamic_compensator parameters (the table's names). A box
+        entry at or beyond the estimate envelope (the parameters' default)
+        bounds nothing and is None; a bag of an older version may lack the box."""
+        return cls(ku=p["ku"], kw=p["kw"], lu=p["lu"], lw=p["lw"], saturation=p["saturation"],
+                   gamma=tuple(p["gamma"]), gamma_sigma=tuple(p["gamma_sigma"]),
+                   theta_min=_bound(p.get("theta_min"), -1.0), theta_max=_bound(p.get("theta_max"), 1.0))
 
     def __post_init__(self) -> None:
         for name in ("ku", "kw", "lu", "lw"):

@@ -70,7 +70,7 @@ from typing import Sequence
 import numpy as np
 from scipy.signal import savgol_filter
 
-from .model import DynamicPlant, Limits, PlantState, RobotParams
+from .model import DynamicPlant, Limits, PlantState, RobotParams, acceleration_demand, dynamic_coefficients
 
 #: Shortest record the tool accepts [s] (a few filter windows and loops of the excitation).
 MIN_DURATION = 20.0
@@ -297,11 +297,13 @@ def _limit_mask(rec: Record, limits: Limits, half: int, window: int, fit=None) -
     on |= (np.abs(sw[:-1]) >= m * limits.w_max) | (np.abs(sw[1:]) >= m * limits.w_max)
     on |= (np.abs(du) >= m * limits.du_max) | (np.abs(dw) >= m * limits.dw_max)
     if fit is not None:  # accelerations the model predicts right after each command
-        (t1, t2, t3, t4, t5, t6), unresolved = fit
+        theta, unresolved = fit
+        c = dynamic_coefficients(theta)
+        du_model, dw_model = acceleration_demand(su[:-1], sw[:-1], c[2] * rec.u_cmd[:-1], c[5] * rec.w_cmd[:-1], c)
         if "theta1" not in unresolved:
-            on |= np.abs((rec.u_cmd[:-1] + t3 * su[:-1] ** 2 - t4 * su[:-1]) / t1) >= limits.du_max
+            on |= np.abs(du_model) >= limits.du_max
         if "theta2" not in unresolved:
-            on |= np.abs((rec.w_cmd[:-1] - t5 * su[:-1] * sw[:-1] - t6 * sw[:-1]) / t2) >= limits.dw_max
+            on |= np.abs(dw_model) >= limits.dw_max
     if half > 0 and on.any():  # the two passes reach 2 * half periods
         on = np.convolve(on.astype(float), np.ones(2 * half + 1), mode="same") > 0.0
     return on

@@ -37,6 +37,11 @@ class KinematicGains:
     saturation: str = "sinatan"
     sat: Callable[[float], float] = field(init=False, repr=False, compare=False)
 
+    @classmethod
+    def from_params(cls, p) -> "KinematicGains":
+        """From the kinematic_controller parameters (the table's names)."""
+        return cls(kx=p["kx"], ky=p["ky"], lx=p["lx"], ly=p["ly"], a=p["a"], saturation=p["saturation"])
+
     def __post_init__(self) -> None:
         for name in ("kx", "ky", "lx", "ly", "a"):
             object.__setattr__(self, name, number(name, getattr(self, name), positive=True))

@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .compensator import ESTIMATE_ENVELOPE, CompensatorGains, DynamicCompensator
+from .compensator import CompensatorGains, DynamicCompensator
 from .geometry import base_from_h, h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
 from .kinematic import KinematicGains, kinematic_control
 from .limits import LIMIT_NAMES, Limits
@@ -36,15 +36,6 @@ from .trajectory import Trajectory
 
 CASES = (1, 2, 3)
 CASE_MODEL = {1: "kinematic", 2: "dynamic", 3: "dynamic"}
-
-
-def _bound(values, sign: float) -> tuple[float, ...] | None:
-    """A projection bound of the parameters (theta_min: ``sign`` -1, theta_max:
-    +1) for CompensatorGains: None when it bounds nothing (every entry at
-    or beyond the estimate envelope, the parameters' default)."""
-    if values is None or all(sign * v >= ESTIMATE_ENVELOPE for v in values):
-        return None
-    return tuple(float(v) for v in values)
 
 
 @dataclass(frozen=True)
@@ -107,12 +98,8 @@ class Experiment:
                 excitation_size=tuple(ref["excitation_size"]), excitation_speed=tuple(ref["excitation_speed"]),
                 excitation_sweep_period=ref["excitation_sweep_period"],
             ),
-            kinematic=KinematicGains(kx=kin["kx"], ky=kin["ky"], lx=kin["lx"], ly=kin["ly"], a=kin["a"], saturation=kin["saturation"]),
-            compensator=CompensatorGains(
-                ku=comp["ku"], kw=comp["kw"], lu=comp["lu"], lw=comp["lw"], saturation=comp["saturation"],
-                gamma=tuple(comp["gamma"]), gamma_sigma=tuple(comp["gamma_sigma"]),
-                theta_min=_bound(comp.get("theta_min"), -1.0), theta_max=_bound(comp.get("theta_max"), 1.0),
-            ),
+            kinematic=KinematicGains.from_params(kin),
+            compensator=CompensatorGains.from_params(comp),
             theta_hat0=tuple(comp["theta_hat0"]),
             adapt=comp["adapt"],
             adapt_start=comp["adapt_start"],

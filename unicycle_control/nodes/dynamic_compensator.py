@@ -54,24 +54,15 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from .. import params as P
 from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
 from ..core.geometry import seconds_to_ns
-from ..core.numeric import NonFiniteError
+from ..core.numeric import NonFiniteError, all_finite
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
 from .conversions import OdomState, stamp_ns
 from .lockstep import OdomInput, StampJoin
-from .output import LockstepOutput, finite
+from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 DESIRED_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
-
-
-def gains_from(p) -> CompensatorGains:
-    """The compensator's gains and projection box; ValueError when the core
-    refuses them (e.g. beyond the envelopes within which eq. 10/11/13 are
-    finite by construction, or theta_min > theta_max)."""
-    return CompensatorGains(ku=p["ku"], kw=p["kw"], lu=p["lu"], lw=p["lw"], saturation=p["saturation"],
-                            gamma=tuple(p["gamma"]), gamma_sigma=tuple(p["gamma_sigma"]),
-                            theta_min=tuple(p["theta_min"]), theta_max=tuple(p["theta_max"]))
 
 
 def check_box(p) -> None:
@@ -100,7 +91,7 @@ class DynamicCompensatorNode(ParameterizedNode):
         p = self.p
         if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
-        self.comp = DynamicCompensator(gains_from(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"],
+        self.comp = DynamicCompensator(CompensatorGains.from_params(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"],
                                        p["compensate"])
         self.mode = LockstepCompensation(self) if p["lockstep"] else RealtimeCompensation(self)
         self.get_logger().info(
@@ -117,11 +108,11 @@ class DynamicCompensatorNode(ParameterizedNode):
     def check_parameters(self, values) -> None:
         check_box(values)
         # The core's own checks: gains and box (CompensatorGains), theta_hat0 finite-safe and in the box.
-        DynamicCompensator(gains_from(values), tuple(values["theta_hat0"]))
+        DynamicCompensator(CompensatorGains.from_params(values), tuple(values["theta_hat0"]))
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
-        self.comp.gains = gains_from(self.p)
+        self.comp.gains = CompensatorGains.from_params(self.p)
         self.comp.adapt = self.p["adapt"]
         self.comp.compensate = self.p["compensate"]
         self.comp.adapt_start = self.p["adapt_start"]
@@ -144,7 +135,7 @@ class DynamicCompensatorNode(ParameterizedNode):
         except NonFiniteError as exc:  # non-finite input: the core left its state as it was
             self.comp.reset_derivative()
             return None, f"{exc}; derivative reset"
-        if finite(out.u_ref, out.w_ref, *self.comp.theta_hat):
+        if all_finite(out.u_ref, out.w_ref, *self.comp.theta_hat):
             return out, None
         new_theta = self.comp.theta_hat
         self.comp.theta_hat = theta_before

@@ -51,10 +51,6 @@ from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
-def gains_from(p) -> KinematicGains:
-    return KinematicGains(kx=p["kx"], ky=p["ky"], lx=p["lx"], ly=p["ly"], a=p["a"], saturation=p["saturation"])
-
-
 def law(gains: KinematicGains, odom: OdomState, ref) -> tuple[float, float]:
     """(ud, wd) of eq. 7 for the odometry (base pose) and the reference sample."""
     xh, yh = h_from_base(odom.xb, odom.yb, odom.psi, gains.a)
@@ -74,7 +70,7 @@ class KinematicController(ParameterizedNode):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
         super().__init__(**kwargs)
-        self.gains = gains_from(self.p)
+        self.gains = KinematicGains.from_params(self.p)
         self.mode = LockstepTracking(self) if self.p["lockstep"] else RealtimeTracking(self)
         stamped = self.p["enable_stamped_cmd_vel"]
         self.get_logger().info(
@@ -82,11 +78,11 @@ class KinematicController(ParameterizedNode):
             f"{self.mode.topic_name}; saturation {self.p['saturation']}, {self.mode.describe()}")
 
     def check_parameters(self, values) -> None:
-        gains_from(values)  # eq. 7 is finite for every gain the core accepts (core/kinematic.py)
+        KinematicGains.from_params(values)  # eq. 7 is finite for every gain the core accepts (core/kinematic.py)
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
-        self.gains = gains_from(self.p)
+        self.gains = KinematicGains.from_params(self.p)
         self.mode.apply(self.p, changed)
 
     def on_shutdown(self) -> None:

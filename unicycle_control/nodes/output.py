@@ -17,21 +17,16 @@ Whatever the control law computed:
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Callable, Sequence
 
 from rclpy.duration import Duration
 
 from ..core.limits import clip_velocity, limit_command
+from ..core.numeric import all_finite
 from .conversions import twist, twist_stamped
 
 STOP_ACK_TIMEOUT = 0.5  # [s] at shutdown: wait this long for the zero command to be acknowledged
 LIMIT_LOG_PERIOD = 5.0  # [s] throttle of the "limits bind" report
-
-
-def finite(*values: float) -> bool:
-    """True when every value is a finite float."""
-    return all(math.isfinite(v) for v in values)
 
 
 class CommandPublisher:
@@ -111,7 +106,7 @@ class RealtimeOutput:
         (for the acceleration limit), ``measured`` the robot's (u, w),
         ``inputs()`` describes what the command came from (for a fault).
         Returns the command published, or None (a fault)."""
-        if not finite(u, w):
+        if not all_finite(u, w):
             self.report_fault(f"the control law gave ({u!r}, {w!r}) from {inputs()}", frame)
             return None
         if self.active:
@@ -120,7 +115,7 @@ class RealtimeOutput:
         else:
             prev, dt = clip_velocity(self.limits, *measured), self.period
         out = limit_command(self.limits, u, w, prev[0], prev[1], dt)
-        if not finite(out.u, out.w):  # cannot happen for finite inputs; never publish it if it does
+        if not all_finite(out.u, out.w):  # cannot happen for finite inputs; never publish it if it does
             self.report_fault(f"the output limits gave ({out.u!r}, {out.w!r}) from ({u!r}, {w!r})", frame)
             return None
         self.fault.close()
@@ -195,7 +190,7 @@ class LockstepOutput:
                inputs: Callable[[], str] = lambda: "") -> None:
         """The step's answer (u, w) stamped ``stamp`` [ns]; ``inputs()``
         describes what it came from (for a fault)."""
-        if not finite(u, w):
+        if not all_finite(u, w):
             self.report_fault(stamp, frame, f"the control law gave ({u!r}, {w!r}) from {inputs()}", extra)
             return
         self.fault.close()

@@ -28,7 +28,7 @@ from ..core.simulation import CASES
 from ..core.trajectory import TRAJECTORIES
 from .options import apply_case
 
-MAX_DURATION = 1e6  # [s] the parameter table's bound on duration
+MAX_DURATION = P.spec("robot_sim", "duration").max  # [s] the parameter table's bound on duration
 
 
 class LaunchArgumentError(ValueError):
