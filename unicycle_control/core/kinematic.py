@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
+from .geometry import h_from_base
 from .numeric import bounded, cos_sin as _cos_sin, number
 from .saturation import SATURATIONS, get_saturation, saturated
 
@@ -67,3 +68,17 @@ def kinematic_control(
     vy = bounded(vyd + saturated(sat, gains.ky, gains.ly, yd - y))
     c, s = _cos_sin(psi) if cos_sin is None else cos_sin
     return bounded(c * vx + s * vy), bounded((-s * vx + c * vy) / gains.a)
+
+
+def kinematic_control_from_base(
+    gains: KinematicGains,
+    xd: float, yd: float, vxd: float, vyd: float,
+    xb: float, yb: float, psi: float,
+    cos_sin: tuple[float, float] | None = None,
+) -> tuple[float, float]:
+    """:func:`kinematic_control` for a measured base pose: B = (xb, yb), the
+    wheel-axis midpoint (what odometry gives), and heading psi; point h is
+    ``gains.a`` ahead of B. The one composition the node and the simulation use."""
+    c_s = _cos_sin(psi) if cos_sin is None else cos_sin
+    x, y = h_from_base(xb, yb, psi, gains.a, c_s)
+    return kinematic_control(gains, xd, yd, vxd, vyd, x, y, psi, c_s)

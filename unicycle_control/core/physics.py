@@ -45,7 +45,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 
-from .geometry import base_from_h, h_from_base
+from .geometry import base_from_h, h_from_base, quaternion_to_yaw
+from .limits import clip_velocity
 from .model import PlantState, RobotParams
 
 
@@ -256,8 +257,8 @@ class PhysicsPlant:
     def _truth(self) -> PlantState:
         """True state of point h from the chassis pose and velocity."""
         d = self.data
-        qw, qx, qy, qz = d.qpos[3:7]
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        qw, qx, qy, qz = d.qpos[3:7]  # MuJoCo's order: w first
+        yaw = quaternion_to_yaw(qx, qy, qz, qw)
         self._psi += math.remainder(yaw - self._psi, 2.0 * math.pi)
         psi = self._psi
         c, s = math.cos(psi), math.sin(psi)
@@ -278,9 +279,7 @@ class PhysicsPlant:
 
     def wheel_commands(self, u_ref: float, w_ref: float) -> tuple[float, float]:
         """(left, right) wheel speed commands [rad/s] for a body command clipped to the limits."""
-        lim = self.robot.limits
-        u = max(-lim.u_max, min(lim.u_max, u_ref))
-        w = max(-lim.w_max, min(lim.w_max, w_ref))
+        u, w = clip_velocity(self.robot.limits, u_ref, w_ref)
         half = 0.5 * self.params.wheel_separation * w
         r = self.params.wheel_radius
         return (u - half) / r, (u + half) / r

@@ -24,8 +24,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .compensator import CompensatorGains, DynamicCompensator
-from .geometry import base_from_h, h_from_base, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
-from .kinematic import KinematicGains, kinematic_control
+from .geometry import base_from_h, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
+from .kinematic import KinematicGains, kinematic_control_from_base
 from .limits import LIMIT_NAMES, Limits
 from .metrics import INDEX_KEYS, performance_indexes
 from .model import PlantState, RobotParams, make_plant
@@ -153,17 +153,15 @@ class SimResult:
 SERIES = ("t", "x", "y", "psi", "u", "w", "xd", "yd", "ud", "wd", "u_ref", "w_ref", "d")
 
 
-def measure(state, noise, a_plant: float, a_ctrl: float) -> tuple:
-    """What the controllers see: (xh, yh, psi, u, w) after the noise and the
-    conversions of the ROS graph (h -> B -> odom quaternion -> h again),
+def measure(state, noise, a_plant: float) -> tuple:
+    """What the controllers see: the odometry (xb, yb, psi, u, w) after the
+    noise and the conversions of the ROS graph (h -> B -> odom quaternion),
     and (cos psi, sin psi) of that psi; floats, or arrays of one run per element."""
     x, y, psi_true, u, w = state
     nx, ny, nu, nw = noise
     xb, yb = base_from_h(x + nx, y + ny, psi_true, a_plant)
     psi = quaternion_to_yaw(*yaw_to_quaternion(psi_true))
-    cs = cos_sin(psi)
-    xh, yh = h_from_base(xb, yb, psi, a_ctrl, cs)
-    return xh, yh, psi, u + nu, w + nw, cs
+    return xb, yb, psi, u + nu, w + nw, cos_sin(psi)
 
 
 class SimulationDiverged(ValueError):
@@ -198,7 +196,7 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
     Returns the number of steps each limit bound in (u_max, w_max, du_max,
     dw_max; see the plant's ``limits_active``), None for a plant without.
     """
-    a_plant, a_ctrl, period = exp.robot.a, kin.a, exp.period
+    a_plant, period = exp.robot.a, exp.period
     sample, draw, theta0 = exp.trajectory.sample, noise.draw, tuple(exp.theta_hat0)
     on_u = on_w = on_du = on_dw = 0
     limits_active = getattr(plant, "limits_active", None)
@@ -207,8 +205,8 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
         t = ns_to_seconds(step_time_ns(k, period))
         try:
             xd, yd, vxd, vyd, _, _ = sample(t)
-            xh, yh, psi, um, wm, cs = measure(plant.measured, draw(), a_plant, a_ctrl)
-            ud, wd = kinematic_control(kin, xd, yd, vxd, vyd, xh, yh, psi, cs)
+            xb, yb, psi, um, wm, cs = measure(plant.measured, draw(), a_plant)
+            ud, wd = kinematic_control_from_base(kin, xd, yd, vxd, vyd, xb, yb, psi, cs)
             if comp is not None:
                 u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
             else:

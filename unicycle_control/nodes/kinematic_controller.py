@@ -40,8 +40,8 @@ from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core.geometry import h_from_base, period_ns
-from ..core.kinematic import KinematicGains, kinematic_control
+from ..core.geometry import period_ns
+from ..core.kinematic import KinematicGains, kinematic_control_from_base
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, OdomState, reference_from_msg
@@ -53,8 +53,7 @@ REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
 def law(gains: KinematicGains, odom: OdomState, ref) -> tuple[float, float]:
     """(ud, wd) of eq. 7 for the odometry (base pose) and the reference sample."""
-    xh, yh = h_from_base(odom.xb, odom.yb, odom.psi, gains.a)
-    return kinematic_control(gains, ref.xd, ref.yd, ref.vxd, ref.vyd, xh, yh, odom.psi)
+    return kinematic_control_from_base(gains, ref.xd, ref.yd, ref.vxd, ref.vyd, odom.xb, odom.yb, odom.psi)
 
 
 def inputs_text(odom: OdomState, ref) -> str:
