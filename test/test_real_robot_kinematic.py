@@ -203,29 +203,20 @@ def test_stale_odometry_stops_with_one_zero_then_quiet_and_resumes(tracking, bas
     assert all(uw(m) == pytest.approx(law(), abs=1e-12) for m in base.cmd.since(t1))
 
 
-@pytest.mark.parametrize("mode, text", [("nan", "NaN or inf"), ("quaternion", "not a unit quaternion")])
-def test_invalid_odometry_is_rejected_robot_stopped_node_stays_up(tracking, base, mode, text):
+@pytest.mark.parametrize("stream, mode, texts", [
+    ("odom", "nan", ("odometry rejected", "NaN or inf")),
+    ("odom", "quaternion", ("odometry rejected", "not a unit quaternion")),
+    ("ref", "nan", ("reference rejected",)),
+])
+def test_invalid_input_is_rejected_robot_stopped_node_stays_up(tracking, base, stream, mode, texts):
     t0 = time.monotonic()
-    base.odom_mode = mode
-    t_zero = wait_zero_after(base, t0, f"odometry {mode}")
-    assert_quiet_after(base, t_zero, f"odometry {mode}")
-    assert tracking.alive()
-    log = tracking.text()
-    assert "odometry rejected" in log and text in log
+    setattr(base, f"{stream}_mode", mode)
+    t_zero = wait_zero_after(base, t0, f"{stream} {mode}")
+    assert_quiet_after(base, t_zero, f"{stream} {mode}")
+    assert tracking.alive() and all(text in tracking.text() for text in texts)
     t1 = time.monotonic()
-    base.odom_mode = "valid"
-    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t1)), WAIT, "commands after valid odometry")
-
-
-def test_invalid_reference_is_rejected_robot_stopped_node_stays_up(tracking, base):
-    t0 = time.monotonic()
-    base.ref_mode = "nan"
-    t_zero = wait_zero_after(base, t0, "reference with inf")
-    assert_quiet_after(base, t_zero, "reference with inf")
-    assert tracking.alive() and "reference rejected" in tracking.text()
-    t1 = time.monotonic()
-    base.ref_mode = "valid"
-    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t1)), WAIT, "commands after a valid reference")
+    setattr(base, f"{stream}_mode", "valid")
+    wait_for(lambda: any(not is_zero(m) for m in base.cmd.since(t1)), WAIT, f"commands after valid {stream}")
 
 
 def test_missing_reference_stops_at_the_last_point_without_extrapolation(tracking, base):

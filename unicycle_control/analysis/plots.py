@@ -40,6 +40,21 @@ def _mark_adaptation(ax, adapt_start: float | None, t_end: float) -> None:
         ax.axvline(adapt_start, color="0.5", ls=":", lw=1, label="adaptation on")
 
 
+def _desired_and_actual(plt, series: Mapping[str, np.ndarray], rows, title: str):
+    """A figure of one panel per (key, unit, desired label, actual label) of
+    ``rows``: series[key + "d"] dashed, series[key] solid, against t."""
+    fig, axes = plt.subplots(len(rows), 1, figsize=(7, 5), sharex=True)
+    for ax, (key, unit, desired, actual) in zip(axes, rows):
+        ax.plot(series["t"], series[key + "d"], "k--", lw=1, label=desired.format(key))
+        ax.plot(series["t"], series[key], lw=1, label=actual.format(key))
+        ax.set_ylabel(f"{key} [{unit}]")
+        ax.legend(fontsize=8, loc="upper right")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(title)
+    return fig
+
+
 def plot_run(series: Mapping[str, np.ndarray], out: Path, *, title: str, adapt_start: float | None = None,
              with_theta: bool = False) -> list[Path]:
     """Write the figures of one run into ``out``; return their paths."""
@@ -85,27 +100,11 @@ def plot_run(series: Mapping[str, np.ndarray], out: Path, *, title: str, adapt_s
     ax.grid(alpha=0.3)
     save(fig, "distance_error.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    for ax, key in zip(axes, ("x", "y")):
-        ax.plot(t, series[key + "d"], "k--", lw=1, label=f"{key}d")
-        ax.plot(t, series[key], lw=1, label=key)
-        ax.set_ylabel(f"{key} [m]")
-        ax.legend(fontsize=8, loc="upper right")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    axes[0].set_title("position tracking")
-    save(fig, "xy_tracking.png")
-
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    for ax, key, unit in zip(axes, ("u", "w"), ("m/s", "rad/s")):
-        ax.plot(t, series[key + "d"], "k--", lw=1, label=f"{key}d (kinematic controller)")
-        ax.plot(t, series[key], lw=1, label=f"{key} (robot)")
-        ax.set_ylabel(f"{key} [{unit}]")
-        ax.legend(fontsize=8, loc="upper right")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t [s]")
-    axes[0].set_title("velocity tracking")
-    save(fig, "velocities.png")
+    save(_desired_and_actual(plt, series, (("x", "m", "{}d", "{}"), ("y", "m", "{}d", "{}")), "position tracking"),
+         "xy_tracking.png")
+    save(_desired_and_actual(plt, series, (("u", "m/s", "{}d (kinematic controller)", "{} (robot)"),
+                                           ("w", "rad/s", "{}d (kinematic controller)", "{} (robot)")),
+                             "velocity tracking"), "velocities.png")
 
     if with_theta and "theta_hat" in series:
         th = np.asarray(series["theta_hat"])

@@ -70,12 +70,8 @@ def kinematic_control(
     return bounded(c * vx + s * vy), bounded((-s * vx + c * vy) / gains.a)
 
 
-def kinematic_control_from_base(
-    gains: KinematicGains,
-    xd: float, yd: float, vxd: float, vyd: float,
-    xb: float, yb: float, psi: float,
-    cos_sin: tuple[float, float] | None = None,
-) -> tuple[float, float]:
+def kinematic_control_from_base(gains: KinematicGains, xd: float, yd: float, vxd: float, vyd: float,
+                                xb: float, yb: float, psi: float, cos_sin=None) -> tuple[float, float]:
     """:func:`kinematic_control` for a measured base pose: B = (xb, yb), the
     wheel-axis midpoint (what odometry gives), and heading psi; point h is
     ``gains.a`` ahead of B. The one composition the node and the simulation use."""
