@@ -32,6 +32,7 @@ reference_trajectory:
     dw_max: 1.745
     a: 0.2
     wait_for_subscribers: 0
+    run_nodes: ''
     time_origin: 0.0
     use_sim_time: true
 kinematic_controller:
@@ -60,6 +61,8 @@ kinematic_controller:
     cmd_vel_qos_depth: 10
     report_period: 10.0
     thread_priority: 0
+    wait_for_subscribers: 0
+    run_nodes: ''
     use_sim_time: true
 dynamic_compensator:
   ros__parameters:
@@ -94,6 +97,9 @@ dynamic_compensator:
     cmd_vel_desired_qos_reliability: reliable
     report_period: 10.0
     thread_priority: 0
+    wait_for_subscribers: 0
+    wait_for_theta_subscribers: 0
+    run_nodes: ''
     use_sim_time: true
 robot_sim:
   ros__parameters:
@@ -122,6 +128,7 @@ robot_sim:
     wait_for_subscribers: 0
     wait_for_clock_subscribers: 0
     wait_for_truth_subscribers: 0
+    run_nodes: ''
     resend_period: 0.5
     use_sim_time: true
 bag_recorder:

@@ -81,28 +81,59 @@ def start_order(case: int, *, realtime: bool, recorder: bool) -> list[NodeSpec]:
     return ([NodeSpec("bag_recorder")] if recorder else []) + nodes
 
 
+#: The node of unicycle-run's own process (its monitor): it subscribes what the analysis reads.
+MONITOR_NODE = "unicycle_run_monitor"
+
+
+def run_node_names(case: int, *, recorder: bool, monitor: bool) -> str:
+    """``run_nodes`` of a run: every node that may subscribe its topics."""
+    names = [n.name for n in graph_nodes(case)] + ["bag_recorder"] * recorder + [MONITOR_NODE] * monitor
+    return " ".join(names)
+
+
+def clock_subscribers(params: dict[str, dict[str, Any]], case: int, *, recorder: bool) -> int:
+    """Subscriptions of ``/clock`` in a lockstep run: one per node with
+    ``use_sim_time`` (its time source), the reference's own (it answers each
+    clock) and the recorder's (it records /clock)."""
+    nodes = [n.name for n in graph_nodes(case)] + ["bag_recorder"] * recorder
+    return sum(bool(params.get(n, {}).get("use_sim_time")) for n in nodes) + 1 + recorder
+
+
 def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bool, recorder: bool,
                    monitor: bool) -> dict[str, dict[str, Any]]:
     """Set, in place, what a run of the graph needs on top of the user's
-    parameters: the time mode of every node, and the counts the plant (and in
-    real time the reference) wait for before the first step, so that nothing
-    of the run is sent before everyone listens. ``monitor``: a launcher's own
-    node subscribes ``odom``, ``ground_truth`` and ``reference`` (unicycle-run's)."""
+    parameters: the time mode of every node, and the start gates of its
+    publishers (nodes/gate.py): how many subscribers each must have matched
+    on its own side before it sends anything, and the names of the run's
+    nodes (a subscriber of any other node does not open a gate). The plant's
+    step 0 waits for its subscribers, in lockstep the reference and the
+    controllers hold their answers until theirs listen, so that nothing of
+    the run is sent before everyone listens and no launcher needs a gate of
+    its own. ``monitor``: a launcher's own node subscribes ``odom``,
+    ``ground_truth``, ``reference`` and the controllers' outputs
+    (unicycle-run's, :data:`MONITOR_NODE`); the recorder subscribes them all."""
     P.set_lockstep(params, not realtime)
+    observers = monitor + recorder  # subscribers of every topic of the run
     sim = params["robot_sim"]
-    sim["wait_for_subscribers"] = odom_subscribers(case) + monitor + recorder
-    sim["wait_for_truth_subscribers"] = monitor + recorder
-    if not realtime:
-        # /clock: the time source of every node (all use sim time), plus the
-        # reference's own subscription and the recorder's.
-        sim["wait_for_clock_subscribers"] = len(graph_nodes(case)) + 1 + 2 * recorder
+    sim["wait_for_subscribers"] = odom_subscribers(case) + observers
+    sim["wait_for_truth_subscribers"] = observers
+    params["reference_trajectory"]["wait_for_subscribers"] = 1 + observers
+    names = run_node_names(case, recorder=recorder, monitor=monitor)
+    for node in [n.name for n in graph_nodes(case)]:
+        params[node]["run_nodes"] = names
     if recorder:
         # Lockstep: log each message at its step time (receive times on sim
         # time lag a few steps behind).
         params["bag_recorder"]["log_time"] = "receive" if realtime else "header"
     if realtime:
-        params["reference_trajectory"]["wait_for_subscribers"] = 1 + monitor + recorder
         sim["duration"] = 0.0  # runs until stopped: the launcher ends the experiment
+        return params
+    sim["wait_for_clock_subscribers"] = clock_subscribers(params, case, recorder=recorder)
+    # cmd_vel (Case III: cmd_vel_desired): the plant or the compensator, and the observers.
+    params["kinematic_controller"]["wait_for_subscribers"] = 1 + observers
+    if case == 3:
+        params["dynamic_compensator"]["wait_for_subscribers"] = 1 + observers
+        params["dynamic_compensator"]["wait_for_theta_subscribers"] = observers
     return params
 
 

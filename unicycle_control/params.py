@@ -126,6 +126,8 @@ _PERIOD = _p("period", 0.1, "Control period: one step of the loop (the Pioneer 3
 _DURATION = _p("duration", 200.0, "Length of the experiment; after it the node stops stepping (0 = run forever in real time).", "s", min=0.0, max=1e6)
 _LOCKSTEP = _p("lockstep", False, "Simulated-time lockstep: act on each step's messages (stamped with the step time, with use_sim_time: true) instead of the wall clock. false (default) = real time, for a real base; the simulation's config files and unicycle-run set true.")
 _SAT = _p("saturation", "sinatan", "Saturation S(x): 'sinatan' = sin(arctan(x)) (seed paper) or 'tanh' (reference [16]).", choices=SATURATIONS)
+#: Lockstep: the names of the run's nodes (every node that publishes in lockstep has it); see nodes/gate.py.
+_RUN_NODES = _p("run_nodes", "", "Lockstep: names of the run's nodes, separated by spaces (the launcher sets them); then a subscriber of any other node does not count towards the wait_for_* counts, and every such subscriber that the graph shows must have matched too (nodes/gate.py). Empty: counts only.")
 _A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the controlled point h.", "m", min=0.0, min_exclusive=True, max=10.0)
 
 
@@ -190,7 +192,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("limit_margin", 0.8, "Waypoints and path: fraction of each limit the timing may use (the rest is left to the controller's corrections).", "", min=0.0, min_exclusive=True, max=1.0),
         *_limits("Waypoints and path: the robot's"),
         _A,
-        _p("wait_for_subscribers", 0, "Real time without time_origin: t = 0 is the first tick at which reference has this many subscribers (the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_subscribers", 0, "Publish no reference before reference has this many subscribers matched (the launcher sets it); real time without time_origin: t = 0 is the first tick after that; lockstep: the answers to /clock are held until then.", "", min=0, max=1000),
+        _RUN_NODES,
         _TIME_ORIGIN,
     ),
     "kinematic_controller": (
@@ -210,6 +213,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         *_CMD_QOS,
         _REPORT,
         _PRIORITY,
+        _p("wait_for_subscribers", 0, "Lockstep: publish no command before cmd_vel has this many subscribers matched (the launcher sets it); an answer computed before is held and sent then.", "", min=0, max=1000),
+        _RUN_NODES,
     ),
     "dynamic_compensator": (
         _PERIOD, _LOCKSTEP, _SAT,
@@ -236,6 +241,9 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("cmd_vel_desired_qos_reliability", "reliable", "Real time: reliability of the cmd_vel_desired subscription (reliable keeps the upstream's single stop command; best_effort also accepts best-effort publishers).", choices=_QOS),
         _REPORT,
         _PRIORITY,
+        _p("wait_for_subscribers", 0, "Lockstep: publish no command before cmd_vel has this many subscribers matched (the launcher sets it); an answer computed before is held and sent then.", "", min=0, max=1000),
+        _p("wait_for_theta_subscribers", 0, "Lockstep: publish nothing before theta_hat has this many subscribers matched too (the launcher sets it).", "", min=0, max=1000),
+        _RUN_NODES,
     ),
     "robot_sim": (
         _PERIOD, _DURATION, _LOCKSTEP,
@@ -255,9 +263,10 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("odom_frame_id", "odom", "header.frame_id of the odometry."),
         _p("base_frame_id", "base_link", "child_frame_id of the odometry (point B)."),
         _p("enable_stamped_cmd_vel", True, "Subscribe cmd_vel as geometry_msgs/TwistStamped (true, required in lockstep) or Twist (false)."),
-        _p("wait_for_subscribers", 0, "Do not start (step 0) before odom has this many subscribers (the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_subscribers", 0, "Do not start (step 0) before odom has this many subscribers matched (the launcher sets it).", "", min=0, max=1000),
         _p("wait_for_clock_subscribers", 0, "Lockstep: do not start (step 0) before /clock has this many subscriptions (every node with use_sim_time has one; the launcher sets it).", "", min=0, max=1000),
-        _p("wait_for_truth_subscribers", 0, "Do not start (step 0) before ground_truth has this many subscribers (the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_truth_subscribers", 0, "Do not start (step 0) before ground_truth has this many subscribers matched (the launcher sets it).", "", min=0, max=1000),
+        _RUN_NODES,
         _p("resend_period", 0.5, "Lockstep: republish the current step if no command arrived within this wall time (discovery, lost messages).", "s", min=0.01, max=60.0),
     ),
     "bag_recorder": (

@@ -57,6 +57,7 @@ from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError, all_finite
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
 from .conversions import OdomState, stamp_ns
+from .gate import SubscriberGate
 from .lockstep import OdomInput, StampJoin
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
@@ -154,13 +155,18 @@ class LockstepCompensation:
         self._node = node
         self.output = LockstepOutput(node, node.create_publisher(TwistStamped, "cmd_vel", RELIABLE_DEEP), stamped=True)
         self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
+        p = node.p
+        gate = SubscriberGate(node, [(self.output.cmd.publisher, p["wait_for_subscribers"]),
+                                     (self.pub_theta, p["wait_for_theta_subscribers"])], p["run_nodes"])
+        self.output.hold_until(gate)
         self.join = StampJoin(self._step, self.output.resend)
         self.odom = OdomInput(node.get_logger(), self.join, 1)
         self.origin_ns: int | None = None  # stamp of t = 0
         node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP)
         node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
         announce_lockstep(node, f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
-                                "stamped with the same simulated step (from kinematic_controller and robot_sim)")
+                                "stamped with the same simulated step (from kinematic_controller and robot_sim)"
+                                + ("" if gate.is_open else f"; nothing published before {gate.describe()} (matched)"))
 
     @property
     def topic_name(self) -> str:

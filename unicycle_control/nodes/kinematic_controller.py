@@ -45,6 +45,7 @@ from ..core.kinematic import KinematicGains, kinematic_control_from_base
 from ..core.timing import RateGate
 from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import InvalidMessage, OdomState, reference_from_msg
+from .gate import SubscriberGate
 from .lockstep import OdomInput, StampJoin
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
@@ -96,12 +97,15 @@ class LockstepTracking:
         msg_type = TwistStamped if node.p["enable_stamped_cmd_vel"] else Twist
         self.output = LockstepOutput(node, node.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP),
                                      stamped=node.p["enable_stamped_cmd_vel"])
+        gate = SubscriberGate(node, [(self.output.cmd.publisher, node.p["wait_for_subscribers"])], node.p["run_nodes"])
+        self.output.hold_until(gate)
         self.join = StampJoin(self._step, self.output.resend)
         self.odom = OdomInput(node.get_logger(), self.join, 0)
         node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
         node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP)
         announce_lockstep(node, f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
-                                "stamped with the same simulated step (from robot_sim and reference_trajectory)")
+                                "stamped with the same simulated step (from robot_sim and reference_trajectory)"
+                                + ("" if gate.is_open else f"; no command before {gate.describe()} (matched)"))
 
     @property
     def topic_name(self) -> str:

@@ -24,6 +24,7 @@ from rclpy.duration import Duration
 from ..core.limits import clip_velocity, limit_command
 from ..core.numeric import all_finite
 from .conversions import twist, twist_stamped
+from .gate import when_open
 
 STOP_ACK_TIMEOUT = 0.5  # [s] at shutdown: wait this long for the zero command to be acknowledged
 LIMIT_LOG_PERIOD = 5.0  # [s] throttle of the "limits bind" report
@@ -44,10 +45,14 @@ class CommandPublisher:
     def topic_name(self) -> str:
         return self.publisher.topic_name
 
-    def publish(self, stamp: int, frame: str, u: float, w: float) -> None:
+    def build(self, stamp: int, frame: str, u: float, w: float):
+        """The message of (u, w), kept as the last one (not published)."""
         msg = twist_stamped(stamp, frame, u, w) if self.stamped else twist(u, w)
-        self.publisher.publish(msg)
         self.last, self.last_was_zero = msg, (u == 0.0 and w == 0.0)
+        return msg
+
+    def publish(self, stamp: int, frame: str, u: float, w: float) -> None:
+        self.publisher.publish(self.build(stamp, frame, u, w))
 
 
 class FaultLatch:
@@ -179,12 +184,27 @@ class LockstepOutput:
     command is a fault: the first one of an episode answers with a zero
     command (and ``extra``), later ones with nothing (the plant then waits:
     the run stalls and says so rather than compute on with a wrong command).
+    With :meth:`hold_until`, nothing goes out before a start gate is open
+    (nodes/gate.py): an answer computed before is held, resends of its step
+    change nothing, and it goes out when the gate opens.
     """
 
     def __init__(self, node, publisher, *, stamped: bool) -> None:
+        self._node = node
         self.cmd = CommandPublisher(publisher, stamped)
         self.fault = FaultLatch(node.get_logger())
-        self._answer: tuple[Any, Sequence[tuple[Any, Any]]] | None = None  # what went out for the last step
+        self._answer: tuple[Any, Sequence[tuple[Any, Any]]] | None = None  # the answer to the last step
+        self._gate = None
+
+    def hold_until(self, gate) -> None:
+        """Publish nothing before ``gate`` (a SubscriberGate) is open."""
+        self._gate = gate
+        when_open(self._node, gate, self._on_gate_open)
+
+    def _on_gate_open(self) -> None:
+        if self._answer is not None:
+            self._node.get_logger().info(f"subscribers matched ({self._gate.counts()}): sending the held answer")
+            self._publish_answer()
 
     def answer(self, stamp: int, frame: str, u: float, w: float, extra: Sequence[tuple[Any, Any]] = (),
                inputs: Callable[[], str] = lambda: "") -> None:
@@ -205,16 +225,18 @@ class LockstepOutput:
             self._answer = None  # quiet
 
     def _send(self, stamp: int, frame: str, u: float, w: float, extra: Sequence[tuple[Any, Any]]) -> None:
-        self.cmd.publish(stamp, frame, u, w)
-        for pub, msg in extra:
-            pub.publish(msg)
-        self._answer = (self.cmd.last, extra)
+        self._answer = (self.cmd.build(stamp, frame, u, w), extra)
+        if self._gate is None or self._gate.is_open:
+            self._publish_answer()
 
-    def resend(self) -> None:
-        """The step was sent again (lost messages, discovery): the same answer."""
-        if self._answer is None:
-            return
+    def _publish_answer(self) -> None:
         msg, extra = self._answer
         self.cmd.publisher.publish(msg)
         for pub, m in extra:
             pub.publish(m)
+
+    def resend(self) -> None:
+        """The step was sent again (lost messages, discovery): the same answer
+        (a held one goes out when the gate opens)."""
+        if self._answer is not None and (self._gate is None or self._gate.is_open):
+            self._publish_answer()

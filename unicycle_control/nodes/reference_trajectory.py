@@ -4,7 +4,9 @@ with one point) and the whole path (``reference_path``, nav_msgs/Path,
 latched) for RViz or Foxglove.
 
 Lockstep: answers each ``/clock`` message with the reference at that time
-(stamped with it). Real time: a timer at ``period``; t = 0 is the first tick,
+(stamped with it); nothing before ``reference`` has ``wait_for_subscribers``
+subscribers matched on the writer's side (nodes/gate.py): a clock that comes
+earlier is answered then. Real time: a timer at ``period``; t = 0 is the first tick,
 or the node-clock time ``time_origin`` when set (so several nodes agree on
 t = 0); the trajectory starts at t = ``start_time`` (before it: the first
 point, held). With ``duration`` > 0 the reference ends at t = start_time +
@@ -44,6 +46,7 @@ from ..core.path import (HeldPoint, PathError, PathSettings, TimedPath, check_wa
 from ..core.trajectory import RefSample, Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import reference_to_msg, stamp_ns
+from .gate import SubscriberGate, when_open
 
 PATH_POINTS_MAX = 5000
 
@@ -111,9 +114,12 @@ class ReferenceTrajectory(ParameterizedNode):
         self._last_t = 0.0  # [s] time of the newest reference published
         if self.p["trajectory"] == "path":
             self.create_subscription(Path, "path", self._on_path, RELIABLE_DEEP)
+        self._gate = SubscriberGate(self, [(self.pub, self.p["wait_for_subscribers"])], self.p["run_nodes"])
         if self.p["lockstep"]:
             self.create_subscription(Clock, "/clock", self._on_clock, RELIABLE_DEEP)
-            announce_lockstep(self, "/clock from robot_sim (one reference per simulated step)")
+            announce_lockstep(self, "/clock from robot_sim (one reference per simulated step)"
+                              + ("" if self._gate.is_open else f"; no reference before {self._gate.describe()} (matched)"))
+            when_open(self, self._gate, self._on_gate_open)
         else:
             self.create_timer(self.p["period"], self._on_timer)
         self._publish_path()
@@ -212,7 +218,16 @@ class ReferenceTrajectory(ParameterizedNode):
             self._last_t = max(self._last_t, ns_to_seconds(stamp))
         self._answer_clock(stamp, resent)
 
+    def _on_gate_open(self) -> None:
+        """Lockstep: the reference's subscribers are matched: answer the newest clock, if one came."""
+        if self._gate.counts():
+            self.get_logger().info(f"subscribers matched ({self._gate.counts()}): answering /clock")
+        if self._last_ns >= 0:
+            self._answer_clock(self._last_ns, resent=False)
+
     def _answer_clock(self, stamp: int, resent: bool) -> None:
+        if not self._gate.is_open:
+            return  # answered once the gate opens (_on_gate_open)
         # The reference of step k and, one step ahead, of step k + 1: the
         # controller then never waits for this node (it is off the critical
         # path of the lockstep loop). A repeated clock (a resent step) sends both again.
@@ -229,7 +244,7 @@ class ReferenceTrajectory(ParameterizedNode):
             return
         now = self.get_clock().now().nanoseconds
         if self._origin_ns is None:
-            if self.pub.get_subscription_count() < self.p["wait_for_subscribers"]:
+            if not self._gate.check():
                 return  # t = 0 is when the controller listens (see wait_for_subscribers)
             self._origin_ns = now
             self.get_logger().info("trajectory time 0: publishing the reference")

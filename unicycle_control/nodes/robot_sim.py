@@ -12,7 +12,9 @@ diff_drive_controller.
 Lockstep (``lockstep: true``, use with ``use_sim_time``): the plant advances
 one period only when the command stamped with the current step time has
 arrived; if none comes within ``resend_period`` of wall time the step is
-republished unchanged. Real time (``lockstep: false``): a wall-clock timer at
+republished unchanged. Step 0 waits for the ``wait_for_*subscribers`` of
+``odom``, ``ground_truth`` and ``/clock``, matched on the writers' side
+(nodes/gate.py), so every subscriber of the run gets every step. Real time (``lockstep: false``): a wall-clock timer at
 ``period`` integrates with the latest command (zero when none, or when the
 last one is older than 0.5 s).
 """
@@ -30,6 +32,7 @@ from ..core.noise import MeasurementNoise
 from ..core.simulation import physics_params
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import odom_to_msg, stamp_ns
+from .gate import SubscriberGate, when_open
 
 COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
 
@@ -58,15 +61,17 @@ class RobotSim(ParameterizedNode):
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", RELIABLE_DEEP)
         cmd_type = TwistStamped if p["enable_stamped_cmd_vel"] else Twist
         self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, RELIABLE_DEEP)
-        self._min_subs = p["wait_for_subscribers"]
-        self._min_truth_subs = p["wait_for_truth_subscribers"]
-        self._min_clock_subs = p["wait_for_clock_subscribers"]
+        wants = [(self.pub_odom, p["wait_for_subscribers"]), (self.pub_truth, p["wait_for_truth_subscribers"])]
         if p["lockstep"]:
             self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE_DEEP)
+            wants.append((self.pub_clock, p["wait_for_clock_subscribers"]))
+        self._gate = SubscriberGate(self, wants, p["run_nodes"])
+        if p["lockstep"]:
             self.create_timer(min(0.05, p["resend_period"] / 2), self._lockstep_watchdog, clock=self._wall_clock())
             self.get_logger().info(
                 f"lockstep: {self._steps} steps of {p['period']} s, {p['model']} model; "
-                f"waiting for {self._min_subs} odom and {self._min_truth_subs} ground_truth subscriber(s) before step 0")
+                f"waiting for {self._gate.describe()} (matched) before step 0")
+            when_open(self, self._gate, self._start)
         else:
             self.create_timer(p["period"], self._realtime_step)
             self.get_logger().info(f"real time: stepping every {p['period']} s, {p['model']} model")
@@ -97,12 +102,6 @@ class RobotSim(ParameterizedNode):
         if "duration" in changed:
             self._steps = int(round(self.p["duration"] / self.p["period"])) if self.p["duration"] > 0 else None
 
-    def _listened(self) -> bool:
-        """Everyone the run waits for is subscribed (wait_for_*subscribers)."""
-        return (self.pub_odom.get_subscription_count() >= self._min_subs
-                and self.pub_truth.get_subscription_count() >= self._min_truth_subs
-                and (not self.p["lockstep"] or self.pub_clock.get_subscription_count() >= self._min_clock_subs))
-
     # -- messages of one step ---------------------------------------------------
     def _messages(self, stamp: int) -> tuple[Clock, Odometry, Odometry]:
         p = self.p
@@ -129,18 +128,16 @@ class RobotSim(ParameterizedNode):
         self._last_sent = time.monotonic()
 
     # -- lockstep -----------------------------------------------------------------
+    def _start(self) -> None:
+        """Step 0, once the gate (wait_for_*subscribers, nodes/gate.py) is open."""
+        self.get_logger().info(f"all subscribers matched ({self._gate.counts()}): starting step 0")
+        self._pending = self._messages(0)
+        self._send(self._pending)
+
     def _lockstep_watchdog(self) -> None:
-        if self._finished:
+        if self._finished or self._pending is None:
             return
-        if self._pending is None:
-            if not self._listened():
-                return
-            self.get_logger().info(
-                f"all subscribers matched (odom {self.pub_odom.get_subscription_count()}, ground_truth "
-                f"{self.pub_truth.get_subscription_count()}, /clock {self.pub_clock.get_subscription_count()}): starting step 0")
-            self._pending = self._messages(0)
-            self._send(self._pending)
-        elif time.monotonic() - self._last_sent > self.p["resend_period"]:
+        if time.monotonic() - self._last_sent > self.p["resend_period"]:
             self.get_logger().debug(f"no command for step {self._k} yet: republishing it")
             self._send(self._pending)
 
@@ -167,7 +164,7 @@ class RobotSim(ParameterizedNode):
     def _realtime_step(self) -> None:
         if self._finished:
             return
-        if self._k == 0 and not self._listened():
+        if self._k == 0 and not self._gate.check():
             return  # not everyone is listening yet: the experiment has not started
         fresh = self._cmd_wall is not None and time.monotonic() - self._cmd_wall <= COMMAND_TIMEOUT
         u_ref, w_ref = self._cmd if fresh else (0.0, 0.0)

@@ -48,15 +48,12 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from .. import params as P
-from ..graph import NodeSpec, run_parameters, start_order
+from ..graph import MONITOR_NODE, NodeSpec, clock_subscribers, run_parameters, start_order
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
-#: [s] lockstep: after the gates' reader-side matches, before step 0 is released (start_graph); what
-#: the plant's process start gave when it was started only then. A margin, not a guarantee.
-WRITER_MATCH_MARGIN = 0.3
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Domain ids Fast DDS accepts (above, its ports pass 65535) and this tool reserves from.
@@ -234,11 +231,11 @@ def expected_publishers(case: int) -> dict[str, str]:
     return out
 
 
-def recorded_gate_topics(case: int, realtime: bool) -> list[str]:
-    """The controllers' topics the recorder must have matched before the
-    plant starts (real time: the reference starts after the plant, and waits
-    for its subscribers, the recorder among them, itself)."""
-    return ([] if realtime else ["/reference"]) + ["/cmd_vel"] + (["/cmd_vel_desired", "/theta_hat"] if case == 3 else [])
+def recorded_gate_topics(case: int) -> list[str]:
+    """Real time: the controllers' topics the recorder must have matched
+    before the plant starts (the reference starts after the plant, and
+    waits for its subscribers, the recorder among them, itself)."""
+    return ["/cmd_vel"] + (["/cmd_vel_desired", "/theta_hat"] if case == 3 else [])
 
 
 def _header_stamp(cdr: bytes) -> int:
@@ -252,8 +249,10 @@ class Monitor:
     """This process's node in the run's graph: raw subscriptions on the
     analysed topics (nothing is decoded while the run goes; the payloads go
     to :func:`~unicycle_control.analysis.bag.analyze_topics` afterwards, as a
-    bag's would), the recorder's ``matched`` status, and the graph queries
-    behind the gates. Spun by a thread of its own with its own Context."""
+    bag's would), made before the nodes start, so that the publishers' start
+    gates count them (graph.run_parameters); the recorder's ``matched``
+    status (real time) and the graph queries of the foreign-publisher check.
+    Spun by a thread of its own with its own Context."""
 
     def __init__(self, case: int, with_recorder: bool) -> None:
         import rclpy
@@ -266,10 +265,9 @@ class Monitor:
         self.case = case
         self.topics: dict[str, list[tuple[str, bytes]]] = {name: [] for name in WATCHED}
         self.recorder_matched: dict[str, int] = {}
-        self._release = None  # the /clock subscription of release_step0
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("unicycle_run_monitor", context=self.context)
+        self.node = rclpy.create_node(MONITOR_NODE, context=self.context)
         self.subscriptions = {}
         self._subscribe = lambda name, msgtype, store: self.node.create_subscription(
             message_class(msgtype), name, lambda raw: store.append((msgtype, raw)), RELIABLE_DEEP, raw=True)
@@ -285,17 +283,6 @@ class Monitor:
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
-
-    def release_step0(self) -> None:
-        """Subscribe ``/clock``: the plant counts this subscription among the
-        ones its step 0 waits for (:func:`setup`); nothing is read from it.
-        (A token, not one of the analysed topics: a reader created just
-        before step 0 may not have matched its writer yet, and a volatile
-        reader skips what was sent before it did.)"""
-        if self._release is None:
-            from rosgraph_msgs.msg import Clock
-
-            self._release = self.node.create_subscription(Clock, "/clock", lambda _msg: None, 1)
 
     def _on_matched(self, msg) -> None:
         self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
@@ -361,7 +348,6 @@ class Run:
     t_launch: float = field(default_factory=time.monotonic)
     t_start: float = 0.0  # step 0 (lockstep) or the first reference (real time)
     t_foreign_check: float = 0.0
-    t_matched: float = 0.0  # lockstep: when the gates of start_graph held
 
     @property
     def duration(self) -> float:
@@ -382,20 +368,18 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     written to ``run_dir/params.yaml``, and the nodes in start order."""
     params = {node: dict(values) for node, values in params.items()}
     record = bag is not None
-    # The plant's start gates count this run's subscribers: the graph's, this
-    # monitor's (odom, ground_truth, reference) and the recorder's; the same
-    # function sets tracking.launch.py's (which has no monitor).
+    # The start gates of the publishers count this run's subscribers: the
+    # graph's, this monitor's and the recorder's; the same function sets
+    # tracking.launch.py's (which has no monitor).
     run_parameters(params, case, realtime=realtime, recorder=record, monitor=True)
     if not realtime:
-        # This monitor's /clock subscription counts too, made once its gates hold (start_graph).
-        params["robot_sim"]["wait_for_clock_subscribers"] += 1
         # The plant and the controllers read no clock in lockstep (their
         # stamps are the steps'): without use_sim_time, /clock goes only to
         # the reference and the recorder (three deliveries and callbacks a
         # step fewer: about 15 % of the lockstep's speed here).
         for node in CLOCKLESS_IN_LOCKSTEP:
             params[node]["use_sim_time"] = False
-        params["robot_sim"]["wait_for_clock_subscribers"] -= len(CLOCKLESS_IN_LOCKSTEP)
+        params["robot_sim"]["wait_for_clock_subscribers"] = clock_subscribers(params, case, recorder=record)
     if record:
         params["bag_recorder"]["bag"] = str(bag)
     # The recorder first, last down; lockstep: the plant last (it starts the
@@ -456,13 +440,12 @@ def check_running(run: Run, monitor: Monitor, *, force: bool = False) -> None:
 
 
 def start_graph(run: Run, monitor: Monitor) -> None:
-    """Start the nodes. Lockstep: all at once; the plant's step 0 waits for
-    its subscribers (``wait_for_*``), among them this monitor's ``/clock``
-    subscription (:meth:`Monitor.release_step0`), made once everyone else the
-    plant serves listens (the reference and compensator matched by this
-    monitor, the recorder matched to the controllers' topics, as it reports
-    on ``/bag_recorder/matched``).
-    Real time, in order: the plant, then the reference once the plant runs."""
+    """Start the nodes. Lockstep: all at once, nothing to wait for here:
+    each publisher sends nothing before its subscribers, this monitor's and
+    the recorder's among them, have matched on its own side (nodes/gate.py,
+    graph.run_parameters); the run's parameters go next to the bag once the
+    recorder has created it. Real time, in order: the plant once the recorder
+    matched the controllers, then the reference once the plant runs."""
     check_running(run, monitor)
     for spec in run.specs:
         if spec.executable == "robot_sim" and run.realtime:
@@ -472,25 +455,17 @@ def start_graph(run: Run, monitor: Monitor) -> None:
         start_node(run, spec)
     print(f"unicycle-run: started {', '.join(c.spec.name for c in run.children)} "
           f"(ROS_DOMAIN_ID={run.env['ROS_DOMAIN_ID']}); logs in {run.run_dir}", file=sys.stderr)
-    if not run.realtime:
-        controllers = [t for t in monitor.subscriptions if t not in ("odom", "ground_truth")]
-        wait_until(run, monitor, lambda: all(monitor.publishers(t) >= 1 for t in controllers),
-                   START_TIMEOUT, "the reference and controllers to connect")
-        wait_for_recorder(run, monitor)
-        run.t_matched = time.monotonic()
-        # These are the readers' matches; each writer matches its readers on
-        # its own side a moment later, and sends nothing to a reader before.
-        wait_until(run, monitor, lambda: time.monotonic() - run.t_matched > WRITER_MATCH_MARGIN, 60.0,
-                   "the writers' matches")
-        monitor.release_step0()
+    if not run.realtime and run.bag is not None:
+        wait_until(run, monitor, run.bag.is_dir, START_TIMEOUT, "the recorder to create the bag")
+        write_file(run.bag / "params.yaml", run.params_file.read_text())
 
 
 def wait_for_recorder(run: Run, monitor: Monitor) -> None:
-    """Until the recorder (if any) has matched the controllers' topics; then
-    the run's parameters go next to the bag (its directory exists now)."""
+    """Real time: until the recorder (if any) has matched the controllers'
+    topics (its ``~/matched``); then the run's parameters go next to the bag."""
     if run.bag is None:
         return
-    topics = recorded_gate_topics(run.case, run.realtime)
+    topics = recorded_gate_topics(run.case)
     wait_until(run, monitor, lambda: all(monitor.recorder_matched.get(t, 0) >= 1 for t in topics),
                START_TIMEOUT, "the recorder to match the controllers")
     write_file(run.bag / "params.yaml", run.params_file.read_text())
