@@ -79,6 +79,7 @@ dynamic_compensator:
     compensate: true
     adapt: true
     adapt_start: 100.0
+    measurement_delay: 0.0
     gamma: [1.7, 1.1, 0.5, 0.3, 0.01, 0.5]
     gamma_sigma: [0.0005, 0.001, 0.001, 6.0e-05, 0.001, 0.001]
     enable_stamped_cmd_vel: true

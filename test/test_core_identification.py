@@ -216,3 +216,44 @@ def test_projection_box_holds_theta_with_the_physical_signs():
     # an unresolved lag (std NaN): [0, 2 theta]
     lo, hi = I.projection_box(theta, (math.nan,) + STD[1:])
     assert (lo[0], hi[0]) == pytest.approx((0.0, 2 * theta[0]))
+
+
+def test_delayed_commands_are_the_means_of_the_held_commands_over_the_shifted_periods():
+    c, T = [1.0, 2.0, 4.0, 8.0], 0.1
+    # d = (m + f) T: (1 - f) c[k - m] + f c[k - m - 1], the first command held before the record
+    assert I.delay_commands(c, 0.05, T).tolist() == pytest.approx([1.0, 1.5, 3.0, 6.0])
+    assert I.delay_commands(c, 0.1, T).tolist() == pytest.approx([1.0, 1.0, 2.0, 4.0])
+    assert I.delay_commands(c, 0.15, T).tolist() == pytest.approx([1.0, 1.0, 1.5, 3.0])
+    # -d c_d / d delay = (c[k - m] - c[k - m - 1]) / T; on a grid point the mean of the two sides
+    assert I.delay_slope(c, 0.05, T).tolist() == pytest.approx([0.0, 10.0, 20.0, 40.0])
+    assert I.delay_slope(c, 0.0, T).tolist() == pytest.approx([5.0, 15.0, 30.0, 20.0])
+
+
+def late_measurement(rec: I.Record, delay: float, sub: int = 10, seed: int = 0) -> I.Record:
+    """The record of the model driven by rec's held commands, measured ``delay`` late (noise of the reference model)."""
+    T, h = rec.period, rec.period / sub
+    plant = DynamicPlant(RobotParams(), PlantState(0.0, 0.0, 0.0, float(rec.u[0]), float(rec.w[0])))
+    n = len(rec.u)
+    u, w = np.empty(n), np.empty(n)
+    u[0], w[0] = rec.u[0], rec.w[0]
+    for k in range(n - 1):
+        for j in range(sub):
+            i = max(int(math.floor((k * T + (j + 0.5) * h - delay) / T)), 0)  # the command held delay ago
+            s = plant.step(rec.u_cmd[i], rec.w_cmd[i], h)
+        u[k + 1], w[k + 1] = s.u, s.w
+    noise = np.random.default_rng(seed).normal(0.0, math.sqrt(2e-4), (2, n))
+    return I.Record(T, u + noise[0], w + noise[1], rec.u_cmd, rec.w_cmd)
+
+
+def test_a_measurement_delay_is_estimated_and_taken_out():
+    _, rec = excitation_run(duration=120.0, noise=False)
+    late = late_measurement(rec, 0.04)
+    est = I.estimate_delay([late])
+    assert abs(est.delay - 0.04) < 3.0 * est.std and est.std < 0.015, est
+    got = I.identify([late], delay=0.04, max_delay=I.MAX_DELAY)
+    assert got.delay == 0.04 and got.delay_estimate == pytest.approx(est.delay)
+    assert np.all(np.abs(np.array(got.theta)[[0, 1, 3, 5]] / np.array(TRUE)[[0, 1, 3, 5]] - 1.0) < 0.08), got.theta
+    # without the delay taken out the lag absorbs it: theta1 comes out longer by about the delay
+    assert I.identify([late]).theta[0] > got.theta[0] + 0.02
+    on_time = I.estimate_delay([late_measurement(rec, 0.0)])
+    assert on_time.delay < 3.0 * on_time.std, on_time

@@ -77,6 +77,8 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     assert np.all(np.abs(theta[[0, 1, 3, 5]] / true[[0, 1, 3, 5]] - 1.0) < 0.05), theta
     assert np.all(np.abs(theta[[2, 4]] - true[[2, 4]]) < 0.02), theta
     assert summary["vaf"]["u"] > 95.0 and summary["vaf"]["w"] > 95.0
+    # the model's odometry has no delay: estimated near zero, nothing taken out (no --delay), written as 0
+    assert summary["delay_s"] == 0.0 and summary["delay_estimate_s"] < 3.0 * summary["delay_std_s"], summary
     # the parameters file: standard ROS 2 YAML that the nodes' table accepts
     loaded = P.load_params_file(out)
     assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
@@ -85,7 +87,7 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     rec = summary["recommendation"]
     assert rec["mode"] == "fixed" and rec["period"] == pytest.approx(0.1)
     comp = loaded["dynamic_compensator"]
-    assert comp["compensate"] is True and comp["adapt"] is False
+    assert comp["compensate"] is True and comp["adapt"] is False and comp["measurement_delay"] == 0.0
     assert np.all(np.array(comp["theta_min"]) <= theta) and np.all(theta <= np.array(comp["theta_max"]))
     pngs = sorted(plots.glob("*.png"))
     assert [p.name for p in pngs] == ["identify_excitation.png"] and pngs[0].stat().st_size > 10_000
@@ -128,6 +130,7 @@ def test_a_bag_without_excitation_is_refused(tmp_path, capsys):
 def test_no_such_bag_and_bad_options(tmp_path, capsys):
     assert_one_line_error(capsys, [tmp_path / "missing"], "no such bag")
     assert_one_line_error(capsys, [tmp_path, "--holdout", "1.5"], "--holdout must be in [0, 1)")
+    assert_one_line_error(capsys, [tmp_path, "--delay", "soon"], "--delay must be a number of seconds in [0, 1] or 'estimate'")
 
 
 def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path, capsys):

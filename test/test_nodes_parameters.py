@@ -72,6 +72,7 @@ REFUSED = [
     ("dynamic_compensator", "theta_min", [0.0] * 5, "must hold 6 numbers, got 5"),
     ("dynamic_compensator", "theta_min", ["x"] * 6, "must hold finite numbers"),
     ("dynamic_compensator", "theta_hat0", [1.0] * 6, "read-only"),
+    ("dynamic_compensator", "measurement_delay", 0.05, "read-only"),
     ("dynamic_compensator", "du_max", -2.0, "out of range"),
 ]
 
@@ -126,6 +127,14 @@ def test_the_projection_box_reaches_the_core_and_integer_arrays_are_accepted(mak
     params = P.all_defaults()
     params["dynamic_compensator"].update(node.p)
     assert Experiment.from_params(3, params).compensator.box == node.comp.gains.box
+
+
+def test_the_measurement_delay_reaches_the_core_and_a_negative_one_is_refused_at_start_up(make):
+    node = make("dynamic_compensator", measurement_delay=0.045)
+    assert node.comp.measurement_delay == 0.045 and node.comp._predictor.delay == 0.045
+    assert make("dynamic_compensator").comp._predictor is None  # default 0: the measured velocities as they are
+    with pytest.raises(ConfigError, match="measurement_delay"):
+        make("dynamic_compensator", measurement_delay=-0.01)
 
 
 def test_without_bounds_the_estimate_adapts_as_the_paper_s_law(make):

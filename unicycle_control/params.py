@@ -228,6 +228,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("compensate", True, "Apply the dynamic compensation (eq. 10/11); false passes the desired velocities through (within the output limits) with theta_hat0 held: the kinematic controller alone, for a base that follows its command within a control period (unicycle-identify --out recommends it, see the README)."),
         _p("adapt", True, "Run the adaptive law (eq. 13); false keeps theta_hat0 (with compensate: the fixed compensator of eq. 10/11)."),
         _p("adapt_start", 100.0, "Time from which the estimate adapts.", "s", min=0.0, max=1e9),
+        _p("measurement_delay", 0.0, "How late the odometry's velocities are (a rolling-mean twist: about half its window; unicycle-identify estimates it); > 0: the law's feedback uses u, w predicted over it with the estimate's model from the commands sent in that time (Smith-predictor style); 0 (default): as measured.", "s", min=0.0, max=1.0),
         _p("gamma", list(DEFAULT_GAMMA), "Adaptation gains gamma (diagonal, > 0).", "", length=6, min=0.0, min_exclusive=True),
         _p("gamma_sigma", list(DEFAULT_GAMMA_SIGMA), "Sigma-modification Gamma (diagonal, >= 0).", "", length=6, min=0.0),
         _STAMPED,

@@ -62,6 +62,7 @@ import numpy as np
 
 from .model import PIONEER_3DX_THETA
 from .numeric import bounded, clip, number, require_finite, six
+from .predictor import DelayPredictor
 from .saturation import SATURATIONS, get_saturation, saturated
 
 #: Adaptation gains of the published model.
@@ -241,10 +242,15 @@ class DynamicCompensator:
     adapt_start: float = 100.0  # [s] adaptation switched on from this time
     #: False: pass the desired velocities through, estimate held (mode "off", module docstring).
     compensate: bool = True
+    #: [s] > 0: the measured u, w are this late; the law uses them predicted over it (core.predictor).
+    measurement_delay: float = 0.0
     _prev: tuple[float, float, float] | None = field(default=None, repr=False)
     _dvd: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
+    _predictor: DelayPredictor | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
+        self.measurement_delay = delay = number("measurement_delay", self.measurement_delay, nonnegative=True)
+        self._predictor = DelayPredictor(delay) if delay > 0.0 else None
         self.theta_hat = six("theta_hat", self.theta_hat)
         problem = finite_problem({"theta_hat0": self.theta_hat})
         if problem:
@@ -254,16 +260,19 @@ class DynamicCompensator:
             raise ValueError(f"theta_hat0 must lie within [theta_min, theta_max], got {list(self.theta_hat)!r}")
 
     def reset_derivative(self) -> None:
-        """Forget the previous vd: the next step takes ud' = wd' = 0."""
+        """Forget the previous vd (the next step takes ud' = wd' = 0) and the commands sent (the predictor's)."""
         self._prev = None
         self._dvd = (0.0, 0.0)
+        if self._predictor is not None:
+            self._predictor.clear()
 
     def step(self, t: float, ud: float, wd: float, u: float, w: float, *, adapt_enabled: bool = True) -> CompensatorOutput:
         """One control step at time ``t`` [s].
 
         Args:
             ud, wd: desired velocities from the kinematic controller.
-            u, w: measured robot velocities.
+            u, w: measured robot velocities (with ``measurement_delay``: predicted
+                over it from the commands this compensator sent, core.predictor).
             adapt_enabled: ``False`` freezes the estimate for this step (e.g.
                 while odometry is stale) without changing the configuration.
         Returns the command computed with the estimate held before the update
@@ -286,9 +295,14 @@ class DynamicCompensator:
                 r = RATE_ENVELOPE
                 self._dvd = (bounded((ud - ud_prev) / period, r), bounded((wd - wd_prev) / period, r))
         self._prev = (t, ud, wd)
-        g1, g2 = regressor(self.gains, ud, wd, self._dvd[0], self._dvd[1], u, w)
         th = self.theta_hat
+        if self._predictor is not None:
+            u, w = self._predictor.predict(t, u, w, th)
+            u, w = bounded(u, v), bounded(w, v)
+        g1, g2 = regressor(self.gains, ud, wd, self._dvd[0], self._dvd[1], u, w)
         u_ref, w_ref = compensate(th, g1, g2)
+        if self._predictor is not None:
+            self._predictor.sent(t, u_ref, w_ref)
         if self.adapt and adapt_enabled and t >= self.adapt_start and period > 0.0:
             rate = adaptation_rate(self.gains, th, g1, g2, ud - u, wd - w)
             self.theta_hat = project((

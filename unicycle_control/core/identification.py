@@ -64,7 +64,7 @@ VAF = 1 - var(measured - replayed) / var(measured), is reported per axis.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -265,6 +265,9 @@ class Identification:
     period: float  # [s]
     condition: tuple[float, float]  # of the linear and angular regressor matrices
     notes: list[str] = field(default_factory=list)
+    delay: float = 0.0  # [s] measurement delay the fit took out (identify's ``delay``)
+    delay_estimate: float = math.nan  # [s] estimate_delay's (NaN when not estimated)
+    delay_std: float = math.nan  # [s] its standard error (NaN when not estimated)
 
     def summary(self) -> dict:
         """A JSON-ready dictionary (the object of ``unicycle-identify --json``; NaN written as null)."""
@@ -277,7 +280,8 @@ class Identification:
             "periods_used": self.periods_used, "periods_total": self.periods_total,
             "periods_on_limit": self.periods_on_limit, "periods_holdout": self.periods_holdout,
             "window": self.window, "period": self.period, "condition": list(self.condition),
-            "notes": list(self.notes),
+            "notes": list(self.notes), "delay_s": self.delay,
+            "delay_estimate_s": finite(self.delay_estimate), "delay_std_s": finite(self.delay_std),
         }
 
 
@@ -320,26 +324,35 @@ def _split(rec: Record, holdout: float) -> tuple[Record, Record | None]:
     return part(slice(0, k), rec.t0), part(slice(k, n), rec.t0 + k * rec.period)
 
 
-def _fit(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple:
-    """One least-squares pass over the fit parts; returns (theta, std, counts, conditions)."""
+def _filtered_rows(parts: Sequence[Record], limits: Limits, window: int, fit, extra=None) -> tuple:
+    """The filtered regression rows of both axes off the limits: (au, aw, used, total).
+
+    Each row is [X, y] (:func:`regressors`), or [X, z, y] with ``extra``, one
+    (zu, zw) per part: one more column per axis (a value per period, N-1)."""
     half = 2 * (window // 2)  # reach of the two filter passes
     rows_u, rows_w = [], []
     total = used = 0
-    for rec in parts:
+    for i, rec in enumerate(parts):
         xu, yu, xw, yw = regressors(rec.u, rec.w, rec.u_cmd, rec.w_cmd, rec.period)
+        if extra is not None:
+            zu, zw = extra[i]
+            xu, xw = np.column_stack((xu, zu)), np.column_stack((xw, zw))
         keep = ~_limit_mask(rec, limits, half, window, fit)
         total += len(keep)
         # Filter first (on the whole record: the filter needs its neighbours), then drop.
-        fu = smooth(np.column_stack((xu, yu)), window)[keep]
-        fw = smooth(np.column_stack((xw, yw)), window)[keep]
+        rows_u.append(smooth(np.column_stack((xu, yu)), window)[keep])
+        rows_w.append(smooth(np.column_stack((xw, yw)), window)[keep])
         used += int(keep.sum())
-        rows_u.append(fu)
-        rows_w.append(fw)
-    au, aw = np.concatenate(rows_u), np.concatenate(rows_w)
     if used < MIN_PERIODS:
         raise IdentificationError(
             f"the plant is on a limit most of the time: {used} of {total} periods off the limits (with the filter's "
             f"reach), need at least {MIN_PERIODS}; slow the excitation down (excitation_speed) or give the base's limits")
+    return np.concatenate(rows_u), np.concatenate(rows_w), used, total
+
+
+def _fit(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple:
+    """One least-squares pass over the fit parts; returns (theta, std, counts, conditions, unresolved, (lsu, lsw))."""
+    au, aw, used, total = _filtered_rows(parts, limits, window, fit)
     lsu = least_squares(au[:, :3], au[:, 3], lags=window)
     lsw = least_squares(aw[:, :3], aw[:, 3], lags=window)
     for axis, ls in (("linear", lsu), ("angular", lsw)):
@@ -353,7 +366,7 @@ def _fit(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple:
     theta = (t1, t2, lsu.coef[1], lsu.coef[2], lsw.coef[1], lsw.coef[2])
     std = (s1, s2, *(math.sqrt(max(v, 0.0)) for v in (lsu.cov[1, 1], lsu.cov[2, 2], lsw.cov[1, 1], lsw.cov[2, 2])))
     fast = tuple(name for name, f in (("theta1", fast1), ("theta2", fast2)) if f)
-    return theta, std, (used, total), (lsu.condition, lsw.condition), fast
+    return theta, std, (used, total), (lsu.condition, lsw.condition), fast, (lsu, lsw)
 
 
 def _lag(ls: LeastSquares, period: float, name: str) -> tuple[float, float, bool]:
@@ -400,8 +413,15 @@ def _check_physical(theta) -> None:
 
 
 def replay(theta: Sequence[float], rec: Record, limits: Limits) -> tuple[np.ndarray, np.ndarray]:
-    """u, w of the model ``theta`` driven by the record's commands from its first measured velocity."""
-    plant = DynamicPlant(RobotParams(theta=tuple(theta), limits=limits), PlantState(0.0, 0.0, 0.0, float(rec.u[0]), float(rec.w[0])))
+    """u, w of the model ``theta`` driven by the record's commands from its first measured velocity.
+
+    RK4 substeps of at most half the faster time constant (theta1/theta4,
+    theta2/theta6): an unresolved lag of T/10 in one step per period would be
+    outside RK4's stability region and the replay would diverge."""
+    tau = min(theta[0] / theta[3], theta[1] / theta[5])
+    substeps = max(1, math.ceil(2.0 * rec.period / tau)) if tau > 0.0 else 1
+    plant = DynamicPlant(RobotParams(theta=tuple(theta), limits=limits), PlantState(0.0, 0.0, 0.0, float(rec.u[0]), float(rec.w[0])),
+                         substeps)
     n = len(rec.u)
     out = np.empty((n, 2))
     out[0] = rec.u[0], rec.w[0]
@@ -418,8 +438,147 @@ def vaf(measured: np.ndarray, predicted: np.ndarray) -> float:
     return 100.0 * (1.0 - float(np.var(measured - predicted)) / spread) if spread > 0.0 else math.nan
 
 
+#: Default largest measurement delay :func:`estimate_delay` considers [s], and its grid step [s].
+MAX_DELAY = 0.2
+DELAY_STEP = 0.005
+#: An estimated delay beyond this many standard errors is noted as one (it is taken out only when asked).
+DELAY_SIGNIFICANCE = 2.0
+
+
+def _lagged(c: np.ndarray, m: int) -> np.ndarray:
+    """c[k - m] for every k (m may be negative), the end values held beyond the record."""
+    if m == 0:
+        return c.copy()
+    if m > 0:
+        return np.concatenate((np.full(m, c[0]), c[:-m]))
+    return np.concatenate((c[-m:], np.full(-m, c[-1])))
+
+
+def delay_commands(c, delay: float, period: float) -> np.ndarray:
+    """The period means of the held commands ``c`` delayed by ``delay`` [s] >= 0.
+
+    With delay = (m + f) T (m whole, 0 <= f < 1) the mean over [t_k - delay,
+    t_k+1 - delay) of a command held over each period is::
+
+        c_d[k] = (1 - f) c[k - m] + f c[k - m - 1]
+
+    exact for commands held on the grid (lockstep), the linear interpolation
+    of the period means otherwise; before the record the first command is held.
+    """
+    c = np.asarray(c, dtype=float)
+    if not 0.0 <= delay < len(c) * period:
+        raise ValueError(f"delay must be in [0, {len(c) * period:g}) s, got {delay!r}")
+    m = int(math.floor(delay / period + 1e-9))
+    f = max(delay / period - m, 0.0)
+    return (1.0 - f) * _lagged(c, m) + f * _lagged(c, m + 1)
+
+
+def delay_slope(c, delay: float, period: float) -> np.ndarray:
+    """-d c_d / d delay of :func:`delay_commands`: (c[k - m] - c[k - m - 1]) / T
+    (on a grid point, f = 0, the mean of the two one-sided slopes)."""
+    c = np.asarray(c, dtype=float)
+    m = int(math.floor(delay / period + 1e-9))
+    slope = (_lagged(c, m) - _lagged(c, m + 1)) / period
+    if delay / period - m < 1e-9:
+        slope = 0.5 * (slope + (_lagged(c, m - 1) - _lagged(c, m)) / period)
+    return slope
+
+
+def delayed(rec: Record, delay: float) -> Record:
+    """``rec`` with its commands delayed by ``delay`` [s] (:func:`delay_commands`):
+    the record a base without the measurement delay would give, the velocities
+    read ``delay`` earlier."""
+    if delay == 0.0:
+        return rec
+    return replace(rec, u_cmd=delay_commands(rec.u_cmd, delay, rec.period),
+                   w_cmd=delay_commands(rec.w_cmd, delay, rec.period))
+
+
+@dataclass(frozen=True)
+class DelayEstimate:
+    """Result of :func:`estimate_delay`."""
+
+    delay: float  # [s]
+    std: float  # [s] standard error
+    grid: np.ndarray  # [s] the delays tried
+    cost: np.ndarray  # the criterion at each (inf where no stable lag fits)
+
+
+def _delay_cost(parts: Sequence[Record], limits: Limits, window: int, delay: float) -> float:
+    """N (ln RSS_u/N + ln RSS_w/N) of the first-pass fit with the commands delayed by ``delay``."""
+    try:
+        ls = _fit([delayed(r, delay) for r in parts], limits, window, None)[5]
+    except IdentificationError:
+        return math.inf
+    n = len(ls[0].residual)
+    return n * sum(math.log(max(float(np.mean(x.residual ** 2)), 1e-300)) for x in ls)
+
+
+def estimate_delay(records: Sequence[Record], *, limits: Limits = Limits(), window: float = 3.0,
+                   holdout: float = 0.25, max_delay: float = MAX_DELAY, step: float = DELAY_STEP) -> DelayEstimate:
+    """The measurement delay of the velocities against the commands [s], with its standard error.
+
+    The odometry's velocity lags the base's (a diff_drive_controller twist is a
+    rolling mean: about half its window). A measurement delayed by d is the
+    model's response to the commands delayed by d, so each delay d of a grid
+    (0 to ``max_delay`` in ``step``) is tried by regressing on
+    :func:`delay_commands` (the first-pass fit of :func:`identify`, theta free
+    at each d) and scored by the Gaussian profile criterion
+    N (ln RSS_u/N + ln RSS_w/N) of the two axes (one delay for both); the
+    minimum is refined by a parabola through its grid neighbours and held to
+    [0, max_delay]. Only the fit parts are used (``holdout`` as in
+    :func:`identify`), so the held-out VAF stays held out.
+
+    Standard error: one Gauss-Newton step at the estimate, per axis:
+    c_d(d + e) ~ c_d(d) - e delay_slope(c, d) adds the filtered slope as a
+    fourth column, whose Newey-West standard error (theta free, so the lag it
+    trades with counts) is the delay's; the two axes are combined by inverse
+    variance.
+    """
+    if not records:
+        raise IdentificationError("no records")
+    if not (max_delay >= 0.0 and step > 0.0):
+        raise ValueError(f"max_delay must be >= 0 and step > 0, got {max_delay!r}, {step!r}")
+    period = records[0].period
+    steps = _window_samples(window, period)
+    parts = [f for f, _ in (_split(r, holdout) for r in records) if len(f.u) > steps]
+    if not parts:
+        raise IdentificationError(f"too short: no record is longer than the filter window ({steps * period:g} s)")
+    grid = np.arange(0.0, max_delay + 0.5 * step, step)
+    cost = np.array([_delay_cost(parts, limits, steps, float(d)) for d in grid])
+    if not np.isfinite(cost).any():
+        raise IdentificationError(f"no delay in [0, {max_delay:g}] s gives a stable first-order lag: not this model")
+    i = int(np.argmin(cost))
+    best = float(grid[i])
+    j = min(max(i, 1), len(grid) - 2) if len(grid) >= 3 else None
+    if j is not None and np.all(np.isfinite(cost[j - 1:j + 2])):
+        c0, c1, c2 = cost[j - 1:j + 2]
+        curvature = c0 - 2.0 * c1 + c2
+        if curvature > 0.0:
+            vertex = float(grid[j]) + 0.5 * step * (c0 - c2) / curvature
+            best = min(max(vertex, best - step, 0.0), best + step, max_delay)
+    return DelayEstimate(best, _delay_std(parts, limits, steps, best), grid, cost)
+
+
+def _delay_std(parts: Sequence[Record], limits: Limits, window: int, delay: float) -> float:
+    """The Gauss-Newton standard error of the delay (:func:`estimate_delay`)."""
+    shifted = [delayed(r, delay) for r in parts]
+    extra = [(delay_slope(r.u_cmd, delay, r.period)[:-1], delay_slope(r.w_cmd, delay, r.period)[:-1]) for r in parts]
+    try:
+        au, aw, _, _ = _filtered_rows(shifted, limits, window, None, extra)
+    except IdentificationError:
+        return math.nan
+    inv = []
+    for a in (au, aw):
+        var = least_squares(a[:, :4], a[:, 4], lags=window).cov[3, 3]
+        if var > 0.0:
+            inv.append(1.0 / var)
+    return 1.0 / math.sqrt(sum(inv)) if inv else math.nan
+
+
+
 def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: float = 3.0,
-             holdout: float = 0.25) -> Identification:
+             holdout: float = 0.25, delay: float | str = 0.0, max_delay: float = 0.0) -> Identification:
     """theta by least squares from ``records`` (see the module docstring).
 
     Args:
@@ -427,6 +586,13 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         limits: the plant's limits (periods on them are left out).
         window: Savitzky-Golay window [s].
         holdout: share of each record (its end) kept out of the fit for the VAF; 0 = none.
+        delay: the velocities' measurement delay [s] to take out, known (e.g. a
+            rolling mean's (N - 1) / (2 f)), or "estimate" (the estimate's):
+            theta is fitted (and the VAF scored) with the commands delayed by it
+            (:func:`delayed`); 0: the velocities are taken as the base's.
+        max_delay: > 0: estimate the delay in [0, max_delay] s (:func:`estimate_delay`)
+            and report it (``delay_estimate``, ``delay_std``; a note when it exceeds
+            :data:`DELAY_SIGNIFICANCE` standard errors) without taking it out.
     Raises IdentificationError (one line) when the records cannot identify the model.
     """
     if not records:
@@ -454,9 +620,24 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         raise IdentificationError(
             f"no excitation: the measured velocities hardly vary (std u {std_u:.3g} m/s, w {std_w:.3g} rad/s); "
             "drive an excitation run (trajectory: excitation)")
+    notes: list[str] = []
+    estimate = DelayEstimate(math.nan, math.nan, np.zeros(0), np.zeros(0))
+    if max_delay > 0.0 or delay == "estimate":
+        estimate = estimate_delay(records, limits=limits, window=window, holdout=holdout, max_delay=max_delay or MAX_DELAY)
+        if delay == "estimate":
+            delay = estimate.delay
+        elif estimate.delay > DELAY_SIGNIFICANCE * estimate.std:
+            notes.append(f"the velocities seem {1000 * estimate.delay:.0f} +- {1000 * estimate.std:.0f} ms late: fit "
+                         "with that delay taken out (--delay estimate, or the known delay --delay S)")
+    if isinstance(delay, str) or not (delay >= 0.0 and math.isfinite(delay)):
+        raise ValueError(f"delay must be a non-negative number of seconds or 'estimate', got {delay!r}")
+    if delay > 0.0:
+        records = [delayed(r, delay) for r in records]
+        splits = [_split(r, holdout) for r in records]
+        fits = [f for f, _ in splits if len(f.u) > steps]
     whole = [r for r in records if len(r.u) > steps]
-    theta, std, (used, total), cond, fast = _two_pass(whole, limits, steps)
-    notes: list[str] = [
+    theta, std, (used, total), cond, fast, _ = _two_pass(whole, limits, steps)
+    notes += [
         f"{name}: the base's velocity follows its command within one period (T = {period:g} s), faster than this "
         f"period resolves; {name} set to {theta[THETA_NAMES.index(name)]:.3g} (a lag of T/{UNRESOLVED_LAG:g}, no "
         "different from none at this period; its standard error is unknown). Record at a shorter period to resolve it"
@@ -483,7 +664,8 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         theta=tuple(float(v) for v in theta), theta_std=tuple(float(v) for v in std), vaf=scores,
         periods_used=used, periods_total=total, periods_on_limit=total - used,
         periods_holdout=sum(len(h.u) - 1 for h in tests), window=steps * period, period=period,
-        condition=(float(cond[0]), float(cond[1])), notes=notes)
+        condition=(float(cond[0]), float(cond[1])), notes=notes, delay=float(delay),
+        delay_estimate=estimate.delay, delay_std=estimate.std)
 
 
 def record_from_simulation(result, label: str = "simulation") -> Record:

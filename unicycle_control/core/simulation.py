@@ -53,6 +53,8 @@ class Experiment:
     adapt_start: float = 100.0  # [s]
     #: Case III: False passes vd through (dynamic_compensator compensate: false).
     compensate: bool = True
+    #: Case III: dynamic_compensator's measurement_delay [s] (0: the measured velocities used as they are).
+    measurement_delay: float = 0.0
     robot: RobotParams = field(default_factory=RobotParams)
     initial: PlantState = field(default_factory=lambda: PlantState(0.2, 0.0, 0.0))
     substeps: int = 1
@@ -104,6 +106,7 @@ class Experiment:
             adapt=comp["adapt"],
             adapt_start=comp["adapt_start"],
             compensate=comp.get("compensate", True),
+            measurement_delay=comp.get("measurement_delay", 0.0),
             robot=RobotParams(
                 theta=tuple(sim["theta"]), a=sim["a"],
                 limits=Limits(sim["u_max"], sim["w_max"], sim["du_max"], sim["dw_max"]),
@@ -226,7 +229,8 @@ def simulate(exp: Experiment) -> SimResult:
     when the run goes non-finite (never an index of NaN)."""
     plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps, exp.physics)
     noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
-    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start, exp.compensate) if exp.case == 3 else None
+    comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start, exp.compensate,
+                              exp.measurement_delay) if exp.case == 3 else None
     rows: list[tuple[float, ...]] = []
     theta: list[tuple[float, ...]] = []
 
@@ -341,7 +345,7 @@ def simulate_batch(exp: Experiment, seeds=None, overrides: Mapping[str, Any] | N
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # non-finite runs are reported below
         plant = make_plant(exp.model, robot, initial, exp.substeps)
     comp = DynamicCompensator(gains("compensator", exp.compensator), theta_hat0, exp.adapt, exp.adapt_start,
-                              exp.compensate) if exp.case == 3 else None
+                              exp.compensate, exp.measurement_delay) if exp.case == 3 else None
     if exp.noise:
         noise = MeasurementNoiseBatch(seeds, exp.noise_std_xy, exp.noise_std_uw)
     else:

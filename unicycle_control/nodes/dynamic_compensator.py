@@ -22,6 +22,9 @@ estimate held, theta_hat still published): the kinematic controller alone,
 for a base that follows its command within a control period
 (``unicycle-identify`` says which; everything below applies unchanged).
 
+With ``measurement_delay`` > 0 the law's u, w are the odometry's predicted
+over that delay from the commands this node computed (core.predictor).
+
 The estimate is projected onto the box [``theta_min``, ``theta_max``] after
 every update of eq. 13 (default +-1e100: no bound beyond the core's
 envelope); theta_hat0 must lie in it.
@@ -82,7 +85,7 @@ def theta_msg(theta) -> Float64MultiArray:
 
 class DynamicCompensatorNode(ParameterizedNode):
     TABLE = "dynamic_compensator"
-    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "odom_qos_reliability",
+    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "measurement_delay", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
                            "cmd_vel_desired_qos_reliability", "report_period", "thread_priority"})
 
@@ -93,7 +96,7 @@ class DynamicCompensatorNode(ParameterizedNode):
         if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
         self.comp = DynamicCompensator(CompensatorGains.from_params(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"],
-                                       p["compensate"])
+                                       p["compensate"], p["measurement_delay"])
         self.mode = LockstepCompensation(self) if p["lockstep"] else RealtimeCompensation(self)
         self.get_logger().info(
             f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.mode.topic_name} "
@@ -104,7 +107,8 @@ class DynamicCompensatorNode(ParameterizedNode):
         p = self.p
         if not p["compensate"]:
             return "compensation off (compensate: false): desired velocities passed through"
-        return f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}"
+        delay = f"; velocities predicted over a measurement delay of {p['measurement_delay']:g} s" if p["measurement_delay"] > 0 else ""
+        return f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}{delay}"
 
     def check_parameters(self, values) -> None:
         check_box(values)

@@ -27,8 +27,8 @@ import numpy as np
 from .. import params as P
 from ..analysis.bag import BagError, decode, load_run_params, read_topics
 from .options import ArgumentParser, fail
-from ..core.identification import (THETA_NAMES, Identification, IdentificationError, Recommendation, Record, identify,
-                                   recommend, replay, resample)
+from ..core.identification import (MAX_DELAY, THETA_NAMES, Identification, IdentificationError, Recommendation, Record,
+                                   delayed, identify, recommend, replay, resample)
 from ..core.model import Limits
 
 PROG = "unicycle-identify"
@@ -55,6 +55,13 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--period", type=float, default=None, metavar="S",
                         help="the control period the compensator will run at [s] (default: dynamic_compensator's in "
                              "the bag's params.yaml, else the odometry's period)")
+    parser.add_argument("--max-delay", type=float, default=MAX_DELAY, metavar="S",
+                        help=f"estimate the odometry's measurement delay in [0, S] s and report it (default {MAX_DELAY:g}; "
+                             "0 = do not estimate)")
+    parser.add_argument("--delay", default="0", metavar="S|estimate",
+                        help="the odometry's measurement delay [s] to take out of the fit and write as the "
+                             "compensator's measurement_delay: known (a rolling mean of N samples at f Hz: "
+                             "(N - 1) / (2 f)) or 'estimate' (default 0: none)")
     parser.add_argument("--holdout", type=float, default=0.25, metavar="F",
                         help="share of each bag (its end) held out of the fit to score the model (default 0.25; 0 = none)")
     for name in LIMIT_NAMES:
@@ -69,6 +76,16 @@ def _check_args(parser: ArgumentParser, args: argparse.Namespace) -> None:
         parser.error(f"--window must be a positive number of seconds, got {args.window:g}")
     if args.period is not None and not (math.isfinite(args.period) and args.period > 0.0):
         parser.error(f"--period must be a positive number of seconds, got {args.period:g}")
+    if not (math.isfinite(args.max_delay) and 0.0 <= args.max_delay <= 1.0):
+        parser.error(f"--max-delay must be in [0, 1] s, got {args.max_delay:g}")
+    if args.delay != "estimate":
+        try:
+            value = float(args.delay)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            parser.error(f"--delay must be a number of seconds in [0, 1] or 'estimate', got {args.delay!r}")
+        args.delay = value
     if not 0.0 <= args.holdout < 1.0:
         parser.error(f"--holdout must be in [0, 1), got {args.holdout:g}")
     for name in LIMIT_NAMES:
@@ -146,11 +163,19 @@ def render_yaml(result: Identification, advice: Recommendation, bags: list[str])
     header = (f"theta identified by {PROG} from {', '.join(bags)}\n"
               "standard errors: " + ", ".join(f"{s:.3g}" for s in result.theta_std) + "\n"
               f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %\n"
+              f"measurement delay: {_delay_text(result)}\n"
               f"recommended compensation: {advice.mode}: {advice.reason}\n"
               "Use: robot_sim --ros-args --params-file THIS (a simulated twin of the robot), or\n"
               "     dynamic_compensator --ros-args --params-file robot.yaml --params-file THIS")
-    comp = {"theta_hat0": theta, **advice.params()}
+    comp = {"theta_hat0": theta, **advice.params(), "measurement_delay": float(result.delay)}
     return P.render_params_yaml({"robot_sim": {"theta": theta}, "dynamic_compensator": comp}, header=header)
+
+
+def _delay_text(result: Identification) -> str:
+    """The delay line: the estimate (if any) and what the fit took out."""
+    est = (f"estimated {1000 * result.delay_estimate:.0f} +- {1000 * result.delay_std:.0f} ms"
+           if math.isfinite(result.delay_estimate) else "not estimated")
+    return f"{est}; {1000 * result.delay:.0f} ms taken out of the fit"
 
 
 def print_text(result: Identification, advice: Recommendation, records: list[Record], file=None) -> None:
@@ -166,6 +191,7 @@ def print_text(result: Identification, advice: Recommendation, records: list[Rec
         rel = f"  ({100.0 * std / abs(value):.1f} %)" if value != 0.0 else ""
         print(f"  {name} = {value: .5g} +- {std:.2g} {unit}{rel}", file=file)
     print(f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %", file=file)
+    print(f"measurement delay: {_delay_text(result)}", file=file)
     for note in result.notes:
         print(f"note: {note}", file=file)
     print(f"compensation: {advice.mode} -- {advice.reason}", file=file)
@@ -181,7 +207,7 @@ def write_plots(result: Identification, records: list[Record], limits: Limits, h
     directory.mkdir(parents=True, exist_ok=True)
     out = []
     for rec in records:
-        u_sim, w_sim = replay(result.theta, rec, limits)
+        u_sim, w_sim = replay(result.theta, delayed(rec, result.delay), limits)
         t = rec.t0 + rec.period * np.arange(len(rec.u))
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(10, 6))
         for ax, meas, sim, cmd, label, unit in ((axes[0], rec.u, u_sim, rec.u_cmd, "u", "m/s"),
@@ -212,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         given = [bag_limits(b) for b in args.bags]
         base = next((lim for lim in given if lim is not None), None) or Limits()
         limits = Limits(*(getattr(args, n) if getattr(args, n) is not None else getattr(base, n) for n in LIMIT_NAMES))
-        result = identify(records, limits=limits, window=args.window, holdout=args.holdout)
+        result = identify(records, limits=limits, window=args.window, holdout=args.holdout, delay=args.delay,
+                          max_delay=args.max_delay)
         period = args.period or next((p for p in map(control_period, args.bags) if p is not None), result.period)
     except (BagError, IdentificationError, P.ParamError) as exc:
         fail(PROG, str(exc))
