@@ -78,10 +78,14 @@ def read_timeline(tl: Path) -> dict[str, dict[str, float]]:
         for line in f.read_text().splitlines():
             t, event, *detail = line.split()
             raw.setdefault(int(f.stem), []).append((float(t), event, detail))
-    launcher = next(pid for pid, ev in raw.items() if any(e == "spawn" for _, e, _ in ev))
+    launcher = next(pid for pid, ev in raw.items() if any(e in ("spawn", "fork") for _, e, _ in ev))
     t0 = min(t for t, e, _ in raw[launcher] if e == "python")
     names = {int(d[1]): d[0] for _, e, d in raw[launcher] if e == "spawn"}
     spawned = {d[0]: t for t, e, d in raw[launcher] if e == "spawn"}
+    for t, e, d in raw[launcher]:  # forked nodes: named by their own 'node' event
+        if e == "fork" and int(d[0]) in raw:
+            name = next((dd[0] for _, ee, dd in raw[int(d[0])] if ee == "node"), d[0])
+            names[int(d[0])], spawned[name] = name, t
     step0 = min(t for pid, ev in raw.items() if names.get(pid) == "robot_sim" for t, e, d in ev
                 if e == "publish" and d == ["/clock"])
     out = {}

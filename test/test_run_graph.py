@@ -82,6 +82,28 @@ def test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag
         assert "Traceback" not in (log_dir / f"{name}.log").read_text()
 
 
+def test_lockstep_nodes_are_processes_of_their_own_that_stop_when_the_launcher_is_killed(tmp_path):
+    """Lockstep nodes are forked from the launcher (run_graph.fork_node): four
+    processes beside it, each stopped by the kernel's SIGTERM when it dies."""
+    log_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "600",
+                             "--no-record", "--log-dir", str(log_dir)],
+                            cwd=ROOT, env=os.environ.copy(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sim_log = log_dir / "robot_sim.log"
+    try:
+        wait_for(lambda: sim_log.exists() and "starting step 0" in sim_log.read_text(), 60.0, "step 0")
+        nodes = [pid for pid in processes_mentioning(str(log_dir)) if pid != proc.pid]
+        assert len(nodes) == 4 and proc.poll() is None
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        wait_for(lambda: not processes_mentioning(str(log_dir)), 5.0, "no process of the run left")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    for name in ("robot_sim", "kinematic_controller", "dynamic_compensator", "reference_trajectory"):
+        assert "Traceback" not in (log_dir / f"{name}.log").read_text(), name
+
+
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer(tmp_path, mode):
     bag = tmp_path / "bag"

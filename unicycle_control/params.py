@@ -336,6 +336,15 @@ def validate(node: str, values: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def load_yaml(text):
+    """``yaml.safe_load`` through libyaml's parser where PyYAML has it (the
+    same values; about ten times faster: each node reads its parameters file
+    at start-up)."""
+    import yaml
+
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+
+
 def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameters YAML into ``{node: {name: value}}``, merged over
     the defaults and validated. ``/**`` blocks apply to every node that has
@@ -350,7 +359,7 @@ def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[s
     except InputFileError as exc:
         raise ParamError(str(exc)) from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""

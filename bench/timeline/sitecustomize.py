@@ -5,7 +5,8 @@ process of a run (the launcher and each node) then appends what it did when to
 DIR/<pid>.tl, one ``<unix time [s]> <event> <detail>`` line each:
 
 ``python`` (the interpreter runs this file), ``spawn NODE PID`` (the launcher
-starts a node), ``imported`` (rclpy.init is called: the imports are done),
+starts a node's interpreter), ``fork PID`` (the launcher forks a node),
+``imported`` (rclpy.init is called: the imports are done),
 ``node`` (the node object exists, its endpoints created), ``matched TOPIC N``
 (a publisher or subscription matched its N-th peer), ``publish TOPIC`` (a
 publisher's first message), ``exit``.
@@ -100,6 +101,27 @@ def _patch_common(common) -> None:
     common.run = timed_run
 
 
+def _patch_os() -> None:
+    """Nodes forked by the launcher (run_graph.fork_node): ``fork PID`` in
+    the launcher (the child names itself in its ``node`` event), ``exit`` in
+    the child, which leaves with os._exit (past atexit)."""
+    fork, _exit = os.fork, os._exit
+
+    def timed_fork():
+        t = time.time()
+        pid = fork()
+        if pid:
+            with open(os.path.join(_DIR, f"{os.getpid()}.tl"), "a") as fh:
+                fh.write(f"{t:.6f} fork {pid}\n")
+        return pid
+
+    def timed_exit(status):
+        _log("exit")
+        _exit(status)
+
+    os.fork, os._exit = timed_fork, timed_exit
+
+
 _PATCHES = {"rclpy": _patch_rclpy, "unicycle_control.nodes.common": _patch_common}
 
 
@@ -125,5 +147,6 @@ class _Finder(importlib.abc.MetaPathFinder):
 if _DIR:
     _log("python", " ".join(sys.argv[:3]))
     _patch_subprocess()
+    _patch_os()
     sys.meta_path.insert(0, _Finder())
     atexit.register(_log, "exit")

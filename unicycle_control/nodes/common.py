@@ -265,7 +265,7 @@ def own_parameter_names(argv: list[str], name: str, namespace: str = "/") -> set
         elif in_ros_args and arg == "--params-file" and i + 1 < len(argv):
             try:
                 with open(argv[i + 1]) as fh:
-                    data = yaml.safe_load(fh) or {}
+                    data = P.load_yaml(fh) or {}
             except (OSError, yaml.YAMLError):
                 continue
             for key, block in data.items() if isinstance(data, dict) else ():
@@ -298,7 +298,7 @@ def params_file_problem(argv: list[str]) -> str | None:
         if arg == "--params-file":
             path = argv[i + 1]
             try:
-                data = yaml.safe_load(read_text(path, "parameters file"))
+                data = P.load_yaml(read_text(path, "parameters file"))
             except InputFileError as exc:
                 return str(exc)
             except yaml.YAMLError as exc:

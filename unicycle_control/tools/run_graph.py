@@ -14,7 +14,8 @@ clock, as on a robot.
 
 One run goes through four phases (:func:`run_graph`): :func:`setup` (the
 parameters of the run, its parameters file), :func:`start_graph` (the
-processes, in order, each behind the gates that make the run complete),
+processes, in order, each behind the gates that make the run complete;
+lockstep: all at once, forked from this one, :func:`fork_node`),
 :func:`wait_for_end` and :func:`stop_graph` (SIGINT to the nodes, the plant
 first and the recorder last, then SIGKILL after a timeout).
 
@@ -55,6 +56,9 @@ STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
+#: [s] lockstep: the monitor's time to discover what already runs on the domain, before the run's
+#: last search for foreign publishers (wait_for_end). A margin, not a guarantee.
+FOREIGN_SETTLE = 1.5
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Domain ids Fast DDS accepts (above, its ports pass 65535) and this tool reserves from.
 DOMAIN_IDS = range(0, 233)
@@ -203,8 +207,92 @@ def _die_with_parent(parent: int):
 @dataclass
 class Child:
     spec: NodeSpec
-    proc: subprocess.Popen
+    proc: subprocess.Popen | ForkedNode
     log: Path
+
+
+class ForkedNode:
+    """A node process forked from this one (:func:`fork_node`): what the run
+    uses of :class:`subprocess.Popen` (pid, returncode, poll, wait, send_signal)."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(f"node process {self.pid}", timeout)
+            time.sleep(0.005)
+        return self.returncode
+
+    def send_signal(self, signum: int) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, signum)
+
+
+def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -> ForkedNode:
+    """Start a node as a fork of this process, its modules imported here
+    first (once for all nodes: rclpy, numpy and the core cost ~0.3 s of CPU
+    per fresh interpreter, most of a lockstep start-up on two cores).
+
+    The child is a process of its own as :func:`start_node` makes one: its own
+    session, SIGTERM when this process dies, the environment ``env``,
+    ``sys.argv`` = ``argv`` (the node's command line), stdout and stderr to
+    ``log``; it runs the node's ``main()`` and exits with its status. Only
+    safe while this process runs no other Python thread (before the Monitor)."""
+    import importlib
+
+    module = importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    parent = os.getpid()
+    pid = os.fork()
+    if pid == 0:
+        _forked_node_main(module, argv, env, fd, parent)
+    os.close(fd)
+    return ForkedNode(pid)
+
+
+def _forked_node_main(module, argv: list[str], env: dict[str, str], fd: int, parent: int) -> None:
+    """The forked child of :func:`fork_node`: set up as an exec'd node would be, run, exit."""
+    status = 1
+    try:
+        os.setsid()
+        preexec = _die_with_parent(parent)
+        if preexec is not None:
+            preexec()
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+        sys.stdout.reconfigure(line_buffering=True)
+        for signum in STOP_SIGNALS:  # as in a fresh interpreter (the node's run() sets its own)
+            signal.signal(signum, signal.default_int_handler if signum == signal.SIGINT else signal.SIG_DFL)
+        os.environ.clear()
+        os.environ.update(env)
+        sys.argv = [module.__file__] + argv
+        status = module.main()
+    except SystemExit as exc:
+        status = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:  # noqa: BLE001 -- the child must never return into the launcher's code
+        import traceback
+
+        traceback.print_exc()
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(status if isinstance(status, int) else 1)
 
 
 # -- watching the graph ---------------------------------------------------------------
@@ -283,6 +371,7 @@ class Monitor:
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
+        self.t_created = time.monotonic()
 
     def _on_matched(self, msg) -> None:
         self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
@@ -399,15 +488,21 @@ def write_file(path: Path, text: str) -> None:
         raise RunError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
-def start_node(run: Run, spec: NodeSpec) -> Child:
+def start_node(run: Run, spec: NodeSpec, *, fork: bool = False) -> Child:
+    """Start one node, its output to ``run_dir/<name>.log``: a fresh
+    interpreter running :func:`node_command`, or with ``fork`` a fork of this
+    process running the same command line (:func:`fork_node`)."""
     log = run.run_dir / f"{spec.name}.log"
+    cmd = node_command(spec, run.params_file)
     try:
-        fh = open(log, "w")
+        if fork:
+            proc = fork_node(spec, cmd[3:], run.env, log)
+        else:
+            with open(log, "w") as fh:
+                proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=run.env,
+                                        start_new_session=True, preexec_fn=_die_with_parent(os.getpid()))
     except OSError as exc:
         raise RunError(f"cannot write {log}: {exc.strerror}") from None
-    with fh:
-        proc = subprocess.Popen(node_command(spec, run.params_file), stdout=fh, stderr=subprocess.STDOUT, env=run.env,
-                                start_new_session=True, preexec_fn=_die_with_parent(os.getpid()))
     child = Child(spec, proc, log)
     run.children.append(child)
     return child
@@ -439,23 +534,38 @@ def check_running(run: Run, monitor: Monitor, *, force: bool = False) -> None:
                            f"(another graph on ROS_DOMAIN_ID {run.env['ROS_DOMAIN_ID']}?); a lockstep run would mix with it")
 
 
-def start_graph(run: Run, monitor: Monitor) -> None:
-    """Start the nodes. Lockstep: all at once, nothing to wait for here:
-    each publisher sends nothing before its subscribers, this monitor's and
-    the recorder's among them, have matched on its own side (nodes/gate.py,
-    graph.run_parameters); the run's parameters go next to the bag once the
-    recorder has created it. Real time, in order: the plant once the recorder
-    matched the controllers, then the reference once the plant runs."""
-    check_running(run, monitor)
+def start_lockstep_nodes(run: Run) -> None:
+    """Lockstep: start every node at once, each forked from this process
+    (:func:`fork_node`) before its Monitor (and so any thread) exists."""
     for spec in run.specs:
-        if spec.executable == "robot_sim" and run.realtime:
-            wait_for_recorder(run, monitor)
-        if spec.executable == "reference_trajectory" and run.realtime:
-            wait_until(run, monitor, lambda: monitor.count("ground_truth") > 0, START_TIMEOUT, "the plant to start")
-        start_node(run, spec)
+        start_node(run, spec, fork=True)
+    _print_started(run)
+
+
+def _print_started(run: Run) -> None:
     print(f"unicycle-run: started {', '.join(c.spec.name for c in run.children)} "
           f"(ROS_DOMAIN_ID={run.env['ROS_DOMAIN_ID']}); logs in {run.run_dir}", file=sys.stderr)
-    if not run.realtime and run.bag is not None:
+
+
+def start_graph(run: Run, monitor: Monitor) -> None:
+    """Lockstep: the nodes run already (:func:`start_lockstep_nodes`), and
+    there is nothing to wait for here: each publisher sends nothing before
+    its subscribers, this monitor's and the recorder's among them, have
+    matched on its own side (nodes/gate.py, graph.run_parameters); the run's
+    parameters go next to the bag once the recorder has created it. Real
+    time, in order: the plant once the recorder matched the controllers,
+    then the reference once the plant runs."""
+    check_running(run, monitor)
+    if run.realtime:
+        for spec in run.specs:
+            if spec.executable == "robot_sim":
+                wait_for_recorder(run, monitor)
+            if spec.executable == "reference_trajectory":
+                wait_until(run, monitor, lambda: monitor.count("ground_truth") > 0, START_TIMEOUT,
+                           "the plant to start")
+            start_node(run, spec)
+        _print_started(run)
+    elif run.bag is not None:
         wait_until(run, monitor, run.bag.is_dir, START_TIMEOUT, "the recorder to create the bag")
         write_file(run.bag / "params.yaml", run.params_file.read_text())
 
@@ -520,7 +630,12 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     if run.realtime:
         print(f"unicycle-run: {run.duration:g} s of experiment in {wall:.2f} s wall", file=sys.stderr)
         return
-    # Every node of the run is discovered by now: a publisher beyond them is foreign.
+    # Every node of the run is discovered by now: a publisher beyond them is
+    # foreign. One already there when the monitor came up (after the nodes,
+    # start_lockstep_nodes) is found within FOREIGN_SETTLE of it, also when
+    # a short run is over before.
+    wait_until(run, monitor, lambda: time.monotonic() - monitor.t_created > FOREIGN_SETTLE, 60.0,
+               "the graph's discovery")
     check_running(run, monitor, force=True)
     print(f"unicycle-run: {run.steps} steps in {wall:.2f} s wall ({run.steps * run.period / wall:.0f}x "
           f"real time; start-up {run.t_start - run.t_launch:.2f} s)", file=sys.stderr)
@@ -560,14 +675,18 @@ def _stop(children: list[Child], timeout: float) -> list[int | None]:
     return codes
 
 
-def run_graph(run: Run) -> tuple[int, Monitor]:
+def run_graph(run: Run) -> tuple[int, Monitor | None]:
     """Start, wait for the end, stop: the exit status (0, 1 for a failure,
-    128 + signal when stopped by one) and the monitor with what it received."""
+    128 + signal when stopped by one) and the monitor with what it received
+    (None if the run failed before it existed)."""
     # This process's node joins the run's domain and discovery range (rclpy reads them at init).
     os.environ.update({k: run.env[k] for k in MONITOR_ENV if k in run.env})
-    monitor = Monitor(run.case, run.bag is not None)
+    monitor = None
     status = 0
     try:
+        if not run.realtime:
+            start_lockstep_nodes(run)
+        monitor = Monitor(run.case, run.bag is not None)
         start_graph(run, monitor)
         wait_for_end(run, monitor)
     except RunError as exc:
@@ -578,7 +697,8 @@ def run_graph(run: Run) -> tuple[int, Monitor]:
         status = 128 + exc.signum
     finally:
         codes = stop_graph(run)
-        monitor.close()
+        if monitor is not None:
+            monitor.close()
     for child, code in zip(run.children, codes):
         if code not in (0, None) and status == 0:
             print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {_tail(child.log)}", file=sys.stderr)
