@@ -57,8 +57,10 @@ STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
 #: [s] lockstep: the monitor's time to discover what already runs on the domain, before the run's
-#: last search for foreign publishers (wait_for_end). A margin, not a guarantee.
-FOREIGN_SETTLE = 1.5
+#: last search for foreign publishers (wait_for_end): a participant on Fast DDS's defaults announces
+#: itself every 3 s once its first 0.5 s are over, and one found only then was missed by short runs
+#: (1.5 s). A margin, not a guarantee.
+FOREIGN_SETTLE = 3.5
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Domain ids Fast DDS accepts (above, its ports pass 65535) and this tool reserves from.
 DOMAIN_IDS = range(0, 233)
@@ -630,13 +632,6 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     if run.realtime:
         print(f"unicycle-run: {run.duration:g} s of experiment in {wall:.2f} s wall", file=sys.stderr)
         return
-    # Every node of the run is discovered by now: a publisher beyond them is
-    # foreign. One already there when the monitor came up (after the nodes,
-    # start_lockstep_nodes) is found within FOREIGN_SETTLE of it, also when
-    # a short run is over before.
-    wait_until(run, monitor, lambda: time.monotonic() - monitor.t_created > FOREIGN_SETTLE, 60.0,
-               "the graph's discovery")
-    check_running(run, monitor, force=True)
     print(f"unicycle-run: {run.steps} steps in {wall:.2f} s wall ({run.steps * run.period / wall:.0f}x "
           f"real time; start-up {run.t_start - run.t_launch:.2f} s)", file=sys.stderr)
     # The reference's last message (one step ahead of the final state) is
@@ -645,6 +640,13 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     while monitor.count("reference") < run.steps + 2 and time.monotonic() < end:
         run.signals.check()
         time.sleep(0.01)
+    # Every node of the run is discovered by now: a publisher beyond them is
+    # foreign. One already there when the monitor came up (after the nodes,
+    # start_lockstep_nodes) is found within FOREIGN_SETTLE of it, also when
+    # a short run is over before.
+    wait_until(run, monitor, lambda: time.monotonic() - monitor.t_created > FOREIGN_SETTLE, 60.0,
+               "the graph's discovery")
+    check_running(run, monitor, force=True)
 
 
 def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
