@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import subprocess
@@ -38,7 +39,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from unicycle_control.core import identification as I  # noqa: E402
-from unicycle_control.core.model import Limits, RobotParams  # noqa: E402
+from unicycle_control.core.model import DynamicPlant, Limits, PlantState, RobotParams  # noqa: E402
+from unicycle_control.core.noise import MeasurementNoise  # noqa: E402
 from unicycle_control.core.simulation import Experiment, simulate  # noqa: E402
 from unicycle_control.core.trajectory import Trajectory  # noqa: E402
 
@@ -112,10 +114,11 @@ def discretisation() -> None:
 
 def monte_carlo(count: int) -> None:
     seeds = range(1001, 1001 + count)
-    errs, stds, vafs = [], [], []
+    errs, stds, vafs, delays = [], [], [], []
     t0 = time.perf_counter()
     for seed in seeds:
-        got = I.identify([offline(seed)], limits=Limits())
+        got = I.identify([offline(seed)], limits=Limits(), max_delay=I.MAX_DELAY)
+        delays.append((got.delay_estimate, got.delay_std))
         errs.append(np.array(got.theta) - TRUE)
         stds.append(got.theta_std)
         vafs.append((got.vaf["u"], got.vaf["w"]))
@@ -135,6 +138,45 @@ def monte_carlo(count: int) -> None:
         print(f"  theta{i + 1}  {row}        {within[:, i].sum():3d}/{count}")
     print(f"  all six within tolerance: {within.all(axis=1).sum()}/{count} runs;  held-out VAF mean u {v[:, 0].mean():.2f} %, "
           f"w {v[:, 1].mean():.2f} % (min {v[:, 0].min():.2f}, {v[:, 1].min():.2f})")
+    print("  " + delay_text(np.array(delays), 0.0) + " (the model's odometry has none; reported, not taken out)")
+
+
+def delay_text(d: np.ndarray, true: float) -> str:
+    """Summary of (estimate, std) rows [s] of estimate_delay against the true delay."""
+    z = (d[:, 0] - true) / d[:, 1]
+    return (f"measurement delay estimate (true {1000 * true:.0f} ms): mean {1000 * d[:, 0].mean():.1f} ms, sd "
+            f"{1000 * d[:, 0].std():.1f} ms, mean reported std {1000 * d[:, 1].mean():.1f} ms, at 0 in "
+            f"{int(np.sum(d[:, 0] == 0.0))}/{len(d)}, beyond 2 std of the truth in {int(np.sum(np.abs(z) > 2))}/{len(d)}")
+
+
+def late(rec: I.Record, delay: float, seed: int, sub: int = 10) -> I.Record:
+    """The model driven by rec's held commands, measured ``delay`` [s] late (substeps of T/sub), with the model's noise."""
+    T, h = rec.period, rec.period / sub
+    plant = DynamicPlant(RobotParams(), PlantState(0.0, 0.0, 0.0, float(rec.u[0]), float(rec.w[0])))
+    uw = np.empty((len(rec.u), 2))
+    uw[0] = rec.u[0], rec.w[0]
+    for k in range(len(rec.u) - 1):
+        for j in range(sub):
+            i = max(int(np.floor((k * T + (j + 0.5) * h - delay) / T)), 0)
+            s = plant.step(rec.u_cmd[i], rec.w_cmd[i], h)
+        uw[k + 1] = s.u, s.w
+    noise = MeasurementNoise(seed, 0.0, math.sqrt(2e-4))
+    draws = np.array([noise.draw()[2:] for _ in range(len(rec.u))])
+    return I.Record(T, uw[:, 0] + draws[:, 0], uw[:, 1] + draws[:, 1], rec.u_cmd, rec.w_cmd)
+
+
+def pure_delay(count: int, delay: float = 0.04) -> None:
+    """estimate_delay on the model measured ``delay`` late (a pure delay, the model's noise), and theta with it taken out."""
+    rows, errs = [], []
+    for seed in range(1001, 1001 + count):
+        rec = late(offline(seed, noise=False), delay, seed)
+        got = I.identify([rec], limits=Limits(), delay="estimate", max_delay=I.MAX_DELAY)
+        rows.append((got.delay_estimate, got.delay_std))
+        errs.append(100 * (got.theta[0] / TRUE[0] - 1))
+    print(f"4. A pure measurement delay of {1000 * delay:.0f} ms on the model ({count} seeds, offline):")
+    print("  " + delay_text(np.array(rows), delay))
+    print(f"  theta1 with the estimate taken out: error mean {np.mean(errs):+.2f} %, sd {np.std(errs):.2f} % "
+          f"(without: the lag absorbs the delay)")
 
 
 def main() -> int:
@@ -148,6 +190,7 @@ def main() -> int:
             through_the_graph(Path(tmp))
     discretisation()
     monte_carlo(args.seeds)
+    pure_delay(min(args.seeds, 10))
     return 0
 
 

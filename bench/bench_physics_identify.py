@@ -30,7 +30,15 @@ For each preset (light, heavy, slow_servo):
    reaches the output limits dw_max (and du_max) of dynamic_compensator
    (|w_ref_k - w_ref_k-1| >= 0.95 dw_max T: where a real-time limiter binds).
 
-4. Diagnosis: light's identified theta, adaptation off, on the light base
+4. The measurement delay: what ``unicycle-identify`` estimates from the bag
+   (cmd_vel and odom alone) against the lag behind the physics' true speed
+   and the rolling mean's (N - 1) / (2 f); then theta fitted with the delay
+   taken out (``--delay estimate`` and ``--delay`` the rolling mean's) and
+   the compensator predicting over it (``measurement_delay``), fixed and
+   adapting, and the unchanged theta with the predictor: ratios to the
+   kinematic controller alone, lockstep offline.
+
+6. Diagnosis: light's identified theta, adaptation off, on the light base
    without the odometry's rolling mean and with P-only wheel servos; and
    the compensator's gains ku = kw from 0.25 to 16 on light.
 
@@ -82,9 +90,9 @@ def excitation_bag(preset: str, where: Path, seed: int) -> Path:
     return bag
 
 
-def identify(bag: Path) -> tuple[dict | None, str]:
+def identify(bag: Path, *options: str) -> tuple[dict | None, str]:
     """(unicycle-identify's JSON, '') or (None, its error line)."""
-    proc = tool("unicycle-identify", str(bag), "--json")
+    proc = tool("unicycle-identify", str(bag), "--json", *options)
     if proc.returncode != 0:
         return None, proc.stderr.strip()
     return json.loads(proc.stdout), ""
@@ -164,7 +172,44 @@ def diagnose(theta, seed: int) -> None:
 
 def recommended(exp, rec: dict):
     """``exp`` (Case III from the identified theta) run as unicycle-identify recommends."""
-    return replace(exp, compensate=rec["compensate"], adapt=rec["adapt"])
+    return replace(exp, compensate=rec["compensate"], adapt=rec["adapt"], measurement_delay=rec.get("measurement_delay", 0.0))
+
+
+def rolling_mean_delay(preset: str) -> float:
+    """The mean delay of the preset's odometry twist, a rolling mean of N updates at f Hz: (N - 1) / (2 f) [s]."""
+    p = PRESETS[preset]
+    return (p.odom_window - 1) / (2.0 * p.odom_rate)
+
+
+def predictor_runs(preset: str, bag: Path, plain: dict, seed: int) -> None:
+    """The measurement delay taken out and predicted: theta fitted with the commands delayed by d
+    (``unicycle-identify --delay``: the estimate, and the rolling mean's known delay), the compensator
+    with ``measurement_delay: d``, fixed and adapting; and the unchanged theta with the predictor
+    (the delay left in its lag). Lockstep offline, noise; ratio to the kinematic controller alone."""
+    known = rolling_mean_delay(preset)
+    fits = [("theta fitted without a delay, predictor off", plain, 0.0),
+            (f"theta fitted without a delay, predictor {1000 * known:.0f} ms", plain, known)]
+    for option, label in (("estimate", "the estimate"), (f"{known:g}", "the rolling mean's")):
+        result, error = identify(bag, "--delay", option)
+        if result is None:
+            print(f"  --delay {option} ({label}): unicycle-identify refuses: {error.split(': ', 1)[-1]}")
+            continue
+        d = result["delay_s"]
+        tau = (result["theta"][0] / result["theta"][3], result["theta"][1] / result["theta"][5])
+        print(f"  --delay {option} ({label}, {1000 * d:.0f} ms): time constants {1000 * tau[0]:.0f}, {1000 * tau[1]:.0f} ms, "
+              f"VAF u {result['vaf']['u']:.2f} %, w {result['vaf']['w']:.2f} %; recommended {result['recommendation']['mode']}"
+              f" (measurement_delay {result['recommendation']['measurement_delay']:g})")
+        fits.append((f"theta fitted with {1000 * d:.0f} ms, predictor {1000 * d:.0f} ms", result, d))
+    for r, w in FIGURE_EIGHTS:
+        kin = mean_error_after(simulate(experiment(2, preset, r, w, noise=True, seed=seed)))
+        print(f"  r {r:g} W {w:g}: kinematic alone {100 * kin:.2f} cm")
+        for label, result, d in fits:
+            base = replace(experiment(3, preset, r, w, noise=True, seed=seed, theta_hat0=result["theta"]), measurement_delay=d)
+            fixed = mean_error_after(simulate(replace(base, adapt=False)))
+            adapting = mean_error_after(simulate(base))
+            chosen = mean_error_after(simulate(recommended(base, result["recommendation"])))
+            print(f"    {label:48s} fixed {fixed / kin:.2f}x, adapting {adapting / kin:.2f}x; "
+                  f"recommended ({result['recommendation']['mode']}) {chosen / kin:.2f}x")
 
 
 def long_run(preset: str, r: float, w: float, theta, rec: dict, seed: int) -> str:
@@ -216,11 +261,14 @@ def main(argv: list[str] | None = None) -> int:
         s = bag_series(bag)
         delay = odometry_delay(s)
         result, error = identify(bag)
-        print(f"odometry delay against the true speed: {1000 * delay:.0f} ms")
+        print(f"odometry delay against the true speed: {1000 * delay:.0f} ms; its rolling mean's (N - 1) / (2 f): "
+              f"{1000 * rolling_mean_delay(preset):.0f} ms")
         if result is None:
             print(f"unicycle-identify refuses: {error.split(': ', 1)[-1]}; no identified theta to start from")
             continue
         theta = identified[preset] = result["theta"]
+        print(f"identified measurement delay (unicycle-identify, from cmd_vel and odom alone): "
+              f"{1000 * result['delay_estimate_s']:.1f} +- {1000 * result['delay_std_s']:.1f} ms (not taken out by default)")
         print("identified theta: " + ", ".join(f"{v:.4g} +- {e:.2g}" for v, e in zip(theta, result["theta_std"]))
               + f"; held-out VAF u {result['vaf']['u']:.1f} %, w {result['vaf']['w']:.1f} %")
         print(f"time constants theta1/theta4 = {1000 * theta[0] / theta[3]:.0f} ms, theta2/theta6 = "
@@ -246,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
                       f"{100 * comp_rt:.2f} cm ({comp_rt / kin_rt:.2f}x) -> {verdict(comp_rt / kin_rt, preset)}")
             if args.long:
                 print(long_run(preset, r, w, theta, rec, args.seed))
+        print("the measurement delay taken out of the fit and predicted (lockstep offline, noise):")
+        predictor_runs(preset, bag, result, args.seed)
     if "light" in identified:
         diagnose(identified["light"], args.seed)
     return 0

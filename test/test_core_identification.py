@@ -203,6 +203,17 @@ def test_recommendation_compares_the_time_constants_with_the_period(tau_u, tau_w
     assert rec.params()["compensate"] is rec.compensate
 
 
+@pytest.mark.parametrize("tau, delay, mode", [
+    (0.06, 0.045, "fixed"),  # the fit with the delay taken out: the lag the controllers see is still over a period
+    (0.01, 0.045, "off"),  # a fast servo behind a short delay: under a period in all
+])
+def test_recommendation_adds_the_measurement_delay_and_passes_it_on(tau, delay, mode):
+    rec = I.recommend(lagging(tau, tau), STD, PERIOD, delay)
+    assert rec.mode == mode and f"measurement delay {1000 * delay:.0f} ms" in rec.reason
+    # compensating: the predictor over the delay taken out of the fit; off: nothing to predict for
+    assert rec.params()["measurement_delay"] == (delay if mode == "fixed" else 0.0)
+
+
 def test_projection_box_holds_theta_with_the_physical_signs():
     theta = lagging(0.2, 0.2)
     lo, hi = I.projection_box(theta, STD)

@@ -167,7 +167,7 @@ def render_yaml(result: Identification, advice: Recommendation, bags: list[str])
               f"recommended compensation: {advice.mode}: {advice.reason}\n"
               "Use: robot_sim --ros-args --params-file THIS (a simulated twin of the robot), or\n"
               "     dynamic_compensator --ros-args --params-file robot.yaml --params-file THIS")
-    comp = {"theta_hat0": theta, **advice.params(), "measurement_delay": float(result.delay)}
+    comp = {"theta_hat0": theta, **advice.params()}
     return P.render_params_yaml({"robot_sim": {"theta": theta}, "dynamic_compensator": comp}, header=header)
 
 
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         period = args.period or next((p for p in map(control_period, args.bags) if p is not None), result.period)
     except (BagError, IdentificationError, P.ParamError) as exc:
         fail(PROG, str(exc))
-    advice = recommend(result.theta, result.theta_std, period)
+    advice = recommend(result.theta, result.theta_std, period, result.delay)
     if args.out:
         try:
             Path(args.out).write_text(render_yaml(result, advice, args.bags))
