@@ -41,7 +41,6 @@ import struct
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -339,18 +338,17 @@ class Monitor:
     """This process's node in the run's graph: raw subscriptions on the
     analysed topics (nothing is decoded while the run goes; the payloads go
     to :func:`~unicycle_control.analysis.bag.analyze_topics` afterwards, as a
-    bag's would), made before the nodes start, so that the publishers' start
-    gates count them (graph.run_parameters); the recorder's ``matched``
-    status (real time) and the graph queries of the foreign-publisher check.
-    Spun by a thread of its own with its own Context."""
+    bag's would), which the publishers' start gates count
+    (graph.run_parameters; lockstep: made just after the nodes are forked,
+    and step 0 waits for them); the recorder's ``matched`` status (real time)
+    and the graph queries of the foreign-publisher check. Its own Context,
+    spun by the waits of the run (:meth:`spin`) in this process's main thread."""
 
     def __init__(self, case: int, with_recorder: bool) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
-        from rclpy.executors import SingleThreadedExecutor
-
         from ..nodes.bag_recorder import MATCHED_QOS, message_class
-        from ..nodes.common import RELIABLE_DEEP
+        from ..nodes.common import RELIABLE_DEEP, make_executor
 
         self.case = case
         self.topics: dict[str, list[tuple[str, bytes]]] = {name: [] for name in WATCHED}
@@ -367,13 +365,19 @@ class Monitor:
             self.subscriptions[name] = self._subscribe(name, msgtype, self.topics[name])
         if with_recorder:
             self.node.create_subscription(DiagnosticStatus, "/bag_recorder/matched", self._on_matched, MATCHED_QOS)
-        # The Python executor: rclpy's events executor does not deliver here
-        # when spun from a background thread with its own context.
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # Spun by this process's waits (spin), in its main thread: rclpy's
+        # events executor does not deliver when spun from a background thread
+        # with its own context, and the Python executor costs about twice
+        # the CPU a message (the launcher was the run's largest CPU user).
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
         self.t_created = time.monotonic()
+
+    def spin(self, seconds: float) -> None:
+        """Deliver what arrives for ``seconds`` of wall time (the waits of the run)."""
+        deadline = time.monotonic() + seconds
+        while (remaining := deadline - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=remaining)
 
     def _on_matched(self, msg) -> None:
         self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
@@ -415,7 +419,6 @@ class Monitor:
         import rclpy
 
         self.executor.shutdown(timeout_sec=2.0)
-        self.thread.join(timeout=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
@@ -518,7 +521,7 @@ def wait_until(run: Run, monitor: Monitor, condition, timeout: float, what: str)
         check_running(run, monitor)
         if time.monotonic() > deadline:
             raise RunError(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(0.01)
+        monitor.spin(0.01)
 
 
 def check_running(run: Run, monitor: Monitor, *, force: bool = False) -> None:
@@ -625,7 +628,7 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
             wall = now - run.t_start
             print(f"\r  t = {t_sim:7.1f} / {run.duration:g} s  ({t_sim / wall if wall > 0 else 0:5.1f}x real time)",
                   end="", file=sys.stderr, flush=True)
-        time.sleep(0.02)
+        monitor.spin(0.02)
     if run.progress:
         print(file=sys.stderr)
     wall = time.monotonic() - run.t_start
@@ -639,7 +642,7 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     end = time.monotonic() + 2.0
     while monitor.count("reference") < run.steps + 2 and time.monotonic() < end:
         run.signals.check()
-        time.sleep(0.01)
+        monitor.spin(0.01)
     # Every node of the run is discovered by now: a publisher beyond them is
     # foreign. One already there when the monitor came up (after the nodes,
     # start_lockstep_nodes) is found within FOREIGN_SETTLE of it, also when
