@@ -1,7 +1,7 @@
 """Benchmark of unicycle-sweep and unicycle-tune on the local Dask cluster (prints, never fails).
 
     .venv/bin/python bench/bench_sweep.py [--runs 100000] [--batch-size 5000] [--skip-one-worker]
-                                          [--tune-trials 300] [--skip-sweep] [--skip-tune]
+                                          [--tune-trials 1200] [--skip-sweep] [--skip-tune] [--tune-target-only]
 
 A Monte Carlo of Case III (paper's setup, 200 s, measurement noise): noise
 seeds 0..999 times --runs/1000 robots, theta times an independent uniform
@@ -10,11 +10,15 @@ worker processes (wall time, cluster start-up included) and once on 1
 worker; the two sets of per-run results must be identical (bit for bit).
 The load average is printed beside the figures: the machine is shared.
 
-Then the gains of Case III tuned as ``unicycle-tune --case 3 --trials N
---seeds 0:20`` does (noise, theta +-30 % on the training runs, clipped steps
-<= the published gains'), compared on 20 held-out seeds in the paper's setup
-(nominal robot, noise); again with ``--tune-gamma``; and that search without
-the clipping constraint (``--clip-rule none``), to show what it costs.
+Then the gains of Case III tuned as ``unicycle-tune --case 3 --tune-gamma
+each --spread 0 --trials 1200 --seeds 0:10`` does (noise, the paper's
+robot, clipped steps <= the published gains'), compared on 20 held-out seeds
+in the paper's setup (nominal robot, noise): the issue's figure. Then, unless
+``--tune-target-only``: the 8 gains alone and with one factor on gamma
+(``--tune-gamma scale``), the same search trained with theta +-30 %
+(``--spread 0.3``, robustness), and the 8 gains without the clipping
+constraint (``--clip-rule none``), to show what it costs. docs/tuning.md
+has the whole trade-off.
 
 Targets (issue 12): 100,000 runs in under 3 minutes on 2 cores; tuned IAE at
 least 30 % below the published gains' with no more clipped steps.
@@ -42,18 +46,19 @@ TARGET_S = 180.0  # 100,000 runs
 TARGET_GAIN = 0.30  # tuned IAE at least 30 % below the published gains'
 
 
-def bench_tune(trials: int, clip_rule: str, tune_gamma: bool) -> None:
-    """Case III tuned, then tuned vs published on 20 held-out seeds (paper's setup)."""
+def bench_tune(trials: int, clip_rule: str, tune_gamma: str | None, spread: float) -> None:
+    """Case III tuned (training seeds 0..9), then tuned vs published on 20 held-out seeds (paper's setup)."""
     base = apply_case(P.all_defaults(), 3, noise=True)
     t0 = time.perf_counter()
-    result = tune(3, base, trials=trials, seeds=range(20), holdout=range(10000, 10020), objective={"iae": 1.0},
-                  spread=0.3, clip_rule=clip_rule, tune_gamma=tune_gamma, workers=2)
+    result = tune(3, base, trials=trials, seeds=range(10), holdout=range(10000, 10020), objective={"iae": 1.0},
+                  spread=spread, clip_rule=clip_rule, tune_gamma=tune_gamma, workers=2)
     tuned, pub = result.holdout_tuned, result.holdout_published
     clip_t = sum(v for k, v in tuned.items() if k.startswith(LIMITS_KEY))
     clip_p = sum(v for k, v in pub.items() if k.startswith(LIMITS_KEY))
     iae_t, iae_p = tuned["iae"].mean(), pub["iae"].mean()
     gain = 1.0 - iae_t / iae_p
-    print(f"tune Case III, constraint {clip_rule!r}{', with gamma' if tune_gamma else ''}: {trials} trials, {time.perf_counter() - t0:.1f} s; best gains "
+    print(f"tune Case III, constraint {clip_rule!r}, gamma {tune_gamma or 'not searched'}, training theta +-{spread:.0%}: "
+          f"{trials} trials, {time.perf_counter() - t0:.1f} s; best gains "
           + ", ".join(f"{k} {v:.4g}" for k, v in result.best.items()))
     print(f"   held-out seeds 10000..10019, nominal robot, noise: IAE tuned {iae_t:.4f} +- {tuned['iae'].std():.4f}, "
           f"published {iae_p:.4f} +- {pub['iae'].std():.4f} m s: {gain * 100:.1f} % lower "
@@ -90,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=100_000, help="runs (a multiple of 1000; default 100000)")
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help=f"runs per task (default {DEFAULT_BATCH})")
     parser.add_argument("--skip-one-worker", action="store_true", help="no 1-worker run (no identity check)")
-    parser.add_argument("--tune-trials", type=int, default=300, help="trials of the Case III tuning (default 300)")
+    parser.add_argument("--tune-trials", type=int, default=1200, help="trials of each Case III tuning (default 1200)")
+    parser.add_argument("--tune-target-only", action="store_true", help="only the tuning of the issue's figure")
     parser.add_argument("--skip-sweep", action="store_true", help="only the tuning")
     parser.add_argument("--skip-tune", action="store_true", help="only the sweep")
     args = parser.parse_args(argv)
@@ -98,9 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_sweep:
         bench_sweep(args)
     if not args.skip_tune:
-        bench_tune(args.tune_trials, "total", False)  # the issue's target: no more clipped steps; 8 gains
-        bench_tune(args.tune_trials, "total", True)  # the same and one factor on gamma
-        bench_tune(args.tune_trials, "none", True)  # what the constraint costs: the same search unconstrained
+        bench_tune(args.tune_trials, "total", "each", 0.0)  # the issue's target: no more clipped steps, each gamma_i
+        if not args.tune_target_only:
+            bench_tune(args.tune_trials, "total", None, 0.0)  # the 8 gains alone
+            bench_tune(args.tune_trials, "total", "scale", 0.0)  # one factor on gamma
+            bench_tune(args.tune_trials, "total", "each", 0.3)  # trained for robustness, compared on the paper's robot
+            bench_tune(args.tune_trials, "none", None, 0.0)  # what the constraint costs: the 8 gains unconstrained
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
 

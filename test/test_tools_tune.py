@@ -66,3 +66,30 @@ def test_bad_tune_options_give_one_line(capsys, tmp_path, args, needle):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_each_gamma_is_searched_on_its_own_and_written_into_gamma():
+    base = P.all_defaults()
+    gamma = base["dynamic_compensator"]["gamma"]
+    space = tune.search_space(3, "each", base)
+    assert [k for k in space if k.startswith("gamma")] == [f"gamma_{i}" for i in range(1, 7)]
+    assert space["gamma_1"] == pytest.approx((gamma[0] / tune.SPAN, gamma[0] * tune.SPAN))
+    assert tune.published_gains(base, space)["gamma_4"] == gamma[3]
+    out = tune.apply_gains(base, {"gamma_2": 0.05, "ku": 7.0})
+    assert out["dynamic_compensator"]["gamma"] == [gamma[0], 0.05, *gamma[2:]]
+    assert out["dynamic_compensator"]["ku"] == 7.0 and base["dynamic_compensator"]["gamma"] == gamma
+    assert "gamma_scale" in tune.search_space(3, True, base) and "gamma_1" not in tune.search_space(3, "scale", base)
+    assert not any(k.startswith("gamma") for k in tune.search_space(2, "each", base))
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--tune-gamma", "all"], "--tune-gamma"),
+    (["--clip-factor", "0"], "--clip-factor"),
+    (["--popsize", "1"], "--popsize"),
+])
+def test_bad_gamma_clip_and_popsize_options_give_one_line(capsys, tmp_path, args, needle):
+    with pytest.raises(SystemExit) as exc:
+        tune.main(["--case", "3", "--trials", "2", "--seeds", "0:2", "--out", str(tmp_path / "t.yaml"), *args])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

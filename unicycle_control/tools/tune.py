@@ -3,6 +3,7 @@
     unicycle-tune --case 3 --trials 300 --seeds 0:20 --out tuned.yaml
     unicycle-tune --case 2 --objective iae+0.05*energy --trials 200 --seeds 0:10 --out tuned.yaml --json
     unicycle-tune --case 3 --params my_robot.yaml --tune-gamma ...   # theta of your robot (identified) in robot_sim.theta
+    unicycle-tune --case 3 --tune-gamma each --spread 0 --trials 1200 --seeds 0:10 --out tuned.yaml  # issue 12's figure
 
 Search (Optuna ask-and-tell): each generation's candidates are asked at
 once, evaluated together as batches on Dask (every candidate on every
@@ -11,11 +12,14 @@ times an independent factor in [1 - spread, 1 + spread] per element, drawn
 from the seed), then told. The gains (log scale, each within a factor 20 of
 the base value, the published gains unless ``--params`` says otherwise):
 kx, ky, lx, ly of eq. 7; in Case III also ku, kw, lu, lw of T() and, with
-``--tune-gamma``, one factor on the adaptation gains gamma. The objective is the mean over the
+``--tune-gamma`` (``scale``), one factor on the adaptation gains gamma, or
+with ``--tune-gamma each`` the six gamma_i of eq. 13 on their own (this is
+what finds better gains within the limits: docs/tuning.md). The objective is the mean over the
 training runs of an index or a weighted sum (``iae``, ``0.5*iae+0.5*itae``).
 Constraint: the clipped steps (per step, the number of the plant's limits
 |u|, |w|, |u'|, |w'| that bind, summed over the limits: ``--clip-rule
-total``) must not exceed the published gains' on the same runs; with
+total``) must not exceed the published gains' on the same runs (times
+``--clip-factor``, default 1: the Pareto front of docs/tuning.md varies it); with
 ``--clip-rule each`` every limit's share on its own (stricter); ``none``
 drops the constraint (to see what the limits cost). CMA-ES:
 infeasible candidates score worse than the published gains, by the excess;
@@ -51,9 +55,24 @@ SPAN = 20.0
 LIMITS_KEY = "limited_"  # per-run outputs 'limited_<limit>': share of steps the limit binds
 
 
-def search_space(case: int, tune_gamma: bool, base: Params) -> dict[str, tuple[float, float]]:
+GAMMA_MODES = ("scale", "each")
+
+
+def gamma_mode(tune_gamma) -> str | None:
+    """``tune_gamma`` as None (gamma not searched), "scale" or "each" (True means "scale")."""
+    if tune_gamma in (None, False):
+        return None
+    mode = "scale" if tune_gamma is True else tune_gamma
+    if mode not in GAMMA_MODES:
+        raise P.ParamError(f"--tune-gamma must be {' or '.join(GAMMA_MODES)}, got {tune_gamma!r}")
+    return mode
+
+
+def search_space(case: int, tune_gamma, base: Params) -> dict[str, tuple[float, float]]:
     """Name -> (low, high) of the searched values for ``case``, centred (log
-    scale) on the base gains; ``gamma_scale`` multiplies every gamma."""
+    scale) on the base gains; ``gamma_scale`` multiplies every gamma,
+    ``gamma_1`` .. ``gamma_6`` are the elements of gamma (``tune_gamma``:
+    see :func:`gamma_mode`)."""
     names = [k for k in GAINS if case == 3 or GAINS[k][0] == "kinematic_controller"]
     space = {}
     for name in names:
@@ -63,8 +82,12 @@ def search_space(case: int, tune_gamma: bool, base: Params) -> dict[str, tuple[f
         if spec.max is not None:
             high = min(high, float(spec.max))
         space[name] = (low, high)
-    if case == 3 and tune_gamma:
+    mode = gamma_mode(tune_gamma) if case == 3 else None
+    if mode == "scale":
         space["gamma_scale"] = (1.0 / SPAN, SPAN)
+    elif mode == "each":
+        for i, g in enumerate(base["dynamic_compensator"]["gamma"]):
+            space[f"gamma_{i + 1}"] = (float(g) / SPAN, float(g) * SPAN)
     return space
 
 
@@ -86,9 +109,13 @@ def parse_objective(text: str) -> dict[str, float]:
 def apply_gains(base: Params, gains: dict[str, float]) -> Params:
     """``base`` with the searched values set (a copy)."""
     out = {node: dict(values) for node, values in base.items()}
+    gamma = out["dynamic_compensator"]["gamma"] = list(base["dynamic_compensator"]["gamma"])
     for name, value in gains.items():
         if name == "gamma_scale":
-            out["dynamic_compensator"]["gamma"] = [g * value for g in base["dynamic_compensator"]["gamma"]]
+            gamma[:] = [g * value for g in gamma]
+            continue
+        if name.startswith("gamma_"):
+            gamma[int(name[len("gamma_"):]) - 1] = float(value)
             continue
         node, param = GAINS[name]
         out[node][param] = float(value)
@@ -97,7 +124,14 @@ def apply_gains(base: Params, gains: dict[str, float]) -> Params:
 
 def published_gains(base: Params, space: Sequence[str]) -> dict[str, float]:
     """The base parameters' values of the searched gains (gamma factor 1)."""
-    return {k: 1.0 if k == "gamma_scale" else float(base[GAINS[k][0]][GAINS[k][1]]) for k in space}
+    def value(k: str) -> float:
+        if k == "gamma_scale":
+            return 1.0
+        if k.startswith("gamma_"):
+            return float(base["dynamic_compensator"]["gamma"][int(k[len("gamma_"):]) - 1])
+        return float(base[GAINS[k][0]][GAINS[k][1]])
+
+    return {k: value(k) for k in space}
 
 
 def training_thetas(theta: Sequence[float], seeds: Sequence[int], spread: float) -> np.ndarray:
@@ -176,19 +210,27 @@ class TuneResult:
     robust_published: dict[str, np.ndarray]
     wall_s: float
     workers: int
+    #: a trial within the bound (beating the published gains when clip_factor >= 1) was found; else best = published
+    found: bool = True
+    clip_factor: float = 1.0
 
 
 def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout: Sequence[int],
          objective: dict[str, float], spread: float = 0.3, sampler: str = "cmaes", sampler_seed: int = 0,
-         tune_gamma: bool = False, clip_rule: str = "total", scheduler: str | None = None,
+         tune_gamma=None, clip_rule: str = "total", clip_factor: float = 1.0, popsize: int | None = None,
+         scheduler: str | None = None,
          workers: int | None = None, log=None, client=None) -> TuneResult:
     """The search of the module docstring, on ``client`` or a cluster of its
-    own; ``log(text)`` gets one line per generation."""
+    own; ``log(text)`` gets one line per generation. ``tune_gamma``: None,
+    "scale" or "each" (:func:`gamma_mode`); the clipping bound is
+    ``clip_factor`` times the published gains' shares; ``popsize``: the
+    candidates of a generation (default: CMA-ES' 4 + 3 ln(dimensions); TPE
+    8 per worker)."""
     if client is None:
         with open_client(scheduler, workers=workers) as own:
             return tune(case, base, trials=trials, seeds=seeds, holdout=holdout, objective=objective, spread=spread,
                         sampler=sampler, sampler_seed=sampler_seed, tune_gamma=tune_gamma, clip_rule=clip_rule,
-                        log=log, client=own)
+                        clip_factor=clip_factor, popsize=popsize, log=log, client=own)
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -199,13 +241,13 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
     thetas = training_thetas(base["robot_sim"]["theta"], seeds, spread) if spread > 0.0 else None
     nworkers = max(1, len(client.scheduler_info()["workers"]))
     reference = evaluate(client, case, [base], seeds, thetas, nworkers).mean[0]
-    limit = clip_shares(reference, clip_rule)
+    limit = {k: clip_factor * v for k, v in clip_shares(reference, clip_rule).items()}
     objective_published = score(reference, objective)
     if sampler == "cmaes":
-        popsize = 4 + int(3 * math.log(len(space)))
+        popsize = popsize or 4 + int(3 * math.log(len(space)))
         opt_sampler = optuna.samplers.CmaEsSampler(seed=sampler_seed, popsize=popsize)
     else:
-        popsize = 2 * nworkers * 4
+        popsize = popsize or 2 * nworkers * 4
         opt_sampler = optuna.samplers.TPESampler(seed=sampler_seed, multivariate=True,
                                                  constraints_func=lambda t: t.user_attrs["constraint"])
     study = optuna.create_study(direction="minimize", sampler=opt_sampler)
@@ -215,10 +257,13 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
         batch = [study.ask(distributions) for _ in range(min(popsize, trials - len(history)))]
         gains = [dict(t.params) for t in batch]
         result = evaluate(client, case, [apply_gains(base, g) for g in gains], seeds, thetas, nworkers)
-        for trial, g, mean in zip(batch, gains, result.mean):
-            value, excess = score(mean, objective), violation(clip_shares(mean, clip_rule), limit)
+        values = [score(mean, objective) for mean in result.mean]
+        excesses = [violation(clip_shares(mean, clip_rule), limit) for mean in result.mean]
+        # CMA-ES ranks a generation: every infeasible candidate below every feasible one, by its excess.
+        floor = max([objective_published] + [v for v, e in zip(values, excesses) if e == 0.0])
+        for trial, g, value, excess in zip(batch, gains, values, excesses):
             trial.set_user_attr("constraint", [excess])
-            penalised = value if excess == 0.0 or sampler != "cmaes" else max(value, objective_published) * (1.0 + 100.0 * excess)
+            penalised = value if excess == 0.0 or sampler != "cmaes" else max(value, floor) * (1.0 + 100.0 * excess)
             study.tell(trial, penalised)
             history.append({"trial": trial.number, "gains": g, "objective": value, "violation": excess,
                             "feasible": excess == 0.0})
@@ -228,13 +273,14 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
                 f"(published {objective_published:.4f}), {time.perf_counter() - start:.1f} s")
     feasible = [h for h in history if h["feasible"]]
     best = min(feasible, key=lambda h: h["objective"])["gains"] if feasible else dict(published)
-    if not feasible or min(h["objective"] for h in feasible) >= objective_published:
-        best = dict(published)  # nothing beat the published gains within the limits
+    found = bool(feasible)
+    if clip_factor >= 1.0 and (not feasible or min(h["objective"] for h in feasible) >= objective_published):
+        best, found = dict(published), False  # nothing beat the published gains within the limits
     nominal = evaluate(client, case, [apply_gains(base, best), base], holdout, None, nworkers).per_run
     held_thetas = training_thetas(base["robot_sim"]["theta"], holdout, spread) if spread > 0.0 else None
     robust = evaluate(client, case, [apply_gains(base, best), base], holdout, held_thetas, nworkers).per_run
     return TuneResult(best, published, history, objective_published, limit, nominal[0], nominal[1], list(holdout),
-                      robust[0], robust[1], time.perf_counter() - start, nworkers)
+                      robust[0], robust[1], time.perf_counter() - start, nworkers, found, clip_factor)
 
 
 def render_report(result: TuneResult, *, case: int, objective: str, seeds: Sequence[int], spread: float,
@@ -253,7 +299,7 @@ def render_report(result: TuneResult, *, case: int, objective: str, seeds: Seque
         f"Objective: mean `{objective}` over {len(seeds)} training runs (noise seeds {seeds[0]}..{seeds[-1]}, "
         f"theta x U({1 - spread:g}, {1 + spread:g}) per element); {len(result.history)} trials, "
         f"{result.wall_s:.1f} s on {result.workers} workers. Constraint: clipped steps "
-        f"<= the published gains' on the same runs ({', '.join(f'{k[len(LIMITS_KEY):]} {v:.4f}' for k, v in result.limit.items()) or 'not available'}; clipped steps = the limits' shares of bound steps, summed).",
+        f"<= {'' if result.clip_factor == 1.0 else f'{result.clip_factor:g} x '}the published gains' on the same runs ({', '.join(f'{k[len(LIMITS_KEY):]} {v:.4f}' for k, v in result.limit.items()) or 'not available'}; clipped steps = the limits' shares of bound steps, summed).",
         "",
         "| gain | tuned | published |",
         "|---|---|---|",
@@ -320,7 +366,13 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler (default 0)")
     parser.add_argument("--clip-rule", choices=CLIP_RULES, default="total",
                         help="constraint: total clipped steps (summed over the limits, default) or each limit's share <= the published gains', or none")
-    parser.add_argument("--tune-gamma", action="store_true", help="Case III: also search one factor on gamma")
+    parser.add_argument("--tune-gamma", nargs="?", const="scale", default=None, choices=GAMMA_MODES,
+                        help="Case III: also search gamma, one factor on all six (scale, the default of the bare "
+                             "option) or each gamma_i on its own (each)")
+    parser.add_argument("--clip-factor", type=float, default=1.0,
+                        help="the bound on the clipped steps: this times the published gains' (default 1)")
+    parser.add_argument("--popsize", type=int, default=None,
+                        help="candidates per generation (default CMA-ES: 4 + 3 ln(dimensions); TPE: 8 per worker)")
     parser.add_argument("--scheduler", metavar="ADDR", default=None, help="Dask scheduler address; default: a local cluster")
     parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
     return parser
@@ -345,6 +397,10 @@ def main(argv: list[str] | None = None) -> int:
             raise P.ParamError(f"--trials must be >= 1, got {args.trials}")
         if not 0.0 <= args.spread < 1.0:
             raise P.ParamError(f"--spread must be in [0, 1), got {args.spread}")
+        if args.popsize is not None and args.popsize < 2:
+            raise P.ParamError(f"--popsize must be >= 2, got {args.popsize}")
+        if not (args.clip_factor > 0.0 and math.isfinite(args.clip_factor)):
+            raise P.ParamError(f"--clip-factor must be a positive number, got {args.clip_factor}")
         if args.tune_gamma and args.case != 3:
             raise P.ParamError("--tune-gamma needs --case 3 (the adaptive compensator)")
         from ..core.simulation import Experiment
@@ -358,7 +414,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = tune(args.case, base, trials=args.trials, seeds=seeds, holdout=holdout, objective=weights,
                       spread=args.spread, sampler=args.sampler, sampler_seed=args.sampler_seed,
-                      tune_gamma=args.tune_gamma, clip_rule=args.clip_rule, scheduler=args.scheduler, workers=args.workers,
+                      tune_gamma=args.tune_gamma, clip_rule=args.clip_rule, clip_factor=args.clip_factor, popsize=args.popsize,
+                      scheduler=args.scheduler, workers=args.workers,
                       log=lambda text: print(text, file=sys.stderr, flush=True))
     except ClusterError as exc:
         fail(parser.prog, str(exc))
