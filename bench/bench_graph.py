@@ -10,33 +10,25 @@ time for the run itself (under 4 s wall), process start excluded.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import re
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from bench_startup import run_launcher
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_once(record: bool) -> tuple[float, float, float, dict]:
-    env = os.environ.copy()
-    # unicycle-run reserves a free ROS_DOMAIN_ID and keeps discovery on
-    # localhost unless they are set (tools/run_graph.py).
+    """(whole command [s], lockstep run [s], start-up [s], summary) of one run.
+    unicycle-run reserves a free ROS_DOMAIN_ID and keeps discovery on
+    localhost unless they are set (tools/run_graph.py)."""
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--json"]
-        cmd += ["--bag", str(Path(tmp) / "bag")] if record else ["--no-record"]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-        total = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise SystemExit(f"unicycle-run failed: {proc.stderr.strip()}")
-    match = re.search(r"(\d+) steps in ([0-9.]+) s wall.*start-up ([0-9.]+) s", proc.stderr)
-    run, startup = float(match.group(2)), float(match.group(3))
-    return total, run, startup, json.loads(proc.stdout)
+        run = run_launcher(ROOT, ["--bag", str(Path(tmp) / "bag")] if record else ["--no-record"], os.environ.copy(),
+                           timeout=600)
+    return run["whole"], run["wall"], run["startup"], run["summary"]
 
 
 def main() -> int:

@@ -12,6 +12,9 @@ runs, with ``--no-record`` and with the recorder):
 * start-up = launch to step 0, the whole command's wall time, and the
   lockstep run's real-time factor (steps x period / wall time from step 0
   to the last step, as unicycle-run prints it);
+* each process's CPU time per lockstep step (sampled from /proc every 50 ms
+  between step 0 and the last step), next to the wall time per step: the
+  per-hop and per-callback costs;
 * the DDS floor, measured in the same run: two rclpy processes bounce a
   TwistStamped / an Odometry (RELIABLE, the nodes' executor), round trips
   per second; a lockstep step is three such hops (odom -> controller ->
@@ -50,29 +53,76 @@ def launcher_module(tree: Path) -> str:
         else "unicycle_control.launcher"
 
 
+def process_cpu(pid: int) -> tuple[str, float] | None:
+    """(name, CPU seconds so far) of a run's process: a node by its log file
+    (its stdout), else 'launcher'; None once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        out = os.readlink(f"/proc/{pid}/fd/1")
+    except OSError:
+        return None
+    name = Path(out).stem if out.endswith(".log") else "launcher"
+    return name, (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def run_launcher(tree: Path, args: list[str], env: dict[str, str], timeout: float = 900) -> dict:
+    """One Case III run of ``tree``'s unicycle-run (``--case 3 --json`` and
+    ``args``): ``whole`` (the command's wall time [s]), ``steps`` and ``wall``
+    (the lockstep's, as it prints them), ``startup`` (launch to step 0 as it
+    prints it [s]), ``summary`` (its JSON) and ``cpu``: samples every 50 ms,
+    ``(unix time [s], {process: CPU seconds})`` for the launcher and its children."""
+    cmd = [sys.executable, "-m", launcher_module(tree), "--case", "3", "--json", *args]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    samples = []
+    while proc.poll() is None and time.perf_counter() - t0 < timeout:
+        try:
+            children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+        except OSError:
+            children = []
+        now = time.time()
+        cpu = dict(filter(None, (process_cpu(pid) for pid in [proc.pid, *map(int, children)])))
+        samples.append((now, cpu))
+        time.sleep(0.05)
+    out, err = proc.communicate(timeout=max(1.0, timeout - (time.perf_counter() - t0)))
+    whole = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{tree}: unicycle-run failed: {err.strip()[-500:]}")
+    match = re.search(r"(\d+) steps in ([0-9.]+) s wall.*start-up ([0-9.]+) s", err)
+    return {"whole": whole, "steps": int(match.group(1)), "wall": float(match.group(2)),
+            "startup": float(match.group(3)), "summary": json.loads(out), "cpu": samples}
+
+
+def cpu_between(samples: list[tuple[float, dict[str, float]]], t_a: float, t_b: float) -> dict[str, float]:
+    """CPU seconds each process used from unix time ``t_a`` to ``t_b`` (the samples nearest inside)."""
+    inside = [cpu for t, cpu in samples if t_a <= t <= t_b]
+    if len(inside) < 2:
+        return {}
+    return {name: inside[-1][name] - inside[0].get(name, 0.0) for name in inside[-1]}
+
+
 def run_once(tree: Path, record: bool, env: dict[str, str]) -> dict:
-    """One Case III run of ``tree``'s launcher: whole-command wall time [s],
-    start-up [s], real-time factor and the per-process timeline."""
+    """One Case III run of ``tree``'s launcher with the timeline probe:
+    whole-command wall time [s], start-up [s], real-time factor, the
+    per-process timeline and each process's CPU per lockstep step [us]."""
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
         tl = Path(tmp) / "tl"
         tl.mkdir()
         run_env = dict(env, UNICYCLE_TIMELINE=str(tl), PYTHONPATH=f"{PROBE}:{tree}")
-        cmd = [sys.executable, "-m", launcher_module(tree), "--case", "3", "--json", "--log-dir", f"{tmp}/log"]
-        cmd += ["--bag", f"{tmp}/bag"] if record else ["--no-record"]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=tree, env=run_env, capture_output=True, text=True, timeout=900)
-        whole = time.perf_counter() - t0
-        if proc.returncode != 0:
-            raise SystemExit(f"{tree}: unicycle-run failed: {proc.stderr.strip()[-500:]}")
-        match = re.search(r"(\d+) steps in ([0-9.]+) s wall", proc.stderr)
-        steps, wall = int(match.group(1)), float(match.group(2))
-        timeline = read_timeline(tl)
-    return {"whole": whole, "rtf": steps * PERIOD / wall, "startup": timeline["robot_sim"]["step0"],
-            "timeline": timeline, "iae": json.loads(proc.stdout)["iae"]}
+        args = ["--log-dir", f"{tmp}/log"] + (["--bag", f"{tmp}/bag"] if record else ["--no-record"])
+        run = run_launcher(tree, args, run_env)
+        launch, timeline = read_timeline(tl)
+    step0 = launch + timeline["robot_sim"]["step0"]
+    cpu = cpu_between(run["cpu"], step0, step0 + run["wall"])
+    per_step = {name: c / run["steps"] * 1e6 for name, c in cpu.items()}
+    return {"whole": run["whole"], "rtf": run["steps"] * PERIOD / run["wall"], "startup": timeline["robot_sim"]["step0"],
+            "timeline": timeline, "iae": run["summary"]["iae"], "cpu_per_step": per_step,
+            "wall_per_step": run["wall"] / run["steps"] * 1e6}
 
 
-def read_timeline(tl: Path) -> dict[str, dict[str, float]]:
-    """Per process (node name, 'launcher'): the times of EVENTS from the launch [s]."""
+def read_timeline(tl: Path) -> tuple[float, dict[str, dict[str, float]]]:
+    """The launch (unix time [s]) and per process (node name, 'launcher'):
+    the times of EVENTS from the launch [s]."""
     raw: dict[int, list[tuple[float, str, list[str]]]] = {}
     for f in tl.glob("*.tl"):
         for line in f.read_text().splitlines():
@@ -96,7 +146,7 @@ def read_timeline(tl: Path) -> dict[str, dict[str, float]]:
         out[name] = {"spawn": spawned.get(name, t0) - t0, "imported": first("imported") - t0,
                      "node": first("node") - t0, "matched": (max(matched) - t0) if matched else float("nan"),
                      "step0": step0 - t0, "end": max(t for t, e, _ in ev if e == "exit") - t0}
-    return out
+    return t0, out
 
 
 # -- the DDS floor ---------------------------------------------------------------------
@@ -198,6 +248,17 @@ def print_timeline(label: str, runs: list[dict]) -> None:
         print("    " + f"{name:22}" + "".join(f"{c:10.2f}" for c in cells))
 
 
+def print_cpu(label: str, runs: list[dict]) -> None:
+    """The median CPU per lockstep step of each process, next to the wall time per step [us]."""
+    names = sorted({n for r in runs for n in r["cpu_per_step"]})
+    if not names:
+        return
+    cells = {n: median([r["cpu_per_step"][n] for r in runs if n in r["cpu_per_step"]]) for n in names}
+    print(f"  CPU per lockstep step, {label} [us; median of {len(runs)}]: "
+          + ", ".join(f"{n} {cells[n]:.0f}" for n in names)
+          + f"; sum {sum(cells.values()):.0f} on {os.cpu_count()} cores; wall {median([r['wall_per_step'] for r in runs]):.0f}")
+
+
 def main() -> int:
     if sys.argv[1:] == ["--pong"]:
         return pong()
@@ -239,6 +300,8 @@ def main() -> int:
             listed = {key: ", ".join(f"{r[key]:.{digits}f}" for r in runs)
                       for key, digits in (("startup", 2), ("whole", 2), ("rtf", 0))}
             print(f"  {'':16} runs: start-up {listed['startup']}; whole {listed['whole']}; x {listed['rtf']}")
+        for label, _ in trees:
+            print_cpu(label, results[(label, record)])
         if not args.no_timeline:
             for label, _ in trees:
                 print_timeline(f"{label}, {'recorder' if record else 'no recording'}", results[(label, record)])
