@@ -23,13 +23,6 @@ For each preset (light, heavy, slow_servo):
    each as the ROS graph in real time (``unicycle-run --realtime``, 60 s of
    wall clock per run, kinematic alone and the recommended configuration)
    and reads the error from its bag.
-5. ``--long``: 600 s figure eights (both), noise on, lockstep offline,
-   the compensator adapting from the identified theta with the projection
-   box the tool writes (core.identification.projection_box): whether every
-   estimate stayed in its box, and the share of steps whose command change
-   reaches the output limits dw_max (and du_max) of dynamic_compensator
-   (|w_ref_k - w_ref_k-1| >= 0.95 dw_max T: where a real-time limiter binds).
-
 4. The measurement delay: what ``unicycle-identify`` estimates from the bag
    (cmd_vel and odom alone) against the lag behind the physics' true speed
    and the rolling mean's (N - 1) / (2 f); then theta fitted with the delay
@@ -37,7 +30,12 @@ For each preset (light, heavy, slow_servo):
    the compensator predicting over it (``measurement_delay``), fixed and
    adapting, and the unchanged theta with the predictor: ratios to the
    kinematic controller alone, lockstep offline.
-
+5. ``--long``: 600 s figure eights (both), noise on, lockstep offline,
+   the compensator adapting from the identified theta with the projection
+   box the tool writes (core.identification.projection_box): whether every
+   estimate stayed in its box, and the share of steps whose command change
+   reaches the output limits dw_max (and du_max) of dynamic_compensator
+   (|w_ref_k - w_ref_k-1| >= 0.95 dw_max T: where a real-time limiter binds).
 6. Diagnosis: light's identified theta, adaptation off, on the light base
    without the odometry's rolling mean and with P-only wheel servos; and
    the compensator's gains ku = kw from 0.25 to 16 on light.
