@@ -4,7 +4,7 @@ import it, so the two start the same nodes with the same remappings."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Collection
 
 from . import params as P
 
@@ -100,7 +100,7 @@ def clock_subscribers(params: dict[str, dict[str, Any]], case: int, *, recorder:
 
 
 def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bool, recorder: bool,
-                   monitor: bool) -> dict[str, dict[str, Any]]:
+                   monitor: Collection[str]) -> dict[str, dict[str, Any]]:
     """Set, in place, what a run of the graph needs on top of the user's
     parameters: the time mode of every node, and the start gates of its
     publishers (nodes/gate.py): how many subscribers each must have matched
@@ -109,16 +109,20 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
     step 0 waits for its subscribers, in lockstep the reference and the
     controllers hold their answers until theirs listen, so that nothing of
     the run is sent before everyone listens and no launcher needs a gate of
-    its own. ``monitor``: a launcher's own node subscribes ``odom``,
-    ``ground_truth``, ``reference`` and the controllers' outputs
-    (unicycle-run's, :data:`MONITOR_NODE`); the recorder subscribes them all."""
+    its own. ``monitor``: the topics (names without '/') a launcher's own
+    node subscribes (unicycle-run's, :data:`MONITOR_NODE`; none: no such
+    node); the recorder subscribes them all."""
     P.set_lockstep(params, not realtime)
-    observers = monitor + recorder  # subscribers of every topic of the run
+
+    def observers(topic: str) -> int:
+        """The subscribers of ``topic`` beyond the graph's own: the recorder, the monitor."""
+        return recorder + (topic in monitor)
+
     sim = params["robot_sim"]
-    sim["wait_for_subscribers"] = odom_subscribers(case) + observers
-    sim["wait_for_truth_subscribers"] = observers
-    params["reference_trajectory"]["wait_for_subscribers"] = 1 + observers
-    names = run_node_names(case, recorder=recorder, monitor=monitor)
+    sim["wait_for_subscribers"] = odom_subscribers(case) + observers("odom")
+    sim["wait_for_truth_subscribers"] = observers("ground_truth")
+    params["reference_trajectory"]["wait_for_subscribers"] = 1 + observers("reference")
+    names = run_node_names(case, recorder=recorder, monitor=bool(monitor))
     for node in [n.name for n in graph_nodes(case)]:
         params[node]["run_nodes"] = names
     if recorder:
@@ -130,10 +134,10 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
         return params
     sim["wait_for_clock_subscribers"] = clock_subscribers(params, case, recorder=recorder)
     # cmd_vel (Case III: cmd_vel_desired): the plant or the compensator, and the observers.
-    params["kinematic_controller"]["wait_for_subscribers"] = 1 + observers
+    params["kinematic_controller"]["wait_for_subscribers"] = 1 + observers("cmd_vel_desired" if case == 3 else "cmd_vel")
     if case == 3:
-        params["dynamic_compensator"]["wait_for_subscribers"] = 1 + observers
-        params["dynamic_compensator"]["wait_for_theta_subscribers"] = observers
+        params["dynamic_compensator"]["wait_for_subscribers"] = 1 + observers("cmd_vel")
+        params["dynamic_compensator"]["wait_for_theta_subscribers"] = observers("theta_hat")
     return params
 
 

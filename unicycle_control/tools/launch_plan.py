@@ -223,7 +223,7 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
             raise LaunchArgumentError(f"bag:={bag} is not valid: bag takes a path that does not exist yet")
     else:
         bag = Path(run_dir).resolve() / "bag"
-    G.run_parameters(params, case, realtime=realtime, recorder=True, monitor=False)
+    G.run_parameters(params, case, realtime=realtime, recorder=True, monitor=())
     params["bag_recorder"]["bag"] = str(bag)
     return Plan(case=case, realtime=realtime, params=params,
                 nodes=G.start_order(case, realtime=realtime, recorder=True),

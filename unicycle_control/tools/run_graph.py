@@ -308,6 +308,21 @@ WATCHED = {
 }
 
 
+#: What a recorded lockstep run's monitor subscribes: what the end of the run is judged by
+#: (_lockstep_complete); its summary comes from the bag (:func:`summarize`).
+END_WATCHED = ("reference", "ground_truth", "theta_hat")
+
+
+def monitor_topics(case: int, *, realtime: bool, record: bool) -> list[str]:
+    """The topics the monitor subscribes: what the analysis reads
+    (:data:`WATCHED`; Case I and II have no compensator's), or in a recorded
+    lockstep run only :data:`END_WATCHED` (the recorder has the rest: two
+    deliveries fewer a step on the controllers' path, and this process's
+    share of the CPU less)."""
+    names = [n for n in WATCHED if case == 3 or n not in ("cmd_vel_desired", "theta_hat")]
+    return [n for n in names if n in END_WATCHED] if record and not realtime else names
+
+
 _UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name of an endpoint whose node is not discovered yet
 
 
@@ -344,7 +359,7 @@ class Monitor:
     and the graph queries of the foreign-publisher check. Its own Context,
     spun by the waits of the run (:meth:`spin`) in this process's main thread."""
 
-    def __init__(self, case: int, with_recorder: bool) -> None:
+    def __init__(self, case: int, topics: list[str], with_recorder: bool) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from ..nodes.bag_recorder import MATCHED_QOS, message_class
@@ -359,10 +374,8 @@ class Monitor:
         self.subscriptions = {}
         self._subscribe = lambda name, msgtype, store: self.node.create_subscription(
             message_class(msgtype), name, lambda raw: store.append((msgtype, raw)), RELIABLE_DEEP, raw=True)
-        for name, msgtype in WATCHED.items():
-            if case != 3 and name in ("cmd_vel_desired", "theta_hat"):
-                continue
-            self.subscriptions[name] = self._subscribe(name, msgtype, self.topics[name])
+        for name in topics:
+            self.subscriptions[name] = self._subscribe(name, WATCHED[name], self.topics[name])
         if with_recorder:
             self.node.create_subscription(DiagnosticStatus, "/bag_recorder/matched", self._on_matched, MATCHED_QOS)
         # Spun by this process's waits (spin), in its main thread: rclpy's
@@ -392,9 +405,6 @@ class Monitor:
     def first_reference(self) -> int | None:
         refs = self.topics["reference"]
         return _header_stamp(refs[0][1]) if refs else None
-
-    def publishers(self, name: str) -> int:
-        return self.subscriptions[name].get_publisher_count()
 
     def foreign_publisher(self, started: set[str]) -> str | None:
         """The first publisher on the run's topics that is not the run's own
@@ -465,7 +475,8 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     # The start gates of the publishers count this run's subscribers: the
     # graph's, this monitor's and the recorder's; the same function sets
     # tracking.launch.py's (which has no monitor).
-    run_parameters(params, case, realtime=realtime, recorder=record, monitor=True)
+    run_parameters(params, case, realtime=realtime, recorder=record,
+                   monitor=monitor_topics(case, realtime=realtime, record=record))
     if not realtime:
         # The plant and the controllers read no clock in lockstep (their
         # stamps are the steps'): without use_sim_time, /clock goes only to
@@ -691,7 +702,8 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
     try:
         if not run.realtime:
             start_lockstep_nodes(run)
-        monitor = Monitor(run.case, run.bag is not None)
+        monitor = Monitor(run.case, monitor_topics(run.case, realtime=run.realtime, record=run.bag is not None),
+                          run.bag is not None)
         start_graph(run, monitor)
         wait_for_end(run, monitor)
     except RunError as exc:
@@ -720,12 +732,17 @@ def _tail(path: Path, lines: int = 3) -> str:
 
 
 def summarize(monitor: Monitor, run: Run) -> dict[str, Any]:
-    """The indexes of what this process received, computed as
-    ``unicycle-analyze`` computes them from the run's bag (one function:
-    :func:`~unicycle_control.analysis.bag.analyze_topics`)."""
-    from ..analysis.bag import analyze_topics
+    """The indexes of the run, computed as ``unicycle-analyze`` computes
+    them from the run's bag (one function:
+    :func:`~unicycle_control.analysis.bag.analyze_topics`): of the bag itself
+    in a recorded lockstep run (:func:`monitor_topics`), else of what this
+    process received."""
+    from ..analysis.bag import analyze, analyze_topics
 
-    result = analyze_topics(monitor.topics, run.params, path=Path("unicycle-run"))
+    if run.bag is not None and not run.realtime:
+        result = analyze(run.bag)
+    else:
+        result = analyze_topics(monitor.topics, run.params, path=Path("unicycle-run"))
     out = {k: v for k, v in result.summary.items() if k not in ("bag", "source", "period")}
     out["mode"] = "realtime" if run.realtime else "lockstep"
     return out
