@@ -90,6 +90,8 @@ def through_the_graph(workdir: Path) -> None:
         print(line)
     ok = bool(np.all(np.abs(theta - TRUE) <= TOL))
     print(f"  held-out VAF: u {s['vaf']['u']:.2f} %, w {s['vaf']['w']:.2f} %;  all six within tolerance: {ok}")
+    print(f"  measurement delay estimated {1000 * s['delay_estimate_s']:.1f} +- {1000 * s['delay_std_s']:.1f} ms "
+          f"(the model's odometry has none; {1000 * s['delay_s']:.0f} ms taken out)")
 
 
 def offline(seed: int, noise: bool = True):

@@ -636,7 +636,13 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         splits = [_split(r, holdout) for r in records]
         fits = [f for f, _ in splits if len(f.u) > steps]
     whole = [r for r in records if len(r.u) > steps]
-    theta, std, (used, total), cond, fast, _ = _two_pass(whole, limits, steps)
+    try:
+        theta, std, (used, total), cond, fast, _ = _two_pass(whole, limits, steps)
+    except IdentificationError as exc:
+        if delay > 0.0:
+            raise IdentificationError(f"with the {1000 * delay:.0f} ms delay taken out (perhaps no lag this period "
+                                      f"resolves is left: try a shorter delay, or none): {exc}") from None
+        raise
     notes += [
         f"{name}: the base's velocity follows its command within one period (T = {period:g} s), faster than this "
         f"period resolves; {name} set to {theta[THETA_NAMES.index(name)]:.3g} (a lag of T/{UNRESOLVED_LAG:g}, no "
