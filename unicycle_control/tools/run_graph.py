@@ -45,7 +45,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, NoReturn
 
 from .. import params as P
 from ..graph import MONITOR_NODE, NodeSpec, clock_subscribers, run_parameters, start_order
@@ -759,7 +759,20 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None) -> NoReturn:
+    """The command: :func:`run_command`, then the process ends at once with
+    its status (the output flushed): the interpreter's teardown after rclpy
+    and Fast DDS took 0.16 s idle, 0.4-0.75 s with other jobs on the cores,
+    and there is nothing left to release (the nodes are stopped, the
+    monitor's context shut down, its logging closed, the domain returned)."""
+    status = run_command(argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
+def run_command(argv: list[str] | None = None) -> int:
+    """unicycle-run's work: parse, run the graph, print the indexes; the exit status."""
     signals = StopSignals()  # first: a signal during start-up stops the run too
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -811,4 +824,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
