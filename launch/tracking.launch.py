@@ -3,8 +3,10 @@
 The experiment of the seed paper as a ROS 2 graph, run as ``unicycle-run``
 runs it: the nodes and remappings of ``unicycle_control.graph``, the
 parameters of ``config/case<case>_<saturation>.yaml`` (or ``params_file:=``)
-with the arguments on top, the recorder first, the plant's step 0 only once
-the recorder has matched every publisher; when the plant has done its last
+with the arguments on top, every node at once (each publishes nothing
+before its own writers have matched the run's subscribers, the recorder's
+among them: graph.run_parameters, nodes/gate.py; in real time the reference
+starts once the plant has started stepping); when the plant has done its last
 step the nodes are stopped (SIGINT), then the recorder (the bag complete),
 and ``unicycle-analyze`` prints the indexes of the bag. The launch then ends
 by itself, exit status 0 (1 when a node failed or an argument is bad: one
@@ -30,7 +32,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.substitutions import ExecutableInPackage
 
-from unicycle_control.graph import recorder_has_matched
+from unicycle_control.graph import PLANT_STARTED
 from unicycle_control.tools import launch_plan
 
 PACKAGE = "unicycle_control"
@@ -38,7 +40,8 @@ PACKAGE = "unicycle_control"
 
 class Run:
     """The launch actions of one :class:`launch_plan.Plan` and the event
-    callbacks that move it on: gate, end, stop in order, summary."""
+    callbacks that move it on: the reference in real time, end, stop in
+    order, summary."""
 
     def __init__(self, run, run_dir, params_file):
         self.run, self.run_dir = run, run_dir
@@ -52,35 +55,36 @@ class Run:
             cmd=[ExecutableInPackage(executable="unicycle-analyze", package=PACKAGE), *run.analyze_arguments()],
             name="unicycle-analyze", output="screen", output_format="{line}")
         self.names = {id(node): name for name, node in self.nodes.items()}
-        self.recorder_log = ""
+        self.plant_log = ""
         self.end_log = ""
         self.gate_open = False
         self.ending = False
         self.running = {name for name in self.nodes if name != "bag_recorder"}
 
     def actions(self):
-        """Everything to do now: the nodes but the gated one, the handlers."""
-        gated = self.nodes[self.run.gated.name]
+        """Everything to do now: the nodes (real time: but the reference), the handlers."""
+        gated = self.nodes[self.run.gated.name] if self.run.gated else None
         handlers = [
-            OnProcessIO(target_action=self.recorder, on_stdout=self.on_recorder_output,
-                        on_stderr=self.on_recorder_output),
             OnProcessIO(target_action=self.nodes[self.run.end_node], on_stdout=self.on_end_node_output,
                         on_stderr=self.on_end_node_output),
             OnProcessExit(target_action=self.recorder, on_exit=self.on_recorder_exit),
             OnProcessExit(target_action=self.summary, on_exit=self.on_summary_exit),
         ] + [OnProcessExit(target_action=n, on_exit=self.on_node_exit) for n in self.graph]
+        if gated is not None:
+            plant = self.nodes["robot_sim"]
+            handlers.append(OnProcessIO(target_action=plant, on_stdout=self.on_plant_output,
+                                        on_stderr=self.on_plant_output))
         return [RegisterEventHandler(h) for h in handlers] + [n for n in self.nodes.values() if n is not gated]
 
-    def on_recorder_output(self, event):
-        """Start the gated node once the recorder matched every gate topic."""
+    def on_plant_output(self, event):
+        """Real time: start the reference once the plant started stepping."""
         if self.gate_open:
             return None
-        self.recorder_log += event.text.decode(errors="replace")
-        if not recorder_has_matched(self.recorder_log, self.run.gate_topics):
+        self.plant_log = self.plant_log[-200:] + event.text.decode(errors="replace")  # a line may come in pieces
+        if PLANT_STARTED not in self.plant_log:
             return None
         self.gate_open = True
-        return [LogInfo(msg=f"the recorder matched {', '.join(self.run.gate_topics)}: starting {self.run.gated.name}"),
-                self.nodes[self.run.gated.name]]
+        return [LogInfo(msg=f"the plant started: starting {self.run.gated.name}"), self.nodes[self.run.gated.name]]
 
     def on_end_node_output(self, event):
         """The experiment is over: SIGINT to every node but the recorder."""

@@ -2,11 +2,12 @@
 
 The ROS `launch` packages are not on PyPI, so the launch file cannot run
 here. What it decides without them (arguments, validation, parameters, start
-order, gate, end) is in unicycle_control.tools.launch_plan and is tested
+order, gates, end) is in unicycle_control.tools.launch_plan and is tested
 directly; the launch file itself is loaded with stand-ins for the launch
 classes (they record their arguments) and its event callbacks are driven by
-hand: the nodes of graph.py start with the run's parameters, the plant only
-once the recorder has matched the gate topics, the end of the experiment
+hand: the nodes of graph.py start at once with the run's parameters (each
+gates its own output; in real time the reference once the plant has started
+stepping), the end of the experiment
 stops the nodes, then the recorder, then the summary runs. The real launch
 was checked by hand with the Jazzy launch/ros2cli sources (README, "The ROS
 way")."""
@@ -107,17 +108,25 @@ def test_the_launched_experiment_is_unicycle_runs(case, saturation, tmp_path):
 
 
 @pytest.mark.parametrize("case", [1, 2, 3])
-def test_lockstep_plan_gates_the_plant_on_the_recorder(case, tmp_path):
+def test_lockstep_plan_starts_every_node_at_once_behind_the_nodes_own_gates(case, tmp_path):
     run = L.plan({"case": str(case), "record": "false"}, ROOT, tmp_path)
     assert [n.executable for n in run.nodes] == ["bag_recorder"] + [
         n.executable for n in G.graph_nodes(case) if n.executable != "robot_sim"] + ["robot_sim"]
     assert [n.remappings for n in run.nodes[1:]] == [
         n.remappings for n in G.graph_nodes(case) if n.executable != "robot_sim"] + [()]
-    assert run.gated.executable == "robot_sim" and run.end_node == "robot_sim"
-    assert set(run.gate_topics) >= {"/reference", "/cmd_vel"}
+    assert run.gated is None and run.end_node == "robot_sim"
     sim = run.params["robot_sim"]
     assert sim["wait_for_subscribers"] == G.odom_subscribers(case) + 1  # the controllers and the recorder
     assert sim["wait_for_truth_subscribers"] == 1
+    # /clock: every node's time source (all use sim time here), the reference's own and the recorder's
+    assert sim["wait_for_clock_subscribers"] == len(G.graph_nodes(case)) + 1 + 1 + 1
+    assert run.params["reference_trajectory"]["wait_for_subscribers"] == 2  # the controller and the recorder
+    assert run.params["kinematic_controller"]["wait_for_subscribers"] == 2  # the plant or the compensator, the recorder
+    if case == 3:
+        assert run.params["dynamic_compensator"]["wait_for_subscribers"] == 2
+        assert run.params["dynamic_compensator"]["wait_for_theta_subscribers"] == 1
+    names = set(run.params["robot_sim"]["run_nodes"].split())
+    assert names == {n.name for n in G.graph_nodes(case)} | {"bag_recorder"}
     assert all(values["use_sim_time"] for values in run.params.values())
     assert run.params["bag_recorder"]["log_time"] == "header"
     assert not run.keep_bag and run.bag == tmp_path.resolve() / "bag"
@@ -127,7 +136,6 @@ def test_realtime_plan_starts_the_reference_last_and_ends_with_it(tmp_path):
     run = L.plan({"case": "3", "realtime": "true", "duration": "20", "record": "false"}, ROOT, tmp_path)
     assert run.gated.executable == "reference_trajectory" and run.end_node == "reference_trajectory"
     assert run.end_line == G.TRAJECTORY_ENDED
-    assert {"/odom", "/ground_truth"} <= set(run.gate_topics)
     assert not any(values["use_sim_time"] for values in run.params.values())
     assert run.params["robot_sim"]["duration"] == 0.0 and run.params["reference_trajectory"]["duration"] == 20.0
 
@@ -136,7 +144,7 @@ def test_the_log_lines_the_launch_waits_for_are_the_nodes():
     nodes = ROOT / "unicycle_control" / "nodes"
     assert G.PLANT_FINISHED.split(" t = ")[0] in (nodes / "robot_sim.py").read_text()
     assert G.TRAJECTORY_ENDED.split(" t = ")[0] in (nodes / "reference_trajectory.py").read_text()
-    assert G.RECORDER_MATCHED.split(" {")[0].replace("1", "{count}") in (nodes / "bag_recorder.py").read_text()
+    assert G.PLANT_STARTED in (nodes / "robot_sim.py").read_text()
 
 
 # --- the launch file, with stand-ins for the launch classes -------------------------------------
@@ -213,9 +221,9 @@ def test_launch_file_runs_the_experiment_to_its_end(launch_module, case, tmp_pat
     handlers = [r.args[0] for r in _of(actions, "RegisterEventHandler")]
     started = _of(actions, "Node")
     expected = G.start_order(case, realtime=False, recorder=True)
-    assert [n.kwargs["executable"] for n in started] == [s.executable for s in expected[:-1]]
-    assert [n.kwargs["name"] for n in started] == [s.name for s in expected[:-1]]
-    assert [n.kwargs["remappings"] for n in started] == [list(s.remappings) for s in expected[:-1]]
+    assert [n.kwargs["executable"] for n in started] == [s.executable for s in expected]  # all at once
+    assert [n.kwargs["name"] for n in started] == [s.name for s in expected]
+    assert [n.kwargs["remappings"] for n in started] == [list(s.remappings) for s in expected]
     params_file = Path(started[0].kwargs["parameters"][0])
     assert all(n.kwargs["parameters"] == [str(params_file)] for n in started)
     params = P.load_params_file(params_file)
@@ -226,20 +234,13 @@ def test_launch_file_runs_the_experiment_to_its_end(launch_module, case, tmp_pat
         return [h for h in handlers if h.kwargs["target_action"].kwargs.get("executable", h.kwargs[
             "target_action"].kwargs.get("name")) == executable and kind in h.kwargs][0].kwargs[kind]
 
-    recorder = started[0]
-    on_recorder = handler("on_stderr", "bag_recorder")
-    topics = G.recorder_gate_topics(case)
-    for t in topics[:-1]:  # the plant waits ...
-        assert on_recorder(_Event(recorder, f"[bag_recorder]: matched 1 publisher(s) on {t} (type)\n")) is None
-    gate = on_recorder(_Event(recorder, f"matched 1 publisher(s) on {topics[-1]} (type)\n"))
-    plant = _of(gate, "Node")
-    assert [n.kwargs["executable"] for n in plant] == ["robot_sim"]  # ... for the recorder's last match
-    assert on_recorder(_Event(recorder, "anything")) is None  # and starts once
+    recorder, plant = started[0], started[-1:]
+    assert not [h for h in handlers if h.kwargs["target_action"] is recorder and "on_stderr" in h.kwargs]  # no log read
 
     on_plant = handler("on_stderr", "robot_sim")
     assert on_plant(_Event(plant[0], "[robot_sim]: step 5")) is None
     stops = on_plant(_Event(plant[0], "[robot_sim]: experiment finished at t = 200 s (2000 steps)\n"))
-    graph_nodes = started[1:] + plant
+    graph_nodes = started[1:]
     assert [s.kwargs["event"].kwargs["signal_number"] for s in stops] == [signal.SIGINT] * len(graph_nodes)
     assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stops] == graph_nodes
 
@@ -255,6 +256,21 @@ def test_launch_file_runs_the_experiment_to_its_end(launch_module, case, tmp_pat
     cmd = summary[0].kwargs["cmd"]
     assert cmd[0].kwargs == {"executable": "unicycle-analyze", "package": "unicycle_control"}
     assert cmd[1:] == [str((tmp_path / "bag").resolve()), "--json"]
+
+
+def test_realtime_launch_starts_the_reference_once_the_plant_steps(launch_module, tmp_path):
+    opaque = launch_module.generate_launch_description().args[0][-1]
+    actions = opaque.kwargs["function"]({"case": "3", "realtime": "true", "duration": "5", "record": "false"})
+    started = _of(actions, "Node")
+    assert "reference_trajectory" not in [n.kwargs["executable"] for n in started]
+    plant = [n for n in started if n.kwargs["executable"] == "robot_sim"][0]
+    on_plant = [r.args[0].kwargs["on_stderr"] for r in _of(actions, "RegisterEventHandler")
+                if r.args[0].kwargs["target_action"] is plant and "on_stderr" in r.args[0].kwargs][0]
+    assert on_plant(_Event(plant, "[robot_sim]: real time: stepping every 0.1 s\n")) is None
+    assert on_plant(_Event(plant, "[robot_sim]: all subscribers matched (/odom 3")) is None  # a line in pieces
+    reference = _of(on_plant(_Event(plant, ", /ground_truth 1): starting step 0\n")), "Node")
+    assert [n.kwargs["executable"] for n in reference] == ["reference_trajectory"]
+    assert on_plant(_Event(plant, "anything")) is None  # started once
 
 
 def test_a_node_that_fails_ends_the_launch_with_an_error(launch_module, tmp_path):

@@ -110,3 +110,21 @@ def test_compensator_answers_a_nan_desired_velocity_with_one_zero_then_nothing(p
         assert node.stop() == 0, node.text()
     log = node.text()
     assert "fault:" in log and "nan" in log.lower() and "fault cleared: 2 non-finite command(s) withheld" in log
+
+
+@pytest.mark.parametrize("plant, reference", [(3.0, 10.0), (10.0, 3.0)])
+def test_hand_started_nodes_with_different_durations_say_so_at_step_0(tmp_path, plant, reference):
+    """robot_sim and reference_trajectory started by hand with durations
+    that differ: one line from the reference as soon as the first step
+    comes, instead of a run that waits or runs on in silence."""
+    lockstep = {"lockstep": True, "use_sim_time": True}
+    sim = NodeProcess("robot_sim", tmp_path / "robot_sim.log", {**lockstep, "duration": plant, "model": "kinematic"})
+    ref = NodeProcess("reference_trajectory", tmp_path / "reference.log", {**lockstep, "duration": reference})
+    line = (f"robot_sim.duration ({plant:g} s) and reference_trajectory.duration ({reference:g} s) differ: "
+            + (f"the plant stops at {plant:g} s" if plant < reference else f"the reference holds its last point from {reference:g} s"))
+    try:
+        wait_for(lambda: line in ref.text(), WAIT, "the reference to name the two durations")
+    finally:
+        assert ref.stop() == 0, ref.text()
+        assert sim.stop() == 0, sim.text()
+    assert [x for x in ref.text().splitlines() if "differ" in x][0].endswith(line + "; give both the same value")

@@ -41,40 +41,24 @@ def odom_subscribers(case: int) -> int:
     return 2 if case == 3 else 1
 
 
-# What the recorder logs once its subscription on ``topic`` has matched a
-# publisher (nodes/bag_recorder.py): a message sent before that line cannot
-# be in the bag.
-RECORDER_MATCHED = "matched 1 publisher(s) on {topic} "
-
-# The plant logs this once the last step of a lockstep run is done; the
-# reference logs TRAJECTORY_ENDED at the end of its duration (real time).
+# The plant logs PLANT_STARTED when its start gate opens (step 0 goes out),
+# PLANT_FINISHED once the last step of a lockstep run is done; the reference
+# logs TRAJECTORY_ENDED at the end of its duration (real time).
+PLANT_STARTED = "): starting step 0"
 PLANT_FINISHED = "experiment finished at t = "
 TRAJECTORY_ENDED = "trajectory ended at t = "
 
 
-def recorder_gate_topics(case: int, *, realtime: bool = False) -> tuple[str, ...]:
-    """Topics whose publishers the recorder must have matched before the run
-    may start. Lockstep: the controllers' outputs, before ``robot_sim`` starts
-    (its own topics are gated by its ``wait_for_*`` counts). Real time: also
-    the plant's, before ``reference_trajectory`` starts (its t = 0)."""
-    topics = ("/cmd_vel",) + (("/cmd_vel_desired", "/theta_hat") if case == 3 else ())
-    return ("/odom", "/ground_truth") + topics if realtime else ("/reference",) + topics
-
-
-def recorder_has_matched(log_text: str, topics: tuple[str, ...]) -> bool:
-    """True when the recorder's log shows a matched publisher on every topic."""
-    return all(RECORDER_MATCHED.format(topic=t) in log_text for t in topics)
-
-
 def gated_node(*, realtime: bool) -> str:
-    """The node started only once the recorder has matched the gate topics:
-    the clock (robot_sim) in lockstep, the reference's t = 0 in real time."""
+    """The node started last: in real time the reference, once the plant
+    runs (its t = 0 the robot's start); in lockstep the clock (robot_sim),
+    though there each node gates its own output and the order is free."""
     return "reference_trajectory" if realtime else "robot_sim"
 
 
 def start_order(case: int, *, realtime: bool, recorder: bool) -> list[NodeSpec]:
     """Every node of the run in start order: the recorder first (last down),
-    the gated node (:func:`gated_node`) last."""
+    the node of :func:`gated_node` last."""
     nodes = graph_nodes(case)
     last = gated_node(realtime=realtime)
     nodes = [n for n in nodes if n.executable != last] + [n for n in nodes if n.executable == last]
@@ -129,15 +113,15 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
         # Lockstep: log each message at its step time (receive times on sim
         # time lag a few steps behind).
         params["bag_recorder"]["log_time"] = "receive" if realtime else "header"
-    if realtime:
-        sim["duration"] = 0.0  # runs until stopped: the launcher ends the experiment
-        return params
-    sim["wait_for_clock_subscribers"] = clock_subscribers(params, case, recorder=recorder)
     # cmd_vel (Case III: cmd_vel_desired): the plant or the compensator, and the observers.
     params["kinematic_controller"]["wait_for_subscribers"] = 1 + observers("cmd_vel_desired" if case == 3 else "cmd_vel")
     if case == 3:
         params["dynamic_compensator"]["wait_for_subscribers"] = 1 + observers("cmd_vel")
         params["dynamic_compensator"]["wait_for_theta_subscribers"] = observers("theta_hat")
+    if realtime:
+        sim["duration"] = 0.0  # runs until stopped: the launcher ends the experiment
+    else:
+        sim["wait_for_clock_subscribers"] = clock_subscribers(params, case, recorder=recorder)
     return params
 
 

@@ -213,7 +213,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         *_CMD_QOS,
         _REPORT,
         _PRIORITY,
-        _p("wait_for_subscribers", 0, "Lockstep: publish no command before cmd_vel has this many subscribers matched (the launcher sets it); an answer computed before is held and sent then.", "", min=0, max=1000),
+        _p("wait_for_subscribers", 0, "Publish no command before cmd_vel has this many subscribers matched (the launcher sets it): lockstep holds an answer computed before and sends it then; real time sends nothing before (its subscriber, the base, would not get it either).", "", min=0, max=1000),
         _RUN_NODES,
     ),
     "dynamic_compensator": (
@@ -242,8 +242,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("cmd_vel_desired_qos_reliability", "reliable", "Real time: reliability of the cmd_vel_desired subscription (reliable keeps the upstream's single stop command; best_effort also accepts best-effort publishers).", choices=_QOS),
         _REPORT,
         _PRIORITY,
-        _p("wait_for_subscribers", 0, "Lockstep: publish no command before cmd_vel has this many subscribers matched (the launcher sets it); an answer computed before is held and sent then.", "", min=0, max=1000),
-        _p("wait_for_theta_subscribers", 0, "Lockstep: publish nothing before theta_hat has this many subscribers matched too (the launcher sets it).", "", min=0, max=1000),
+        _p("wait_for_subscribers", 0, "Publish no command before cmd_vel has this many subscribers matched (the launcher sets it): lockstep holds an answer computed before and sends it then; real time sends nothing before (its subscriber, the base, would not get it either).", "", min=0, max=1000),
+        _p("wait_for_theta_subscribers", 0, "Publish nothing before theta_hat has this many subscribers matched too (the launcher sets it).", "", min=0, max=1000),
         _RUN_NODES,
     ),
     "robot_sim": (

@@ -209,8 +209,9 @@ class RealtimeCompensation:
         p = node.p
         self._node = node
         self._p = p
-        self.loop = RealtimeLoop(node, running="compensating", on_stop=node.comp.reset_derivative)
         self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", qos_from("reliable", DESIRED_QOS_DEPTH))
+        self.loop = RealtimeLoop(node, running="compensating", on_stop=node.comp.reset_derivative,
+                                 gated=[(self.pub_theta, p["wait_for_theta_subscribers"])])
         self.origin_ns: int | None = self._time_origin_ns()  # node-clock time of t = 0
         self.desired_arrival: int | None = None  # [ns, monotonic] of the latest desired command
         self.last_t: float | None = None  # [s] t of the last step

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
@@ -22,6 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..core.limits import Limits
 from ..core.timing import LoopStats
 from .conversions import InvalidMessage, OdomState, odom_from_msg
+from .gate import SubscriberGate
 from .output import RealtimeOutput
 
 RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
@@ -145,7 +146,9 @@ class RealtimeLoop:
     """
 
     def __init__(self, node, *, running: str, on_odom: Callable[[int], None] | None = None,
-                 on_stop: Callable[[], None] | None = None) -> None:
+                 on_stop: Callable[[], None] | None = None, gated: Sequence[tuple[Any, int]] = ()) -> None:
+        """``gated``: the node's other (publisher, wait_for_* count) pairs of
+        the start gate (nodes/gate.py), besides cmd_vel's ``wait_for_subscribers``."""
         p = node.p
         self._node = node
         self._p = p  # the node's live parameter values
@@ -155,6 +158,8 @@ class RealtimeLoop:
         stamped = p["enable_stamped_cmd_vel"]
         self.output = RealtimeOutput(node, make_cmd_publisher(node, stamped, p), stamped=stamped,
                                      limits=limits_from(p), period=p["period"])
+        self.gate = SubscriberGate(node, [(self.output.cmd.publisher, p["wait_for_subscribers"]), *gated],
+                                   p["run_nodes"])
         self.report = LoopReport(node, p["report_period"])
         self.odom: OdomState | None = None
         self.odom_arrival = 0
@@ -170,7 +175,8 @@ class RealtimeLoop:
     def describe(self) -> str:
         p = self._p
         return (f"odom {p['odom_qos_reliability']}, cmd_vel {p['cmd_vel_qos_reliability']}; limits u {p['u_max']:g} m/s, "
-                f"w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2")
+                f"w {p['w_max']:g} rad/s, du {p['du_max']:g} m/s^2, dw {p['dw_max']:g} rad/s^2"
+                + ("" if self.gate.is_open else f"; no command before {self.gate.describe()} (matched)"))
 
     def frame(self) -> str:
         """header.frame_id of the commands: base_frame_id, else the odometry's child frame."""
@@ -203,7 +209,11 @@ class RealtimeLoop:
     def send(self, u: float, w: float, arrival: int, inputs: Callable[[], str]) -> bool:
         """Publish the law's command (u, w) for the input that arrived at
         ``arrival`` [ns, monotonic]; ``inputs()`` describes that input (for a
-        fault). False when it was a fault (nothing but a zero published)."""
+        fault). False when it was a fault (nothing but a zero published), or
+        before the start gate opened (nothing published: the run's
+        subscribers, the base among them, are not all listening yet)."""
+        if not self.gate.check():
+            return False
         was_active = self.output.active
         out = self.output.send(u, w, self.frame(), arrival, (self.odom.u, self.odom.w), inputs)
         if out is None:

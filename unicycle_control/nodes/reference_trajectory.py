@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+from rcl_interfaces.srv import GetParameters
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -115,7 +116,9 @@ class ReferenceTrajectory(ParameterizedNode):
         if self.p["trajectory"] == "path":
             self.create_subscription(Path, "path", self._on_path, RELIABLE_DEEP)
         self._gate = SubscriberGate(self, [(self.pub, self.p["wait_for_subscribers"])], self.p["run_nodes"])
+        self._plant_params = None  # lockstep: robot_sim's get_parameters, asked once at step 0
         if self.p["lockstep"]:
+            self._plant_params = self.create_client(GetParameters, "robot_sim/get_parameters")
             self.create_subscription(Clock, "/clock", self._on_clock, RELIABLE_DEEP)
             announce_lockstep(self, "/clock from robot_sim (one reference per simulated step)"
                               + ("" if self._gate.is_open else f"; no reference before {self._gate.describe()} (matched)"))
@@ -212,6 +215,10 @@ class ReferenceTrajectory(ParameterizedNode):
 
     def _on_clock(self, msg: Clock) -> None:
         stamp = stamp_ns(msg.clock)
+        if self._plant_params is not None:
+            self._plant_params.call_async(GetParameters.Request(names=["duration"])).add_done_callback(
+                self._check_plant_duration)
+            self._plant_params = None
         resent = stamp <= self._last_ns
         self._last_ns = max(self._last_ns, stamp)
         if self._traj is None and self._path is None:
@@ -224,6 +231,20 @@ class ReferenceTrajectory(ParameterizedNode):
             self.get_logger().info(f"subscribers matched ({self._gate.counts()}): answering /clock")
         if self._last_ns >= 0:
             self._answer_clock(self._last_ns, resent=False)
+
+    def _check_plant_duration(self, future) -> None:
+        """Lockstep: robot_sim's duration must be this reference's (else the
+        run ends at the shorter and the other side waits for steps that never
+        come, or the plant runs on past the reference's end): one line at step 0."""
+        try:
+            plant = future.result().values[0].double_value
+        except Exception:  # no answer (robot_sim under another name, shutting down): nothing to say
+            return
+        mine = self.p["duration"]
+        if plant != mine:
+            what = f"the plant stops at {plant:g} s" if plant < mine else f"the reference holds its last point from {mine:g} s"
+            self.get_logger().error(f"robot_sim.duration ({plant:g} s) and reference_trajectory.duration ({mine:g} s) "
+                                    f"differ: {what}; give both the same value")
 
     def _answer_clock(self, stamp: int, resent: bool) -> None:
         if not self._gate.is_open:

@@ -164,8 +164,10 @@ class RobotSim(ParameterizedNode):
     def _realtime_step(self) -> None:
         if self._finished:
             return
-        if self._k == 0 and not self._gate.check():
-            return  # not everyone is listening yet: the experiment has not started
+        if self._k == 0:
+            if not self._gate.check():
+                return  # not everyone is listening yet: the experiment has not started
+            self.get_logger().info(f"all subscribers matched ({self._gate.counts()}): starting step 0")
         fresh = self._cmd_wall is not None and time.monotonic() - self._cmd_wall <= COMMAND_TIMEOUT
         u_ref, w_ref = self._cmd if fresh else (0.0, 0.0)
         stamp = self.get_clock().now().nanoseconds

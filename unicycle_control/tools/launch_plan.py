@@ -6,7 +6,7 @@ that can be decided without ``launch`` is decided here, so that it is
 tested directly (the launch packages are not on PyPI) and is the same as
 ``unicycle-run``: the options, their validation, the parameters of the run
 (:func:`unicycle_control.graph.run_parameters`), the start order, the
-recorder gate and the end of the experiment.
+start of the reference in real time and the end of the experiment.
 
 A bad value raises :class:`LaunchArgumentError` with one line that names the
 argument and the values it takes; launch prints it as ``Caught exception in
@@ -161,17 +161,15 @@ class Plan:
     case: int
     realtime: bool
     params: dict[str, dict[str, Any]]  # every node's parameters: the run's params.yaml
-    nodes: list[G.NodeSpec]  # start order; the last one waits for the gate
-    gate_topics: tuple[str, ...]  # the recorder must log a match on each before the last node starts
+    nodes: list[G.NodeSpec]  # start order
+    #: Real time: the reference, started once the plant logs G.PLANT_STARTED (its t = 0 the robot's start);
+    #: lockstep: None, every node starts at once (each gates its own output, graph.run_parameters).
+    gated: G.NodeSpec | None
     end_node: str  # whose log line ``end_line`` means the experiment is over
     end_line: str
     bag: Path  # where the recorder writes (a temporary directory when not kept)
     keep_bag: bool
     json: bool
-
-    @property
-    def gated(self) -> G.NodeSpec:
-        return self.nodes[-1]
 
     def analyze_arguments(self) -> list[str]:
         """Arguments of ``unicycle-analyze`` for the summary at the end."""
@@ -225,9 +223,8 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
         bag = Path(run_dir).resolve() / "bag"
     G.run_parameters(params, case, realtime=realtime, recorder=True, monitor=())
     params["bag_recorder"]["bag"] = str(bag)
-    return Plan(case=case, realtime=realtime, params=params,
-                nodes=G.start_order(case, realtime=realtime, recorder=True),
-                gate_topics=G.recorder_gate_topics(case, realtime=realtime),
+    nodes = G.start_order(case, realtime=realtime, recorder=True)
+    return Plan(case=case, realtime=realtime, params=params, nodes=nodes, gated=nodes[-1] if realtime else None,
                 end_node="reference_trajectory" if realtime else "robot_sim",
                 end_line=G.TRAJECTORY_ENDED if realtime else G.PLANT_FINISHED,
                 bag=bag, keep_bag=keep, json=bool(args["json"]))

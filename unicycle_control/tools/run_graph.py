@@ -406,10 +406,13 @@ class Monitor:
         refs = self.topics["reference"]
         return _header_stamp(refs[0][1]) if refs else None
 
-    def foreign_publisher(self, started: set[str]) -> str | None:
+    def foreign_publisher(self, started: set[str], final: bool = False) -> str | None:
         """The first publisher on the run's topics that is not the run's own
         node ('/ns/name on /topic'), or None. Before a node is started, any
-        publisher of its topics is foreign; after, any but one of its own."""
+        publisher of its topics is foreign; after, any but one of its own.
+        A publisher whose node is not named yet is judged once it is, or,
+        ``final`` (at the end of the run, when every node of the run has long
+        been named), foreign."""
         for topic, owner in expected_publishers(self.case).items():
             try:
                 infos = self.node.get_publishers_info_by_topic(topic)
@@ -418,6 +421,8 @@ class Monitor:
             own_seen = False  # (a node not started yet has none)
             for info in infos:
                 if info.node_name == _UNKNOWN_NODE:
+                    if final:
+                        return f"a publisher of a node not named yet on {topic}"
                     continue  # discovered before its node's name: judged once the name is known
                 if owner in started and not own_seen and info.node_name == owner and info.node_namespace == "/":
                     own_seen = True
@@ -535,16 +540,17 @@ def wait_until(run: Run, monitor: Monitor, condition, timeout: float, what: str)
         monitor.spin(0.01)
 
 
-def check_running(run: Run, monitor: Monitor, *, force: bool = False) -> None:
+def check_running(run: Run, monitor: Monitor, *, force: bool = False, final: bool = False) -> None:
     """A stop signal, a node that exited or (lockstep; every
-    FOREIGN_CHECK_PERIOD, or now with ``force``) a foreign publisher: raise."""
+    FOREIGN_CHECK_PERIOD, or now with ``force``) a foreign publisher: raise
+    (``final``: see :meth:`Monitor.foreign_publisher`)."""
     run.signals.check()
     for c in run.children:
         if c.proc.poll() is not None:
             raise RunError(f"{c.spec.name} exited with status {c.proc.returncode}: {_tail(c.log)}")
     if not run.realtime and (force or time.monotonic() - run.t_foreign_check > FOREIGN_CHECK_PERIOD):
         run.t_foreign_check = time.monotonic()
-        foreign = monitor.foreign_publisher({c.spec.executable for c in run.children})
+        foreign = monitor.foreign_publisher({c.spec.executable for c in run.children}, final)
         if foreign:
             raise RunError(f"a publisher not of this run is on its topics: {foreign} "
                            f"(another graph on ROS_DOMAIN_ID {run.env['ROS_DOMAIN_ID']}?); a lockstep run would mix with it")
@@ -660,7 +666,7 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     # a short run is over before.
     wait_until(run, monitor, lambda: time.monotonic() - monitor.t_created > FOREIGN_SETTLE, 60.0,
                "the graph's discovery")
-    check_running(run, monitor, force=True)
+    check_running(run, monitor, force=True, final=True)
 
 
 def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:

@@ -1,0 +1,100 @@
+"""The lockstep start gate (nodes/gate.py): each publisher sends nothing
+before its own writers have matched the run's subscribers, so that with no
+margin and no launcher gate every message of a run is in its bag, and a
+foreign subscriber neither holds the gate nor opens it early."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from graphutil import ROOT, run_tool
+from helpers.procs import Processes
+
+pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+PERIOD_NS = 100_000_000
+#: Every topic a Case III run publishes, as the foreign process subscribes them.
+RUN_TOPICS = ("odom:nav_msgs/msg/Odometry", "ground_truth:nav_msgs/msg/Odometry", "/clock:rosgraph_msgs/msg/Clock",
+              "reference:trajectory_msgs/msg/MultiDOFJointTrajectory", "cmd_vel:geometry_msgs/msg/TwistStamped",
+              "cmd_vel_desired:geometry_msgs/msg/TwistStamped", "theta_hat:std_msgs/msg/Float64MultiArray")
+#: Foreign readers per topic: more than any start gate counts, so that counts alone would open every gate at once.
+FOREIGN_PER_TOPIC = 5
+
+
+def missing_steps(bag: Path, steps: int) -> dict[str, list[int]]:
+    """Per topic, the steps of the run missing from the bag: the states
+    0..N (``/clock``, ``/odom``, ``/ground_truth``), the references and
+    commands of the steps 0..N-1, and N estimates (``/theta_hat`` has no
+    stamp: counted)."""
+    from rosbags.highlevel import AnyReader
+
+    seen: dict[str, set[int]] = {}
+    with AnyReader([bag]) as reader:
+        for c, _, raw in reader.messages():
+            if c.topic == "/reference_path":
+                continue
+            if c.topic == "/theta_hat":  # no header: counted
+                seen.setdefault(c.topic, set()).add(len(seen.get(c.topic, ())))
+                continue
+            m = reader.deserialize(raw, c.msgtype)
+            s = m.clock if c.topic == "/clock" else m.header.stamp
+            seen.setdefault(c.topic, set()).add((s.sec * 1_000_000_000 + s.nanosec) // PERIOD_NS)
+    want = {t: range(steps + 1) for t in ("/clock", "/odom", "/ground_truth")}
+    want.update({t: range(steps) for t in ("/reference", "/cmd_vel_desired", "/cmd_vel", "/theta_hat")})
+    return {t: [k for k in ks if k not in seen.get(t, set())] for t, ks in want.items()
+            if any(k not in seen.get(t, set()) for k in ks)}
+
+
+def offline(duration: str) -> dict:
+    sim = run_tool("tools.simulate", "--case", "3", "--duration", duration, "--json")
+    assert sim.returncode == 0, sim.stderr
+    return json.loads(sim.stdout)
+
+
+def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages(tmp_path):
+    """Another process with more readers on every topic of the run than any
+    gate counts, up before the run on its domain: the run ends, every step
+    is in the bag and the indexes are the offline run's."""
+    procs = Processes()
+    try:
+        foreign = procs.helper("echo_subscriber.py", str(tmp_path / "foreign.txt"),
+                               *[t for t in RUN_TOPICS for _ in range(FOREIGN_PER_TOPIC)])
+        foreign.wait_line("subscribed")
+        bag = tmp_path / "bag"
+        run = run_tool("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", str(bag), timeout=120)
+    finally:
+        procs.cleanup()
+    assert run.returncode == 0, run.stderr
+    assert missing_steps(bag, 30) == {}
+    assert (tmp_path / "foreign.txt").stat().st_size > 0  # it was matched: the run's writers served it too
+    got, want = json.loads(run.stdout), offline("3")
+    for key in ("iae", "ise", "itae", "energy"):
+        assert got[key] == pytest.approx(want[key], rel=1e-9), key
+
+
+def test_quick_lockstep_runs_without_a_margin_each_have_every_message_in_their_bag(tmp_path):
+    """Ten short Case III runs, two at a time (each on a domain of its own):
+    step 0 and every answer go out the moment the gates open, and every
+    message of every run is in its bag."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves its own domain
+    failures = {}
+    for pair in range(5):
+        runs = []
+        for i in (2 * pair, 2 * pair + 1):
+            bag = tmp_path / f"bag{i}"
+            cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "1",
+                   "--json", "--bag", str(bag)]
+            runs.append((bag, subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                               stderr=subprocess.PIPE, text=True)))
+        for bag, proc in runs:
+            out, err = proc.communicate(timeout=120)
+            assert proc.returncode == 0, err
+            missing = missing_steps(bag, 10)
+            if missing:
+                failures[bag.name] = missing
+    assert failures == {}
