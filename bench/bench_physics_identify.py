@@ -25,7 +25,7 @@ For each preset (light, heavy, slow_servo):
    and reads the error from its bag.
 4. The measurement delay: what ``unicycle-identify`` estimates from the bag
    (cmd_vel and odom alone) against the lag behind the physics' true speed
-   and the rolling mean's (N - 1) / (2 f); then theta fitted with the delay
+   and the rolling mean's N / (2 f); then theta fitted with the delay
    taken out (``--delay estimate`` and ``--delay`` the rolling mean's) and
    the compensator predicting over it (``measurement_delay``), fixed and
    adapting, and the unchanged theta with the predictor: ratios to the
@@ -174,9 +174,10 @@ def recommended(exp, rec: dict):
 
 
 def rolling_mean_delay(preset: str) -> float:
-    """The mean delay of the preset's odometry twist, a rolling mean of N updates at f Hz: (N - 1) / (2 f) [s]."""
+    """The mean delay of the preset's odometry twist [s]: a rolling mean of N velocities at f Hz, each the
+    difference over one update (half an update late), so (N - 1) / (2 f) + 1 / (2 f) = N / (2 f)."""
     p = PRESETS[preset]
-    return (p.odom_window - 1) / (2.0 * p.odom_rate)
+    return p.odom_window / (2.0 * p.odom_rate)
 
 
 def predictor_runs(preset: str, bag: Path, plain: dict, seed: int) -> None:
@@ -259,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         s = bag_series(bag)
         delay = odometry_delay(s)
         result, error = identify(bag)
-        print(f"odometry delay against the true speed: {1000 * delay:.0f} ms; its rolling mean's (N - 1) / (2 f): "
+        print(f"odometry delay against the true speed: {1000 * delay:.0f} ms; its rolling mean's N / (2 f): "
               f"{1000 * rolling_mean_delay(preset):.0f} ms")
         if result is None:
             print(f"unicycle-identify refuses: {error.split(': ', 1)[-1]}; no identified theta to start from")

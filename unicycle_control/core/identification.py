@@ -587,7 +587,7 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         window: Savitzky-Golay window [s].
         holdout: share of each record (its end) kept out of the fit for the VAF; 0 = none.
         delay: the velocities' measurement delay [s] to take out, known (e.g. a
-            rolling mean's (N - 1) / (2 f)), or "estimate" (the estimate's):
+            rolling mean of N velocities at f Hz: N / (2 f)), or "estimate" (the estimate's):
             theta is fitted (and the VAF scored) with the commands delayed by it
             (:func:`delayed`); 0: the velocities are taken as the base's.
         max_delay: > 0: estimate the delay in [0, max_delay] s (:func:`estimate_delay`)

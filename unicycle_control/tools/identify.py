@@ -61,7 +61,7 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--delay", default="0", metavar="S|estimate",
                         help="the odometry's measurement delay [s] to take out of the fit and write as the "
                              "compensator's measurement_delay: known (a rolling mean of N samples at f Hz: "
-                             "(N - 1) / (2 f)) or 'estimate' (default 0: none)")
+                             "N / (2 f): each velocity is a difference over one update) or 'estimate' (default 0: none)")
     parser.add_argument("--holdout", type=float, default=0.25, metavar="F",
                         help="share of each bag (its end) held out of the fit to score the model (default 0.25; 0 = none)")
     for name in LIMIT_NAMES:
