@@ -264,6 +264,20 @@ def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -
     return ForkedNode(pid)
 
 
+def load_type_supports() -> None:
+    """Load the C type support of every ROS message and service imported so
+    far (rclpy loads it at the first endpoint of a type: the first Odometry
+    cost ~50 ms of CPU, the libraries of its packages), so that the nodes
+    forked after inherit it."""
+    for name, module in list(sys.modules.items()):
+        package, _, rest = name.partition(".")
+        kind, _, leaf = rest.partition(".")
+        if kind in ("msg", "srv") and leaf.startswith("_") and "." not in leaf:
+            for value in list(vars(module).values()):
+                if isinstance(value, type) and value.__module__ == name and hasattr(value, "__import_type_support__"):
+                    value.__import_type_support__()
+
+
 def _forked_node_main(module, argv: list[str], env: dict[str, str], fd: int, parent: int) -> None:
     """The forked child of :func:`fork_node`: set up as an exec'd node would be, run, exit."""
     status = 1
@@ -558,7 +572,13 @@ def check_running(run: Run, monitor: Monitor, *, force: bool = False, final: boo
 
 def start_lockstep_nodes(run: Run) -> None:
     """Lockstep: start every node at once, each forked from this process
-    (:func:`fork_node`) before its Monitor (and so any thread) exists."""
+    (:func:`fork_node`) before its Monitor (and so any thread) exists, with
+    the node modules and their message types' C support loaded here first."""
+    import importlib
+
+    for spec in run.specs:
+        importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
+    load_type_supports()
     for spec in run.specs:
         start_node(run, spec, fork=True)
     _print_started(run)
@@ -603,12 +623,16 @@ def wait_for_recorder(run: Run, monitor: Monitor) -> None:
     write_file(run.bag / "params.yaml", run.params_file.read_text())
 
 
-def _lockstep_complete(run: Run, monitor: Monitor) -> bool:
-    """Every message of the run's N steps seen: the states 0..N, the
-    references 0..N-1 and, Case III, the estimates 0..N."""
+def _lockstep_expected(run: Run) -> dict[str, int]:
+    """The messages of the run's N steps: the states 0..N, the references
+    0..N-1 and, Case III, the estimates 0..N."""
     n = run.steps
-    return (monitor.count("ground_truth") >= n + 1 and monitor.count("reference") >= n
-            and (run.case != 3 or monitor.count("theta_hat") >= n + 1))
+    return {"ground_truth": n + 1, "reference": n, **({"theta_hat": n + 1} if run.case == 3 else {})}
+
+
+def _lockstep_complete(run: Run, monitor: Monitor) -> bool:
+    """Every message of the run's N steps seen (:func:`_lockstep_expected`)."""
+    return all(monitor.count(name) >= n for name, n in _lockstep_expected(run).items())
 
 
 def wait_for_end(run: Run, monitor: Monitor) -> None:
@@ -639,7 +663,8 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
                 newest_seen, last_change = newest, now
             elif now - last_change > (START_TIMEOUT if newest_seen < 0 else STALL_TIMEOUT):
                 step = int(round(newest_seen / 1e9 / run.period)) if newest_seen >= 0 else 0
-                raise RunError(f"lockstep stalled at step {step} (see the logs in {run.run_dir})")
+                seen = ", ".join(f"{name} {monitor.count(name)}/{n}" for name, n in _lockstep_expected(run).items())
+                raise RunError(f"lockstep stalled at step {step}; messages seen: {seen} (see the logs in {run.run_dir})")
         if run.progress:
             t_sim = max(0, monitor.count("ground_truth") - 1) * run.period
             wall = now - run.t_start
