@@ -21,12 +21,15 @@ reads the graph (``get_subscriptions_info_by_topic``): it needs ``need``
 readers of the run's nodes there, and a writer-side count of ``need`` plus
 every other reader the graph shows that could match this writer (same type,
 compatible QoS). Fast DDS reports a discovered reader to the participant
-(rmw's graph cache) before it pairs it with a local writer, so every matched
-reader is in the graph: the count then covers every reader shown, the run's
-among them. (A reader of a node whose name is not discovered yet counts as
-foreign until it is: the gate waits a moment more, never opens early.)
-What remains: a foreign reader that the graph shows but that never matches
-this writer (e.g. unreachable) holds the gate.
+before it pairs it with a local writer (2.14.x: ``PDP::addReaderProxyData``
+calls the listener's ``onReaderDiscovery``, then ``EDPSimpleSUBListener``
+pairs; rmw_fastrtps's ``on_subscriber_discovery`` adds it to the graph cache
+in that call), so every matched reader is in the graph: the count then
+covers every reader shown, the run's among them. (A reader of a node whose
+name is not discovered yet counts as foreign until it is: the gate waits a
+moment more, never opens early.) What remains: a foreign reader that the
+graph shows but that never matches this writer (e.g. unreachable) holds the
+gate, and one of a node named like one of the run's counts as the run's.
 """
 from __future__ import annotations
 

@@ -14,9 +14,11 @@ one period only when the command stamped with the current step time has
 arrived; if none comes within ``resend_period`` of wall time the step is
 republished unchanged. Step 0 waits for the ``wait_for_*subscribers`` of
 ``odom``, ``ground_truth`` and ``/clock``, matched on the writers' side
-(nodes/gate.py), so every subscriber of the run gets every step. Real time (``lockstep: false``): a wall-clock timer at
-``period`` integrates with the latest command (zero when none, or when the
-last one is older than 0.5 s).
+(nodes/gate.py), so every subscriber of the run gets every step. Real
+time (``lockstep: false``): a wall-clock timer at ``period`` integrates with
+the latest command (zero when none, or when the last one is older than
+0.5 s), from the first tick at which ``odom``'s and ``ground_truth``'s
+subscribers are matched.
 """
 from __future__ import annotations
 
