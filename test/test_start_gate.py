@@ -56,6 +56,51 @@ def offline(duration: str) -> dict:
     return json.loads(sim.stdout)
 
 
+def test_foreign_readers_neither_open_nor_hold_a_gate(tmp_path):
+    """SubscriberGate with the run's node names: three foreign readers (two
+    that match the writer, one that cannot: transient local against a
+    volatile writer) leave it closed while the run's reader is missing,
+    though the writer-side count is above what the gate needs; the run's
+    reader opens it."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from helpers.procs import wait_for
+    from unicycle_control.nodes.common import LATCHED, RELIABLE_DEEP
+    from unicycle_control.nodes.gate import SubscriberGate
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        plant, ours, foreign = (rclpy.create_node(n, context=context) for n in ("plant", "controller", "someone"))
+        pub = plant.create_publisher(Odometry, "odom", RELIABLE_DEEP)
+        foreign.create_subscription(Odometry, "odom", lambda m: None, RELIABLE_DEEP)
+        foreign.create_subscription(Odometry, "odom", lambda m: None, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+        foreign.create_subscription(Odometry, "odom", lambda m: None, LATCHED)  # never matched
+        gate = SubscriberGate(plant, [(pub, 1)], "plant controller")
+        wait_for(lambda: pub.get_subscription_count() == 2, 10.0, "the foreign readers to match")
+        assert not gate.check()  # 2 >= 1 matched, but none of the run's
+        ours.create_subscription(Odometry, "odom", lambda m: None, RELIABLE_DEEP)
+        wait_for(gate.check, 10.0, "the gate to open once the run's reader matched")
+        assert pub.get_subscription_count() == 3
+        assert SubscriberGate(plant, [(pub, 0)], "plant controller").is_open  # nothing to wait for
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_gated_lockstep_node_says_what_it_waits_for(tmp_path):
+    from helpers.live import NodeProcess, wait_for
+
+    node = NodeProcess("dynamic_compensator", tmp_path / "dynamic_compensator.log",
+                       {"lockstep": True, "wait_for_subscribers": 3, "wait_for_theta_subscribers": 2})
+    try:
+        wait_for(lambda: "lockstep: waiting for" in node.text(), 30.0, "the start-up line")
+    finally:
+        assert node.stop() == 0, node.text()
+    assert "nothing published before 3 subscriber(s) of /cmd_vel, 2 subscriber(s) of /theta_hat (matched)" in node.text()
+
+
 def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages(tmp_path):
     """Another process with more readers on every topic of the run than any
     gate counts, up before the run on its domain: the run ends, every step
