@@ -1,0 +1,417 @@
+"""``docs/tuning.md``: Case III tuned within the plant's limits, what clips and the trade-off.
+
+    python -m unicycle_control.tools.tuning [--out docs] [--workers N] [--scheduler ADDR] [--render-only]
+
+Issue 12 asks for Case III gains (paper's setup, noise, 20 held-out seeds)
+with an IAE at least 30 % below the published gains' and no more clipped
+steps (steps in which a plant limit binds, summed over |u|, |w|, |u'|, |w'|)
+than the published gains have. This page answers it from the numbers:
+
+* what clips with the published gains, and when: the limits' shares in the
+  initial transient (0-5 s), before the adaptation (5-100 s) and after it
+  (100-200 s), with and without noise (each phase is the difference of
+  runs of 5, 100 and 200 s: a shorter run is the prefix of a longer one);
+  the reference's own accelerations (perfect tracking of hd); the estimate
+  theta_hat1 at the end, and the drift the noise gives it;
+* a floor of the initial transient that no controller can beat
+  (:func:`transient_floor`);
+* the Pareto front: ``unicycle-tune``'s best held-out IAE at clipping bounds
+  of 0.5x to 3x the published gains' share, for the 8 gains alone, with one
+  factor on gamma and with each gamma_i (``--tune-gamma scale|each``).
+
+The tuning takes minutes (too long for CI): the numbers are kept in
+``OUT/figures/tuning/tuning_data.json`` and a test re-renders the page from
+them, checks the settings' checksum and re-evaluates the front's gains at
+the published share on the held-out seeds.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import params as P
+from ..core.simulation import Experiment
+from .batch import make_tasks, run_task
+from .cluster import concat, open_client
+from .options import apply_case
+from .plan import Params, Run
+from .tune import LIMITS_KEY, apply_gains, training_thetas, tune
+
+PHASES = ((0.0, 5.0), (5.0, 100.0), (100.0, 200.0))  # [s] transient, before and after the adaptation
+MODES = {"none": "the 8 gains", "scale": "8 gains + one factor on gamma", "each": "8 gains + each gamma_i"}
+TARGET = 0.30  # issue 12: IAE at least 30 % below the published gains'
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything the page's numbers depend on (its checksum is in the page)."""
+
+    trials: int = 800
+    seeds: tuple[int, ...] = tuple(range(10))  # training noise seeds
+    holdout: tuple[int, ...] = tuple(range(10000, 10020))
+    factors: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0)  # clipping bound / the published gains' share
+    modes: tuple[str, ...] = tuple(MODES)
+    spread: float = 0.0  # the paper's robot (the issue's figure); robustness is reported beside it
+    sampler_seed: int = 0
+
+    def checksum(self) -> str:
+        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def case3_params(duration: float = 200.0, noise: bool = True) -> Params:
+    """The paper's Case III (facts sheet), with measurement noise."""
+    return apply_case(P.all_defaults(), 3, noise=noise, duration=duration)
+
+
+def evaluate_local(candidates: Sequence[Params], seeds: Sequence[int]) -> list[dict[str, np.ndarray]]:
+    """Per-run results (the batch's keys) of every candidate on every seed, in
+    this process (the batch that unicycle-tune's workers run)."""
+    runs = [Run(params, int(seed), (), c) for c, params in enumerate(candidates) for seed in seeds]
+    results = run_local(runs)
+    n = len(seeds)
+    return [{k: v[c * n:(c + 1) * n] for k, v in results.items()} for c in range(len(candidates))]
+
+
+def run_local(runs: Sequence[Run]) -> dict[str, np.ndarray]:
+    """Per-run results of ``runs`` (Case III), as batches in this process."""
+    return concat([run_task(task) for task in make_tasks(3, runs, 1000)])
+
+
+ROBUST_SPREAD = 0.3  # theta x U(0.7, 1.3) per element, drawn from each held-out seed (unicycle-tune's)
+
+
+def robust_iae(gains: dict[str, float], seeds: Sequence[int]) -> float:
+    """Mean IAE of ``gains`` on ``seeds``, each with theta x U(1 - ROBUST_SPREAD, 1 + ROBUST_SPREAD)."""
+    params = apply_gains(case3_params(), gains)
+    runs = []
+    for i, (seed, theta) in enumerate(zip(seeds, training_thetas(params["robot_sim"]["theta"], seeds, ROBUST_SPREAD))):
+        p = {node: dict(v) for node, v in params.items()}
+        p["robot_sim"]["theta"] = [float(v) for v in theta]
+        runs.append(Run(p, int(seed), (), i))
+    return float(np.mean(run_local(runs)["iae"]))
+
+
+def clipped(per_run: dict[str, np.ndarray]) -> np.ndarray:
+    """Clipped steps per run: the limits' shares of bound steps, summed (unicycle-tune's ``total``)."""
+    return sum(v for k, v in per_run.items() if k.startswith(LIMITS_KEY))
+
+
+def phase_table(seeds: Sequence[int], gains: dict[str, float] | None = None) -> dict[str, Any]:
+    """IAE [m s] and each limit's share of the 200 s run's steps per phase of
+    :data:`PHASES`, with and without noise (means over ``seeds``), of the
+    published gains or ``gains``; and theta_hat1 / theta1 at 200 s."""
+    out: dict[str, Any] = {}
+    ends = sorted({end for _, end in PHASES})
+    for noise in (False, True):
+        runs = evaluate_local([apply_gains(case3_params(end, noise), gains or {}) for end in ends], seeds)
+        total_steps = round(ends[-1] / case3_params()["robot_sim"]["period"])
+        steps = {end: round(end / case3_params()["robot_sim"]["period"]) for end in ends}
+        prefix = {end: {"iae": float(np.mean(r["iae"])),
+                        **{k[len(LIMITS_KEY):]: float(np.mean(r[k])) * steps[end] for k in r if k.startswith(LIMITS_KEY)}}
+                  for end, r in zip(ends, runs)}
+        rows = []
+        for start, end in PHASES:
+            before = prefix.get(start, {k: 0.0 for k in prefix[end]})
+            rows.append({k: (prefix[end][k] - before[k]) / (1.0 if k == "iae" else total_steps) for k in prefix[end]})
+        theta1 = case3_params()["robot_sim"]["theta"][0]
+        out["noise" if noise else "no_noise"] = {
+            "phases": rows, "theta_hat1_ratio": float(np.mean(runs[-1]["theta_hat_final"][:, 0]) / theta1)}
+    return out
+
+
+def noise_drift() -> dict[str, float]:
+    """The drift the velocity noise gives theta_hat1 (eq. 13): s1 holds lu S(ku/lu (ud - u~)), of
+    slope ku at 0, and (vd - v~)_1 = ud - u~, both with the noise -n_u of u~, so
+    E[theta_hat1'] gains gamma1 ku sigma_u^2; over the adaptation (t_f - t_a): the drift / theta1."""
+    p = case3_params()
+    comp, sim = p["dynamic_compensator"], p["robot_sim"]
+    rate = comp["gamma"][0] * comp["ku"] * sim["noise_std_uw"] ** 2
+    return {"rate": rate, "ratio": rate * (sim["duration"] - comp["adapt_start"]) / sim["theta"][0]}
+
+
+def reference_demand() -> dict[str, float]:
+    """The reference's own demands: point h on hd exactly (psi from psi' = w, the
+    internal dynamics of h), u = vx c + vy s, w = (-vx s + vy c) / a, so
+    u' = ax c + ay s + a w^2 and w' = (-ax s + ay c - u w) / a; peak |u'|, |w'|
+    after 5 s, the share of time |u'| > 0.25 m/s^2, against du_max, dw_max."""
+    from scipy.integrate import solve_ivp
+
+    exp = Experiment.from_params(3, case3_params())
+    a, traj, lim = exp.robot.a, exp.trajectory, exp.robot.limits
+
+    def w_of(t, psi):
+        s = traj.sample(t)
+        return (-s.vxd * math.sin(psi) + s.vyd * math.cos(psi)) / a
+
+    t = np.arange(0.0, exp.duration, 0.01)
+    psi = solve_ivp(lambda t_, y: [w_of(t_, y[0])], (0.0, exp.duration), [exp.initial.psi], t_eval=t,
+                    rtol=1e-10, atol=1e-12).y[0]
+    ref = np.array([traj.sample(float(x)) for x in t])
+    c, s = np.cos(psi), np.sin(psi)
+    u = ref[:, 2] * c + ref[:, 3] * s
+    w = (-ref[:, 2] * s + ref[:, 3] * c) / a
+    du = ref[:, 4] * c + ref[:, 5] * s + a * w * w
+    dw = (-ref[:, 4] * s + ref[:, 5] * c - u * w) / a
+    late = t >= 5.0
+    return {"du_peak": float(np.abs(du[late]).max()), "dw_peak": float(np.abs(dw[late]).max()),
+            "du_above_025": float(np.mean(np.abs(du[late]) > 0.25)), "du_max": lim.du_max, "dw_max": lim.dw_max,
+            "u_peak": float(np.abs(u).max()), "w_peak": float(np.abs(w[late]).max())}
+
+
+def transient_floor() -> float:
+    """A lower bound [m s] on the IAE of any controller over the start: h moves at
+    |h'| = |(u, a w)| (h' is (u, a w) rotated by psi), and from rest |u| <= du_max t,
+    |w| <= dw_max t (and the velocity limits), so |h(t) - h(0)| <= R(t) = int_0^t
+    min(t' sqrt(du_max^2 + a^2 dw_max^2), sqrt(u_max^2 + a^2 w_max^2)) dt' and
+    d(t) >= |hd(t) - h(0)| - R(t); the floor is the integral of that where positive."""
+    exp = Experiment.from_params(3, case3_params())
+    lim, a = exp.robot.limits, exp.robot.a
+    dt = 1e-4
+    t = np.arange(0.0, 20.0, dt)
+    speed = np.minimum(t * math.hypot(lim.du_max, a * lim.dw_max), math.hypot(lim.u_max, a * lim.w_max))
+    reach = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+    ref = np.array([exp.trajectory.sample(float(x))[:2] for x in t])
+    gap = np.hypot(ref[:, 0] - exp.initial.x, ref[:, 1] - exp.initial.y) - reach
+    return float(np.sum(np.maximum(gap, 0.0)) * dt)
+
+
+@dataclass
+class Point:
+    """One front point: unicycle-tune at a clipping bound, on the held-out seeds."""
+
+    mode: str
+    factor: float
+    found: bool
+    gains: dict[str, float]
+    iae: list[float]  # held-out, per seed
+    clipped: list[float]
+    iae_robust: float  # the same seeds, theta x U(0.7, 1.3)
+    wall_s: float
+
+
+def run_point(client, settings: Settings, mode: str, factor: float, log) -> Point:
+    result = tune(3, case3_params(), trials=settings.trials, seeds=settings.seeds, holdout=settings.holdout,
+                  objective={"iae": 1.0}, spread=settings.spread, sampler_seed=settings.sampler_seed,
+                  tune_gamma=None if mode == "none" else mode, clip_factor=factor, client=client)
+    log(f"{mode} x{factor:g}: held-out IAE {np.mean(result.holdout_tuned['iae']):.3f}, {result.wall_s:.0f} s")
+    return Point(mode, factor, result.found, result.best, result.holdout_tuned["iae"].tolist(),
+                 clipped(result.holdout_tuned).tolist(), robust_iae(result.best, settings.holdout), result.wall_s)
+
+
+def published_holdout(settings: Settings) -> tuple[np.ndarray, np.ndarray, float]:
+    """Held-out IAE and clipped steps per seed of the published gains, and their IAE at theta x U(0.7, 1.3)."""
+    r = evaluate_local([case3_params()], settings.holdout)[0]
+    return r["iae"], clipped(r), robust_iae({}, settings.holdout)
+
+
+def point_line(p: Point, pub_iae: float, pub_clip: float) -> str:
+    """A row of the front's table (the test recomputes the rows at the published share)."""
+    iae, clip = np.asarray(p.iae), np.asarray(p.clipped)
+    return (f"| {p.mode} | {p.factor:g} | {iae.mean():.3f} +- {iae.std():.3f} | {(iae.mean() / pub_iae - 1) * 100:+.1f} % | "
+            f"{clip.mean():.4f} ({clip.mean() / pub_clip:.2f}x) | {p.iae_robust:.3f} | {'yes' if p.found else 'no: published gains'} |")
+
+
+def plot_front(points: Sequence[Point], pub_iae: float, pub_clip: float, path: Path) -> None:
+    """Held-out IAE against held-out clipped steps, one line per mode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for mode, marker in zip(MODES, "osD"):
+        pts = sorted((p for p in points if p.mode == mode and p.found), key=lambda p: p.factor)
+        if pts:
+            ax.plot([np.mean(p.clipped) for p in pts], [np.mean(p.iae) for p in pts], marker=marker, label=MODES[mode])
+    ax.plot([pub_clip], [pub_iae], "k*", markersize=12, label="published gains")
+    ax.axhline((1 - TARGET) * pub_iae, color="tab:green", linestyle="--", label=f"target: {TARGET:.0%} below published")
+    ax.axvline(pub_clip, color="gray", linestyle=":", label="published clipped share")
+    ax.set_xlabel("clipped steps, held-out (limits' shares summed)")
+    ax.set_ylabel("IAE, held-out [m s]")
+    ax.set_title("Case III: unicycle-tune's best at clipping bounds 0.5x-3x the published share")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def render(settings: Settings, data: dict[str, Any]) -> str:
+    """The page, from the numbers of :func:`compute` (as saved in the JSON)."""
+    ph, ref, drift, floor = data["phases"], data["reference"], data["drift"], data["floor"]
+    pub_iae, pub_clip = float(np.mean(data["published"]["iae"])), float(np.mean(data["published"]["clipped"]))
+    points = [Point(**p) for p in data["points"]]
+    at_one = {p.mode: p for p in points if p.factor == 1.0}
+    lines = [
+        "# Tuning Case III within the plant's limits",
+        "",
+        "Generated by `python -m unicycle_control.tools.tuning --out docs` (a test re-renders it from "
+        f"figures/tuning/tuning_data.json and re-evaluates the gains at the published share). Settings checksum `{settings.checksum()}`.",
+        "",
+        "Issue 12: tuned gains for Case III (paper's setup, noise, 20 held-out seeds) with an IAE at least "
+        f"{TARGET:.0%} below the published gains', within the same limits and with no more clipped steps "
+        "(steps in which a plant limit binds, summed over |u|, |w|, |u'|, |w'|; `--clip-rule total`) than the published gains have.",
+        "",
+        "## What clips with the published gains, and when",
+        "",
+        "Published gains, held-out seeds "
+        f"{settings.holdout[0]}..{settings.holdout[-1]}; each limit's share of the 200 s run's 2000 steps, by phase "
+        "(differences of runs of 5, 100 and 200 s):",
+        "",
+        "| noise | phase | IAE [m s] | u_max | w_max | du_max | dw_max |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, label in (("no_noise", "no"), ("noise", "yes")):
+        for (start, end), row in zip(PHASES, ph[key]["phases"]):
+            lines.append(f"| {label} | {start:g}-{end:g} s | {row['iae']:.2f} | {row['u_max']:.4f} | {row['w_max']:.4f} | "
+                         f"{row['du_max']:.4f} | {row['dw_max']:.4f} |")
+    n, q = ph["noise"]["phases"], ph["no_noise"]["phases"]
+    du_noise = sum(r["du_max"] for r in n)
+    lines += [
+        "",
+        f"* Only the acceleration limit |u'| <= {ref['du_max']:g} m/s^2 binds ({du_noise:.4f} of the steps with noise, "
+        f"{sum(r['du_max'] for r in q):.4f} without). The reference itself asks for up to {ref['du_peak']:.3f} m/s^2 "
+        f"(perfect tracking of hd by h; above 0.25 m/s^2 {ref['du_above_025']:.1%} of the time) and |w'| up to "
+        f"{ref['dw_peak']:.3f} of {ref['dw_max']:g} rad/s^2: any correction or noise near the peaks of |u'| clips.",
+        f"* The initial transient clips {n[0]['du_max']:.4f} of the steps; {n[1]['du_max']:.4f} before the "
+        f"adaptation, {n[2]['du_max']:.4f} after it. The noise adds {n[1]['du_max'] - q[1]['du_max']:.4f} before the "
+        f"adaptation and {n[2]['du_max'] - q[2]['du_max']:.4f} after it: the noise on the measured u reaches u' through "
+        "theta_hat1 ku (T()'s slope at 0), and the adaptation drives theta_hat1 up, to "
+        f"{ph['noise']['theta_hat1_ratio']:.2f} theta1 at 200 s with noise ({ph['no_noise']['theta_hat1_ratio']:.2f} "
+        "without; it starts at theta/1.5).",
+        f"* Part of that rise is the noise itself: s1 and the velocity error of eq. 13 carry the same noise -n_u, so "
+        f"theta_hat1 drifts by gamma1 ku sigma_u^2 = {drift['rate']:.2e} per second, {drift['ratio']:.2f} theta1 over "
+        "the 100 s of adaptation. A smaller gamma1 removes it: this is what one factor on all of gamma cannot do.",
+        f"* Before the adaptation (theta_hat = theta/1.5 held) the published gains lag: {n[1]['iae']:.2f} of the "
+        f"{sum(r['iae'] for r in n):.2f} m s. Removing it takes a faster velocity loop (ku) and kinematic loop, "
+        "which pass more noise to u'.",
+        f"* The initial transient is not the floor: no controller within the limits can have an IAE below "
+        f"{floor:.3f} m s over the start (from rest, |h'| <= t sqrt(du_max^2 + a^2 dw_max^2), so d(t) >= |hd(t) - h(0)| - "
+        f"the distance h can have covered); the published gains spend {n[0]['iae']:.2f} m s in the first 5 s.",
+        "",
+        "## The trade-off: best held-out IAE against clipped steps",
+        "",
+        f"`unicycle-tune --case 3 --spread {settings.spread:g} --trials {settings.trials} --seeds "
+        f"{settings.seeds[0]}:{settings.seeds[-1] + 1} --clip-factor F [--tune-gamma scale|each]` (CMA-ES, objective mean IAE "
+        "over the training seeds, the paper's robot; bound: clipped steps <= F x the published gains' on the training runs), "
+        f"then the held-out seeds {settings.holdout[0]}..{settings.holdout[-1]}. Published gains: IAE {pub_iae:.3f}, "
+        f"clipped steps {pub_clip:.4f}; with theta x U(0.7, 1.3) IAE {data['published']['iae_robust']:.3f}.",
+        "",
+        "![front](figures/tuning/front.png)",
+        "",
+        "| searched | bound F | IAE held-out | vs published | clipped steps (vs published) | IAE, theta x U(0.7, 1.3) | found |",
+        "|---|---|---|---|---|---|---|",
+        *[point_line(p, pub_iae, pub_clip) for p in sorted(points, key=lambda p: (list(MODES).index(p.mode), p.factor))],
+        "",
+        "Gains at the published share (F = 1; the test re-evaluates them on the held-out seeds):",
+        "",
+        "| searched | gains |",
+        "|---|---|",
+        *[f"| {m} | `{json.dumps(at_one[m].gains)}` |" for m in MODES if m in at_one],
+        "",
+        *tuned_phase_lines(data, at_one),
+        "## The answer",
+        "",
+        *answer(at_one, pub_iae, pub_clip),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def tuned_phase_lines(data: dict[str, Any], at_one: dict[str, Point]) -> list[str]:
+    """What the best gains at the published share change, by phase (noise)."""
+    if "tuned_phases" not in data:
+        return []
+    mode = data["tuned_phases"]["mode"]
+    pub, tuned = data["phases"]["noise"], data["tuned_phases"]["table"]["noise"]
+    published = {**P.defaults("kinematic_controller"), **P.defaults("dynamic_compensator")}
+    ratios = {}
+    for name, value in at_one[mode].gains.items():
+        base = published["gamma"][int(name[6:]) - 1] if name.startswith("gamma_") else published[name]
+        ratios[name] = value / base
+    order = sorted(ratios, key=lambda k: -abs(math.log(ratios[k])))
+    lines = [f"## What the best gains at the published share change ({MODES[mode]})", "",
+             "Noise, held-out seeds; clipped steps as shares of the 200 s run's steps:", "",
+             "| phase | IAE published | IAE tuned | clipped published (du, dw) | clipped tuned (du, dw) |",
+             "|---|---|---|---|---|"]
+    for (start, end), a, b in zip(PHASES, pub["phases"], tuned["phases"]):
+        lines.append(f"| {start:g}-{end:g} s | {a['iae']:.2f} | {b['iae']:.2f} | {a['du_max']:.4f}, {a['dw_max']:.4f} | "
+                     f"{b['du_max']:.4f}, {b['dw_max']:.4f} |")
+    lines += ["", "Tuned / published, largest changes first: "
+              + ", ".join(f"{k} x{ratios[k]:.3g}" for k in order) + f". theta_hat1 at 200 s: "
+              f"{tuned['theta_hat1_ratio']:.2f} theta1 (published gains {pub['theta_hat1_ratio']:.2f}).", ""]
+    return lines
+
+
+def answer(at_one: dict[str, Point], pub_iae: float, pub_clip: float) -> list[str]:
+    """The conclusion at the published share, from the numbers."""
+    out = []
+    for mode, p in at_one.items():
+        iae, clip = float(np.mean(p.iae)), float(np.mean(p.clipped))
+        gain = 1.0 - iae / pub_iae
+        ok = gain >= TARGET and clip <= pub_clip
+        out.append(f"* {MODES[mode]}: IAE {iae:.3f} m s, {gain:.1%} below the published gains', clipped steps "
+                   f"{clip:.4f} against {pub_clip:.4f}: the target is {'met' if ok else 'not met'}"
+                   + ("" if p.found else " (nothing within the bound beat the published gains)") + ".")
+    return out
+
+
+def compute(client, settings: Settings, log) -> dict[str, Any]:
+    """Every number of the page."""
+    iae, clip, robust = published_holdout(settings)
+    data: dict[str, Any] = {
+        "checksum": settings.checksum(), "phases": phase_table(settings.holdout), "reference": reference_demand(),
+        "drift": noise_drift(), "floor": transient_floor(),
+        "published": {"iae": iae.tolist(), "clipped": clip.tolist(), "iae_robust": robust}}
+    jobs = [(m, f) for m in settings.modes for f in settings.factors]
+    with ThreadPoolExecutor(max_workers=2) as pool:  # two searches at once keep the workers busy between generations
+        points = list(pool.map(lambda job: run_point(client, settings, job[0], job[1], log), jobs))
+    data["points"] = [asdict(p) for p in points]
+    add_tuned_phases(data, settings)
+    return data
+
+
+def add_tuned_phases(data: dict[str, Any], settings: Settings) -> None:
+    """The phase table of the best gains at the published share (``data["tuned_phases"]``: mode, gains, table)."""
+    ok = [p for p in data["points"] if p["factor"] == 1.0 and p["found"]]
+    if ok:
+        best = min(ok, key=lambda p: np.mean(p["iae"]))
+        data["tuned_phases"] = {"mode": best["mode"], "table": phase_table(settings.holdout, best["gains"])}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("``", ""))
+    parser.add_argument("--out", default="docs", help="docs directory (default docs)")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    parser.add_argument("--scheduler", default=None, help="Dask scheduler address; default: a local cluster")
+    parser.add_argument("--render-only", action="store_true", help="re-render from OUT/figures/tuning/tuning_data.json")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    figures = out / "figures" / "tuning"
+    figures.mkdir(parents=True, exist_ok=True)
+    path = figures / "tuning_data.json"
+    settings = Settings()
+    if args.render_only:
+        data = json.loads(path.read_text())
+    else:
+        with open_client(args.scheduler, workers=args.workers) as client:
+            data = compute(client, settings, lambda text: print(text, file=sys.stderr, flush=True))
+        path.write_text(json.dumps(data))
+    pub_iae, pub_clip = float(np.mean(data["published"]["iae"])), float(np.mean(data["published"]["clipped"]))
+    plot_front([Point(**p) for p in data["points"]], pub_iae, pub_clip, figures / "front.png")
+    (out / "tuning.md").write_text(render(settings, data))
+    print(out / "tuning.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
