@@ -123,14 +123,14 @@ def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messag
 
 
 def test_quick_lockstep_runs_without_a_margin_each_have_every_message_in_their_bag(tmp_path):
-    """Ten short Case III runs, two at a time (each on a domain of its own):
-    step 0 and every answer go out the moment the gates open, and every
-    message of every run is in its bag."""
+    """Ten short Case III runs, five at a time (each on a domain of its own;
+    the load is part of the test): step 0 and every answer go out the moment
+    the gates open, and every message of every run is in its bag."""
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves its own domain
     failures = {}
-    for pair in range(5):
+    for wave in range(2):
         runs = []
-        for i in (2 * pair, 2 * pair + 1):
+        for i in range(5 * wave, 5 * wave + 5):
             bag = tmp_path / f"bag{i}"
             cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "1",
                    "--json", "--bag", str(bag)]
