@@ -41,6 +41,7 @@ from unicycle_control.tools.plan import expand, parse_set  # noqa: E402
 from unicycle_control.tools.cluster import open_client  # noqa: E402
 from unicycle_control.tools.sweep import DEFAULT_BATCH, sweep  # noqa: E402
 from unicycle_control.tools.tune import LIMITS_KEY, tune  # noqa: E402
+from unicycle_control.tools.tuning import robust_iae  # noqa: E402
 
 TARGET_S = 180.0  # 100,000 runs
 TARGET_GAIN = 0.30  # tuned IAE at least 30 % below the published gains'
@@ -66,8 +67,9 @@ def bench_tune(trials: int, clip_rule: str, tune_gamma: str | None, spread: floa
     print(f"   clipped steps (limits' shares summed): tuned {clip_t.mean():.4f}, published {clip_p.mean():.4f} "
           f"({'no more' if clip_t.mean() <= clip_p.mean() else 'MORE'}); per limit tuned/published: "
           + ", ".join(f"{k[len(LIMITS_KEY):]} {tuned[k].mean():.4f}/{pub[k].mean():.4f}" for k in tuned if k.startswith(LIMITS_KEY)))
-    print(f"   robot theta x U(0.7, 1.3), same seeds: IAE tuned {result.robust_tuned['iae'].mean():.4f}, "
-          f"published {result.robust_published['iae'].mean():.4f}; load average after: {load()}")
+    holdout = result.holdout_seeds
+    print(f"   robot theta x U(0.7, 1.3), same seeds: IAE tuned {robust_iae(result.best, holdout):.4f}, "
+          f"published {robust_iae({}, holdout):.4f}; load average after: {load()}")
 
 
 def worker_cpu(client) -> float:
