@@ -4,9 +4,11 @@ with another checkout of the package, next to the DDS floor of this machine.
 Per run of Case III (200 s, lockstep; the command ``scripts/run-experiment``
 runs, with ``--no-record`` and with the recorder):
 
-* the timeline of every process, from the launch [s]: spawned, imports done
-  (rclpy.init), node up (endpoints created), its last endpoint matched
-  before step 0, step 0 (the plant's first /clock), end (process exit);
+* the timeline of every process, from the launch [s]: spawned (a node's
+  interpreter started, or in lockstep since the forked start-up: the
+  launcher's fork), imports done (rclpy.init; a forked node imported
+  nothing of its own), node up (endpoints created), its last endpoint
+  matched before step 0, step 0 (the plant's first /clock), end (process exit);
   recorded by the probe in bench/timeline/sitecustomize.py, which wraps
   creation calls only (the hot path is not touched);
 * start-up = launch to step 0, the whole command's wall time, and the
