@@ -349,13 +349,6 @@ def expected_publishers(case: int) -> dict[str, str]:
     return out
 
 
-def recorded_gate_topics(case: int) -> list[str]:
-    """Real time: the controllers' topics the recorder must have matched
-    before the plant starts (the reference starts after the plant, and
-    waits for its subscribers, the recorder among them, itself)."""
-    return ["/cmd_vel"] + (["/cmd_vel_desired", "/theta_hat"] if case == 3 else [])
-
-
 def _header_stamp(cdr: bytes) -> int:
     """Header stamp [ns] of a serialized message whose first field is a
     std_msgs/Header (CDR: 4-byte encapsulation, int32 sec, uint32 nanosec)."""
@@ -369,19 +362,16 @@ class Monitor:
     to :func:`~unicycle_control.analysis.bag.analyze_topics` afterwards, as a
     bag's would), which the publishers' start gates count
     (graph.run_parameters; lockstep: made just after the nodes are forked,
-    and step 0 waits for them); the recorder's ``matched`` status (real time)
-    and the graph queries of the foreign-publisher check. Its own Context,
+    and step 0 waits for them) and the graph queries of the foreign-publisher check. Its own Context,
     spun by the waits of the run (:meth:`spin`) in this process's main thread."""
 
-    def __init__(self, case: int, topics: list[str], with_recorder: bool) -> None:
+    def __init__(self, case: int, topics: list[str]) -> None:
         import rclpy
-        from diagnostic_msgs.msg import DiagnosticStatus
-        from ..nodes.bag_recorder import MATCHED_QOS, message_class
+        from ..nodes.bag_recorder import message_class
         from ..nodes.common import RELIABLE_DEEP, make_executor
 
         self.case = case
         self.topics: dict[str, list[tuple[str, bytes]]] = {name: [] for name in WATCHED}
-        self.recorder_matched: dict[str, int] = {}
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node(MONITOR_NODE, context=self.context)
@@ -390,8 +380,6 @@ class Monitor:
             message_class(msgtype), name, lambda raw: store.append((msgtype, raw)), RELIABLE_DEEP, raw=True)
         for name in topics:
             self.subscriptions[name] = self._subscribe(name, WATCHED[name], self.topics[name])
-        if with_recorder:
-            self.node.create_subscription(DiagnosticStatus, "/bag_recorder/matched", self._on_matched, MATCHED_QOS)
         # Spun by this process's waits (spin), in its main thread: rclpy's
         # events executor does not deliver when spun from a background thread
         # with its own context, and the Python executor costs about twice
@@ -405,9 +393,6 @@ class Monitor:
         deadline = time.monotonic() + seconds
         while (remaining := deadline - time.monotonic()) > 0:
             self.executor.spin_once(timeout_sec=remaining)
-
-    def _on_matched(self, msg) -> None:
-        self.recorder_matched = {kv.key: int(kv.value) for kv in msg.values}
 
     def count(self, name: str) -> int:
         return len(self.topics[name])
@@ -590,37 +575,24 @@ def _print_started(run: Run) -> None:
 
 
 def start_graph(run: Run, monitor: Monitor) -> None:
-    """Lockstep: the nodes run already (:func:`start_lockstep_nodes`), and
-    there is nothing to wait for here: each publisher sends nothing before
-    its subscribers, this monitor's and the recorder's among them, have
-    matched on its own side (nodes/gate.py, graph.run_parameters); the run's
-    parameters go next to the bag once the recorder has created it. Real
-    time, in order: the plant once the recorder matched the controllers,
-    then the reference once the plant runs."""
+    """Lockstep: the nodes run already (:func:`start_lockstep_nodes`); real
+    time: the reference starts once the plant runs (its t = 0 the robot's
+    start), the others at once. Nothing else to wait for: each publisher
+    sends nothing before its subscribers, this monitor's and the recorder's
+    among them, have matched on its own side (nodes/gate.py,
+    graph.run_parameters). The run's parameters go next to the bag once the
+    recorder has created it."""
     check_running(run, monitor)
     if run.realtime:
         for spec in run.specs:
-            if spec.executable == "robot_sim":
-                wait_for_recorder(run, monitor)
             if spec.executable == "reference_trajectory":
                 wait_until(run, monitor, lambda: monitor.count("ground_truth") > 0, START_TIMEOUT,
                            "the plant to start")
             start_node(run, spec)
         _print_started(run)
-    elif run.bag is not None:
+    if run.bag is not None:
         wait_until(run, monitor, run.bag.is_dir, START_TIMEOUT, "the recorder to create the bag")
         write_file(run.bag / "params.yaml", run.params_file.read_text())
-
-
-def wait_for_recorder(run: Run, monitor: Monitor) -> None:
-    """Real time: until the recorder (if any) has matched the controllers'
-    topics (its ``~/matched``); then the run's parameters go next to the bag."""
-    if run.bag is None:
-        return
-    topics = recorded_gate_topics(run.case)
-    wait_until(run, monitor, lambda: all(monitor.recorder_matched.get(t, 0) >= 1 for t in topics),
-               START_TIMEOUT, "the recorder to match the controllers")
-    write_file(run.bag / "params.yaml", run.params_file.read_text())
 
 
 def _lockstep_expected(run: Run) -> dict[str, int]:
@@ -733,8 +705,7 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
     try:
         if not run.realtime:
             start_lockstep_nodes(run)
-        monitor = Monitor(run.case, monitor_topics(run.case, realtime=run.realtime, record=run.bag is not None),
-                          run.bag is not None)
+        monitor = Monitor(run.case, monitor_topics(run.case, realtime=run.realtime, record=run.bag is not None))
         start_graph(run, monitor)
         wait_for_end(run, monitor)
     except RunError as exc:
