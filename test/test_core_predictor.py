@@ -53,3 +53,14 @@ def test_measurement_delay_zero_is_the_plain_law_and_a_negative_one_is_refused()
         assert a.step(0.1 * k, 0.3, 0.1 * k, 0.2, 0.05) == b.step(0.1 * k, 0.3, 0.1 * k, 0.2, 0.05)
     with pytest.raises(ValueError, match="measurement_delay"):
         DynamicCompensator(measurement_delay=-0.01)
+
+
+def test_the_command_actually_sent_replaces_the_computed_one():
+    theta = PIONEER_3DX_THETA
+    late = DynamicCompensator(theta_hat=theta, adapt=False, measurement_delay=0.04)
+    plain = DynamicCompensator(theta_hat=theta, adapt=False)
+    late.step(0.0, 0.3, 0.1, 0.0, 0.0)
+    plain.step(0.0, 0.3, 0.1, 0.0, 0.0)
+    late.command_sent(0.0, 0.02, 0.01)  # an output limit cut it: the base got this
+    u, w = propagate(theta, 0.05, 0.02, 0.02, 0.01, 0.04)
+    assert late.step(0.1, 0.3, 0.1, 0.05, 0.02)[:2] == pytest.approx(plain.step(0.1, 0.3, 0.1, u, w)[:2], rel=1e-12)

@@ -266,6 +266,12 @@ class DynamicCompensator:
         if self._predictor is not None:
             self._predictor.clear()
 
+    def command_sent(self, t: float, u_ref: float, w_ref: float) -> None:
+        """The command actually sent for the step at ``t`` [s] (e.g. after output limits), for the
+        predictor over the measurement delay (nothing without one)."""
+        if self._predictor is not None:
+            self._predictor.sent(t, u_ref, w_ref)
+
     def step(self, t: float, ud: float, wd: float, u: float, w: float, *, adapt_enabled: bool = True) -> CompensatorOutput:
         """One control step at time ``t`` [s].
 

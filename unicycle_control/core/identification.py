@@ -374,8 +374,9 @@ def _lag(ls: LeastSquares, period: float, name: str) -> tuple[float, float, bool
 
     A fitted Tustin coefficient c at or below k T / 2 (a sampled pole <= 0) is
     what a base gives whose velocity follows its command within a period: if
-    c is well determined (standard error below REL_STD_MAX of k T / 2) and
-    not above k T / 2 by more than two standard errors, the lag is taken as
+    c is at or below k T / 2 (no first-order lag has that response), or
+    well determined (standard error below REL_STD_MAX of k T / 2) and not
+    above k T / 2 by more than two standard errors, the lag is taken as
     unresolved, theta = k T / :data:`UNRESOLVED_LAG` (a time
     constant of T/10, no different from none at this period) and its standard
     error NaN; otherwise the data do not determine it (IdentificationError).
@@ -383,7 +384,7 @@ def _lag(ls: LeastSquares, period: float, name: str) -> tuple[float, float, bool
     c, _, k = ls.coef
     std_c = math.sqrt(max(ls.cov[0, 0], 0.0))
     bound = 0.5 * k * period
-    if k > 0.0 and std_c < REL_STD_MAX * bound and c - 2.0 * std_c <= bound:
+    if k > 0.0 and (c <= bound or (std_c < REL_STD_MAX * bound and c - 2.0 * std_c <= bound)):
         return k * period / UNRESOLVED_LAG, math.nan, True
     try:
         theta, (jc, jk) = from_tustin(c, k, period)

@@ -22,9 +22,11 @@ exact (an exponential: stable for any lag, also one far below the step)::
 
 Commands older than the history (after :meth:`DelayPredictor.clear`, e.g.
 at start or after a stop) are unknown: that part of the delay is not
-predicted. The command the compensator computed is what is recorded; an
-output limit downstream that clips it is not seen (the model has no limits
-here). Floats or numpy arrays (one run per element).
+predicted. The command the compensator computed is what is recorded, unless
+the caller reports the one actually sent (:meth:`DelayPredictor.sent` at
+the same time: the real-time node does, after its output limits); a limit
+of the base itself is not seen (the model has no limits here). Floats or
+numpy arrays (one run per element).
 """
 from __future__ import annotations
 
@@ -77,9 +79,12 @@ class DelayPredictor:
         self._sent.clear()
 
     def sent(self, t: float, u_ref, w_ref) -> None:
-        """The command held from ``t`` [s] on; commands wholly older than the delay are dropped."""
+        """The command held from ``t`` [s] on (at the time of the last one: it replaces it, e.g. as an
+        output limit changed it); commands wholly older than the delay are dropped."""
         sent = self._sent
-        if sent and t <= sent[-1][0]:
+        if sent and t == sent[-1][0]:
+            sent.pop()
+        elif sent and t < sent[-1][0]:
             sent.clear()  # time went back: the history no longer applies
         sent.append((t, u_ref, w_ref))
         while len(sent) > 1 and sent[1][0] <= t - self.delay:

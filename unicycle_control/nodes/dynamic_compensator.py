@@ -23,7 +23,8 @@ for a base that follows its command within a control period
 (``unicycle-identify`` says which; everything below applies unchanged).
 
 With ``measurement_delay`` > 0 the law's u, w are the odometry's predicted
-over that delay from the commands this node computed (core.predictor).
+over that delay from the commands this node sent (core.predictor; in real
+time the commands after the output limits).
 
 The estimate is projected onto the box [``theta_min``, ``theta_max``] after
 every update of eq. 13 (default +-1e100: no bound beyond the core's
@@ -266,6 +267,7 @@ class RealtimeCompensation:
             self.loop.fault(fault)
             return
         if self.loop.send(out.u_ref, out.w_ref, arrival, lambda: f"desired ({ud!r}, {wd!r}), measured ({odom.u!r}, {odom.w!r})"):
+            self._node.comp.command_sent(t, *self.loop.output.last_sent)  # after the output limits, for the predictor
             self.pub_theta.publish(theta_msg(out.theta_hat))
 
     def _watchdog(self) -> None:

@@ -99,6 +99,7 @@ class RealtimeOutput:
         self.fault = FaultLatch(node.get_logger())
         self.active = False  # a non-zero command is out
         self.last_bound: tuple[str, ...] = ()  # limits that changed the last command
+        self.last_sent = (0.0, 0.0)  # [m/s, rad/s] the last command published by send (after the limits)
         self.limited_since_log = 0
         self._prev = (0.0, 0.0)  # [m/s, rad/s] last output
         self._prev_ns = 0  # [ns, monotonic] its time
@@ -126,6 +127,7 @@ class RealtimeOutput:
         self.fault.close()
         self.cmd.publish(self._node.get_clock().now().nanoseconds, frame, out.u, out.w)
         self._prev, self._prev_ns, self._frame = (out.u, out.w), now_ns, frame
+        self.last_sent = (out.u, out.w)
         self.active = True
         self.last_bound = out.bound
         if out.bound:
