@@ -34,6 +34,7 @@ publisher on its topics that is not its own refuses to go on.
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 import random
 import signal
@@ -564,8 +565,14 @@ def start_lockstep_nodes(run: Run) -> None:
     for spec in run.specs:
         importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
     load_type_supports()
-    for spec in run.specs:
-        start_node(run, spec, fork=True)
+    # What is here now, the children's start, the children's garbage
+    # collector leaves alone (no pass over it, no copy of its pages).
+    gc.freeze()
+    try:
+        for spec in run.specs:
+            start_node(run, spec, fork=True)
+    finally:
+        gc.unfreeze()
     _print_started(run)
 
 
