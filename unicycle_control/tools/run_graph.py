@@ -55,6 +55,7 @@ from .options import ArgumentParser, add_experiment_args, fail, load_experiment,
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
+TAKE_PERIOD = 0.005  # [s] how often the monitor takes what arrived while the run waits
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
 #: [s] lockstep: the monitor's time to discover what already runs on the domain, before the run's
 #: last search for foreign publishers (wait_for_end): a participant on Fast DDS's defaults announces
@@ -338,6 +339,10 @@ def monitor_topics(case: int, *, realtime: bool, record: bool) -> list[str]:
     return [n for n in names if n in END_WATCHED] if record and not realtime else names
 
 
+def _never_called(_raw: bytes) -> None:
+    """The callback of the monitor's subscriptions: no executor runs it (Monitor.take)."""
+
+
 _UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name of an endpoint whose node is not discovered yet
 
 
@@ -363,37 +368,46 @@ class Monitor:
     to :func:`~unicycle_control.analysis.bag.analyze_topics` afterwards, as a
     bag's would), which the publishers' start gates count
     (graph.run_parameters; lockstep: made just after the nodes are forked,
-    and step 0 waits for them) and the graph queries of the foreign-publisher check. Its own Context,
-    spun by the waits of the run (:meth:`spin`) in this process's main thread."""
+    and step 0 waits for them) and the graph queries of the foreign-publisher check. Its own Context;
+    the waits of the run take what arrived (:meth:`spin`) in this process's main thread."""
 
     def __init__(self, case: int, topics: list[str]) -> None:
         import rclpy
+
         from ..nodes.bag_recorder import message_class
-        from ..nodes.common import RELIABLE_DEEP, make_executor
+        from ..nodes.common import RELIABLE_DEEP
 
         self.case = case
         self.topics: dict[str, list[tuple[str, bytes]]] = {name: [] for name in WATCHED}
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node(MONITOR_NODE, context=self.context)
-        self.subscriptions = {}
-        self._subscribe = lambda name, msgtype, store: self.node.create_subscription(
-            message_class(msgtype), name, lambda raw: store.append((msgtype, raw)), RELIABLE_DEEP, raw=True)
-        for name in topics:
-            self.subscriptions[name] = self._subscribe(name, WATCHED[name], self.topics[name])
-        # Spun by this process's waits (spin), in its main thread: rclpy's
-        # events executor does not deliver when spun from a background thread
-        # with its own context, and the Python executor costs about twice
-        # the CPU a message (the launcher was the run's largest CPU user).
-        self.executor = make_executor(self.context)
-        self.executor.add_node(self.node)
+        # No executor: take() empties the subscriptions itself (their callback never runs).
+        self.subscriptions = {name: self.node.create_subscription(message_class(WATCHED[name]), name, _never_called,
+                                                                  RELIABLE_DEEP, raw=True)
+                              for name in topics}
         self.t_created = time.monotonic()
 
+    def take(self) -> None:
+        """Take every payload that has arrived onto :attr:`topics` (in
+        arrival order): a raw take per message, no executor and no callback
+        (rclpy's events executor, spun here, cost the launcher about 0.14 ms
+        more CPU a lockstep step; its Python executor on a thread of its own
+        made the launcher the run's largest CPU user)."""
+        for name, sub in self.subscriptions.items():
+            store, msgtype, take, msg_class = self.topics[name], WATCHED[name], sub.handle.take_message, sub.msg_type
+            while (item := take(msg_class, True)) is not None:
+                store.append((msgtype, item[0]))
+
     def spin(self, seconds: float) -> None:
-        """Deliver what arrives for ``seconds`` of wall time (the waits of the run)."""
+        """:meth:`take` every TAKE_PERIOD for ``seconds`` of wall time (the waits of the run)."""
         deadline = time.monotonic() + seconds
-        while (remaining := deadline - time.monotonic()) > 0:
-            self.executor.spin_once(timeout_sec=remaining)
+        while True:
+            self.take()
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return
+            time.sleep(min(remaining, TAKE_PERIOD))
 
     def count(self, name: str) -> int:
         return len(self.topics[name])
@@ -433,7 +447,6 @@ class Monitor:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
