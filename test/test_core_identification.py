@@ -203,15 +203,14 @@ def test_recommendation_compares_the_time_constants_with_the_period(tau_u, tau_w
     assert rec.params()["compensate"] is rec.compensate
 
 
-@pytest.mark.parametrize("tau, delay, mode", [
-    (0.06, 0.045, "fixed"),  # the fit with the delay taken out: the lag the controllers see is still over a period
-    (0.01, 0.045, "off"),  # a fast servo behind a short delay: under a period in all
+@pytest.mark.parametrize("tau, delay, words", [
+    (0.06, 0.045, "plus the measurement delay 45 ms are at least"),  # the lag the controllers see is over a period
+    (0.01, 0.05, "its odometry is 50 ms late and that is taken out"),  # a fast servo: no late feedback left to harm it
 ])
-def test_recommendation_adds_the_measurement_delay_and_passes_it_on(tau, delay, mode):
+def test_with_a_delay_taken_out_the_compensator_is_fixed_and_predicts_over_it(tau, delay, words):
     rec = I.recommend(lagging(tau, tau), STD, PERIOD, delay)
-    assert rec.mode == mode and f"measurement delay {1000 * delay:.0f} ms" in rec.reason
-    # compensating: the predictor over the delay taken out of the fit; off: nothing to predict for
-    assert rec.params()["measurement_delay"] == (delay if mode == "fixed" else 0.0)
+    assert rec.mode == "fixed" and words in rec.reason
+    assert rec.params()["measurement_delay"] == delay
 
 
 def test_projection_box_holds_theta_with_the_physical_signs():

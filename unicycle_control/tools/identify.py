@@ -8,11 +8,14 @@ and the velocities it measured (the twist of odom, nav_msgs/Odometry) and
 fits the model of reference [16] by least squares
 (:mod:`unicycle_control.core.identification`). Prints each theta_i with its
 standard error and the variance accounted for on the held-out end of the
-data; says whether dynamic compensation helps this base
+data, and the odometry's measurement delay (estimated and reported;
+``--delay`` takes a known one, or the estimate, out of the fit); says
+whether dynamic compensation helps this base
 (:func:`~unicycle_control.core.identification.recommend`: its time
-constants against the control period); ``--out`` writes a parameters file
-for robot_sim (theta) and dynamic_compensator (theta_hat0 and the
-recommended compensate, adapt, theta_min, theta_max).
+constants and the delay taken out against the control period); ``--out``
+writes a parameters file for robot_sim (theta) and dynamic_compensator
+(theta_hat0 and the recommended compensate, adapt, measurement_delay,
+theta_min, theta_max).
 """
 from __future__ import annotations
 
