@@ -8,7 +8,9 @@ runs, with ``--no-record`` and with the recorder):
   interpreter started, or in lockstep since the forked start-up: the
   launcher's fork), imports done (rclpy.init; a forked node imported
   nothing of its own), node up (endpoints created), its last endpoint
-  matched before step 0, step 0 (the plant's first /clock), end (process exit);
+  matched before step 0 (the launcher's own node runs no executor since it
+  takes its messages itself: no matched events), step 0 (the plant's first
+  /clock), end (process exit);
   recorded by the probe in bench/timeline/sitecustomize.py, which wraps
   creation calls only (the hot path is not touched);
 * start-up = launch to step 0, the whole command's wall time, and the
