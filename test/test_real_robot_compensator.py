@@ -128,6 +128,9 @@ def test_stale_odometry_freezes_the_estimate_and_resets_the_derivative(probe, tm
         t0 = time.monotonic()
         base.odom_mode = "paused"
         t_zero = wait_zero_after(base.cmd, t0, "odometry stale")
+        # The zero comes with the estimate held (every command has its theta_hat).
+        wait_for(lambda: len(base.theta) == len(base.cmd), WAIT, "the zero command's theta_hat")
+        assert tuple(base.theta.last().data) == pytest.approx(replica.theta_hat, abs=1e-12)
         n_theta = len(base.theta)
         for k in range(8, 11):
             base.desired_pub.publish(twist_stamped(s0 + k * 50_000_000, "base_footprint", *desired[k]))
@@ -159,7 +162,9 @@ def test_stale_odometry_freezes_the_estimate_and_resets_the_derivative(probe, tm
 @pytest.fixture(scope="module")
 def streaming(probe, tmp_path_factory):
     base = Base(probe, stream_desired=True)
-    node = NodeProcess("dynamic_compensator", tmp_path_factory.mktemp("comp") / "compensator.log", NODE_PARAMS)
+    # Gated on this test's readers: every command and estimate the node sends reaches them.
+    node = NodeProcess("dynamic_compensator", tmp_path_factory.mktemp("comp") / "compensator.log",
+                       {**NODE_PARAMS, "wait_for_subscribers": 1, "wait_for_theta_subscribers": 1})
     try:
         wait_for(lambda: len(base.cmd) > 0 or not node.alive(), 60.0, "the first compensated command")
         assert node.alive(), node.text()
@@ -194,6 +199,8 @@ def test_zero_or_missing_desired_velocity_gives_one_zero_then_quiet(flowing, mod
     t_zero = wait_zero_after(base.cmd, t0, f"desired {mode}")
     assert_quiet_after(base.cmd, t_zero, f"desired {mode}")
     assert what in node.text()
+    # Each command, the zero included, is followed by its theta_hat: a bag's analysis pairs them by count.
+    assert len(base.theta) == len(base.cmd)
 
 
 @pytest.mark.parametrize("which", ["odometry", "desired"])

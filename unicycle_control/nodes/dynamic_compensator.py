@@ -213,6 +213,10 @@ class RealtimeCompensation:
         self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", qos_from("reliable", DESIRED_QOS_DEPTH))
         self.loop = RealtimeLoop(node, running="compensating", on_stop=node.comp.reset_derivative,
                                  gated=[(self.pub_theta, p["wait_for_theta_subscribers"])])
+        # Every cmd_vel, zeros of a stop or fault included, is followed by its theta_hat (the
+        # estimate the command used; for a zero, the one held), so the i-th of each pair up.
+        self._theta_used: tuple[float, ...] | None = None
+        self.loop.output.cmd.after_publish = self._publish_theta
         self.origin_ns: int | None = self._time_origin_ns()  # node-clock time of t = 0
         self.desired_arrival: int | None = None  # [ns, monotonic] of the latest desired command
         self.last_t: float | None = None  # [s] t of the last step
@@ -266,9 +270,17 @@ class RealtimeCompensation:
         if fault is not None:
             self.loop.fault(fault)
             return
-        if self.loop.send(out.u_ref, out.w_ref, arrival, lambda: f"desired ({ud!r}, {wd!r}), measured ({odom.u!r}, {odom.w!r})"):
+        self._theta_used = out.theta_hat
+        try:
+            sent = self.loop.send(out.u_ref, out.w_ref, arrival,
+                                  lambda: f"desired ({ud!r}, {wd!r}), measured ({odom.u!r}, {odom.w!r})")
+        finally:
+            self._theta_used = None
+        if sent:
             self._node.comp.command_sent(t, *self.loop.output.last_sent)  # after the output limits, for the predictor
-            self.pub_theta.publish(theta_msg(out.theta_hat))
+
+    def _publish_theta(self) -> None:
+        self.pub_theta.publish(theta_msg(self._theta_used if self._theta_used is not None else self._node.comp.theta_hat))
 
     def _watchdog(self) -> None:
         now = monotonic_ns()

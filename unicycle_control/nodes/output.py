@@ -33,13 +33,16 @@ LIMIT_LOG_PERIOD = 5.0  # [s] throttle of the "limits bind" report
 class CommandPublisher:
     """Builds and publishes one cmd_vel message: TwistStamped (stamp [ns] and
     frame id) or Twist, as ``enable_stamped_cmd_vel`` chose; keeps the last
-    one, and whether it was a zero."""
+    one, and whether it was a zero. ``after_publish()``, if set, runs right
+    after each message is published (a node's companion message: the
+    compensator's estimate goes with every command, zeros included)."""
 
     def __init__(self, publisher, stamped: bool) -> None:
         self.publisher = publisher
         self.stamped = stamped
         self.last = None  # the last message published
         self.last_was_zero = False
+        self.after_publish: Callable[[], None] | None = None
 
     @property
     def topic_name(self) -> str:
@@ -53,6 +56,8 @@ class CommandPublisher:
 
     def publish(self, stamp: int, frame: str, u: float, w: float) -> None:
         self.publisher.publish(self.build(stamp, frame, u, w))
+        if self.after_publish is not None:
+            self.after_publish()
 
 
 class FaultLatch:
