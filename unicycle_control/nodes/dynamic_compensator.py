@@ -52,17 +52,15 @@ import math
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .. import params as P
 from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
 from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError, all_finite
-from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, run
+from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import OdomState, stamp_ns
-from .gate import SubscriberGate
-from .lockstep import OdomInput, StampJoin
+from .lockstep import LockstepMode
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
@@ -151,34 +149,20 @@ class DynamicCompensatorNode(ParameterizedNode):
                      "derivative reset")
 
 
-class LockstepCompensation:
+class LockstepCompensation(LockstepMode):
     """Lockstep: one command (and estimate) per step, once the desired
     command and the odometry of the step are in; t counts from the first
     step's stamp."""
 
     def __init__(self, node: DynamicCompensatorNode) -> None:
-        self._node = node
-        self.output = LockstepOutput(node, node.create_publisher(TwistStamped, "cmd_vel", RELIABLE_DEEP), stamped=True)
+        output = LockstepOutput(node, node.create_publisher(TwistStamped, "cmd_vel", RELIABLE_DEEP), stamped=True)
         self.pub_theta = node.create_publisher(Float64MultiArray, "theta_hat", RELIABLE_DEEP)
-        p = node.p
-        gate = SubscriberGate(node, [(self.output.cmd.publisher, p["wait_for_subscribers"]),
-                                     (self.pub_theta, p["wait_for_theta_subscribers"])], p["run_nodes"])
-        self.output.hold_until(gate)
-        self.join = StampJoin(self._step, self.output.resend)
-        self.odom = OdomInput(node.get_logger(), self.join, 1)
+        super().__init__(node, output, [(output.cmd.publisher, node.p["wait_for_subscribers"]),
+                                        (self.pub_theta, node.p["wait_for_theta_subscribers"])], odom_input=1)
         self.origin_ns: int | None = None  # stamp of t = 0
         node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP)
-        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
-        announce_lockstep(node, f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
-                                "stamped with the same simulated step (from kinematic_controller and robot_sim)"
-                                + ("" if gate.is_open else f"; nothing published before {gate.describe()} (matched)"))
-
-    @property
-    def topic_name(self) -> str:
-        return self.output.cmd.topic_name
-
-    def describe(self) -> str:
-        return "lockstep"
+        self.announce(f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
+                      "stamped with the same simulated step (from kinematic_controller and robot_sim)")
 
     def _take_desired(self, msg: TwistStamped) -> None:
         tw = msg.twist
@@ -193,12 +177,6 @@ class LockstepCompensation:
             self.output.report_fault(stamp, frame, fault, ((self.pub_theta, theta_msg(self._node.comp.theta_hat)),))
             return
         self.output.answer(stamp, frame, out.u_ref, out.w_ref, ((self.pub_theta, theta_msg(out.theta_hat)),))
-
-    def apply(self, p: dict[str, Any], changed) -> None:
-        """Nothing to change: the gains are the compensator's; lockstep applies no output limits."""
-
-    def shutdown(self) -> None:
-        """Nothing to stop: the simulated plant stops with the run."""
 
 
 class RealtimeCompensation:

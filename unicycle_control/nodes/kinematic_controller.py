@@ -36,17 +36,15 @@ from __future__ import annotations
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.geometry import period_ns
 from ..core.kinematic import KinematicGains, kinematic_control_from_base
 from ..core.timing import RateGate
-from .common import RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
+from .common import RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, OdomState, reference_from_msg
-from .gate import SubscriberGate
-from .lockstep import OdomInput, StampJoin
+from .lockstep import LockstepMode
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
@@ -89,30 +87,17 @@ class KinematicController(ParameterizedNode):
         self.mode.shutdown()
 
 
-class LockstepTracking:
+class LockstepTracking(LockstepMode):
     """Lockstep: one command per step, once odometry and reference of the step are in."""
 
     def __init__(self, node: KinematicController) -> None:
-        self._node = node
         msg_type = TwistStamped if node.p["enable_stamped_cmd_vel"] else Twist
-        self.output = LockstepOutput(node, node.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP),
-                                     stamped=node.p["enable_stamped_cmd_vel"])
-        gate = SubscriberGate(node, [(self.output.cmd.publisher, node.p["wait_for_subscribers"])], node.p["run_nodes"])
-        self.output.hold_until(gate)
-        self.join = StampJoin(self._step, self.output.resend)
-        self.odom = OdomInput(node.get_logger(), self.join, 0)
-        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
+        output = LockstepOutput(node, node.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP),
+                                stamped=node.p["enable_stamped_cmd_vel"])
+        super().__init__(node, output, [(output.cmd.publisher, node.p["wait_for_subscribers"])], odom_input=0)
         node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP)
-        announce_lockstep(node, f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
-                                "stamped with the same simulated step (from robot_sim and reference_trajectory)"
-                                + ("" if gate.is_open else f"; no command before {gate.describe()} (matched)"))
-
-    @property
-    def topic_name(self) -> str:
-        return self.output.cmd.topic_name
-
-    def describe(self) -> str:
-        return "lockstep"
+        self.announce(f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
+                      "stamped with the same simulated step (from robot_sim and reference_trajectory)")
 
     def _take_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
@@ -126,12 +111,6 @@ class LockstepTracking:
         ud, wd = law(self._node.gains, odom, ref)
         self.output.answer(stamp, self._node.p["base_frame_id"] or self.odom.child_frame, ud, wd,
                            inputs=lambda: inputs_text(odom, ref))
-
-    def apply(self, p: dict[str, Any], changed) -> None:
-        """Nothing to change: the gains are the node's; lockstep applies no output limits."""
-
-    def shutdown(self) -> None:
-        """Nothing to stop: the simulated plant stops with the run."""
 
 
 class RealtimeTracking:

@@ -11,9 +11,13 @@ stamps are stale and dropped.
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
+from nav_msgs.msg import Odometry
+
+from .common import RELIABLE_DEEP, announce_lockstep
 from .conversions import InvalidMessage, odom_from_msg
+from .gate import SubscriberGate
 
 
 class StampJoin:
@@ -68,3 +72,43 @@ class OdomInput:
             return
         self.child_frame = msg.child_frame_id or self.child_frame
         self._join.offer(self._which, odom.stamp_ns, odom)
+
+
+class LockstepMode:
+    """What the two controllers' lockstep modes share: their output (a
+    :class:`~unicycle_control.nodes.output.LockstepOutput`) held until the
+    start gate over ``gated`` ((publisher, count) pairs, see
+    :mod:`~unicycle_control.nodes.gate`) opens, a :class:`StampJoin` whose
+    input ``odom_input`` is ``odom``, and the start-up line. A subclass
+    subscribes its other input (offering it to ``self.join``), implements
+    ``_step(stamp, first, second)`` and calls :meth:`announce`."""
+
+    def __init__(self, node, output, gated: Sequence[tuple[Any, int]], odom_input: int) -> None:
+        self._node = node
+        self.output = output
+        self._gate = SubscriberGate(node, gated, node.p["run_nodes"])
+        output.hold_until(self._gate)
+        self.join = StampJoin(self._step, output.resend)
+        self.odom = OdomInput(node.get_logger(), self.join, odom_input)
+        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
+
+    def _step(self, stamp: int, first: Any, second: Any) -> None:
+        raise NotImplementedError
+
+    def announce(self, inputs: str) -> None:
+        """Say at start-up what the node waits for: ``inputs``, and the gate if it is closed."""
+        announce_lockstep(self._node, inputs + ("" if self._gate.is_open
+                                                else f"; nothing published before {self._gate.describe()} (matched)"))
+
+    @property
+    def topic_name(self) -> str:
+        return self.output.cmd.topic_name
+
+    def describe(self) -> str:
+        return "lockstep"
+
+    def apply(self, p: dict[str, Any], changed) -> None:
+        """Nothing to change: the gains are the node's; lockstep applies no output limits."""
+
+    def shutdown(self) -> None:
+        """Nothing to stop: the simulated plant stops with the run."""
