@@ -163,7 +163,7 @@ def decode(items: Sequence[tuple[str, bytes]], topic: str, kind: str, start: int
     return out
 
 
-def _first_by_stamp(items: Sequence[tuple[int, Any]]) -> dict[int, Any]:
+def first_by_stamp(items: Sequence[tuple[int, Any]]) -> dict[int, Any]:
     """{stamp: value} keeping the first message of each stamp (resends repeat it)."""
     out: dict[int, Any] = {}
     for stamp, value in items:
@@ -222,11 +222,11 @@ def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params
     def listing() -> str:
         return ", ".join(names) or "none"
 
-    refs = _first_by_stamp(decode(topics.get("reference", []), "reference", "reference"))
+    refs = first_by_stamp(decode(topics.get("reference", []), "reference", "reference"))
     if not refs:
         raise BagError(f"bag {path} has no messages on reference (needed for hd); topics in it: {listing()}")
     source = "ground_truth" if topics.get("ground_truth") else "odom"
-    truth = _first_by_stamp(decode(topics.get(source, []), source, "odometry"))
+    truth = first_by_stamp(decode(topics.get(source, []), source, "odometry"))
     if not truth:
         raise BagError(f"bag {path} has no messages on ground_truth or odom (needed for h); topics in it: {listing()}")
     if source == "odom":
@@ -235,10 +235,10 @@ def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params
     if source == "odom":
         odom = truth
     elif run_params is None:  # all of it, to tell whether the run had noise
-        odom = _first_by_stamp(decode(odom_items, "odom", "odometry"))
+        odom = first_by_stamp(decode(odom_items, "odom", "odometry"))
     else:  # the last steps, for the last step of the adaptive law (_final_estimate)
         tail = max(0, len(odom_items) - ODOM_TAIL)
-        odom = _first_by_stamp(decode(odom_items[tail:], "odom", "odometry", tail))
+        odom = first_by_stamp(decode(odom_items[tail:], "odom", "odometry", tail))
 
     # Lockstep stamps are sim time from 0 and shared by the messages of a step;
     # real-time stamps are wall clock and each node stamps with its own
@@ -275,8 +275,8 @@ def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params
 
     # Commands: (ud, wd) from cmd_vel_desired in Case III, from cmd_vel in I and II.
     cmd_list = decode(topics.get("cmd_vel", []), "cmd_vel", "twist_stamped")
-    cmd = _first_by_stamp(cmd_list)
-    desired = _first_by_stamp(decode(topics.get("cmd_vel_desired", []), "cmd_vel_desired", "twist_stamped"))
+    cmd = first_by_stamp(cmd_list)
+    desired = first_by_stamp(decode(topics.get("cmd_vel_desired", []), "cmd_vel_desired", "twist_stamped"))
     thetas = decode(topics.get("theta_hat", []), "theta_hat", "float64_array")
     case3 = bool(desired) or bool(thetas)
     kin_cmd = desired if desired else cmd
@@ -350,7 +350,7 @@ def _theta_by_stamp(thetas: list[tuple[float, ...]], cmd_stamps: list[int], note
         notes.append(f"{len(thetas)} theta_hat messages for {len(cmd_stamps)} stamped cmd_vel messages: "
                      "cannot tell their steps, no estimate to plot")
         return None
-    return _first_by_stamp(list(zip(cmd_stamps, thetas)))
+    return first_by_stamp(list(zip(cmd_stamps, thetas)))
 
 
 def _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp_p, adapt_start, notes) -> tuple[float, ...]:

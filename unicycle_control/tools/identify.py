@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import params as P
-from ..analysis.bag import BagError, decode, load_run_params, read_topics
+from ..analysis.bag import BagError, decode, first_by_stamp, load_run_params, read_topics
 from .options import ArgumentParser, fail
 from ..core.identification import (MAX_DELAY, THETA_NAMES, Identification, IdentificationError, Recommendation, Record,
                                    delayed, identify, recommend, replay, resample)
@@ -122,11 +122,8 @@ def read_record(path: str | Path, cmd_topic: str = "cmd_vel", odom_topic: str = 
     odoms = decode(topics.get(odom_key, []), odom_key, "odometry")
     if not odoms:
         raise BagError(f"bag {path} has no {odom_key} (nav_msgs/msg/Odometry, the measured velocities); topics in it: {listing}")
-    cmd_by, odom_by = {}, {}
-    for stamp, value in cmds:
-        cmd_by.setdefault(stamp, value)
-    for stamp, value in odoms:
-        odom_by.setdefault(stamp, value[3:5])  # (x, y, yaw, u, w)
+    cmd_by = first_by_stamp(cmds)
+    odom_by = {stamp: value[3:5] for stamp, value in first_by_stamp(odoms).items()}  # (x, y, yaw, u, w) -> (u, w)
     origin = min(odom_by)
     tc = np.array(sorted(cmd_by), dtype=np.int64)
     to = np.array(sorted(odom_by), dtype=np.int64)
