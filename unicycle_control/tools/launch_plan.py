@@ -26,7 +26,7 @@ from .. import params as P
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASES
 from ..core.trajectory import TRAJECTORIES
-from .options import apply_case
+from .options import apply_case, apply_reference
 
 MAX_DURATION = P.spec("robot_sim", "duration").max  # [s] the parameter table's bound on duration
 
@@ -196,11 +196,7 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
         params = P.load_params_file(source)
     except P.ParamError as exc:
         raise LaunchArgumentError(f"params_file:={source}: {exc}") from None
-    ref = params["reference_trajectory"]
-    if args["waypoints"]:
-        ref["waypoints"], ref["trajectory"] = args["waypoints"], "waypoints"
-    if args["trajectory"]:
-        ref["trajectory"] = args["trajectory"]
+    params = apply_reference(params, args["waypoints"], args["trajectory"])
     try:
         params = apply_case(params, case, saturation=args["saturation"], noise=args["noise"], seed=args["seed"],
                             duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"])

@@ -69,13 +69,22 @@ def experiment_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """Node parameters for the options: file (or defaults), then the case and
     the explicit options on top. Raises ParamError for a bad file."""
     params = P.load_params_file(args.params) if args.params else P.all_defaults()
-    ref = params["reference_trajectory"] = dict(params["reference_trajectory"])
-    if args.waypoints is not None:
-        ref["waypoints"], ref["trajectory"] = str(Path(args.waypoints).absolute()), "waypoints"
-    if args.trajectory is not None:
-        ref["trajectory"] = args.trajectory
+    params = apply_reference(params, args.waypoints, args.trajectory)
     return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration,
                       plant=args.plant, physics_preset=args.physics_preset)
+
+
+def apply_reference(params: dict[str, dict[str, Any]], waypoints: str | None, trajectory: str | None
+                    ) -> dict[str, dict[str, Any]]:
+    """The reference options on top of ``params``: a waypoints file (its
+    absolute path, and ``trajectory: waypoints``), then a trajectory name."""
+    params = dict(params)
+    ref = params["reference_trajectory"] = dict(params["reference_trajectory"])
+    if waypoints:
+        ref["waypoints"], ref["trajectory"] = str(Path(waypoints).absolute()), "waypoints"
+    if trajectory:
+        ref["trajectory"] = trajectory
+    return params
 
 
 def apply_case(
