@@ -307,8 +307,7 @@ class DynamicCompensator:
             u, w = bounded(u, v), bounded(w, v)
         g1, g2 = regressor(self.gains, ud, wd, self._dvd[0], self._dvd[1], u, w)
         u_ref, w_ref = compensate(th, g1, g2)
-        if self._predictor is not None:
-            self._predictor.sent(t, u_ref, w_ref)
+        self.command_sent(t, u_ref, w_ref)
         if self.adapt and adapt_enabled and t >= self.adapt_start and period > 0.0:
             rate = adaptation_rate(self.gains, th, g1, g2, ud - u, wd - w)
             self.theta_hat = project((

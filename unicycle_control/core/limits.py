@@ -46,6 +46,11 @@ class Limits:
     du_max: float = 0.3  # [m/s^2] |du/dt|
     dw_max: float = 1.745  # [rad/s^2] |dw/dt|
 
+    @classmethod
+    def from_params(cls, p) -> "Limits":
+        """From a node's u_max, w_max, du_max and dw_max parameters."""
+        return cls(*(p[name] for name in LIMIT_NAMES))
+
     def __post_init__(self) -> None:
         for name in LIMIT_NAMES:
             value = getattr(self, name)

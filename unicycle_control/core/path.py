@@ -483,7 +483,7 @@ def load_path(file: str | FilePath, settings: PathSettings) -> TimedPath:
 
 def settings_from_params(ref) -> PathSettings:
     """The PathSettings of ``reference_trajectory``'s parameters."""
-    return PathSettings(Limits(ref["u_max"], ref["w_max"], ref["du_max"], ref["dw_max"]), ref["limit_margin"],
+    return PathSettings(Limits.from_params(ref), ref["limit_margin"],
                         ref["corner_tolerance"], ref["a"])
 
 

@@ -90,16 +90,8 @@ class Experiment:
             case=case,
             period=sim["period"],
             duration=sim["duration"],
-            trajectory=Trajectory(
-                kind=ref["trajectory"], radius=ref["radius"], omega=ref["omega"],
-                start_time=ref["start_time"], offset=tuple(ref["offset"]),
-                radius_step=ref["radius_step"], radius_step_period=ref["radius_step_period"],
-                line_start=tuple(ref["line_start"]), line_velocity=tuple(ref["line_velocity"]),
-                point=tuple(ref["point"]), path=path_from_params(ref) if ref["trajectory"] in ("waypoints", "path") else None,
-                excitation_center=tuple(ref["excitation_center"]),
-                excitation_size=tuple(ref["excitation_size"]), excitation_speed=tuple(ref["excitation_speed"]),
-                excitation_sweep_period=ref["excitation_sweep_period"],
-            ),
+            trajectory=Trajectory.from_params(
+                ref, path=path_from_params(ref) if ref["trajectory"] in ("waypoints", "path") else None),
             kinematic=KinematicGains.from_params(kin),
             compensator=CompensatorGains.from_params(comp),
             theta_hat0=tuple(comp["theta_hat0"]),
@@ -109,7 +101,7 @@ class Experiment:
             measurement_delay=comp.get("measurement_delay", 0.0),
             robot=RobotParams(
                 theta=tuple(sim["theta"]), a=sim["a"],
-                limits=Limits(sim["u_max"], sim["w_max"], sim["du_max"], sim["dw_max"]),
+                limits=Limits.from_params(sim),
             ),
             initial=PlantState(sim["x0"], sim["y0"], sim["psi0"]),
             substeps=sim["substeps"],

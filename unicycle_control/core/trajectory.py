@@ -59,6 +59,19 @@ class Trajectory:
     excitation_speed: tuple[float, float] = (0.1, 0.7)  # [m/s] excitation only: peak speed of h, slowest and fastest
     excitation_sweep_period: float = 27.5  # [s] excitation only: slowest -> fastest -> slowest
 
+    @classmethod
+    def from_params(cls, p, path: Any = None, end_time: float = math.inf) -> "Trajectory":
+        """From ``reference_trajectory`` parameters (see params.py); ``path``:
+        the timed path of a waypoints file, which the caller loads."""
+        return cls(
+            kind=p["trajectory"], radius=p["radius"], omega=p["omega"], start_time=p["start_time"], end_time=end_time,
+            offset=tuple(p["offset"]), radius_step=p["radius_step"], radius_step_period=p["radius_step_period"],
+            line_start=tuple(p["line_start"]), line_velocity=tuple(p["line_velocity"]), point=tuple(p["point"]),
+            excitation_center=tuple(p["excitation_center"]), excitation_size=tuple(p["excitation_size"]),
+            excitation_speed=tuple(p["excitation_speed"]), excitation_sweep_period=p["excitation_sweep_period"],
+            path=path,
+        )
+
     def __post_init__(self) -> None:
         if self.kind not in TRAJECTORIES:
             raise ValueError(f"unknown trajectory {self.kind!r}: expected one of {', '.join(TRAJECTORIES)}")

@@ -37,7 +37,7 @@ def qos_from(reliability: str, depth: int) -> QoSProfile:
 
 
 def limits_from(p: dict[str, Any]) -> Limits:
-    return Limits(u_max=p["u_max"], w_max=p["w_max"], du_max=p["du_max"], dw_max=p["dw_max"])
+    return Limits.from_params(p)
 
 
 def monotonic_ns() -> int:

@@ -72,14 +72,7 @@ def trajectory_from(p) -> Trajectory | None:
             raise PathError(f"cannot read waypoints file {p['waypoints']!r}: {exc.strerror}") from None
         path = _timed_file(p["waypoints"], mtime, settings_from_params(p))
     end = p["start_time"] + p["duration"] if p["duration"] > 0 else float("inf")
-    return Trajectory(
-        kind=p["trajectory"], radius=p["radius"], omega=p["omega"], start_time=p["start_time"], end_time=end,
-        offset=tuple(p["offset"]), radius_step=p["radius_step"], radius_step_period=p["radius_step_period"],
-        line_start=tuple(p["line_start"]), line_velocity=tuple(p["line_velocity"]), point=tuple(p["point"]),
-        excitation_center=tuple(p["excitation_center"]), excitation_size=tuple(p["excitation_size"]),
-        excitation_speed=tuple(p["excitation_speed"]), excitation_sweep_period=p["excitation_sweep_period"],
-        path=path,
-    )
+    return Trajectory.from_params(p, path=path, end_time=end)
 
 
 def points_from_msg(msg: Path, frame_id: str) -> np.ndarray:

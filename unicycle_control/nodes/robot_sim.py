@@ -85,7 +85,7 @@ class RobotSim(ParameterizedNode):
 
     def _robot(self) -> RobotParams:
         p = self.p
-        return RobotParams(theta=tuple(p["theta"]), a=p["a"], limits=Limits(p["u_max"], p["w_max"], p["du_max"], p["dw_max"]))
+        return RobotParams(theta=tuple(p["theta"]), a=p["a"], limits=Limits.from_params(p))
 
     def _build_plant(self, state: PlantState) -> None:
         p = self.p
@@ -93,7 +93,7 @@ class RobotSim(ParameterizedNode):
 
     def check_parameters(self, values) -> None:
         RobotParams(theta=tuple(values["theta"]), a=values["a"],
-                    limits=Limits(values["u_max"], values["w_max"], values["du_max"], values["dw_max"]))
+                    limits=Limits.from_params(values))
 
     def on_parameters(self, changed) -> None:
         if set(changed) & {"theta", "a", "u_max", "w_max", "du_max", "dw_max", "substeps"}:
