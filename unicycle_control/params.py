@@ -127,6 +127,7 @@ _DURATION = _p("duration", 200.0, "Length of the experiment; after it the node s
 _LOCKSTEP = _p("lockstep", False, "Simulated-time lockstep: act on each step's messages (stamped with the step time, with use_sim_time: true) instead of the wall clock. false (default) = real time, for a real base; the simulation's config files and unicycle-run set true.")
 _SAT = _p("saturation", "sinatan", "Saturation S(x): 'sinatan' = sin(arctan(x)) (seed paper) or 'tanh' (reference [16]).", choices=SATURATIONS)
 #: Lockstep: the names of the run's nodes (every node that publishes in lockstep has it); see nodes/gate.py.
+_WAIT_CMD = _p("wait_for_subscribers", 0, "Publish no command before cmd_vel has this many subscribers matched (the launcher sets it): lockstep holds an answer computed before and sends it then; real time sends nothing before (its subscriber, the base, would not get it either).", "", min=0, max=1000)
 _RUN_NODES = _p("run_nodes", "", "Lockstep: names of the run's nodes, separated by spaces (the launcher sets them); then a subscriber of any other node does not count towards the wait_for_* counts, and every such subscriber that the graph shows must have matched too (nodes/gate.py). Empty: counts only.")
 _A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the controlled point h.", "m", min=0.0, min_exclusive=True, max=10.0)
 
@@ -213,7 +214,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         *_CMD_QOS,
         _REPORT,
         _PRIORITY,
-        _p("wait_for_subscribers", 0, "Publish no command before cmd_vel has this many subscribers matched (the launcher sets it): lockstep holds an answer computed before and sends it then; real time sends nothing before (its subscriber, the base, would not get it either).", "", min=0, max=1000),
+        _WAIT_CMD,
         _RUN_NODES,
     ),
     "dynamic_compensator": (
@@ -242,7 +243,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("cmd_vel_desired_qos_reliability", "reliable", "Real time: reliability of the cmd_vel_desired subscription (reliable keeps the upstream's single stop command; best_effort also accepts best-effort publishers).", choices=_QOS),
         _REPORT,
         _PRIORITY,
-        _p("wait_for_subscribers", 0, "Publish no command before cmd_vel has this many subscribers matched (the launcher sets it): lockstep holds an answer computed before and sends it then; real time sends nothing before (its subscriber, the base, would not get it either).", "", min=0, max=1000),
+        _WAIT_CMD,
         _p("wait_for_theta_subscribers", 0, "Publish nothing before theta_hat has this many subscribers matched too (the launcher sets it).", "", min=0, max=1000),
         _RUN_NODES,
     ),

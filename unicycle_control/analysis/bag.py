@@ -407,14 +407,13 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
     publishes it (noise drawn again from the run's seed).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
 
     from ..core.geometry import base_from_h, yaw_to_quaternion
     from ..core.noise import MeasurementNoise
 
     path = Path(path)
     exp, s = result.experiment, result.series
-    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts = _typestore()
     T = ts.types
     Time, Duration = T["builtin_interfaces/msg/Time"], T["builtin_interfaces/msg/Duration"]
     Header, Vector3, Point = T["std_msgs/msg/Header"], T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Point"]

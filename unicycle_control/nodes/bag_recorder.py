@@ -70,7 +70,6 @@ DRAIN_QUIET = 0.1  # [s] on stop: a topic whose publishers are gone is done afte
 DRAIN_LIMIT = 4.0  # [s] on stop: at most this long for every topic to show a message sent after the stop
 #                    (more than Fast DDS's 3 s heartbeat period, which paces the repair of lost samples)
 FLUSH_PERIOD = 1.0  # [s] the open MCAP chunk is closed and flushed this often: what a crash can lose
-ROS_DISTRO = "jazzy"
 
 #: QoS of ``~/matched``: latched, so a launcher that subscribes late gets the last counts.
 MATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -499,7 +498,7 @@ class BagRecorder(ParameterizedNode):
                 self.destroy_subscription(rec.subscription)
                 rec.subscription = None
         writer.close()
-        rewrite_metadata(self.path / "metadata.yaml", ROS_DISTRO)
+        rewrite_metadata(self.path / "metadata.yaml")
         counts = {}
         for rec in self._recorded.values():
             if rec.count:

@@ -145,24 +145,26 @@ class RealtimeOutput:
         self.fault.open(cause)
         if not self.cmd.last_was_zero:
             self.cmd.publish(self._node.get_clock().now().nanoseconds, frame or self._frame, 0.0, 0.0)
-        self.active = False
-        self.last_bound = ()
-        self._prev = (0.0, 0.0)
+        self._go_quiet()
 
     def stop(self, reason: str, *, warn: bool = False) -> bool:
         """One zero command if the output was active; True if one was sent."""
         if not self.active:
             return False
         self.cmd.publish(self._node.get_clock().now().nanoseconds, self._frame, 0.0, 0.0)
-        self.active = False
-        self.last_bound = ()
-        self._prev = (0.0, 0.0)
+        self._go_quiet()
         # Two call sites: rclpy refuses one call site with two severities.
         if warn:
             self._node.get_logger().warning(f"stopped ({reason}): sent one zero command, now quiet")
         else:
             self._node.get_logger().info(f"stopped ({reason}): sent one zero command, now quiet")
         return True
+
+    def _go_quiet(self) -> None:
+        """After the zero: nothing active, no limit bound, the next command ramps from rest."""
+        self.active = False
+        self.last_bound = ()
+        self._prev = (0.0, 0.0)
 
     def stop_at_shutdown(self) -> None:
         """At shutdown: the zero command, acknowledged before the node goes (reliable publishers)."""

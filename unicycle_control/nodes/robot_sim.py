@@ -28,6 +28,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
+from .. import graph as G
 from ..core.geometry import base_from_h, ns_to_seconds, period_ns
 from ..core.model import Limits, PlantState, RobotParams, make_plant
 from ..core.noise import MeasurementNoise
@@ -129,10 +130,14 @@ class RobotSim(ParameterizedNode):
         self.pub_truth.publish(truth)
         self._last_sent = time.monotonic()
 
+    def _log_start(self) -> None:
+        """The start line (graph.PLANT_STARTED ends it: tracking.launch.py waits for it in real time)."""
+        self.get_logger().info(f"all subscribers matched ({self._gate.counts()}{G.PLANT_STARTED}")
+
     # -- lockstep -----------------------------------------------------------------
     def _start(self) -> None:
         """Step 0, once the gate (wait_for_*subscribers, nodes/gate.py) is open."""
-        self.get_logger().info(f"all subscribers matched ({self._gate.counts()}): starting step 0")
+        self._log_start()
         self._pending = self._messages(0)
         self._send(self._pending)
 
@@ -169,7 +174,7 @@ class RobotSim(ParameterizedNode):
         if self._k == 0:
             if not self._gate.check():
                 return  # not everyone is listening yet: the experiment has not started
-            self.get_logger().info(f"all subscribers matched ({self._gate.counts()}): starting step 0")
+            self._log_start()
         fresh = self._cmd_wall is not None and time.monotonic() - self._cmd_wall <= COMMAND_TIMEOUT
         u_ref, w_ref = self._cmd if fresh else (0.0, 0.0)
         stamp = self.get_clock().now().nanoseconds
