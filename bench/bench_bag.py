@@ -37,9 +37,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "test"))
 
-# Above the 1..101 that the tests and unicycle-run draw from: runs of those on
-# this machine must not show up in (or take messages from) the benchmark.
-os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 TARGET_RATE = 20_000  # messages/s, zero drops
@@ -181,4 +178,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from unicycle_control.tools.run_graph import reserved_domain
+
+    with reserved_domain(os.environ):  # a domain of its own, as the tests and unicycle-run reserve theirs
+        status = main()
+    sys.exit(status)

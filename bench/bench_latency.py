@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import random
 import signal
 import subprocess
 import sys
@@ -197,7 +196,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--priority", type=int, default=40,
                         help="SCHED_FIFO priority of the second round (nodes' thread_priority and this process; default 40)")
     args = parser.parse_args(argv)
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     log_dir = Path(tempfile.mkdtemp(prefix="bench-latency-"))
@@ -230,4 +228,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from unicycle_control.tools.run_graph import reserved_domain
+
+    with reserved_domain(os.environ):  # a domain of its own, as the tests and unicycle-run reserve theirs
+        status = main()
+    sys.exit(status)

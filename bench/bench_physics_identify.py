@@ -98,15 +98,12 @@ def identify(bag: Path, *options: str) -> tuple[dict | None, str]:
 
 def bag_series(bag: Path) -> dict[str, np.ndarray]:
     """Per step of a lockstep bag: odom u, true u, commands (one value per stamp)."""
-    from unicycle_control.analysis.bag import decode, read_topics
+    from unicycle_control.analysis.bag import decode, first_by_stamp, read_topics
 
     topics, _ = read_topics(bag, ("odom", "ground_truth", "cmd_vel"))
     out = {}
     for key, kind in (("odom", "odometry"), ("ground_truth", "odometry"), ("cmd_vel", "twist_stamped")):
-        by = {}
-        for stamp, value in decode(topics[key], key, kind):
-            by.setdefault(stamp, value)
-        out[key] = by
+        out[key] = first_by_stamp(decode(topics[key], key, kind))
     stamps = sorted(set(out["odom"]) & set(out["ground_truth"]) & set(out["cmd_vel"]))
     return {  # odometry values: (x, y, psi, u, w); commands: (u, w)
         "u_odom": np.array([out["odom"][s][3] for s in stamps]), "w_odom": np.array([out["odom"][s][4] for s in stamps]),

@@ -40,7 +40,7 @@ from unicycle_control.tools.options import apply_case  # noqa: E402
 from unicycle_control.tools.plan import expand, parse_set  # noqa: E402
 from unicycle_control.tools.cluster import open_client  # noqa: E402
 from unicycle_control.tools.sweep import DEFAULT_BATCH, sweep  # noqa: E402
-from unicycle_control.tools.tune import LIMITS_KEY, tune  # noqa: E402
+from unicycle_control.tools.tune import LIMITS_KEY, clipped, tune  # noqa: E402
 from unicycle_control.tools.tuning import robust_iae  # noqa: E402
 
 TARGET_S = 180.0  # 100,000 runs
@@ -54,8 +54,7 @@ def bench_tune(trials: int, clip_rule: str, tune_gamma: str | None, spread: floa
     result = tune(3, base, trials=trials, seeds=range(10), holdout=range(10000, 10020), objective={"iae": 1.0},
                   spread=spread, clip_rule=clip_rule, tune_gamma=tune_gamma, workers=2)
     tuned, pub = result.holdout_tuned, result.holdout_published
-    clip_t = sum(v for k, v in tuned.items() if k.startswith(LIMITS_KEY))
-    clip_p = sum(v for k, v in pub.items() if k.startswith(LIMITS_KEY))
+    clip_t, clip_p = clipped(tuned), clipped(pub)
     iae_t, iae_p = tuned["iae"].mean(), pub["iae"].mean()
     gain = 1.0 - iae_t / iae_p
     print(f"tune Case III, constraint {clip_rule!r}, gamma {tune_gamma or 'not searched'}, training theta +-{spread:.0%}: "

@@ -181,6 +181,11 @@ def score(mean: dict[str, float], weights: dict[str, float]) -> float:
 CLIP_RULES = ("total", "each", "none")
 
 
+def clipped(per_run: dict[str, np.ndarray]) -> np.ndarray:
+    """Clipped steps per run: the limits' shares of bound steps, summed (the ``total`` rule)."""
+    return sum(v for k, v in per_run.items() if k.startswith(LIMITS_KEY))
+
+
 def clip_shares(mean: dict[str, float], rule: str) -> dict[str, float]:
     """The constrained shares of a candidate: ``total`` = the sum of the
     limits' shares of bound steps (clipped steps, a step counted once per
@@ -278,7 +283,8 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
         best, found = dict(published), False  # nothing beat the published gains within the limits
     nominal = evaluate(client, case, [apply_gains(base, best), base], holdout, None, nworkers).per_run
     held_thetas = training_thetas(base["robot_sim"]["theta"], holdout, spread) if spread > 0.0 else None
-    robust = evaluate(client, case, [apply_gains(base, best), base], holdout, held_thetas, nworkers).per_run
+    robust = nominal if held_thetas is None else \
+        evaluate(client, case, [apply_gains(base, best), base], holdout, held_thetas, nworkers).per_run
     return TuneResult(best, published, history, objective_published, limit, nominal[0], nominal[1], list(holdout),
                       robust[0], robust[1], time.perf_counter() - start, nworkers, found, clip_factor)
 
@@ -289,9 +295,6 @@ def render_report(result: TuneResult, *, case: int, objective: str, seeds: Seque
     def row(name: str, a: np.ndarray, b: np.ndarray) -> str:
         change = f"{(np.mean(a) / np.mean(b) - 1.0) * 100.0:+.1f} %" if np.mean(b) else "n/a"
         return f"| {name} | {np.mean(a):.4g} +- {np.std(a):.2g} | {np.mean(b):.4g} +- {np.std(b):.2g} | {change} |"
-
-    def total(per_run: dict[str, np.ndarray]) -> np.ndarray:
-        return sum((v for k, v in per_run.items() if k.startswith(LIMITS_KEY)), np.zeros(len(result.holdout_seeds)))
 
     lines = [
         f"# Tuned gains, Case {case}",
@@ -312,7 +315,7 @@ def render_report(result: TuneResult, *, case: int, objective: str, seeds: Seque
         "|---|---|---|---|",
         *[row(k, result.holdout_tuned[k], result.holdout_published[k]) for k in result.holdout_tuned
           if result.holdout_tuned[k].ndim == 1],
-        row("clipped steps (limits' shares summed)", total(result.holdout_tuned), total(result.holdout_published)),
+        row("clipped steps (limits' shares summed)", clipped(result.holdout_tuned), clipped(result.holdout_published)),
         "",
         f"The same seeds with theta x U({1 - spread:g}, {1 + spread:g}) (robustness):",
         "",

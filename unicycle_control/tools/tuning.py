@@ -44,7 +44,7 @@ from .batch import make_tasks, run_task
 from .cluster import concat, open_client
 from .options import apply_case
 from .plan import Params, Run
-from .tune import LIMITS_KEY, apply_gains, training_thetas, tune
+from .tune import LIMITS_KEY, apply_gains, clipped, training_thetas, tune
 
 PHASES = ((0.0, 5.0), (5.0, 100.0), (100.0, 200.0))  # [s] transient, before and after the adaptation
 MODES = {"none": "the 8 gains", "scale": "8 gains + one factor on gamma", "each": "8 gains + each gamma_i"}
@@ -98,11 +98,6 @@ def robust_iae(gains: dict[str, float], seeds: Sequence[int]) -> float:
         p["robot_sim"]["theta"] = [float(v) for v in theta]
         runs.append(Run(p, int(seed), (), i))
     return float(np.mean(run_local(runs)["iae"]))
-
-
-def clipped(per_run: dict[str, np.ndarray]) -> np.ndarray:
-    """Clipped steps per run: the limits' shares of bound steps, summed (unicycle-tune's ``total``)."""
-    return sum(v for k, v in per_run.items() if k.startswith(LIMITS_KEY))
 
 
 def phase_table(seeds: Sequence[int], gains: dict[str, float] | None = None) -> dict[str, Any]:
