@@ -28,7 +28,6 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
-from .. import graph as G
 from ..core.geometry import base_from_h, ns_to_seconds, period_ns
 from ..core.model import Limits, PlantState, RobotParams, make_plant
 from ..core.noise import MeasurementNoise
@@ -131,8 +130,8 @@ class RobotSim(ParameterizedNode):
         self._last_sent = time.monotonic()
 
     def _log_start(self) -> None:
-        """The start line (graph.PLANT_STARTED ends it: tracking.launch.py waits for it in real time)."""
-        self.get_logger().info(f"all subscribers matched ({self._gate.counts()}{G.PLANT_STARTED}")
+        """The start line (it ends in graph.PLANT_STARTED: tracking.launch.py waits for it in real time)."""
+        self.get_logger().info(f"all subscribers matched ({self._gate.counts()}): starting step 0")
 
     # -- lockstep -----------------------------------------------------------------
     def _start(self) -> None:
