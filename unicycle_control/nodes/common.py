@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 from typing import Any, Callable
 
 import rclpy
@@ -20,6 +21,9 @@ from rclpy.signals import SignalHandlerOptions
 from .. import params as P
 
 SIGNAL_POLL = 0.1  # [s] longest wait before a signal is handled
+#: [s] at shutdown, the longest wait (all publishers together) for reliable subscribers to acknowledge
+#: what the node published (deliver_published)
+DELIVERY_TIMEOUT = 1.0
 
 #: Lockstep and internal topics: nothing may be lost.
 RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -240,9 +244,30 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
                 code = None
             if code is not None and status == 0:
                 status = code
+            deliver_published(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def deliver_published(node: Node, timeout: float = DELIVERY_TIMEOUT) -> None:
+    """Before the node's writers go: wait (at most ``timeout`` in all) until
+    every reliable subscriber has acknowledged what was published. A writer
+    destroyed earlier drops the samples a lagging reader (a recorder under
+    load) has not received yet; in lockstep the plant is stopped before the
+    recorder, so its last steps were lost that way (seen once: /clock's last
+    25 of 51 steps missing from a bag)."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout
+    for publisher in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        try:
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        except Exception:  # best-effort publisher or context going down: nothing to wait for
+            pass
 
 
 def own_parameter_names(argv: list[str], name: str, namespace: str = "/") -> set[str]:
