@@ -12,8 +12,8 @@ import pytest
 
 from unicycle_control.core.limits import Limits
 from unicycle_control.core.path import (
-    CurveTiming, PathError, PathSettings, curvature, limit_usage, load_path, read_waypoints, replace_path,
-    round_corners, time_curve, timed_points,
+    CurveTiming, PathError, PathReference, PathSettings, curvature, limit_usage, load_path, read_waypoints,
+    replace_path, round_corners, time_curve, timed_points,
 )
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.core.trajectory import Trajectory
@@ -204,3 +204,62 @@ def test_a_replacement_turning_sharply_right_away_gets_a_lead_in_long_enough_to_
     usage = limit_usage(t, *ref[:, 2:].T, LIMITS, 0.2)
     assert max(usage[k] for k in ("u_max", "w_max", "du_max", "dw_max")) <= 1.0
     assert math.hypot(ref[-1, 0] - ahead - 0.1, ref[-1, 1] + 2.0) < 1e-9
+
+
+# --- PathReference: the paths of a topic, one after another ---------------------------------
+
+def test_path_reference_has_none_before_a_path_and_follows_the_first_from_its_first_point_at_rest():
+    refs = PathReference()
+    assert refs.sample(0.0) is None and refs.take(0.0) is None
+    assert refs.replace(np.empty((0, 2)), SETTINGS) is None and refs.path is None, "an empty first path is ignored"
+    refs.tick(2.0)
+    path = refs.replace(SQUARE[:2], SETTINGS)
+    assert refs.t0 == 2.0, "the path starts at the newest time reached"
+    start = refs.sample(2.0)
+    assert (start.xd, start.yd, start.vxd, start.vyd) == (0.0, 0.0, 0.0, 0.0)
+    end = refs.sample(2.0 + path.duration + 1.0)
+    assert math.hypot(end.xd - 3.0, end.yd) < 1e-9
+
+
+def test_path_reference_replaces_from_the_last_reference_given_out_without_a_jump():
+    refs = PathReference()
+    refs.replace(SQUARE, SETTINGS)
+    refs.take(3.0)
+    refs.tick(9.0)  # a clock while a path is followed does not move where the next one starts
+    before = refs.take(4.0)
+    new = refs.replace(np.array([[4.0, -1.0], [5.0, 1.0]]), SETTINGS)
+    assert refs.t0 == 4.0 and refs.sample(4.0 + new.duration).xd == pytest.approx(5.0)
+    start = refs.sample(4.0)
+    assert math.hypot(start.xd - before.xd, start.yd - before.yd) < 1e-9
+    assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) < 1e-6
+
+
+@pytest.mark.parametrize("points, words", [
+    ([(2.0, 0.0)], "need at least two points"),
+    ([(0.0, 0.0), (math.nan, 1.0)], "not a finite number"),
+    ([(1.0, 0.0), (1.0, 0.0), (2.0, 0.0)], "are the same point"),
+])
+def test_path_reference_refuses_a_bad_path_unchanged_and_after_stop_restarts_at_rest_where_it_was(points, words):
+    refs = PathReference()
+    old = refs.replace(SQUARE, SETTINGS)
+    moving = refs.take(4.0)
+    with pytest.raises(PathError, match=words):
+        refs.replace(np.array(points), SETTINGS)
+    assert refs.path is old and refs.t0 == 0.0, "refused: the state unchanged"
+    refs.stop()
+    assert refs.sample(4.0) is None and refs.take(5.0) is None
+    refs.tick(6.0)
+    refs.replace(np.array([[moving.xd, 2.0], [0.0, 2.0]]), SETTINGS)
+    start = refs.sample(6.0)
+    assert refs.t0 == 6.0 and (start.xd, start.yd, start.vxd, start.vyd) == (moving.xd, moving.yd, 0.0, 0.0)
+
+
+def test_path_reference_stops_along_the_path_on_an_empty_one():
+    refs = PathReference()
+    old = refs.replace(SQUARE, SETTINGS)
+    before = refs.take(4.0)
+    stop = refs.replace(np.empty((0, 2)), SETTINGS)
+    assert isinstance(stop, CurveTiming) and stop.duration < old.duration - 4.0
+    start, end = refs.sample(4.0), refs.sample(4.0 + stop.duration + 1.0)
+    assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) < 1e-6
+    assert end.vxd == end.vyd == 0.0

@@ -68,12 +68,12 @@ def test_a_bad_waypoints_file_set_at_runtime_is_refused_and_the_old_path_kept(ma
 def test_a_path_that_cannot_be_followed_stops_the_reference_with_one_line(make, points, frame, words):
     node = make(trajectory="path")
     node._on_path(path_msg([(0.0, 0.0), (3.0, 0.0)]))
-    assert node._reference(1.0) is not None, "a good path is followed"
+    assert node._paths.sample(1.0) is not None, "a good path is followed"
     errors = []
     logger = node.get_logger()
     node.get_logger = lambda: type("Log", (), {"error": staticmethod(errors.append), "info": logger.info})()
     node._on_path(path_msg(points, frame))
-    assert node._reference(1.0) is None, f"{words}: no reference after it"
+    assert node._paths.sample(1.0) is None, f"{words}: no reference after it"
     assert len(errors) == 1 and words in errors[0] and "\n" not in errors[0], errors
     node._on_path(path_msg([(0.0, 0.0), (0.0, 2.0)]))
-    assert node._reference(1.0) is not None, "the next good path is followed again"
+    assert node._paths.sample(1.0) is not None, "the next good path is followed again"

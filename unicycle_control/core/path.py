@@ -572,6 +572,78 @@ def stop_path(current: TimedPath, tau: float, settings: PathSettings) -> TimedPa
     return time_curve(round_corners(ahead, settings.tolerance), settings, v_start=speed)
 
 
+class PathReference:
+    """The reference of paths received one after another, each replacing
+    the one before while it is followed (``reference_trajectory``'s
+    ``trajectory: path``); t [s] is the caller's trajectory time.
+
+    State: the path followed (``path``; None: no reference), its time 0 on
+    t (``t0``), the last reference given out (:meth:`take`) and ``now``,
+    where a new path starts: the time of the newest reference given out, or,
+    while there is no path, the newest time reached (:meth:`tick`). A new
+    path (:meth:`replace`) starts at ``now``:
+
+    - while a path is followed: from its reference at ``now``, position and
+      velocity continuous (:func:`replace_path`); an empty path brings the
+      reference to rest along it (:func:`stop_path`);
+    - after :meth:`stop` (a path that could not be followed): from the last
+      reference given out, at rest;
+    - the first path: from its own first point, at rest (an empty first
+      path is ignored).
+    """
+
+    def __init__(self) -> None:
+        self.path: TimedPath | None = None  # the path followed; None: no reference
+        self.t0 = 0.0  # [s] time t of the path's time 0
+        self.now = 0.0  # [s] where a new path starts
+        self._last: RefSample | None = None  # the last reference given out
+
+    def sample(self, t: float) -> RefSample | None:
+        """The reference at t [s]; None when there is none. Changes nothing."""
+        return None if self.path is None else self.path.sample(t - self.t0)
+
+    def take(self, t: float) -> RefSample | None:
+        """The reference at t [s], given out (published): a new path starts from it, or from a later one."""
+        ref = self.sample(t)
+        if ref is not None:
+            self.now, self._last = max(self.now, t), ref
+        return ref
+
+    def tick(self, t: float) -> None:
+        """Time t [s] has come: while there is no path, a new one starts at
+        t (while one is followed, at the last reference given out)."""
+        if self.path is None:
+            self.now = max(self.now, t)
+
+    def replace(self, xy: np.ndarray, settings: PathSettings) -> TimedPath | None:
+        """Follow the points ``xy`` ((N, 2) [m]; N = 0: stop) from ``now`` on
+        (class docstring), timed within ``settings``. Returns the new path
+        (its time 0 is t = ``now``), or None for an empty first path (nothing
+        changes). Raises PathError for points that cannot be followed (one
+        point, NaN, two consecutive equal, or no speed profile), the state
+        unchanged: the caller decides (``reference_trajectory`` calls :meth:`stop`)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(xy):
+            check_waypoints(xy, where="path")
+        if self.path is not None:
+            current, tau = self.path, self.now - self.t0
+        elif self._last is not None:
+            current, tau = HeldPoint(self._last.xd, self._last.yd), 0.0
+        elif len(xy):
+            current, tau = HeldPoint(*xy[0]), 0.0
+        else:
+            return None
+        self.path, self.t0 = replace_path(current, tau, xy, settings), self.now
+        return self.path
+
+    def stop(self) -> None:
+        """No reference from now on (until :meth:`replace`); the next path
+        starts, at rest, from the reference at ``now``."""
+        if self.path is not None:
+            self._last = self.sample(self.now)
+        self.path = None
+
+
 # ---------------------------------------------------------------------------
 # Checks on a published reference
 

@@ -19,7 +19,7 @@ Paths (core/path.py): ``trajectory: waypoints`` follows the file
 ``trajectory: path`` follows the nav_msgs/Path messages on ``path``
 (remap it to /plan for Nav2's planner; poses in ``frame_id``): the first
 one from its first point at rest, each later one from the present
-reference (position and velocity continuous, see core.path.replace_path);
+reference (position and velocity continuous; core.path.PathReference);
 an empty path brings the reference to rest along the current one. Before
 the first path, and after a path it cannot follow (fewer than two poses,
 NaN, two consecutive poses equal, another frame), the node publishes no
@@ -42,9 +42,8 @@ import os
 import numpy as np
 
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
-from ..core.path import (HeldPoint, PathError, PathSettings, TimedPath, check_waypoints, load_path, replace_path,
-                         settings_from_params)
-from ..core.trajectory import RefSample, Trajectory
+from ..core.path import PathError, PathReference, PathSettings, TimedPath, load_path, settings_from_params
+from ..core.trajectory import Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
 from .conversions import reference_to_msg, stamp_ns
 from .gate import SubscriberGate, when_open
@@ -76,15 +75,13 @@ def trajectory_from(p) -> Trajectory | None:
 
 
 def points_from_msg(msg: Path, frame_id: str) -> np.ndarray:
-    """(N, 2) positions of a nav_msgs/Path in ``frame_id``; raises PathError."""
+    """(N, 2) positions of a nav_msgs/Path in ``frame_id``; raises PathError
+    for another frame (the points are checked by PathReference.replace)."""
     frames = {msg.header.frame_id} | {pose.header.frame_id for pose in msg.poses if pose.header.frame_id}
     if frames != {frame_id}:
         other = sorted(frames - {frame_id}) or [""]
         raise PathError(f"path in frame {other[0]!r}, the reference is in {frame_id!r} (not transformed)")
-    xy = np.array([[pose.pose.position.x, pose.pose.position.y] for pose in msg.poses], dtype=float).reshape(-1, 2)
-    if len(xy):
-        check_waypoints(xy, where="path")
-    return xy
+    return np.array([[pose.pose.position.x, pose.pose.position.y] for pose in msg.poses], dtype=float).reshape(-1, 2)
 
 
 class ReferenceTrajectory(ParameterizedNode):
@@ -102,10 +99,7 @@ class ReferenceTrajectory(ParameterizedNode):
         self._last_ns = -1  # newest /clock seen
         self._published_ns = -1  # newest reference stamp published
         self._period_ns = period_ns(self.p["period"])
-        self._path: TimedPath | None = None  # trajectory 'path': the path followed, None = no reference
-        self._path_t0 = 0.0  # [s] trajectory time of the path's time 0
-        self._rest: RefSample | None = None  # the last reference published (a new path starts there)
-        self._last_t = 0.0  # [s] time of the newest reference published
+        self._paths = PathReference()  # trajectory 'path': the paths received
         if self.p["trajectory"] == "path":
             self.create_subscription(Path, "path", self._on_path, RELIABLE_DEEP)
         self._gate = SubscriberGate(self, [(self.pub, self.p["wait_for_subscribers"])], self.p["run_nodes"])
@@ -138,9 +132,9 @@ class ReferenceTrajectory(ParameterizedNode):
     def _publish_path(self) -> None:
         p = self.p
         if self._traj is None:  # trajectory 'path': the path followed, from now on
-            if self._path is None:
+            if self._paths.path is None:
                 return
-            start, span, sample = 0.0, self._path.duration, self._path.sample
+            start, span, sample = 0.0, self._paths.path.duration, self._paths.path.sample
         else:
             start, sample = p["start_time"], self._traj.sample
             if p["trajectory"] == "waypoints":
@@ -160,49 +154,33 @@ class ReferenceTrajectory(ParameterizedNode):
             path.poses.append(pose)
         self.pub_path.publish(path)
 
-    def _reference(self, t: float) -> RefSample | None:
-        """The reference at trajectory time t [s], None when there is none."""
-        if self._traj is not None:
-            return self._traj.sample(t)
-        return None if self._path is None else self._path.sample(t - self._path_t0)
-
     def _on_path(self, msg: Path) -> None:
         """A new path replaces the current one from the present reference (module docstring)."""
-        p, t = self.p, self._last_t
+        p = self.p
         try:
             xy = points_from_msg(msg, p["frame_id"])
-            if len(xy) == 1:
-                raise PathError("path: need at least two points, got 1")
-            if self._path is not None:  # the path followed, from its present reference
-                current, tau = self._path, t - self._path_t0
-            elif self._rest is not None:  # stopped: from the last reference published
-                current, tau = HeldPoint(self._rest.xd, self._rest.yd), 0.0
-            elif len(xy):  # the first path: from its first point
-                current, tau = HeldPoint(*xy[0]), 0.0
-            else:
-                return
-            self._path = replace_path(current, tau, xy, settings_from_params(p))
+            path = self._paths.replace(xy, settings_from_params(p))
         except PathError as exc:
-            if self._path is not None:
-                self._rest = self._path.sample(t - self._path_t0)
-            self._path = None
+            self._paths.stop()
             self.get_logger().error(f"{exc}: no reference until a path that can be followed arrives (the robot stops)")
             return
-        self._path_t0 = t
+        if path is None:
+            return  # an empty first path
         self._ended = False
         what = "empty path: stopping" if len(xy) == 0 else f"new path of {len(xy)} poses"
-        self.get_logger().info(f"{what} ({self._path.duration:.1f} s from t = {t:.2f} s)")
+        self.get_logger().info(f"{what} ({path.duration:.1f} s from t = {self._paths.t0:.2f} s)")
         self._publish_path()
         if p["lockstep"] and self._last_ns >= 0 and self._published_ns < self._last_ns + self._period_ns:
             self._answer_clock(self._last_ns, resent=False)
 
     def _publish(self, stamp: int, t: float) -> bool:
         """Publish the reference of time t (stamped ``stamp``); False when there is none."""
-        ref = self._reference(t)
+        if self._traj is not None:
+            ref, tau = self._traj.sample(t), t - self.p["start_time"]
+        else:
+            ref, tau = self._paths.take(t), t - self._paths.t0
         if ref is None:
             return False
-        self._last_t, self._rest = max(self._last_t, t), ref
-        tau = t - self.p["start_time"] if self._traj is not None else t - self._path_t0
         self.pub.publish(reference_to_msg(stamp, self.p["frame_id"], tau, ref))
         return True
 
@@ -214,8 +192,8 @@ class ReferenceTrajectory(ParameterizedNode):
             self._plant_params = None
         resent = stamp <= self._last_ns
         self._last_ns = max(self._last_ns, stamp)
-        if self._traj is None and self._path is None:
-            self._last_t = max(self._last_t, ns_to_seconds(stamp))
+        if self._traj is None:
+            self._paths.tick(ns_to_seconds(stamp))
         self._answer_clock(stamp, resent)
 
     def _on_gate_open(self) -> None:
@@ -264,7 +242,7 @@ class ReferenceTrajectory(ParameterizedNode):
             self.get_logger().info("trajectory time 0: publishing the reference")
         t = ns_to_seconds(now - self._origin_ns)
         if not self._publish(now, t):
-            self._last_t = max(self._last_t, t)  # a path arriving now starts at t
+            self._paths.tick(t)  # no path: one arriving now starts at t
             return
         end = self._traj.end_time if self._traj is not None else self.p["start_time"] + self.p["duration"]
         if self.p["duration"] > 0 and t > end:
