@@ -134,6 +134,27 @@ def test_too_short_a_record_is_refused():
         I.identify([rec])
 
 
+def test_an_offline_record_of_the_physics_base_holds_its_wheel_odometry():
+    """robot_sim publishes the light base's encoder odometry (a rolling mean
+    that lags its true speed ~45 ms): the offline record holds that, so the
+    fit resolves a lag of that order; the true speed follows its command
+    within the 0.1 s period (no lag this period resolves)."""
+    pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
+    from unicycle_control.core.physics import preset
+
+    result = simulate(Experiment(case=2, duration=60.0, trajectory=Trajectory(kind="excitation"), physics=preset("light")))
+    rec, s = I.record_from_simulation(result), result.series
+    assert rec.u.tolist() == s["um"].tolist() and rec.w.tolist() == s["wm"].tolist()
+    assert np.abs(rec.u - s["u"]).max() > 0.005  # the odometry, not the true speed
+    no_acceleration_limit = Limits(du_max=1e9, dw_max=1e9)
+    got = I.identify([rec], limits=no_acceleration_limit)
+    assert not got.notes and all(math.isfinite(v) for v in got.theta_std)
+    tau = got.theta[0] / got.theta[3], got.theta[1] / got.theta[5]
+    assert 0.02 < tau[0] < 0.1 and 0.02 < tau[1] < 0.1, tau
+    truth = I.identify([I.Record(rec.period, s["u"], s["w"], rec.u_cmd, rec.w_cmd)], limits=no_acceleration_limit)
+    assert math.isnan(truth.theta_std[0]), truth.notes
+
+
 def test_a_robot_that_does_not_move_is_no_excitation():
     exp = Experiment(case=2, duration=60.0, trajectory=Trajectory(kind="fixed_point", point=(0.2, 0.0)), noise=True)
     with pytest.raises(I.IdentificationError, match="no excitation"):

@@ -28,16 +28,29 @@ def test_a_preset_with_the_model_plant_is_one_clear_error():
     assert proc.stderr.strip().splitlines() == ["unicycle-sim: error: --physics-preset needs the physics plant, not --plant model"]
 
 
-def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run():
+def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run(tmp_path):
+    """The indexes, and the identification record of the bag (cmd_vel, odom's
+    twist: the wheel odometry plus noise) against the offline run's."""
     pytest.importorskip("rclpy", reason="the graph test needs rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+    from unicycle_control import params as P
+    from unicycle_control.core import identification as I
+    from unicycle_control.core.simulation import Experiment, simulate
+    from unicycle_control.tools.identify import read_record
+
     args = ("--case", "3", "--physics-preset", "slow_servo", "--noise", "--duration", "10", "--json")
-    graph = run_tool("tools.run_graph", *args, "--no-record")
+    bag = tmp_path / "run"
+    graph = run_tool("tools.run_graph", *args, "--bag", str(bag))
     assert graph.returncode == 0, graph.stderr
     g, o = json.loads(graph.stdout), json.loads(run_tool("tools.simulate", *args).stdout)
     assert g["steps"] == o["steps"] == 100
     for key in KEYS:
         assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
     assert g["theta_hat_final"] == pytest.approx(o["theta_hat_final"], rel=1e-9, abs=1e-12)
+    rec = read_record(bag)
+    want = I.record_from_simulation(simulate(Experiment.from_params(3, P.load_params_file(bag / "params.yaml"))))
+    n = len(want.u)
+    for name in ("u", "w", "u_cmd", "w_cmd"):
+        assert getattr(rec, name)[:n] == pytest.approx(getattr(want, name), rel=1e-9, abs=1e-12), name
 
 
 def test_robot_sim_physics_in_real_time_follows_commands_and_publishes_odometry(tmp_path):

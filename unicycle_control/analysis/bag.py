@@ -403,13 +403,12 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
     an offline run next to recorded ones (``unicycle-analyze`` compares them).
 
     ``params`` are the node parameters the run was built from
-    (:meth:`Experiment.from_params`). The odometry is rebuilt as robot_sim
-    publishes it (noise drawn again from the run's seed).
+    (:meth:`Experiment.from_params`). The odometry is what robot_sim
+    published in the run (the series' odom_x, odom_y, odom_psi, um, wm).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from ..core.geometry import base_from_h, yaw_to_quaternion
-    from ..core.noise import MeasurementNoise
 
     path = Path(path)
     exp, s = result.experiment, result.series
@@ -467,7 +466,6 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
     topics.append(("/cmd_vel", "geometry_msgs/msg/TwistStamped"))
     if case3:
         topics.append(("/theta_hat", "std_msgs/msg/Float64MultiArray"))
-    noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
     a = exp.robot.a
     serialize = ts.serialize_cdr
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -480,14 +478,13 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
             t = ns_to_seconds(ns)
             if k < n:
                 x, y, psi, u, w = (float(s[c][k]) for c in ("x", "y", "psi", "u", "w"))
+                odom = (float(s[c][k]) for c in ("odom_x", "odom_y", "odom_psi", "um", "wm"))
             else:  # the state at t_N is not in the series: nothing to publish for it
                 break
-            nx, ny, nu, nw = noise.draw()
             xt, yt = base_from_h(x, y, psi, a)
-            xm, ym = base_from_h(x + nx, y + ny, psi, a)
             msgs = [("/clock", T["rosgraph_msgs/msg/Clock"](clock=stamp(ns))),
                     ("/ground_truth", odometry(ns, xt, yt, psi, u, w)),
-                    ("/odom", odometry(ns, xm, ym, psi, u + nu, w + nw)),
+                    ("/odom", odometry(ns, *odom)),
                     ("/reference", reference(ns, t))]
             if case3:
                 msgs.append(("/cmd_vel_desired", twist_stamped(ns, float(s["ud"][k]), float(s["wd"][k]))))

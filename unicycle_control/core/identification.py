@@ -677,15 +677,11 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
 
 def record_from_simulation(result, label: str = "simulation") -> Record:
     """The :class:`Record` an offline run (:func:`~unicycle_control.core.simulation.simulate`)
-    would have recorded: the commands it sent and the velocities robot_sim
-    publishes on odom (the true ones plus the run's noise, drawn again from
-    its seed in the same order)."""
-    from .noise import MeasurementNoise
-
+    would have recorded: the commands it sent (u_ref, w_ref) and the
+    velocities robot_sim publishes on odom (um, wm: as the controllers
+    measured them, noise and the physics plant's wheel odometry included)."""
     exp, s = result.experiment, result.series
-    noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
-    draws = np.array([noise.draw() for _ in range(len(s["t"]))], dtype=float).reshape(-1, 4)
-    return Record(exp.period, s["u"] + draws[:, 2], s["w"] + draws[:, 3], s["u_ref"].copy(), s["w_ref"].copy(),
+    return Record(exp.period, s["um"].copy(), s["wm"].copy(), s["u_ref"].copy(), s["w_ref"].copy(),
                   float(s["t"][0]) if len(s["t"]) else 0.0, label)
 
 

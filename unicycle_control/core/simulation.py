@@ -145,17 +145,28 @@ class SimResult:
         return out
 
 
-SERIES = ("t", "x", "y", "psi", "u", "w", "xd", "yd", "ud", "wd", "u_ref", "w_ref", "d")
+#: The columns of :attr:`SimResult.series`, one row per step: the true state of
+#: h (x, y, psi, u, w); the odometry robot_sim publishes at that step, as the
+#: controllers measured it (odom_x, odom_y: the position of B; odom_psi; um,
+#: wm: the twist; the noise and the physics plant's wheel odometry in them);
+#: the reference, the kinematic controller's and the plant's commands, and
+#: the distance error d of h (plus "theta_hat", (steps, 6)).
+SERIES = ("t", "x", "y", "psi", "u", "w", "odom_x", "odom_y", "odom_psi", "um", "wm",
+          "xd", "yd", "ud", "wd", "u_ref", "w_ref", "d")
 
 
 def measure(state, noise, a_plant: float) -> tuple:
     """What the controllers see: the odometry (xb, yb, psi, u, w) after the
     noise and the conversions of the ROS graph (h -> B -> odom quaternion),
-    and (cos psi, sin psi) of that psi; floats, or arrays of one run per element."""
-    x, y, psi_true, u, w = state
+    and (cos psi, sin psi) of that psi; floats, or arrays of one run per element.
+
+    ``state`` is the plant's ``measured`` state (of h); its psi is the one
+    robot_sim writes into odom's quaternion, the psi returned the one the
+    controllers read back from it."""
+    x, y, psi_odom, u, w = state
     nx, ny, nu, nw = noise
-    xb, yb = base_from_h(x + nx, y + ny, psi_true, a_plant)
-    psi = quaternion_to_yaw(*yaw_to_quaternion(psi_true))
+    xb, yb = base_from_h(x + nx, y + ny, psi_odom, a_plant)
+    psi = quaternion_to_yaw(*yaw_to_quaternion(psi_odom))
     return xb, yb, psi, u + nu, w + nw, cos_sin(psi)
 
 
@@ -186,8 +197,11 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
             ``limits_active`` where it has one: the physics plant has none).
         comp: the compensator of Case III, None for Cases I and II.
         noise: has ``draw()`` -> (nx, ny, nu, nw) for the next step.
-        record: ``record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, theta_hat, d)``
-            is called at every step with the state the command is computed from.
+        record: ``record(k, t, state, odom, xd, yd, ud, wd, u_ref, w_ref, theta_hat, d)``
+            is called at every step with the true state the command is
+            computed from and ``odom`` = (xb, yb, psi, u, w), the odometry
+            robot_sim publishes at that step (the measured pose of B and
+            twist, noise included: what the controllers were given).
     Returns the number of steps each limit bound in (u_max, w_max, du_max,
     dw_max; see the plant's ``limits_active``), None for a plant without.
     """
@@ -200,7 +214,8 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
         t = ns_to_seconds(step_time_ns(k, period))
         try:
             xd, yd, vxd, vyd, _, _ = sample(t)
-            xb, yb, psi, um, wm, cs = measure(plant.measured, draw(), a_plant)
+            seen = plant.measured
+            xb, yb, psi, um, wm, cs = measure(seen, draw(), a_plant)
             ud, wd = kinematic_control_from_base(kin, xd, yd, vxd, vyd, xb, yb, psi, cs)
             if comp is not None:
                 u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
@@ -208,7 +223,8 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
                 u_ref, w_ref, th = ud, wd, theta0
         except NonFiniteError as exc:
             raise SimulationDiverged(f"the run went non-finite at t = {t:g} s: {exc}") from None
-        record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, hypot(xd - state[0], yd - state[1]))
+        record(k, t, state, (xb, yb, seen[2], um, wm), xd, yd, ud, wd, u_ref, w_ref, th,
+               hypot(xd - state[0], yd - state[1]))
         if limits_active is not None:
             bu, bw, bdu, bdw = limits_active(u_ref, w_ref, period)
             on_u, on_w, on_du, on_dw = on_u + bu, on_w + bw, on_du + bdu, on_dw + bdw
@@ -226,8 +242,8 @@ def simulate(exp: Experiment) -> SimResult:
     rows: list[tuple[float, ...]] = []
     theta: list[tuple[float, ...]] = []
 
-    def record(k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, d):
-        rows.append((t, *state, xd, yd, ud, wd, u_ref, w_ref, d))
+    def record(k, t, state, odom, xd, yd, ud, wd, u_ref, w_ref, th, d):
+        rows.append((t, *state, *odom, xd, yd, ud, wd, u_ref, w_ref, d))
         theta.append(th)
 
     on = closed_loop(exp, plant, exp.kinematic, comp, noise, record)
@@ -368,7 +384,7 @@ class _BlockIndexes:
         self._fill = 0
         self._sums = {key: np.zeros(count) for key in INDEX_KEYS}
 
-    def record(self, k, t, state, xd, yd, ud, wd, u_ref, w_ref, th, d) -> None:
+    def record(self, k, t, state, odom, xd, yd, ud, wd, u_ref, w_ref, th, d) -> None:
         """The :func:`closed_loop` callback: keeps t, d, u, w of the step."""
         i = self._fill
         self._t[i], self._d[i], self._u[i], self._w[i] = t, d, state[3], state[4]
