@@ -123,6 +123,26 @@ def test_first_step_takes_zero_derivatives_and_the_next_ones_differences_over_th
     assert (out.u_ref, out.w_ref) == pytest.approx(compensate(THETA, *regressor(gains, UD + 0.05, WD, 0.0, 0.0, U, W)))
 
 
+@pytest.mark.parametrize("broken", ["compensate", "adaptation_rate"])
+def test_a_step_giving_a_non_finite_command_or_estimate_raises_and_keeps_the_whole_state(monkeypatch, broken):
+    """Finite inputs cannot give one (test_core_finite); should the law ever,
+    nothing of that step is returned or kept: estimate, previous vd, its
+    derivative and the predictor's commands stay as before."""
+    from unicycle_control.core import compensator as module
+    from unicycle_control.core.numeric import NonFiniteError
+
+    comp = DynamicCompensator(CompensatorGains(), THETA, adapt_start=0.0, measurement_delay=0.15)
+    comp.step(0.0, UD, WD, U, W)
+    comp.step(0.1, UD + 0.01, WD - 0.02, U, W)
+    state = lambda: (comp.theta_hat, comp._prev, comp._dvd, list(comp._predictor._sent))  # noqa: E731
+    before = state()
+    assert before[0] != THETA and before[2] != (0.0, 0.0), "adapted, with a derivative"
+    monkeypatch.setattr(module, broken, lambda *args: (math.nan,) * (2 if broken == "compensate" else 6))
+    with pytest.raises(NonFiniteError, match=r"the compensator gave .* at t = 0.2 s"):
+        comp.step(0.2, UD + 0.05, WD, U, W)
+    assert state() == before
+
+
 def test_estimate_moves_only_from_adapt_start_by_one_euler_step_per_period():
     gains = CompensatorGains()
     comp = DynamicCompensator(gains, THETA, adapt_start=0.3)

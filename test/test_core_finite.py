@@ -91,14 +91,16 @@ def test_compensator_gives_finite_commands_and_estimates_for_any_finite_input(
 @FAST
 @given(st.tuples(finite, finite, finite, finite, finite), st.integers(0, 4), non_finite)
 def test_compensator_refuses_a_non_finite_input_and_keeps_its_state(inputs, which, bad):
-    comp = DynamicCompensator(adapt_start=0.0)
+    comp = DynamicCompensator(adapt_start=0.0, measurement_delay=0.15)
     comp.step(0.0, 0.3, 0.2, 0.0, 0.0)
-    before = (comp.theta_hat, comp._prev, comp._dvd)
+    comp.step(0.1, 0.35, 0.2, 0.1, 0.0)
+    state = lambda: (comp.theta_hat, comp._prev, comp._dvd, list(comp._predictor._sent))  # noqa: E731
+    before = state()
     values = list(inputs)
     values[which] = bad
     with pytest.raises(NonFiniteError, match="non-finite compensator input"):
         comp.step(*values)
-    assert (comp.theta_hat, comp._prev, comp._dvd) == before
+    assert state() == before, "estimate, previous vd, its derivative and the predictor's commands as before"
 
 
 def test_parameters_beyond_the_envelopes_are_named_and_refused():

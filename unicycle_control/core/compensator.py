@@ -38,8 +38,10 @@ the paper's cases meets them), and the saturated terms use
 can overflow (G entries <= 1e100, G theta_hat <= 4e200, the rates <= 2e300)
 and the command is finite. Non-finite inputs raise
 :class:`~unicycle_control.core.numeric.NonFiniteError` and leave the state
-as it was. :func:`finite_problem` says which parameter values fall outside
-the envelopes.
+as it was; so does a non-finite command or estimate, should the law ever
+give one (:meth:`DynamicCompensator.step` checks its own output: nothing
+of that step is kept). :func:`finite_problem` says which parameter values
+fall outside the envelopes.
 
 The compensator is a system whose state is the estimate (and the previous
 desired velocities); :meth:`DynamicCompensator.step` is its update.
@@ -61,7 +63,7 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 
 from .model import PIONEER_3DX_THETA
-from .numeric import bounded, clip, number, require_finite, six
+from .numeric import NonFiniteError, all_finite, bounded, clip, number, require_finite, six
 from .predictor import DelayPredictor
 from .saturation import SATURATIONS, get_saturation, saturated
 
@@ -285,33 +287,44 @@ class DynamicCompensator:
         (without ``compensate``: (ud, wd) and the estimate, unchanged);
         the estimate then moves by one Euler step of eq. 13 over the period
         since the previous call, and is projected onto the gains' box.
-        Non-finite inputs raise NonFiniteError (the state is left as it was).
+
+        Raises NonFiniteError, leaving the whole state as it was before the
+        call (estimate, previous vd and its derivative, the commands sent
+        for the predictor), for a non-finite input, or for a non-finite
+        command or new estimate (which finite inputs cannot give: module
+        docstring; checked all the same, so none is ever returned or kept).
+        Nothing is commanded then: the caller stops the robot (the nodes:
+        one zero command) and, as after any stop, calls :meth:`reset_derivative`.
         """
         require_finite("compensator input", t=t, ud=ud, wd=wd, u=u, w=w)
         if not self.compensate:
             self.reset_derivative()  # switched back on, it starts as after a stop
             return CompensatorOutput(ud, wd, self.theta_hat)
+        given = (ud, wd, u, w)
         v = VELOCITY_ENVELOPE
         ud, wd, u, w = bounded(ud, v), bounded(wd, v), bounded(u, v), bounded(w, v)
-        period = 0.0
+        period, dvd = 0.0, self._dvd
         if self._prev is not None:
             t_prev, ud_prev, wd_prev = self._prev
             period = bounded(t - t_prev, PERIOD_ENVELOPE)
             if period > 0.0:
                 r = RATE_ENVELOPE
-                self._dvd = (bounded((ud - ud_prev) / period, r), bounded((wd - wd_prev) / period, r))
-        self._prev = (t, ud, wd)
-        th = self.theta_hat
+                dvd = (bounded((ud - ud_prev) / period, r), bounded((wd - wd_prev) / period, r))
+        th = new_th = self.theta_hat
         if self._predictor is not None:
             u, w = self._predictor.predict(t, u, w, th)
             u, w = bounded(u, v), bounded(w, v)
-        g1, g2 = regressor(self.gains, ud, wd, self._dvd[0], self._dvd[1], u, w)
+        g1, g2 = regressor(self.gains, ud, wd, dvd[0], dvd[1], u, w)
         u_ref, w_ref = compensate(th, g1, g2)
-        self.command_sent(t, u_ref, w_ref)
         if self.adapt and adapt_enabled and t >= self.adapt_start and period > 0.0:
             rate = adaptation_rate(self.gains, th, g1, g2, ud - u, wd - w)
-            self.theta_hat = project((
+            new_th = project((
                 th[0] + period * rate[0], th[1] + period * rate[1], th[2] + period * rate[2],
                 th[3] + period * rate[3], th[4] + period * rate[4], th[5] + period * rate[5],
             ), self.gains.box)
+        if not all_finite(u_ref, w_ref, *new_th):
+            raise NonFiniteError(f"the compensator gave ({u_ref!r}, {w_ref!r}), estimate {list(new_th)}, from desired "
+                                 f"({given[0]!r}, {given[1]!r}) and measured ({given[2]!r}, {given[3]!r}) at t = {t:g} s")
+        self._prev, self._dvd, self.theta_hat = (t, ud, wd), dvd, new_th
+        self.command_sent(t, u_ref, w_ref)
         return CompensatorOutput(u_ref, w_ref, th)

@@ -10,12 +10,14 @@ odometry's ``child_frame_id``), publishes the compensated command ``cmd_vel``
 The node picks its mode once, at start-up: :class:`LockstepCompensation`
 (computes once it holds a desired command and odom with the same stamp;
 docs/interfaces.md; nothing else below applies) or
-:class:`RealtimeCompensation`. In both, a non-finite command or estimate is
-never published: it is a fault (one zero command, the cause logged, then
-quiet; nodes/output.py), and the compensator's state goes back to what it
-was before that step (estimate kept, derivative forgotten), so the next
-finite input is compensated as after a stop. Gains the core cannot keep
-finite (core.compensator.finite_problem) are refused when set.
+:class:`RealtimeCompensation`. In both, a non-finite input, command or
+estimate is never published: the core's step refuses it, its state as
+before that step (core.compensator.DynamicCompensator.step); it is a fault,
+handled as a stop (one zero command, the cause logged, then quiet;
+nodes/output.py; the derivative forgotten once), so the next finite input
+is compensated as after a stop with the estimate of before the fault. Gains
+the core cannot keep finite (core.compensator.finite_problem) are refused
+when set.
 
 With ``compensate: false`` the desired velocities pass through (the
 estimate held, theta_hat still published): the kinematic controller alone,
@@ -57,7 +59,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from .. import params as P
 from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
 from ..core.geometry import seconds_to_ns
-from ..core.numeric import NonFiniteError, all_finite
+from ..core.numeric import NonFiniteError
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
 from .conversions import OdomState, stamp_ns
 from .lockstep import LockstepMode
@@ -127,26 +129,14 @@ class DynamicCompensatorNode(ParameterizedNode):
 
     def compensate(self, t: float, ud: float, wd: float, odom: OdomState, adapt_enabled: bool = True
                    ) -> tuple[CompensatorOutput | None, str | None]:
-        """One step of the compensator at ``t`` [s]: its output and None, or,
-        when an input, the command or the new estimate is not finite, the
-        cause (the state is then put back: estimate as before the step,
-        derivative forgotten). The core computes finite values for finite
-        inputs (core/compensator.py); this holds the node to it whatever
-        the core does."""
-        theta_before = self.comp.theta_hat
+        """One step of the compensator at ``t`` [s]: its output and None, or
+        None and the fault's cause (a non-finite input, command or estimate:
+        the core kept its state as before the step; the caller stops, which
+        resets the derivative)."""
         try:
-            out = self.comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=adapt_enabled)
-        except NonFiniteError as exc:  # non-finite input: the core left its state as it was
-            self.comp.reset_derivative()
-            return None, f"{exc}; derivative reset"
-        if all_finite(out.u_ref, out.w_ref, *self.comp.theta_hat):
-            return out, None
-        new_theta = self.comp.theta_hat
-        self.comp.theta_hat = theta_before
-        self.comp.reset_derivative()
-        return out, (f"the compensator gave ({out.u_ref!r}, {out.w_ref!r}), estimate {list(new_theta)}, from desired "
-                     f"({ud!r}, {wd!r}) and measured ({odom.u!r}, {odom.w!r}) at t = {t:g} s; estimate kept, "
-                     "derivative reset")
+            return self.comp.step(t, ud, wd, odom.u, odom.w, adapt_enabled=adapt_enabled), None
+        except NonFiniteError as exc:
+            return None, f"{exc}; estimate kept, derivative reset"
 
 
 class LockstepCompensation(LockstepMode):
@@ -174,6 +164,7 @@ class LockstepCompensation(LockstepMode):
         out, fault = self._node.compensate((stamp - self.origin_ns) / 1e9, vd[0], vd[1], odom)
         frame = self._node.p["base_frame_id"] or self.odom.child_frame
         if fault is not None:
+            self._node.comp.reset_derivative()  # a stop (real time: the loop's on_stop)
             self.output.report_fault(stamp, frame, fault, ((self.pub_theta, theta_msg(self._node.comp.theta_hat)),))
             return
         self.output.answer(stamp, frame, out.u_ref, out.w_ref, ((self.pub_theta, theta_msg(out.theta_hat)),))
@@ -246,7 +237,7 @@ class RealtimeCompensation:
         bound = self.loop.output.last_bound
         out, fault = self._node.compensate(t, ud, wd, odom, adapt_enabled=not ("u_max" in bound or "w_max" in bound))
         if fault is not None:
-            self.loop.fault(fault)
+            self.loop.fault(fault)  # a stop: on_stop resets the derivative
             return
         self._theta_used = out.theta_hat
         try:
