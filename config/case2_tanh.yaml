@@ -18,7 +18,6 @@ reference_trajectory:
     line_start: [1.0, 0.0]
     line_velocity: [0.0, 0.25]
     point: [1.0, -2.0]
-    excitation_center: [0.0, 0.0]
     excitation_size: [4.0, 2.0]
     excitation_speed: [0.1, 0.7]
     excitation_sweep_period: 27.5

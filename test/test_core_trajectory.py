@@ -95,6 +95,13 @@ def test_offset_shifts_the_position_only(kind):
         assert tuple(b[2:]) == tuple(a[2:])
 
 
+def test_the_excitation_is_centred_on_the_offset_where_it_starts():
+    traj = Trajectory(kind="excitation", offset=(2.0, -1.0))
+    assert tuple(traj.sample(0.0)[:2]) == pytest.approx((2.0, -1.0))
+    xs, ys = zip(*(tuple(traj.sample(0.5 * k)[:2]) for k in range(2000)))
+    assert (max(xs) + min(xs)) / 2 == pytest.approx(2.0, abs=0.01) and (max(ys) + min(ys)) / 2 == pytest.approx(-1.0, abs=0.01)
+
+
 @pytest.mark.parametrize(
     "kwargs, needle",
     [

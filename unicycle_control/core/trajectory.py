@@ -4,7 +4,8 @@
 [m, m, m/s, m/s, m/s^2, m/s^2]. The trajectory starts at ``start_time`` [s]:
 before it the reference holds its initial point with zero velocity; after
 ``end_time`` (if set) it holds its final point (no extrapolation).
-``offset`` shifts the whole path [m].
+``offset`` shifts the whole path [m] (the excitation's figure eight is
+centred on it).
 
 Kinds (the published model's types):
     figure_eight  xd = r sin(2 W t), yd = r (cos(W t) - 1)   (default, r=1, W=0.25)
@@ -15,8 +16,8 @@ Kinds (the published model's types):
     waypoints     a path of h (``path``: a core.path TimedPath, e.g. waypoints
                   timed within the robot's limits, see core/path.py)
     excitation    a figure eight for identification (:func:`excitation_sample`):
-                  xd = cx + (Sx/2) sin(phi), yd = cy + (Sy/2) sin(2 phi), its
-                  phase rate sweeping so that the speed of h sweeps its range
+                  xd = (Sx/2) sin(phi), yd = (Sy/2) sin(2 phi) around ``offset``,
+                  its phase rate sweeping so that the speed of h sweeps its range
 """
 from __future__ import annotations
 
@@ -54,7 +55,6 @@ class Trajectory:
     line_velocity: tuple[float, float] = (0.0, 0.25)  # [m/s]
     point: tuple[float, float] = (1.0, -2.0)  # [m]
     path: Any = None  # waypoints only: a core.path TimedPath (sample(tau) -> RefSample)
-    excitation_center: tuple[float, float] = (0.0, 0.0)  # [m] excitation only: (cx, cy)
     excitation_size: tuple[float, float] = (4.0, 2.0)  # [m] excitation only: (Sx, Sy), the extents
     excitation_speed: tuple[float, float] = (0.1, 0.7)  # [m/s] excitation only: peak speed of h, slowest and fastest
     excitation_sweep_period: float = 27.5  # [s] excitation only: slowest -> fastest -> slowest
@@ -67,7 +67,7 @@ class Trajectory:
             kind=p["trajectory"], radius=p["radius"], omega=p["omega"], start_time=p["start_time"], end_time=end_time,
             offset=tuple(p["offset"]), radius_step=p["radius_step"], radius_step_period=p["radius_step_period"],
             line_start=tuple(p["line_start"]), line_velocity=tuple(p["line_velocity"]), point=tuple(p["point"]),
-            excitation_center=tuple(p["excitation_center"]), excitation_size=tuple(p["excitation_size"]),
+            excitation_size=tuple(p["excitation_size"]),
             excitation_speed=tuple(p["excitation_speed"]), excitation_sweep_period=p["excitation_sweep_period"],
             path=path,
         )
@@ -117,8 +117,7 @@ class Trajectory:
             (x0, y0), (vx, vy) = self.line_start, self.line_velocity
             ref = (x0 + vx * tau, y0 + vy * tau, vx, vy, 0.0, 0.0)
         elif kind == "excitation":
-            ref = excitation_sample(tau, self.excitation_center, self.excitation_size, self.excitation_speed,
-                                    self.excitation_sweep_period)
+            ref = excitation_sample(tau, self.excitation_size, self.excitation_speed, self.excitation_sweep_period)
         else:
             ref = (self.point[0], self.point[1], 0.0, 0.0, 0.0, 0.0)
         if hold:
@@ -137,14 +136,15 @@ def check_excitation(size: tuple[float, float], speed: tuple[float, float], swee
         raise ValueError(f"excitation_sweep_period must be positive [s], got {sweep_period!r}")
 
 
-def excitation_sample(tau: float, center: tuple[float, float], size: tuple[float, float],
-                      speed: tuple[float, float], sweep_period: float) -> tuple[float, ...]:
+def excitation_sample(tau: float, size: tuple[float, float], speed: tuple[float, float],
+                      sweep_period: float) -> tuple[float, ...]:
     """Position, velocity and acceleration of h on the excitation path at ``tau`` [s].
 
     A lemniscate of Gerono (a figure eight) filling the box ``size`` = (Sx, Sy)
-    [m] around ``center`` (its crossing point), with A = (Sx/2, Sy/2)::
+    [m] around the origin (its crossing point; the trajectory's ``offset``
+    moves it), with A = (Sx/2, Sy/2)::
 
-        p(phi) = c + (Ax sin phi, Ay sin 2 phi)
+        p(phi) = (Ax sin phi, Ay sin 2 phi)
         phi'   = Om(tau) = Om_lo + (Om_hi - Om_lo) (1 - cos(2 pi tau / P)) / 2
         v = p'(phi) phi',   a = p''(phi) phi'^2 + p'(phi) phi''
 
@@ -158,7 +158,7 @@ def excitation_sample(tau: float, center: tuple[float, float], size: tuple[float
     default's mean loop, 44 s) puts the fastest part of each sweep on another
     stretch of the path, so that speed and turn rate do not vary together.
     """
-    (cx, cy), (sx, sy), (v_lo, v_hi) = center, size, speed
+    (sx, sy), (v_lo, v_hi) = size, speed
     ax, ay = 0.5 * sx, 0.5 * sy
     peak = math.hypot(ax, 2.0 * ay)  # |dp/dphi| at phi = 0, its largest value
     om_lo, om_hi = v_lo / peak, v_hi / peak
@@ -171,5 +171,5 @@ def excitation_sample(tau: float, center: tuple[float, float], size: tuple[float
     s2, c2 = math.sin(2.0 * phi), math.cos(2.0 * phi)
     px, py = ax * c1, 2.0 * ay * c2  # dp/dphi
     qx, qy = -ax * s1, -4.0 * ay * s2  # d2p/dphi2
-    return (cx + ax * s1, cy + ay * s2, px * dphi, py * dphi,
+    return (ax * s1, ay * s2, px * dphi, py * dphi,
             qx * dphi * dphi + px * ddphi, qy * dphi * dphi + py * ddphi)
