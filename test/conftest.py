@@ -1,13 +1,21 @@
-"""Shared fixtures: DDS isolation for every test process and its children.
+"""Shared fixtures: DDS isolation for every test process and its children,
+the session's temporary files, the node processes a test starts (``procs``)
+and an rclpy Context of its own (``rclpy_context``).
 
 Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
 with domain_coordinator, as unicycle-run does, and holds it until the
 session ends; discovery stays on localhost. So concurrent test sessions and
-runs on one machine never share a domain."""
+runs on one machine never share a domain.
+
+What the tools make with ``tempfile`` (unicycle-run's log directories
+without ``--log-dir``, the launch file's run directories, dask's scratch
+space) goes to pytest's temporary directory of the session, not /tmp:
+TMPDIR for the children, ``tempfile.tempdir`` for this process."""
 from __future__ import annotations
 
 import importlib.util
 import os
+import tempfile
 
 import pytest
 
@@ -26,6 +34,17 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _session_tmpdir(tmp_path_factory):
+    """The session's temporary directory, ``<basetemp>/tmp`` (pytest keeps
+    the last three sessions' and removes older ones)."""
+    path = str(tmp_path_factory.mktemp("tmp", numbered=False))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("TMPDIR", path)
+        patch.setattr(tempfile, "tempdir", path)
+        yield path
+
+
 @pytest.fixture(autouse=True)
 def _close_figures():
     yield
@@ -33,3 +52,24 @@ def _close_figures():
 
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close("all")
+
+
+@pytest.fixture
+def procs():
+    """The processes a test starts (helpers.procs.Processes): each stopped
+    (SIGINT, then SIGKILL of its process group) and reaped at teardown."""
+    from helpers.procs import Processes
+
+    processes = Processes()
+    yield processes
+    processes.cleanup()
+
+
+@pytest.fixture
+def rclpy_context():
+    """An rclpy Context of the test's own (helpers.live.own_context), shut
+    down at teardown; nodes made in it are the test's to destroy first."""
+    from helpers.live import own_context
+
+    with own_context() as context:
+        yield context

@@ -38,10 +38,10 @@ def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
     return proc.returncode
 
 
-def run_tool(tool: str, *args: str, timeout: float = 180.0) -> subprocess.CompletedProcess:
-    """Run ``python -m unicycle_control.<tool>`` to completion."""
-    return subprocess.run([sys.executable, "-m", f"unicycle_control.{tool}", *args], cwd=ROOT, env=os.environ.copy(),
-                          capture_output=True, text=True, timeout=timeout)
+def run_tool(tool: str, *args: str | os.PathLike, timeout: float = 180.0) -> subprocess.CompletedProcess:
+    """Run ``python -m unicycle_control.<tool>`` to completion (paths as arguments are written as strings)."""
+    return subprocess.run([sys.executable, "-m", f"unicycle_control.{tool}", *map(str, args)], cwd=ROOT,
+                          env=os.environ.copy(), capture_output=True, text=True, timeout=timeout)
 
 
 def processes_mentioning(text: str) -> list[int]:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from helpers.live import context_node
-from helpers.procs import Processes, wait_for
+from helpers.procs import wait_for
 from unicycle_control.core.metrics import INDEX_KEYS
 from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
@@ -22,13 +22,6 @@ if importlib.util.find_spec("unicycle_control.nodes.robot_sim") is None:
 
 DURATION = 5.0
 STEPS = 50
-
-
-@pytest.fixture
-def procs():
-    p = Processes()
-    yield p
-    p.cleanup()
 
 
 def stamps(bag: Path) -> tuple[dict[str, list[int]], dict[str, list[int]]]:

@@ -17,13 +17,6 @@ TYPES = {"/odom": "nav_msgs/msg/Odometry", "/reference": "trajectory_msgs/msg/Mu
          "/theta_hat": "std_msgs/msg/Float64MultiArray"}
 
 
-@pytest.fixture
-def procs():
-    p = Processes()
-    yield p
-    p.cleanup()
-
-
 @pytest.fixture(scope="module")
 def run_bag(tmp_path_factory) -> Path:
     """A 10 s Case III run, as the graph would have recorded it."""

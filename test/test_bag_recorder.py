@@ -14,13 +14,6 @@ from helpers.procs import Processes, wait_for
 ODOM = "nav_msgs/msg/Odometry"
 
 
-@pytest.fixture
-def procs():
-    p = Processes()
-    yield p
-    p.cleanup()
-
-
 def read_rosbags(bag: Path):
     """[(topic, msgtype, log time, message)] in bag order, via the rosbags AnyReader."""
     from rosbags.highlevel import AnyReader

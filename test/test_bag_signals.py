@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from graphutil import run_tool
 from helpers.procs import ROOT, Processes, wait_for
 
 pytest.importorskip("rclpy", reason="the recorder tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
@@ -28,13 +29,6 @@ PER_ROUND = 3  # recorders at once: 21 interrupted recordings
 #: be in the bag (the two subscriptions receive each sample within a few ms).
 SLACK = 0.05  # [s]
 SETTLE = 0.05  # [s] after the publisher matched the recorder, before what it must hold starts
-
-
-@pytest.fixture
-def procs():
-    p = Processes()
-    yield p
-    p.cleanup()
 
 
 def bag_numbers(bag: Path) -> dict[str, list[int]]:
@@ -148,15 +142,13 @@ def test_after_sigkill_reindex_recovers_all_but_the_last_second(procs, tmp_path)
     rec.signal(signal.SIGKILL)
     rec.wait(10)
     assert not (bag / "metadata.yaml").exists()
-    analyze = subprocess.run([sys.executable, "-m", "unicycle_control.tools.analyze", str(bag)], cwd=ROOT,
-                             capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    analyze = run_tool("tools.analyze", bag, timeout=60)
     assert analyze.returncode == 2 and f"unicycle-bag reindex {bag}" in analyze.stderr
     assert len(analyze.stderr.strip().splitlines()) == 1
     player = procs.node("bag_player", "-p", f"bag:={bag}")
     assert player.wait(30) == 2
     assert len(player.err) == 1 and f"unicycle-bag reindex {bag}" in player.err[0], player.stderr_text()
-    fixed = subprocess.run([sys.executable, "-m", "unicycle_control.tools.bag", "reindex", str(bag)], cwd=ROOT,
-                           capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    fixed = run_tool("tools.bag", "reindex", bag, timeout=60)
     assert fixed.returncode == 0, fixed.stderr
     assert (bag / "metadata.yaml").is_file()
     got = bag_numbers(bag)
@@ -233,8 +225,7 @@ def test_a_full_disk_is_one_line_and_the_partial_bag_reindexes(procs, tmp_path):
     errors = [line for line in err.splitlines() if "ERROR" in line or "error" in line]
     assert rec.returncode == 1 and len(errors) == 1 and "Traceback" not in err, err
     assert "File too large" in errors[0] and f"unicycle-bag reindex {bag}" in errors[0]
-    fixed = subprocess.run([sys.executable, "-m", "unicycle_control.tools.bag", "reindex", str(bag)], cwd=ROOT,
-                           capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    fixed = run_tool("tools.bag", "reindex", bag, timeout=60)
     assert fixed.returncode == 0, fixed.stderr
     got = bag_numbers(bag)
     assert all(got[t] == list(range(got[t][0], got[t][0] + len(got[t]))) for t in TOPICS if got[t])

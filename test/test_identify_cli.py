@@ -4,22 +4,18 @@ plots, and one-line errors (exit 2) for bags that cannot identify."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from graphutil import run_tool
 from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
 from unicycle_control.tools.options import apply_case
 from unicycle_control.core import identification as I
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.tools.identify import main, read_record
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def excitation_params(duration: float, noise: bool = True, seed: int = 0, trajectory: str = "excitation") -> dict:
@@ -31,11 +27,6 @@ def excitation_params(duration: float, noise: bool = True, seed: int = 0, trajec
 def sim_bag(path: Path, params: dict):
     result = simulate(Experiment.from_params(2, params))
     return B.write_simulation_bag(path, result, params), result
-
-
-def identify_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unicycle_control.tools.identify", *map(str, args)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
 
 
 def assert_one_line_error(capsys, args, needle: str) -> None:
@@ -68,7 +59,7 @@ def test_the_bag_holds_what_the_offline_run_measured(excitation_bag):
 def test_json_out_and_plots(excitation_bag, tmp_path):
     path, _ = excitation_bag
     out, plots = tmp_path / "theta.yaml", tmp_path / "plots"
-    proc = identify_cli(path, "--json", "--out", out, "--plots", plots)
+    proc = run_tool("tools.identify", path, "--json", "--out", out, "--plots", plots, timeout=120)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert len(summary["theta"]) == 6 and len(summary["theta_std"]) == 6
@@ -137,9 +128,8 @@ def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path, capsys):
     """The lockstep graph over real DDS records what the offline run computes:
     the same samples, so the same theta (the bag also holds the final state)."""
     bag = tmp_path / "run"
-    run = subprocess.run([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "2", "--trajectory", "excitation",
-                          "--duration", "25", "--noise", "--bag", str(bag), "--json"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=300, env=os.environ.copy())
+    run = run_tool("tools.run_graph", "--case", "2", "--trajectory", "excitation", "--duration", "25", "--noise",
+                   "--bag", bag, "--json", timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     rec = read_record(bag)
     want = I.record_from_simulation(simulate(Experiment.from_params(2, P.load_params_file(bag / "params.yaml"))))

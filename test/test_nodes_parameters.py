@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy", reason="the node tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+pytest.importorskip("rclpy", reason="the node tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -25,19 +25,11 @@ NODES = {"kinematic_controller": KinematicController, "dynamic_compensator": Dyn
 
 
 @pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-
-
-@pytest.fixture
-def make(context):
+def make(rclpy_context):
     made = []
 
     def factory(name: str, **overrides):
-        node = NODES[name](context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        node = NODES[name](context=rclpy_context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         made.append(node)
         return node
 

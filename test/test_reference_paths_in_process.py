@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy", reason="the node tests need rclpy")
+pytest.importorskip("rclpy", reason="the node tests need rclpy")
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
@@ -21,20 +21,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
-def make():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+def make(rclpy_context):
     made = []
 
     def factory(**overrides):
-        node = ReferenceTrajectory(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        node = ReferenceTrajectory(context=rclpy_context,
+                                   parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         made.append(node)
         return node
 
     yield factory
     for node in made:
         node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 def path_msg(points, frame="odom") -> PathMsg:

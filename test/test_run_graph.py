@@ -137,18 +137,11 @@ def test_concurrent_runs_reserve_different_domains():
         assert first["ROS_DOMAIN_ID"] == str(a) and second["ROS_DOMAIN_ID"] == str(b)
 
 
-def test_a_lockstep_run_refuses_a_foreign_publisher_on_its_topics(tmp_path):
+def test_a_lockstep_run_refuses_a_foreign_publisher_on_its_topics(procs, tmp_path):
     """Another graph's plant on the same domain: named, and no wrong result."""
-    from helpers.procs import Processes
-
-    procs = Processes()
-    try:
-        foreign = procs.node("robot_sim", "-p", "lockstep:=true", "-p", "use_sim_time:=true",
-                             "-p", "wait_for_subscribers:=99")
-        foreign.wait_line("[INFO]", stream="err")
-        proc = run_tool("tools.run_graph", "--case", "1", "--duration", "2", "--no-record", "--json", timeout=90)
-    finally:
-        procs.cleanup()
+    foreign = procs.node("robot_sim", "-p", "lockstep:=true", "-p", "use_sim_time:=true", "-p", "wait_for_subscribers:=99")
+    foreign.wait_line("[INFO]", stream="err")
+    proc = run_tool("tools.run_graph", "--case", "1", "--duration", "2", "--no-record", "--json", timeout=90)
     assert proc.returncode == 1 and proc.stdout == ""
     lines = [line for line in proc.stderr.splitlines() if "error" in line]
     # (the foreign plant, or a node of an earlier test of this session still going down)

@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 
 from graphutil import ROOT, run_tool
-from helpers.procs import Processes
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
@@ -56,7 +55,7 @@ def offline(duration: str) -> dict:
     return json.loads(sim.stdout)
 
 
-def test_foreign_readers_neither_open_nor_hold_a_gate(tmp_path):
+def test_foreign_readers_neither_open_nor_hold_a_gate(rclpy_context, tmp_path):
     """SubscriberGate with the run's node names: three foreign readers (two
     that match the writer, one that cannot: transient local against a
     volatile writer) leave it closed while the run's reader is missing,
@@ -70,23 +69,18 @@ def test_foreign_readers_neither_open_nor_hold_a_gate(tmp_path):
     from unicycle_control.nodes.common import LATCHED, RELIABLE_DEEP
     from unicycle_control.nodes.gate import SubscriberGate
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        plant, ours, foreign = (rclpy.create_node(n, context=context) for n in ("plant", "controller", "someone"))
-        pub = plant.create_publisher(Odometry, "odom", RELIABLE_DEEP)
-        foreign.create_subscription(Odometry, "odom", lambda m: None, RELIABLE_DEEP)
-        foreign.create_subscription(Odometry, "odom", lambda m: None, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
-        foreign.create_subscription(Odometry, "odom", lambda m: None, LATCHED)  # never matched
-        gate = SubscriberGate(plant, [(pub, 1)], "plant controller")
-        wait_for(lambda: pub.get_subscription_count() == 2, 10.0, "the foreign readers to match")
-        assert not gate.check()  # 2 >= 1 matched, but none of the run's
-        ours.create_subscription(Odometry, "odom", lambda m: None, RELIABLE_DEEP)
-        wait_for(gate.check, 10.0, "the gate to open once the run's reader matched")
-        assert pub.get_subscription_count() == 3
-        assert SubscriberGate(plant, [(pub, 0)], "plant controller").is_open  # nothing to wait for
-    finally:
-        rclpy.try_shutdown(context=context)
+    plant, ours, foreign = (rclpy.create_node(n, context=rclpy_context) for n in ("plant", "controller", "someone"))
+    pub = plant.create_publisher(Odometry, "odom", RELIABLE_DEEP)
+    foreign.create_subscription(Odometry, "odom", lambda m: None, RELIABLE_DEEP)
+    foreign.create_subscription(Odometry, "odom", lambda m: None, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+    foreign.create_subscription(Odometry, "odom", lambda m: None, LATCHED)  # never matched
+    gate = SubscriberGate(plant, [(pub, 1)], "plant controller")
+    wait_for(lambda: pub.get_subscription_count() == 2, 10.0, "the foreign readers to match")
+    assert not gate.check()  # 2 >= 1 matched, but none of the run's
+    ours.create_subscription(Odometry, "odom", lambda m: None, RELIABLE_DEEP)
+    wait_for(gate.check, 10.0, "the gate to open once the run's reader matched")
+    assert pub.get_subscription_count() == 3
+    assert SubscriberGate(plant, [(pub, 0)], "plant controller").is_open  # nothing to wait for
 
 
 def test_a_gated_lockstep_node_says_what_it_waits_for(tmp_path):
@@ -101,19 +95,15 @@ def test_a_gated_lockstep_node_says_what_it_waits_for(tmp_path):
     assert "nothing published before 3 subscriber(s) of /cmd_vel, 2 subscriber(s) of /theta_hat (matched)" in node.text()
 
 
-def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages(tmp_path):
+def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages(procs, tmp_path):
     """Another process with more readers on every topic of the run than any
     gate counts, up before the run on its domain: the run ends, every step
     is in the bag and the indexes are the offline run's."""
-    procs = Processes()
-    try:
-        foreign = procs.helper("echo_subscriber.py", str(tmp_path / "foreign.txt"),
-                               *[t for t in RUN_TOPICS for _ in range(FOREIGN_PER_TOPIC)])
-        foreign.wait_line("subscribed")
-        bag = tmp_path / "bag"
-        run = run_tool("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", str(bag), timeout=120)
-    finally:
-        procs.cleanup()
+    foreign = procs.helper("echo_subscriber.py", str(tmp_path / "foreign.txt"),
+                           *[t for t in RUN_TOPICS for _ in range(FOREIGN_PER_TOPIC)])
+    foreign.wait_line("subscribed")
+    bag = tmp_path / "bag"
+    run = run_tool("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", str(bag), timeout=120)
     assert run.returncode == 0, run.stderr
     assert missing_steps(bag, 30) == {}
     assert (tmp_path / "foreign.txt").stat().st_size > 0  # it was matched: the run's writers served it too

@@ -99,20 +99,39 @@ class Recorder:
             return self.items[-1][1] if self.items else None
 
 
+def new_context():
+    """An rclpy Context of its own (not the process's default one), initialised."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    return context
+
+
+@contextlib.contextmanager
+def own_context() -> Iterator[Any]:
+    """:func:`new_context`, shut down on exit (the ``rclpy_context`` fixture)."""
+    import rclpy
+
+    context = new_context()
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 @contextlib.contextmanager
 def context_node(name: str) -> Iterator[Any]:
     """An rclpy node in its own Context, not spun (the test calls into it or
     asks the graph through it); destroyed and the Context shut down on exit."""
     import rclpy
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node(name, context=context)
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+    with own_context() as context:
+        node = rclpy.create_node(name, context=context)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
 
 
 class Probe:
@@ -122,8 +141,7 @@ class Probe:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        self.context = new_context()
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
