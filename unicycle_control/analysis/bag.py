@@ -394,8 +394,7 @@ def _noise_seen(truth, odom, source) -> bool | None:
 
 
 # -- writing an offline run as a bag -----------------------------------------------
-def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[str, Any]], *,
-                         final_state: bool = True) -> Path:
+def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[str, Any]]) -> Path:
     """Write an offline run (:func:`~unicycle_control.core.simulation.simulate`)
     as the graph would have recorded it: the topics, types, frames and stamps
     of docs/interfaces.md, one lockstep step after the other, plus the run's
@@ -473,14 +472,11 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
     try:
         conns = {name: writer.add_connection(name, msgtype, typestore=ts) for name, msgtype in topics}
         n = len(s["t"])
-        for k in range(n + (1 if final_state else 0)):
+        for k in range(n):  # the steps of the series (the state at t_N is not in it)
             ns = step_time_ns(k, exp.period)
             t = ns_to_seconds(ns)
-            if k < n:
-                x, y, psi, u, w = (float(s[c][k]) for c in ("x", "y", "psi", "u", "w"))
-                odom = (float(s[c][k]) for c in ("odom_x", "odom_y", "odom_psi", "um", "wm"))
-            else:  # the state at t_N is not in the series: nothing to publish for it
-                break
+            x, y, psi, u, w = (float(s[c][k]) for c in ("x", "y", "psi", "u", "w"))
+            odom = (float(s[c][k]) for c in ("odom_x", "odom_y", "odom_psi", "um", "wm"))
             xt, yt = base_from_h(x, y, psi, a)
             msgs = [("/clock", T["rosgraph_msgs/msg/Clock"](clock=stamp(ns))),
                     ("/ground_truth", odometry(ns, xt, yt, psi, u, w)),
