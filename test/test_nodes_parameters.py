@@ -149,3 +149,33 @@ def test_every_parameter_is_declared_with_its_table_default_and_descriptor(make,
         if spec.type_name == "double" and spec.min is not None and spec.max is not None:
             (rng,) = desc.floating_point_range
             assert (rng.from_value, rng.to_value) == (spec.min, spec.max), spec.name
+
+
+def test_a_params_file_is_read_once_for_the_start_up_check_and_the_node_s_own_names(tmp_path, monkeypatch):
+    from unicycle_control.nodes import common
+
+    good = tmp_path / "good.yaml"
+    good.write_text("kinematic_controller:\n  ros__parameters:\n    kx: 0.2\n/**:\n  ros__parameters:\n    ky: 0.3\n")
+    reads = []
+    real = P.read_params_yaml
+    monkeypatch.setattr(P, "read_params_yaml", lambda path: reads.append(path) or real(path))
+    argv = ["node", "--ros-args", "-p", "lx:=0.1", "--params-file", str(good)]
+    common.params_files(argv)  # run's check, before rcl
+    assert common.own_parameter_names(argv, "kinematic_controller") == {"lx", "kx"}, "not the /** block's"
+    assert reads == [str(good)]
+
+
+@pytest.mark.parametrize("text, words", [
+    (None, "parameters file not found"),
+    ("a: [1,\n", "is not valid YAML at line"),
+    ("- 1\n", "must map node names to"),
+])
+def test_a_params_file_that_cannot_be_read_gives_one_line(tmp_path, text, words):
+    from unicycle_control.nodes import common
+
+    path = tmp_path / "p.yaml"
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(ConfigError, match=words) as err:
+        common.params_files(["node", "--ros-args", "--params-file", str(path)])
+    assert "\n" not in str(err.value) and str(path) in str(err.value)

@@ -345,15 +345,15 @@ def load_yaml(text):
     return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
 
 
-def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[str, dict[str, Any]]:
-    """Read a ROS 2 parameters YAML into ``{node: {name: value}}``, merged over
-    the defaults and validated. ``/**`` blocks apply to every node that has
-    the parameter. Raises ParamError with a one-line message on any problem."""
+def read_params_yaml(path: str | Path) -> dict:
+    """The sections of a ROS 2 parameters YAML as written (``{node:
+    {ros__parameters: ...}}``; {} for an empty file), not validated. Raises
+    ParamError with a one-line message when the file is missing or
+    unreadable, not YAML, or not a mapping."""
     import yaml
 
     from .inputs import InputFileError, read_text
 
-    path = Path(path)
     try:
         text = read_text(path, "parameters file")
     except InputFileError as exc:
@@ -365,9 +365,18 @@ def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[s
         where = f" at line {mark.line + 1}" if mark else ""
         raise ParamError(f"parameters file {path} is not valid YAML{where}") from None
     if data is None:
-        data = {}
+        return {}
     if not isinstance(data, dict):
         raise ParamError(f"parameters file {path} must map node names to {{ros__parameters: ...}}")
+    return data
+
+
+def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[str, dict[str, Any]]:
+    """Read a ROS 2 parameters YAML into ``{node: {name: value}}``, merged over
+    the defaults and validated. ``/**`` blocks apply to every node that has
+    the parameter. Raises ParamError with a one-line message on any problem."""
+    path = Path(path)
+    data = read_params_yaml(path)
     merged = {node: defaults(node) for node in nodes}
     wildcard: dict[str, Any] = {}
     for key, block in data.items():

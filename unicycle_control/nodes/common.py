@@ -4,6 +4,7 @@ QoS profiles, and the Jazzy-style ``main()`` with clean SIGINT/SIGTERM
 shutdown and one-line errors for a bad configuration."""
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import sys
@@ -213,9 +214,10 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     _StopRequest.signum = None
     signal.signal(signal.SIGINT, _StopRequest.handler)
     signal.signal(signal.SIGTERM, _StopRequest.handler)
-    problem = params_file_problem(sys.argv if args is None else args)
-    if problem:
-        print(f"{prog}: error: {problem}", file=sys.stderr)
+    try:
+        params_files(sys.argv if args is None else args)
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -270,34 +272,64 @@ def deliver_published(node: Node, timeout: float = DELIVERY_TIMEOUT) -> None:
             pass
 
 
-def own_parameter_names(argv: list[str], name: str, namespace: str = "/") -> set[str]:
-    """Parameter names given to this node by name: ``-p NAME:=VALUE`` and the
-    sections of ``--params-file`` files that name the node. Names from ``/**``
-    sections are left out: such a block serves many nodes (Nav2's among
-    them), so a parameter another node owns is no mistake there."""
-    import yaml
-
-    full = (namespace.rstrip("/") + "/" + name).lstrip("/")
-    names: set[str] = set()
+def _ros_arguments(argv: list[str]) -> list[tuple[str, str]]:
+    """(flag, value) of each ``-p``/``--param NAME:=VALUE`` and
+    ``--params-file PATH`` among the ROS arguments of ``argv`` (after
+    ``--ros-args``, up to ``--``)."""
+    out: list[tuple[str, str]] = []
     in_ros_args = False
     for i, arg in enumerate(argv):
         if arg == "--ros-args":
             in_ros_args = True
         elif arg == "--":
             in_ros_args = False
-        elif in_ros_args and arg in ("-p", "--param") and i + 1 < len(argv) and ":=" in argv[i + 1]:
-            names.add(argv[i + 1].split(":=", 1)[0])
-        elif in_ros_args and arg == "--params-file" and i + 1 < len(argv):
+        elif in_ros_args and i + 1 < len(argv) and (
+                arg == "--params-file" or (arg in ("-p", "--param") and ":=" in argv[i + 1])):
+            out.append((arg, argv[i + 1]))
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _params_yaml(path: str, version: tuple[int, int] | None) -> dict:
+    """params.read_params_yaml of ``path``, read once per ``version`` (size,
+    modification time) of the file; raises ConfigError (one line)."""
+    try:
+        return P.read_params_yaml(path)
+    except P.ParamError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def params_files(argv: list[str]) -> list[dict]:
+    """The sections of each ``--params-file`` of the ROS arguments, each file
+    read once in the process: :func:`run` checks them before rcl parses them
+    (a missing or malformed file gets one clear line; rcl's own message is
+    several lines of parser internals), the node takes the names given to
+    it from them (:func:`own_parameter_names`). Raises ConfigError."""
+    files = []
+    for flag, path in _ros_arguments(argv):
+        if flag == "--params-file":
             try:
-                with open(argv[i + 1]) as fh:
-                    data = P.load_yaml(fh) or {}
-            except (OSError, yaml.YAMLError):
-                continue
-            for key, block in data.items() if isinstance(data, dict) else ():
-                if str(key).lstrip("/") in (name, full) and isinstance(block, dict):
-                    values = block.get("ros__parameters")
-                    if isinstance(values, dict):
-                        names.update(_flatten(values))
+                st = os.stat(path)
+                version = (st.st_size, st.st_mtime_ns)
+            except OSError:
+                version = None  # read_params_yaml says why
+            files.append(_params_yaml(path, version))
+    return files
+
+
+def own_parameter_names(argv: list[str], name: str, namespace: str = "/") -> set[str]:
+    """Parameter names given to this node by name: ``-p NAME:=VALUE`` and the
+    sections of ``--params-file`` files that name the node. Names from ``/**``
+    sections are left out: such a block serves many nodes (Nav2's among
+    them), so a parameter another node owns is no mistake there."""
+    full = (namespace.rstrip("/") + "/" + name).lstrip("/")
+    names = {value.split(":=", 1)[0] for flag, value in _ros_arguments(argv) if flag != "--params-file"}
+    for data in params_files(argv):
+        for key, block in data.items():
+            if str(key).lstrip("/") in (name, full) and isinstance(block, dict):
+                values = block.get("ros__parameters")
+                if isinstance(values, dict):
+                    names.update(_flatten(values))
     return names
 
 
@@ -309,29 +341,6 @@ def _flatten(values: dict, prefix: str = "") -> set[str]:
         else:
             out.add(f"{prefix}{key}")
     return out
-
-
-def params_file_problem(argv: list[str]) -> str | None:
-    """Check each ``--params-file`` of the ROS arguments before rcl parses it,
-    so a missing or malformed file gets one clear line (rcl's own message is
-    several lines of parser internals)."""
-    import yaml
-
-    from ..inputs import InputFileError, read_text
-
-    for i, arg in enumerate(argv[:-1]):
-        if arg == "--params-file":
-            path = argv[i + 1]
-            try:
-                data = P.load_yaml(read_text(path, "parameters file"))
-            except InputFileError as exc:
-                return str(exc)
-            except yaml.YAMLError as exc:
-                mark = getattr(exc, "problem_mark", None)
-                return f"parameters file {path} is not valid YAML" + (f" (line {mark.line + 1})" if mark else "")
-            if data is not None and not isinstance(data, dict):
-                return f"parameters file {path} must map node names to {{ros__parameters: ...}}"
-    return None
 
 
 def _one_line(exc: BaseException) -> str:
