@@ -7,12 +7,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from graphutil import run_tool
 from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
 from unicycle_control.tools.options import apply_case
@@ -40,8 +40,7 @@ def sim_bag(tmp_path: Path, name: str, case: int, duration: float, **kw):
 
 
 def analyze_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unicycle_control.tools.analyze", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120, env=os.environ.copy())
+    return run_tool("tools.analyze", *args, timeout=120)
 
 
 def assert_same_summary(got: dict, want: dict, tol: float = 1e-9) -> None:
@@ -80,8 +79,7 @@ def test_cli_json_matches_unicycle_sim_json(tmp_path):
     proc = analyze_cli(str(path), "--json")
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout)
-    sim = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--case", "3", "--duration", "20", "--json"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=120, env=os.environ.copy())
+    sim = run_tool("tools.simulate", "--case", "3", "--duration", "20", "--json", timeout=120)
     want = json.loads(sim.stdout)
     assert set(want) <= set(got)
     assert_same_summary(got, want)

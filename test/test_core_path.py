@@ -3,13 +3,12 @@ the limits, timed points, replacing a path while it is followed."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from graphutil import run_tool
 from unicycle_control.core.limits import Limits
 from unicycle_control.core.path import (
     CurveTiming, PathError, PathReference, PathSettings, curvature, limit_usage, load_path, read_waypoints,
@@ -172,12 +171,10 @@ def test_offline_simulation_follows_an_example_path_closely():
 
 
 def test_unicycle_sim_runs_a_waypoints_file_and_refuses_a_bad_one(tmp_path):
-    ok = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--case", "1", "--duration", "5",
-                         "--waypoints", str(ROOT / "config" / "paths" / "hairpin.csv"), "--json"],
-                        capture_output=True, text=True, timeout=120, cwd=ROOT)
+    ok = run_tool("tools.simulate", "--case", "1", "--duration", "5", "--waypoints",
+                  ROOT / "config" / "paths" / "hairpin.csv", "--json", timeout=120)
     assert ok.returncode == 0, ok.stderr
-    bad = subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", "--waypoints",
-                          str(write(tmp_path, "one.csv", "x,y\n0,0\n"))], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    bad = run_tool("tools.simulate", "--waypoints", write(tmp_path, "one.csv", "x,y\n0,0\n"), timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "at least two points" in bad.stderr
 
 

@@ -119,10 +119,9 @@ def test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer(tmp_path, 
         assert got[key] == want[key], key  # equal: the same messages through the same function
 
 
-def test_a_domain_id_fast_dds_refuses_is_one_line(tmp_path):
-    env = dict(os.environ, ROS_DOMAIN_ID="233")
-    proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.run_graph", "--no-record", "--duration", "1"],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+def test_a_domain_id_fast_dds_refuses_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", "233")
+    proc = run_tool("tools.run_graph", "--no-record", "--duration", "1", timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "unicycle-run: error: ROS_DOMAIN_ID 233 is outside 0..232, the ids Fast DDS accepts"]

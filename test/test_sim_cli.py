@@ -9,13 +9,14 @@ from pathlib import Path
 
 import pytest
 
+from graphutil import run_tool
+
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation", "theta_hat_final")
 
 
 def run_sim(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "unicycle_control.tools.simulate", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout, env=os.environ.copy())
+    return run_tool("tools.simulate", *args, timeout=timeout)
 
 
 def test_json_prints_exactly_one_object_with_the_indexes():
@@ -104,10 +105,7 @@ def _one_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
 
 @pytest.mark.parametrize("tool", ["simulate", "run_graph"])
 def test_a_duration_beyond_the_tables_cap_is_refused_by_both_tools(tool):
-    proc = subprocess.run([sys.executable, "-m", f"unicycle_control.tools.{tool}", "--duration", "1e7", "--no-record"]
-                          if tool == "run_graph" else [sys.executable, "-m", f"unicycle_control.tools.{tool}",
-                                                       "--duration", "1e7"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    proc = run_tool(f"tools.{tool}", "--duration", "1e7", *(["--no-record"] if tool == "run_graph" else []), timeout=60)
     _one_line(proc, "--duration", "1e+06")
 
 
@@ -129,9 +127,7 @@ def test_a_node_given_such_a_params_file_says_so_in_one_line(tmp_path, kind):
         os.mkfifo(path)
     else:
         path.write_bytes(b"\xff\xfe\x00binary" * 50)
-    proc = subprocess.run([sys.executable, "-m", "unicycle_control.nodes.kinematic_controller", "--ros-args",
-                           "--params-file", str(path)], cwd=ROOT, capture_output=True, text=True, timeout=60,
-                          env=os.environ.copy())
+    proc = run_tool("nodes.kinematic_controller", "--ros-args", "--params-file", path, timeout=60)
     _one_line(proc, str(path))
 
 
@@ -140,8 +136,7 @@ def test_plant_and_reference_of_different_lengths_are_refused_at_once(tmp_path):
     params.write_text("robot_sim:\n  ros__parameters:\n    duration: 3.0\n"
                       "reference_trajectory:\n  ros__parameters:\n    duration: 10.0\n")
     for tool in ("simulate", "run_graph"):
-        proc = subprocess.run([sys.executable, "-m", f"unicycle_control.tools.{tool}", "--params", str(params)],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60, env=os.environ.copy())
+        proc = run_tool(f"tools.{tool}", "--params", params, timeout=60)
         _one_line(proc, "robot_sim.duration", "reference_trajectory.duration")
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from graphutil import run_tool
 from unicycle_control import params as P
 from unicycle_control.tools import simulate as sim
 from unicycle_control.tools import sweep
@@ -98,8 +99,7 @@ def test_each_run_equals_unicycle_sim_with_the_same_options_and_seed(capsys, tmp
 
 
 def test_bad_options_give_one_line_and_status_2():
-    proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.sweep", "--set", "robot_sim.substeps=0"],
-                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    proc = run_tool("tools.sweep", "--set", "robot_sim.substeps=0", timeout=60)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.strip().splitlines() == ["unicycle-sweep: error: --set robot_sim.substeps: parameter 'substeps' must be >= 1, got 0"]
 
@@ -151,8 +151,7 @@ def dask_cluster(tmp_path):
 def test_two_dask_workers_give_exactly_what_one_local_worker_gives(capsys, dask_cluster):
     options = ["--case", "3", "--noise", "--duration", "20", "--seeds", "0:12", "--batch-size", "6",
                "--set", "dynamic_compensator.ku=2,4", "--set", "robot_sim.theta*=uniform:0.7:1.3", "--samples", "2"]
-    proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.sweep", *options, "--scheduler", dask_cluster,
-                           "--json"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    proc = run_tool("tools.sweep", *options, "--scheduler", dask_cluster, "--json", timeout=120)
     assert proc.returncode == 0, proc.stderr
     remote = json.loads(proc.stdout)
     assert remote["workers"] == 2 and remote["batches"] == 8
@@ -164,7 +163,6 @@ def test_two_dask_workers_give_exactly_what_one_local_worker_gives(capsys, dask_
 
 
 def test_unreachable_scheduler_is_one_line():
-    proc = subprocess.run([sys.executable, "-m", "unicycle_control.tools.sweep", "--duration", "1",
-                           "--scheduler", "tcp://127.0.0.1:9"], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    proc = run_tool("tools.sweep", "--duration", "1", "--scheduler", "tcp://127.0.0.1:9", timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1].startswith("unicycle-sweep: error: cannot reach the Dask scheduler at tcp://127.0.0.1:9")
