@@ -10,7 +10,8 @@ runs on one machine never share a domain.
 What the tools make with ``tempfile`` (unicycle-run's log directories
 without ``--log-dir``, the launch file's run directories, dask's scratch
 space) goes to pytest's temporary directory of the session, not /tmp:
-TMPDIR for the children, ``tempfile.tempdir`` for this process."""
+TMPDIR for the children, ``tempfile.tempdir`` for this process; so do the
+ROS log files of every node (ROS_LOG_DIR, not ~/.ros/log)."""
 from __future__ import annotations
 
 import importlib.util
@@ -42,6 +43,7 @@ def _session_tmpdir(tmp_path_factory):
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("TMPDIR", path)
         patch.setattr(tempfile, "tempdir", path)
+        patch.setenv("ROS_LOG_DIR", os.path.join(path, "ros_log"))
         yield path
 
 
