@@ -1,6 +1,7 @@
 """Shared fixtures: DDS isolation for every test process and its children,
 the session's temporary files, the node processes a test starts (``procs``)
-and an rclpy Context of its own (``rclpy_context``).
+and an rclpy Context of its own (``rclpy_context``) with nodes made in it
+(``make_node``).
 
 Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
 with domain_coordinator, as unicycle-run does, and holds it until the
@@ -75,3 +76,23 @@ def rclpy_context():
 
     with own_context() as context:
         yield context
+
+
+@pytest.fixture
+def make_node(rclpy_context):
+    """``make_node(NodeClass, **parameters)``: a node of the test's own
+    Context (``rclpy_context``), the parameters as overrides, not spun (the
+    test calls into it); each destroyed at teardown, before the Context."""
+    from rclpy.parameter import Parameter
+
+    made = []
+
+    def factory(node_class, **overrides):
+        node = node_class(context=rclpy_context,
+                          parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        made.append(node)
+        return node
+
+    yield factory
+    for node in made:
+        node.destroy_node()

@@ -25,17 +25,9 @@ NODES = {"kinematic_controller": KinematicController, "dynamic_compensator": Dyn
 
 
 @pytest.fixture
-def make(rclpy_context):
-    made = []
-
-    def factory(name: str, **overrides):
-        node = NODES[name](context=rclpy_context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        made.append(node)
-        return node
-
-    yield factory
-    for node in made:
-        node.destroy_node()
+def make(make_node):
+    """``make(name, **parameters)``: the controller ``name`` in the test's own Context."""
+    return lambda name, **overrides: make_node(NODES[name], **overrides)
 
 
 def value(node, name: str):

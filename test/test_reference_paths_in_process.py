@@ -21,18 +21,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
-def make(rclpy_context):
-    made = []
-
-    def factory(**overrides):
-        node = ReferenceTrajectory(context=rclpy_context,
-                                   parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        made.append(node)
-        return node
-
-    yield factory
-    for node in made:
-        node.destroy_node()
+def make(make_node):
+    """``make(**parameters)``: a reference_trajectory node in the test's own Context."""
+    return lambda **overrides: make_node(ReferenceTrajectory, **overrides)
 
 
 def path_msg(points, frame="odom") -> PathMsg:
