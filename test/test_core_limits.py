@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from unicycle_control.core.limits import Limits, clip_velocity, limit_command
+from unicycle_control.core.limits import Limits, clip_velocity, limit_command, transient_floor
 
 L = Limits()  # the facts sheet's: 0.75 m/s, 1.745 rad/s, 0.3 m/s^2, 1.745 rad/s^2
 
@@ -57,3 +57,14 @@ def test_the_output_is_always_within_both_limits():
 def test_clip_velocity_only_clips():
     assert clip_velocity(L, 1.0, -2.0) == (0.75, -1.745)
     assert clip_velocity(L, 0.1, 0.2) == (0.1, 0.2)
+
+
+def test_transient_floor_is_zero_for_a_reference_held_at_the_start_and_the_ramp_gap_otherwise():
+    assert transient_floor(L, 0.2, (1.0, 2.0), lambda t: (1.0, 2.0)) == 0.0
+    # A reference held d = 0.5 m away: |h(t) - h(0)| <= k t^2 / 2 (k = sqrt(du_max^2 + a^2 dw_max^2)) until the
+    # velocity bound; the floor is the integral of d - k t^2 / 2 up to t1 = sqrt(2 d / k) (below the bound here).
+    d, k = 0.5, math.hypot(L.du_max, 0.2 * L.dw_max)
+    t1 = math.sqrt(2.0 * d / k)
+    assert k * t1 < math.hypot(L.u_max, 0.2 * L.w_max)
+    floor = transient_floor(L, 0.2, (0.0, 0.0), lambda t: (d, 0.0))
+    assert floor == pytest.approx(d * t1 - k * t1 ** 3 / 6.0, rel=1e-3)

@@ -11,8 +11,8 @@ import pytest
 from graphutil import run_tool
 from unicycle_control.core.limits import Limits
 from unicycle_control.core.path import (
-    CurveTiming, PathError, PathReference, PathSettings, curvature, limit_usage, load_path, read_waypoints,
-    replace_path, round_corners, time_curve, timed_points,
+    CurveTiming, PathError, PathReference, PathSettings, base_velocity, curvature, exact_tracking, limit_usage, load_path,
+    read_waypoints, replace_path, round_corners, time_curve, timed_points,
 )
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.core.trajectory import Trajectory
@@ -260,3 +260,20 @@ def test_path_reference_stops_along_the_path_on_an_empty_one():
     start, end = refs.sample(4.0), refs.sample(4.0 + stop.duration + 1.0)
     assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) < 1e-6
     assert end.vxd == end.vyd == 0.0
+def test_base_velocity_inverts_the_kinematics_of_h():
+    """eq. 1: h' = (u c - a w s, u s + a w c); base_velocity gives (u, w) back."""
+    u, w, a, psi = 0.3, -0.7, 0.2, 0.9
+    c, s = math.cos(psi), math.sin(psi)
+    back = base_velocity(c, s, u * c - a * w * s, u * s + a * w * c, a)
+    assert back == pytest.approx((u, w), abs=1e-12)
+
+
+def test_exact_tracking_of_a_circle_turns_at_its_rate_with_no_acceleration():
+    """A circle of radius r at rate W, the base already on its tangent: h follows with
+    u = r W (the a w part is along the radius), w = W, u' = w' = 0 (after the heading settles)."""
+    traj = Trajectory(kind="circle", radius=1.0, omega=0.25)
+    run = exact_tracking(traj.sample, 0.2, 0.0, 60.0)
+    late = run["t"] > 40.0
+    assert run["w"][late] == pytest.approx(0.25, abs=1e-6)
+    assert np.hypot(run["u"], 0.2 * run["w"])[late] == pytest.approx(0.25, abs=1e-6)  # |h'| = r W
+    assert run["du"][late] == pytest.approx(0.0, abs=1e-5) and run["dw"][late] == pytest.approx(0.0, abs=1e-5)

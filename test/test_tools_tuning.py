@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from unicycle_control.tools import tuning
+from unicycle_control.tools.pages import base_params
 from unicycle_control.tools.tune import apply_gains
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,7 +60,7 @@ def test_the_gains_at_the_published_share_give_the_doc_held_out_figures(doc, dat
     settings = tuning.Settings()
     points = [tuning.Point(**p) for p in data["points"] if p["factor"] == 1.0]
     assert {p.mode for p in points} == set(settings.modes)
-    runs = tuning.evaluate_local([tuning.case3_params()] + [apply_gains(tuning.case3_params(), p.gains) for p in points],
+    runs = tuning.evaluate_local([base_params(3)] + [apply_gains(base_params(3), p.gains) for p in points],
                                  settings.holdout)
     assert runs[0]["iae"] == pytest.approx(data["published"]["iae"], rel=1e-9)
     pub_iae, pub_clip = float(np.mean(data["published"]["iae"])), float(np.mean(data["published"]["clipped"]))

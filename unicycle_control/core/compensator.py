@@ -228,6 +228,15 @@ def adaptation_rate(
     )
 
 
+def noise_drift_rate(gamma1: float, ku: float, noise_std_u: float) -> float:
+    """The mean drift [theta1 units / s] that velocity noise of standard
+    deviation ``noise_std_u`` [m/s] gives theta_hat1 in eq. 13: s1 holds
+    lu S(ku/lu (ud - u)), of slope ku at 0, and the velocity error (vd - v)_1
+    = ud - u, both with the noise -n_u of the measured u, so
+    E[theta_hat1'] gains gamma1 ku sigma_u^2."""
+    return gamma1 * ku * noise_std_u ** 2
+
+
 class CompensatorOutput(NamedTuple):
     u_ref: float  # [m/s] command to the robot
     w_ref: float  # [rad/s]

@@ -22,6 +22,9 @@ into a command. The two components are limited independently, as the
 reference model's plant does (a limited command can therefore turn on a
 different curvature than asked).
 
+:func:`transient_floor` bounds from below what any controller within the
+limits can reach from rest (the IAE of the start).
+
 Defaults are the limits of the Pioneer 3-DX of the facts sheet (the same
 numbers the simulated plant applies to itself).
 """
@@ -29,7 +32,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple, Sequence
+
+import numpy as np
 
 from .numeric import require_finite
 
@@ -99,3 +104,23 @@ def limit_command(limits: Limits, u: float, w: float, u_prev: float, w_prev: flo
     if wa != wc:
         bound.append("dw_max")
     return LimitedCommand(ua, wa, tuple(bound))
+
+
+def transient_floor(limits: Limits, a: float, start: tuple[float, float], position: Callable[[float], Sequence[float]],
+                    horizon: float = 20.0, dt: float = 1e-4) -> float:
+    """A lower bound [m s] on the IAE over [0, ``horizon``] of any controller
+    within ``limits`` that starts at rest with h at ``start`` and tracks
+    ``position(t)`` (its first two entries: hd(t) [m]).
+
+    h moves at |h'| = |(u, a w)| (h' is (u, a w) rotated by psi), and from
+    rest |u| <= du_max t, |w| <= dw_max t (and the velocity limits), so
+    |h(t) - h(0)| <= R(t) = int_0^t min(t' sqrt(du_max^2 + a^2 dw_max^2),
+    sqrt(u_max^2 + a^2 w_max^2)) dt' (trapezoids of ``dt`` [s]) and
+    d(t) >= |hd(t) - h(0)| - R(t); the floor is the integral of that where positive.
+    """
+    t = np.arange(0.0, horizon, dt)
+    speed = np.minimum(t * math.hypot(limits.du_max, a * limits.dw_max), math.hypot(limits.u_max, a * limits.w_max))
+    reach = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+    ref = np.array([position(float(x))[:2] for x in t])
+    gap = np.hypot(ref[:, 0] - start[0], ref[:, 1] - start[1]) - reach
+    return float(np.sum(np.maximum(gap, 0.0)) * dt)

@@ -74,7 +74,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
-from typing import TYPE_CHECKING, Protocol, Sequence
+from typing import TYPE_CHECKING, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -679,6 +679,13 @@ def limit_usage(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, ax: np.ndarray, a
     return out
 
 
+def base_velocity(c, s, vx, vy, a: float):
+    """(u, w) of a base with heading (cos psi, sin psi) = (c, s) whose point h
+    moves at (vx, vy): the inverse of eq. 1's kinematics of h,
+    u = vx c + vy s, w = (-vx s + vy c) / a (floats or arrays)."""
+    return c * vx + s * vy, (-s * vx + c * vy) / a
+
+
 def base_commands(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, a: float) -> tuple[np.ndarray, np.ndarray]:
     """(u, w) of a base whose point h follows the velocity (vx, vy) exactly,
     heading integrated over the samples (midpoint rule), starting along the
@@ -688,11 +695,38 @@ def base_commands(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, a: float) -> tu
     psi = math.atan2(vy[moving[0]], vx[moving[0]]) if len(moving) else 0.0
     u, w = np.zeros(len(t)), np.zeros(len(t))
     for k in range(len(t)):
-        c, s = math.cos(psi), math.sin(psi)
-        u[k], w[k] = c * vx[k] + s * vy[k], (-s * vx[k] + c * vy[k]) / a
+        u[k], w[k] = base_velocity(math.cos(psi), math.sin(psi), vx[k], vy[k], a)
         if k + 1 < len(t):
             dt = t[k + 1] - t[k]
             half = psi + 0.5 * dt * w[k]
-            c, s = math.cos(half), math.sin(half)
-            psi += dt * (-s * vx[k] + c * vy[k]) / a
+            psi += dt * base_velocity(math.cos(half), math.sin(half), vx[k], vy[k], a)[1]
     return u, w
+
+
+def exact_tracking(sample: Callable[[float], RefSample], a: float, psi0: float, duration: float,
+                   dt: float = 0.01) -> dict[str, np.ndarray]:
+    """What a base asks of its limits to keep h exactly on the reference ``sample``.
+
+    The heading is the internal dynamics of h, psi' = w (integrated from
+    ``psi0`` [rad] by an adaptive Runge-Kutta to 1e-10), the velocities
+    :func:`base_velocity` and their derivatives, with (ax, ay) = hd''::
+
+        u' = ax c + ay s + a w^2,   w' = (-ax s + ay c - u w) / a
+
+    Returns arrays over t = 0, dt, ... < ``duration`` [s]: ``t``, ``psi``,
+    ``u`` [m/s], ``w`` [rad/s], ``du`` [m/s^2], ``dw`` [rad/s^2].
+    """
+    from scipy.integrate import solve_ivp
+
+    def w_of(t: float, psi: float) -> float:
+        ref = sample(t)
+        return base_velocity(math.cos(psi), math.sin(psi), ref.vxd, ref.vyd, a)[1]
+
+    t = np.arange(0.0, duration, dt)
+    psi = solve_ivp(lambda t_, y: [w_of(t_, y[0])], (0.0, duration), [psi0], t_eval=t, rtol=1e-10, atol=1e-12).y[0]
+    ref = np.array([sample(float(x)) for x in t])
+    c, s = np.cos(psi), np.sin(psi)
+    u, w = base_velocity(c, s, ref[:, 2], ref[:, 3], a)
+    du = ref[:, 4] * c + ref[:, 5] * s + a * w * w
+    dw = (-ref[:, 4] * s + ref[:, 5] * c - u * w) / a
+    return {"t": t, "psi": psi, "u": u, "w": w, "du": du, "dw": dw}

@@ -11,5 +11,7 @@ output in :mod:`.options`):
   batches) and :mod:`.cluster` (the Dask client, tasks, progress);
 * :mod:`.tune` — ``unicycle-tune``: the gains searched with Optuna on the same batches;
 * :mod:`.study` — ``docs/saturation_study.md``: sin(arctan) against tanh over the gain space;
+* :mod:`.tuning` — ``docs/tuning.md``: Case III tuned within the plant's limits (with
+  :mod:`.study`, the settings checksum, base parameters and statistics of :mod:`.pages`);
 * :mod:`.identify` — ``unicycle-identify``: theta of a robot from bags of an excitation run.
 """

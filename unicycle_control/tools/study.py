@@ -22,20 +22,17 @@ doc (the whole study takes minutes, too long for CI).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
-import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from .. import params as P
 from .batch import RESULT_KEYS
 from .cluster import open_client
-from .options import apply_case
+from .pages import Checksummed, base_params, change, mean_std, paired
 from .plan import Params, Run
 from .sweep import sweep
 from .tune import apply_gains, tune
@@ -46,7 +43,7 @@ ROMAN = {1: "I", 2: "II", 3: "III"}
 
 
 @dataclass(frozen=True)
-class Settings:
+class Settings(Checksummed):
     """Everything the study's numbers depend on (its checksum is in the doc)."""
 
     duration: float = 200.0  # [s]
@@ -60,18 +57,10 @@ class Settings:
     tune_spread: float = 0.0  # the nominal robot: the saturation question, not robustness
     holdout: tuple[int, ...] = tuple(range(10000, 10020))
 
-    def checksum(self) -> str:
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
-
-
-def base_params(case: int, saturation: str, duration: float) -> Params:
-    """The facts-sheet parameters of ``case`` with noise and ``saturation`` in eq. 7 and T()."""
-    return apply_case(P.all_defaults(), case, saturation=saturation, noise=True, duration=duration)
-
 
 def cell_params(case: int, saturation: str, duration: float, gains: tuple[float, float]) -> Params:
     """One grid cell: (k, l) of eq. 7 for Cases I, II; (ku, lu) of T() for Case III."""
-    params = base_params(case, saturation, duration)
+    params = base_params(case, saturation=saturation, duration=duration)
     a, b = gains
     if case == 3:
         params["dynamic_compensator"].update(ku=a, kw=a, lu=b, lw=b)
@@ -94,9 +83,18 @@ class Grid:
 
     def significant(self) -> np.ndarray:
         """Cells where the paired difference (sinatan - tanh) is more than 2 standard errors from 0."""
-        diff = self.iae["sinatan"] - self.iae["tanh"]
-        se = diff.std(axis=2, ddof=1) / math.sqrt(diff.shape[2])
-        return np.abs(diff.mean(axis=2)) > 2.0 * np.maximum(se, 1e-12)
+        mean, se = paired(self.iae["sinatan"], self.iae["tanh"], axis=2)
+        return np.abs(mean) > 2.0 * np.maximum(se, 1e-12)
+
+    def best(self) -> float:
+        """The grid's best IAE [m s]: the lowest mean over the seeds of either saturation in any cell."""
+        return float(np.minimum(self.iae["tanh"].mean(axis=2), self.iae["sinatan"].mean(axis=2)).min())
+
+    def extreme(self, mask: np.ndarray, lowest: bool) -> tuple[int, int]:
+        """The cell of ``mask`` with the lowest (or highest) ratio :meth:`ratio`."""
+        ratio = self.ratio()
+        pick = np.where(mask, ratio, np.inf).argmin() if lowest else np.where(mask, ratio, -np.inf).argmax()
+        return np.unravel_index(pick, ratio.shape)
 
 
 def grid_runs(case: int, settings: Settings, cells: Sequence[tuple[float, float]]) -> list[Run]:
@@ -139,7 +137,7 @@ def run_tuned(client, case: int, settings: Settings, log=None) -> Tuned:
     as the doc's test does)."""
     gains = {}
     for sat in SATURATIONS:
-        base = base_params(case, sat, settings.duration)
+        base = base_params(case, saturation=sat, duration=settings.duration)
         gains[sat] = tune(case, base, trials=settings.tune_trials, seeds=settings.tune_seeds, holdout=settings.holdout,
                           objective={"iae": 1.0}, spread=settings.tune_spread, client=client, log=log).best
     return Tuned(case, gains, evaluate_tuned(client, case, settings, gains),
@@ -150,7 +148,7 @@ def evaluate_tuned(client, case: int, settings: Settings, gains: dict[str, dict[
     """Held-out IAE of each saturation at the given gains (the doc's check)."""
     runs = []
     for s, sat in enumerate(SATURATIONS):
-        params = apply_gains(base_params(case, sat, settings.duration), gains[sat])
+        params = apply_gains(base_params(case, saturation=sat, duration=settings.duration), gains[sat])
         runs.extend(Run(params, seed, (), s) for seed in settings.holdout)
     iae = sweep(case, runs, client=client, progress=False).results["iae"].reshape(len(SATURATIONS), -1)
     return {sat: iae[s] for s, sat in enumerate(SATURATIONS)}
@@ -195,10 +193,9 @@ def plot_grid(grid: Grid, path: Path) -> None:
 def cell_line(grid: Grid, i: int, j: int) -> str:
     """A table row of one cell (the test recomputes some of these rows)."""
     s, t = grid.iae["sinatan"][i, j], grid.iae["tanh"][i, j]
-    diff = s - t
-    se = diff.std(ddof=1) / math.sqrt(len(diff))
+    diff, se = paired(s, t)
     return (f"| {ROMAN[grid.case]} | {grid.a[i]:.4g} | {grid.b[j]:.4g} | {t.mean():.4f} | {s.mean():.4f} | "
-            f"{(s.mean() / t.mean() - 1.0) * 100:+.2f} % | {diff.mean():+.4f} +- {se:.4f} |")
+            f"{change(s.mean(), t.mean()) * 100:+.2f} % | {diff:+.4f} +- {se:.4f} |")
 
 
 def classify(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
@@ -212,13 +209,13 @@ def verdict(grid: Grid) -> str:
     ratio = grid.ratio()
     win, loss = classify(grid)
     tanh_iae = grid.iae["tanh"].mean(axis=2)
-    best = float(np.minimum(tanh_iae, grid.iae["sinatan"].mean(axis=2)).min())
+    best = grid.best()
     a, b = ("ku", "lu") if grid.case == 3 else ("k", "l")
     text = (f"sin(arctan) is better by more than {PRACTICAL:.0%} (and by more than 2 standard errors) in "
             f"{int(win.sum())} of {ratio.size} cells, worse by more than {PRACTICAL:.0%} in {int(loss.sum())}, "
             f"within {PRACTICAL:.0%} or indistinguishable in {ratio.size - int(win.sum()) - int(loss.sum())}.")
     if win.any():
-        i, j = np.unravel_index(np.where(win, ratio, np.inf).argmin(), ratio.shape)
+        i, j = grid.extreme(win, lowest=True)
         good = win & (tanh_iae <= 2.0 * best)
         text += (f" Its largest win: {(1 - ratio[i, j]) * 100:.1f} % lower IAE at {a} = {grid.a[i]:.3g}, "
                  f"{b} = {grid.b[j]:.3g} (IAE {tanh_iae[i, j]:.3g} m s with tanh; the grid's best cell: {best:.3g} m s).")
@@ -228,7 +225,7 @@ def verdict(grid: Grid) -> str:
         else:
             text += " None of its wins is in a cell within 2x of the grid's best IAE."
     if loss.any():
-        i, j = np.unravel_index(np.where(loss, ratio, -np.inf).argmax(), ratio.shape)
+        i, j = grid.extreme(loss, lowest=False)
         text += f" Its largest loss: {(ratio[i, j] - 1) * 100:.1f} % higher IAE at {a} = {grid.a[i]:.3g}, {b} = {grid.b[j]:.3g}."
     return text
 
@@ -283,9 +280,9 @@ def render(settings: Settings, grids: Sequence[Grid], tuned: Sequence[Tuned]) ->
 def tuned_line(t: Tuned) -> str:
     """A row of the tuned comparison (the test recomputes these rows)."""
     s, h = t.iae["sinatan"], t.iae["tanh"]
-    diff = s - h
-    return (f"| {ROMAN[t.case]} | {h.mean():.4f} +- {h.std():.4f} | {s.mean():.4f} +- {s.std():.4f} | "
-            f"{(s.mean() / h.mean() - 1) * 100:+.2f} % | {diff.mean():+.4f} +- {diff.std(ddof=1) / math.sqrt(len(diff)):.4f} | "
+    diff, se = paired(s, h)
+    return (f"| {ROMAN[t.case]} | {mean_std(h, 4)} | {mean_std(s, 4)} | "
+            f"{change(s.mean(), h.mean()) * 100:+.2f} % | {diff:+.4f} +- {se:.4f} | "
             f"{t.iae_published['tanh'].mean():.4f}, {t.iae_published['sinatan'].mean():.4f} |")
 
 
@@ -297,7 +294,7 @@ def answer(grids: Sequence[Grid], tuned: Sequence[Tuned]) -> list[str]:
         better = "sin(arctan)" if s < h else "tanh"
         same = all(np.array_equal(t.iae[sat], t.iae_published[sat]) for sat in SATURATIONS)  # tune kept the published gains
         out.append(f"* Case {ROMAN[t.case]}, each at its own tuned gains: {better} is better by "
-                   f"{abs(s / h - 1) * 100:.2f} % (IAE {h:.4f} tanh, {s:.4f} sin(arctan) m s)"
+                   f"{abs(change(s, h)) * 100:.2f} % (IAE {h:.4f} tanh, {s:.4f} sin(arctan) m s)"
                    + (": the search found nothing better than the published gains within the clipping constraint."
                       if same else "."))
     big_w = big_l = 0.0
@@ -305,12 +302,12 @@ def answer(grids: Sequence[Grid], tuned: Sequence[Tuned]) -> list[str]:
     for g in grids:
         ratio, (win, loss) = g.ratio(), classify(g)
         tanh_iae, sin_iae = g.iae["tanh"].mean(axis=2), g.iae["sinatan"].mean(axis=2)
-        best = float(np.minimum(tanh_iae, sin_iae).min())
+        best = g.best()
         useful = np.minimum(tanh_iae, sin_iae) <= 2.0 * best
         text = (f"* Case {ROMAN[g.case]} grid: sin(arctan) better by more than {PRACTICAL:.0%} in {int(win.sum())} "
                 f"of {ratio.size} cells")
         if win.any():
-            i, j = np.unravel_index(np.where(win, ratio, np.inf).argmin(), ratio.shape)
+            i, j = g.extreme(win, lowest=True)
             text += (f", by up to {(1 - ratio[i, j]) * 100:.1f} % where tanh's IAE is {tanh_iae[i, j]:.3g} m s "
                      f"({tanh_iae[i, j] / best:.1f}x the grid's best)")
         uw, ul = win & useful, loss & useful
@@ -322,7 +319,7 @@ def answer(grids: Sequence[Grid], tuned: Sequence[Tuned]) -> list[str]:
         wins_total, wins_useful = wins_total + int(win.sum()), wins_useful + int(uw.sum())
         big_w = max(big_w, float(1 - ratio[uw].min()) if uw.any() else 0.0)
         big_l = max(big_l, float(ratio[ul].max() - 1) if ul.any() else 0.0)
-    worst = max(abs(t.iae["sinatan"].mean() / t.iae["tanh"].mean() - 1.0) for t in tuned)
+    worst = max(abs(change(t.iae["sinatan"].mean(), t.iae["tanh"].mean())) for t in tuned)
     out.append(f"* In short: over the three grids sin(arctan) wins (by more than {PRACTICAL:.0%}, significantly) in "
                f"{wins_total} cells, {wins_total - wins_useful} of them at gains where the loop is far from its best "
                f"(IAE more than 2x the grid's best: near instability, where the softer sin(arctan) damps what tanh "

@@ -14,7 +14,7 @@ than the published gains have. This page answers it from the numbers:
   the reference's own accelerations (perfect tracking of hd); the estimate
   theta_hat1 at the end, and the drift the noise gives it;
 * a floor of the initial transient that no controller can beat
-  (:func:`transient_floor`);
+  (:func:`~unicycle_control.core.limits.transient_floor`);
 * the Pareto front: ``unicycle-tune``'s best held-out IAE at clipping bounds
   of 0.5x to 3x the published gains' share, for the 8 gains alone, with one
   factor on gamma and with each gamma_i (``--tune-gamma scale|each``).
@@ -27,7 +27,6 @@ the published share on the held-out seeds.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import sys
@@ -39,10 +38,13 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import params as P
+from ..core.compensator import noise_drift_rate
+from ..core.limits import transient_floor
+from ..core.path import exact_tracking
 from ..core.simulation import Experiment
 from .batch import make_tasks, run_task
 from .cluster import concat, open_client
-from .options import apply_case
+from .pages import Checksummed, base_params, change, mean_std
 from .plan import Params, Run
 from .tune import LIMITS_KEY, apply_gains, clipped, training_thetas, tune
 
@@ -52,7 +54,7 @@ TARGET = 0.30  # issue 12: IAE at least 30 % below the published gains'
 
 
 @dataclass(frozen=True)
-class Settings:
+class Settings(Checksummed):
     """Everything the page's numbers depend on (its checksum is in the page)."""
 
     trials: int = 800
@@ -62,14 +64,6 @@ class Settings:
     modes: tuple[str, ...] = tuple(MODES)
     spread: float = 0.0  # the paper's robot (the issue's figure); robustness is reported beside it
     sampler_seed: int = 0
-
-    def checksum(self) -> str:
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
-
-
-def case3_params(duration: float = 200.0, noise: bool = True) -> Params:
-    """The paper's Case III (facts sheet), with measurement noise."""
-    return apply_case(P.all_defaults(), 3, noise=noise, duration=duration)
 
 
 def evaluate_local(candidates: Sequence[Params], seeds: Sequence[int]) -> list[dict[str, np.ndarray]]:
@@ -91,7 +85,7 @@ ROBUST_SPREAD = 0.3  # theta x U(0.7, 1.3) per element, drawn from each held-out
 
 def robust_iae(gains: dict[str, float], seeds: Sequence[int]) -> float:
     """Mean IAE of ``gains`` on ``seeds``, each with theta x U(1 - ROBUST_SPREAD, 1 + ROBUST_SPREAD)."""
-    params = apply_gains(case3_params(), gains)
+    params = apply_gains(base_params(3), gains)
     runs = []
     for i, (seed, theta) in enumerate(zip(seeds, training_thetas(params["robot_sim"]["theta"], seeds, ROBUST_SPREAD))):
         p = {node: dict(v) for node, v in params.items()}
@@ -107,9 +101,9 @@ def phase_table(seeds: Sequence[int], gains: dict[str, float] | None = None) -> 
     out: dict[str, Any] = {}
     ends = sorted({end for _, end in PHASES})
     for noise in (False, True):
-        runs = evaluate_local([apply_gains(case3_params(end, noise), gains or {}) for end in ends], seeds)
-        total_steps = round(ends[-1] / case3_params()["robot_sim"]["period"])
-        steps = {end: round(end / case3_params()["robot_sim"]["period"]) for end in ends}
+        runs = evaluate_local([apply_gains(base_params(3, noise=noise, duration=end), gains or {}) for end in ends], seeds)
+        total_steps = round(ends[-1] / base_params(3)["robot_sim"]["period"])
+        steps = {end: round(end / base_params(3)["robot_sim"]["period"]) for end in ends}
         prefix = {end: {"iae": float(np.mean(r["iae"])),
                         **{k[len(LIMITS_KEY):]: float(np.mean(r[k])) * steps[end] for k in r if k.startswith(LIMITS_KEY)}}
                   for end, r in zip(ends, runs)}
@@ -117,66 +111,39 @@ def phase_table(seeds: Sequence[int], gains: dict[str, float] | None = None) -> 
         for start, end in PHASES:
             before = prefix.get(start, {k: 0.0 for k in prefix[end]})
             rows.append({k: (prefix[end][k] - before[k]) / (1.0 if k == "iae" else total_steps) for k in prefix[end]})
-        theta1 = case3_params()["robot_sim"]["theta"][0]
+        theta1 = base_params(3)["robot_sim"]["theta"][0]
         out["noise" if noise else "no_noise"] = {
             "phases": rows, "theta_hat1_ratio": float(np.mean(runs[-1]["theta_hat_final"][:, 0]) / theta1)}
     return out
 
 
 def noise_drift() -> dict[str, float]:
-    """The drift the velocity noise gives theta_hat1 (eq. 13): s1 holds lu S(ku/lu (ud - u~)), of
-    slope ku at 0, and (vd - v~)_1 = ud - u~, both with the noise -n_u of u~, so
-    E[theta_hat1'] gains gamma1 ku sigma_u^2; over the adaptation (t_f - t_a): the drift / theta1."""
-    p = case3_params()
+    """The drift the velocity noise gives theta_hat1 (:func:`~unicycle_control.core.compensator.noise_drift_rate`),
+    per second and over the adaptation (t_f - t_a) as a share of theta1."""
+    p = base_params(3)
     comp, sim = p["dynamic_compensator"], p["robot_sim"]
-    rate = comp["gamma"][0] * comp["ku"] * sim["noise_std_uw"] ** 2
+    rate = noise_drift_rate(comp["gamma"][0], comp["ku"], sim["noise_std_uw"])
     return {"rate": rate, "ratio": rate * (sim["duration"] - comp["adapt_start"]) / sim["theta"][0]}
 
 
 def reference_demand() -> dict[str, float]:
-    """The reference's own demands: point h on hd exactly (psi from psi' = w, the
-    internal dynamics of h), u = vx c + vy s, w = (-vx s + vy c) / a, so
-    u' = ax c + ay s + a w^2 and w' = (-ax s + ay c - u w) / a; peak |u'|, |w'|
-    after 5 s, the share of time |u'| > 0.25 m/s^2, against du_max, dw_max."""
-    from scipy.integrate import solve_ivp
-
-    exp = Experiment.from_params(3, case3_params())
-    a, traj, lim = exp.robot.a, exp.trajectory, exp.robot.limits
-
-    def w_of(t, psi):
-        s = traj.sample(t)
-        return (-s.vxd * math.sin(psi) + s.vyd * math.cos(psi)) / a
-
-    t = np.arange(0.0, exp.duration, 0.01)
-    psi = solve_ivp(lambda t_, y: [w_of(t_, y[0])], (0.0, exp.duration), [exp.initial.psi], t_eval=t,
-                    rtol=1e-10, atol=1e-12).y[0]
-    ref = np.array([traj.sample(float(x)) for x in t])
-    c, s = np.cos(psi), np.sin(psi)
-    u = ref[:, 2] * c + ref[:, 3] * s
-    w = (-ref[:, 2] * s + ref[:, 3] * c) / a
-    du = ref[:, 4] * c + ref[:, 5] * s + a * w * w
-    dw = (-ref[:, 4] * s + ref[:, 5] * c - u * w) / a
-    late = t >= 5.0
+    """The reference's own demands (:func:`~unicycle_control.core.path.exact_tracking`
+    of Case III's reference): peak |u'|, |w'| after 5 s, the share of that time
+    |u'| > 0.25 m/s^2, peak |u| and |w|, against du_max, dw_max."""
+    exp = Experiment.from_params(3, base_params(3))
+    lim = exp.robot.limits
+    run = exact_tracking(exp.trajectory.sample, exp.robot.a, exp.initial.psi, exp.duration)
+    late = run["t"] >= 5.0
+    du, dw = run["du"], run["dw"]
     return {"du_peak": float(np.abs(du[late]).max()), "dw_peak": float(np.abs(dw[late]).max()),
             "du_above_025": float(np.mean(np.abs(du[late]) > 0.25)), "du_max": lim.du_max, "dw_max": lim.dw_max,
-            "u_peak": float(np.abs(u).max()), "w_peak": float(np.abs(w[late]).max())}
+            "u_peak": float(np.abs(run["u"]).max()), "w_peak": float(np.abs(run["w"][late]).max())}
 
 
-def transient_floor() -> float:
-    """A lower bound [m s] on the IAE of any controller over the start: h moves at
-    |h'| = |(u, a w)| (h' is (u, a w) rotated by psi), and from rest |u| <= du_max t,
-    |w| <= dw_max t (and the velocity limits), so |h(t) - h(0)| <= R(t) = int_0^t
-    min(t' sqrt(du_max^2 + a^2 dw_max^2), sqrt(u_max^2 + a^2 w_max^2)) dt' and
-    d(t) >= |hd(t) - h(0)| - R(t); the floor is the integral of that where positive."""
-    exp = Experiment.from_params(3, case3_params())
-    lim, a = exp.robot.limits, exp.robot.a
-    dt = 1e-4
-    t = np.arange(0.0, 20.0, dt)
-    speed = np.minimum(t * math.hypot(lim.du_max, a * lim.dw_max), math.hypot(lim.u_max, a * lim.w_max))
-    reach = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
-    ref = np.array([exp.trajectory.sample(float(x))[:2] for x in t])
-    gap = np.hypot(ref[:, 0] - exp.initial.x, ref[:, 1] - exp.initial.y) - reach
-    return float(np.sum(np.maximum(gap, 0.0)) * dt)
+def start_floor() -> float:
+    """:func:`~unicycle_control.core.limits.transient_floor` of Case III: its start, reference and limits."""
+    exp = Experiment.from_params(3, base_params(3))
+    return transient_floor(exp.robot.limits, exp.robot.a, (exp.initial.x, exp.initial.y), exp.trajectory.sample)
 
 
 @dataclass
@@ -194,7 +161,7 @@ class Point:
 
 
 def run_point(client, settings: Settings, mode: str, factor: float, log) -> Point:
-    result = tune(3, case3_params(), trials=settings.trials, seeds=settings.seeds, holdout=settings.holdout,
+    result = tune(3, base_params(3), trials=settings.trials, seeds=settings.seeds, holdout=settings.holdout,
                   objective={"iae": 1.0}, spread=settings.spread, sampler_seed=settings.sampler_seed,
                   tune_gamma=None if mode == "none" else mode, clip_factor=factor, client=client)
     log(f"{mode} x{factor:g}: held-out IAE {np.mean(result.holdout_tuned['iae']):.3f}, {result.wall_s:.0f} s")
@@ -204,14 +171,14 @@ def run_point(client, settings: Settings, mode: str, factor: float, log) -> Poin
 
 def published_holdout(settings: Settings) -> tuple[np.ndarray, np.ndarray, float]:
     """Held-out IAE and clipped steps per seed of the published gains, and their IAE at theta x U(0.7, 1.3)."""
-    r = evaluate_local([case3_params()], settings.holdout)[0]
+    r = evaluate_local([base_params(3)], settings.holdout)[0]
     return r["iae"], clipped(r), robust_iae({}, settings.holdout)
 
 
 def point_line(p: Point, pub_iae: float, pub_clip: float) -> str:
     """A row of the front's table (the test recomputes the rows at the published share)."""
     iae, clip = np.asarray(p.iae), np.asarray(p.clipped)
-    return (f"| {p.mode} | {p.factor:g} | {iae.mean():.3f} +- {iae.std():.3f} | {(iae.mean() / pub_iae - 1) * 100:+.1f} % | "
+    return (f"| {p.mode} | {p.factor:g} | {mean_std(iae, 3)} | {change(iae.mean(), pub_iae) * 100:+.1f} % | "
             f"{clip.mean():.4f} ({clip.mean() / pub_clip:.2f}x) | {p.iae_robust:.3f} | {'yes' if p.found else 'no: published gains'} |")
 
 
@@ -352,7 +319,7 @@ def answer(at_one: dict[str, Point], pub_iae: float, pub_clip: float) -> list[st
     out = []
     for mode, p in at_one.items():
         iae, clip = float(np.mean(p.iae)), float(np.mean(p.clipped))
-        gain = 1.0 - iae / pub_iae
+        gain = -change(iae, pub_iae)
         ok = gain >= TARGET and clip <= pub_clip
         out.append(f"* {MODES[mode]}: IAE {iae:.3f} m s, {gain:.1%} below the published gains', clipped steps "
                    f"{clip:.4f} against {pub_clip:.4f}: the target is {'met' if ok else 'not met'}"
@@ -365,7 +332,7 @@ def compute(client, settings: Settings, log) -> dict[str, Any]:
     iae, clip, robust = published_holdout(settings)
     data: dict[str, Any] = {
         "checksum": settings.checksum(), "phases": phase_table(settings.holdout), "reference": reference_demand(),
-        "drift": noise_drift(), "floor": transient_floor(),
+        "drift": noise_drift(), "floor": start_floor(),
         "published": {"iae": iae.tolist(), "clipped": clip.tolist(), "iae_robust": robust}}
     jobs = [(m, f) for m in settings.modes for f in settings.factors]
     with ThreadPoolExecutor(max_workers=2) as pool:  # two searches at once keep the workers busy between generations
