@@ -239,6 +239,25 @@ def test_a_bag_without_the_needed_topics_names_them(tmp_path):
     _one_line_error(analyze_cli(str(no_odom)), "ground_truth or odom")
 
 
+@pytest.mark.parametrize("case", [1, 3])
+def test_a_simulation_bag_has_the_graphs_topics_and_the_recorder_records_them_all(tmp_path, case):
+    """graph.run_topics is the one list of a case's topics: the offline bag writes them (and no
+    other), a step's messages in its order, and bag_recorder's default topics hold each with its type."""
+    from rosbags.highlevel import AnyReader
+
+    from unicycle_control import graph as G
+
+    path, _ = sim_bag(tmp_path, f"case{case}", case, 0.2)
+    with AnyReader([path]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        first = [c.topic for c, _, _ in reader.messages()][:len(types)]
+    want = {f"/{name}": msgtype for name, msgtype in G.run_topics(case).items()}
+    assert types == want and first == list(want)
+    recorded = dict(t.split(":", 1) for t in P.defaults("bag_recorder")["topics"].split() if ":" in t)
+    for name, msgtype in G.TOPIC_TYPES.items():
+        assert recorded.get("/clock" if name == "clock" else name) == msgtype, name
+
+
 def test_simulation_bag_reads_with_the_mcap_library_too(tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

@@ -36,6 +36,45 @@ def graph_nodes(case: int) -> list[NodeSpec]:
     return nodes
 
 
+#: The topics of a run, named as the nodes name them (relative; ``clock`` is
+#: ``/clock``) -> message type, in the order each step publishes them.
+#: What the analysis reads, the monitor watches and the offline bag writes
+#: (``reference_path``, the path shown, is not among them).
+TOPIC_TYPES = {
+    "clock": "rosgraph_msgs/msg/Clock",
+    "ground_truth": "nav_msgs/msg/Odometry",
+    "odom": "nav_msgs/msg/Odometry",
+    "reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    "cmd_vel_desired": "geometry_msgs/msg/TwistStamped",
+    "cmd_vel": "geometry_msgs/msg/TwistStamped",
+    "theta_hat": "std_msgs/msg/Float64MultiArray",
+}
+
+#: What each node of the graph publishes of :data:`TOPIC_TYPES`, by its own (unremapped) names.
+PUBLISHES = {
+    "reference_trajectory": ("reference",),
+    "kinematic_controller": ("cmd_vel",),
+    "dynamic_compensator": ("cmd_vel", "theta_hat"),
+    "robot_sim": ("clock", "ground_truth", "odom"),
+}
+
+
+def topic_publishers(case: int) -> dict[str, str]:
+    """The node publishing each topic of a run of ``case`` (the names after
+    the remappings of :func:`graph_nodes`), in the order of :data:`TOPIC_TYPES`."""
+    out = {}
+    for spec in graph_nodes(case):
+        remap = dict(spec.remappings)
+        out.update({remap.get(topic, topic): spec.name for topic in PUBLISHES[spec.executable]})
+    return {name: out[name] for name in TOPIC_TYPES if name in out}
+
+
+def run_topics(case: int) -> dict[str, str]:
+    """Name -> type of the topics a run of ``case`` has (Case I and II: no
+    compensator's ``cmd_vel_desired`` and ``theta_hat``), in publishing order."""
+    return {name: TOPIC_TYPES[name] for name in topic_publishers(case)}
+
+
 def odom_subscribers(case: int) -> int:
     """How many graph nodes subscribe ``odom`` (robot_sim waits for them)."""
     return 2 if case == 3 else 1

@@ -38,6 +38,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .. import graph as G
 from .. import params as P
 from ..core.geometry import ns_to_seconds, quaternion_to_yaw, seconds_to_ns, step_time_ns
 from .bagfile import bag_path_problem, reindex_hint
@@ -48,7 +49,8 @@ PARAMS_FILE = "params.yaml"
 #: state, the last two steps and room for resends (decoding all costs 1/6 of
 #: the analysis).
 ODOM_TAIL = 12
-TOPICS = ("reference", "ground_truth", "odom", "cmd_vel_desired", "cmd_vel", "theta_hat")
+#: The topics the analysis reads: the run's (graph.TOPIC_TYPES) but /clock.
+TOPICS = tuple(name for name in G.TOPIC_TYPES if name != "clock")
 
 
 class BagError(Exception):
@@ -105,9 +107,9 @@ def read_topics(path: Path, wanted: Iterable[str] = TOPICS) -> tuple[dict[str, l
 
 
 # -- decoding --------------------------------------------------------------------
-_KIND_TYPES = {"odometry": "nav_msgs/msg/Odometry", "twist_stamped": "geometry_msgs/msg/TwistStamped",
-               "reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
-               "float64_array": "std_msgs/msg/Float64MultiArray"}
+#: The message type of each kind the analysis decodes: that of the run's topic of the kind.
+_KIND_TYPES = {"odometry": G.TOPIC_TYPES["odom"], "twist_stamped": G.TOPIC_TYPES["cmd_vel"],
+               "reference": G.TOPIC_TYPES["reference"], "float64_array": G.TOPIC_TYPES["theta_hat"]}
 
 
 @lru_cache(maxsize=1)
@@ -458,19 +460,13 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
         return T["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.asarray(values, dtype=np.float64))
 
     case3 = exp.case == 3
-    topics = [("/clock", "rosgraph_msgs/msg/Clock"), ("/ground_truth", "nav_msgs/msg/Odometry"),
-              ("/odom", "nav_msgs/msg/Odometry"), ("/reference", "trajectory_msgs/msg/MultiDOFJointTrajectory")]
-    if case3:
-        topics.append(("/cmd_vel_desired", "geometry_msgs/msg/TwistStamped"))
-    topics.append(("/cmd_vel", "geometry_msgs/msg/TwistStamped"))
-    if case3:
-        topics.append(("/theta_hat", "std_msgs/msg/Float64MultiArray"))
+    topics = G.run_topics(exp.case)  # name -> type, in the order a step publishes them
     a = exp.robot.a
     serialize = ts.serialize_cdr
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     try:
-        conns = {name: writer.add_connection(name, msgtype, typestore=ts) for name, msgtype in topics}
+        conns = {name: writer.add_connection(f"/{name}", msgtype, typestore=ts) for name, msgtype in topics.items()}
         n = len(s["t"])
         for k in range(n):  # the steps of the series (the state at t_N is not in it)
             ns = step_time_ns(k, exp.period)
@@ -478,17 +474,16 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
             x, y, psi, u, w = (float(s[c][k]) for c in ("x", "y", "psi", "u", "w"))
             odom = (float(s[c][k]) for c in ("odom_x", "odom_y", "odom_psi", "um", "wm"))
             xt, yt = base_from_h(x, y, psi, a)
-            msgs = [("/clock", T["rosgraph_msgs/msg/Clock"](clock=stamp(ns))),
-                    ("/ground_truth", odometry(ns, xt, yt, psi, u, w)),
-                    ("/odom", odometry(ns, *odom)),
-                    ("/reference", reference(ns, t))]
+            msgs = {"clock": T["rosgraph_msgs/msg/Clock"](clock=stamp(ns)),
+                    "ground_truth": odometry(ns, xt, yt, psi, u, w),
+                    "odom": odometry(ns, *odom),
+                    "reference": reference(ns, t),
+                    "cmd_vel": twist_stamped(ns, float(s["u_ref"][k]), float(s["w_ref"][k]))}
             if case3:
-                msgs.append(("/cmd_vel_desired", twist_stamped(ns, float(s["ud"][k]), float(s["wd"][k]))))
-            msgs.append(("/cmd_vel", twist_stamped(ns, float(s["u_ref"][k]), float(s["w_ref"][k]))))
-            if case3:
-                msgs.append(("/theta_hat", theta(s["theta_hat"][k])))
-            for i, (name, msg) in enumerate(msgs):
-                writer.write(conns[name], ns + i, serialize(msg, msg.__msgtype__))
+                msgs["cmd_vel_desired"] = twist_stamped(ns, float(s["ud"][k]), float(s["wd"][k]))
+                msgs["theta_hat"] = theta(s["theta_hat"][k])
+            for i, name in enumerate(topics):
+                writer.write(conns[name], ns + i, serialize(msgs[name], msgs[name].__msgtype__))
     finally:
         writer.close()
     (path / PARAMS_FILE).write_text(P.render_params_yaml(

@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Any, Iterator, NoReturn
 
 from .. import params as P
-from ..graph import MONITOR_NODE, NodeSpec, clock_subscribers, run_parameters, start_order
+from ..graph import MONITOR_NODE, TOPIC_TYPES, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order, topic_publishers
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
@@ -313,15 +313,8 @@ def _forked_node_main(module, argv: list[str], env: dict[str, str], fd: int, par
 
 
 # -- watching the graph ---------------------------------------------------------------
-#: What the analysis reads, as the monitor subscribes it (name -> type).
-WATCHED = {
-    "reference": "trajectory_msgs/msg/MultiDOFJointTrajectory",
-    "ground_truth": "nav_msgs/msg/Odometry",
-    "odom": "nav_msgs/msg/Odometry",
-    "cmd_vel": "geometry_msgs/msg/TwistStamped",
-    "cmd_vel_desired": "geometry_msgs/msg/TwistStamped",
-    "theta_hat": "std_msgs/msg/Float64MultiArray",
-}
+#: What the analysis reads, as the monitor subscribes it (name -> type): the run's topics but /clock.
+WATCHED = {name: msgtype for name, msgtype in TOPIC_TYPES.items() if name != "clock"}
 
 
 #: What a recorded lockstep run's monitor subscribes: what the end of the run is judged by
@@ -335,7 +328,7 @@ def monitor_topics(case: int, *, realtime: bool, record: bool) -> list[str]:
     lockstep run only :data:`END_WATCHED` (the recorder has the rest: two
     deliveries fewer a step on the controllers' path, and this process's
     share of the CPU less)."""
-    names = [n for n in WATCHED if case == 3 or n not in ("cmd_vel_desired", "theta_hat")]
+    names = [n for n in run_topics(case) if n in WATCHED]
     return [n for n in names if n in END_WATCHED] if record and not realtime else names
 
 
@@ -347,12 +340,8 @@ _UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name of an endpoint whose node is
 
 
 def expected_publishers(case: int) -> dict[str, str]:
-    """The node publishing each topic of the run: any other publisher is foreign."""
-    out = {"/reference": "reference_trajectory", "/clock": "robot_sim", "/odom": "robot_sim",
-           "/ground_truth": "robot_sim", "/cmd_vel": "dynamic_compensator" if case == 3 else "kinematic_controller"}
-    if case == 3:
-        out.update({"/cmd_vel_desired": "kinematic_controller", "/theta_hat": "dynamic_compensator"})
-    return out
+    """The node publishing each topic of the run ('/topic' -> node): any other publisher is foreign."""
+    return {f"/{name}": node for name, node in topic_publishers(case).items()}
 
 
 def _header_stamp(cdr: bytes) -> int:
