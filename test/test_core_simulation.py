@@ -324,6 +324,19 @@ def test_projection_holds_every_estimate_in_its_box_on_a_long_noisy_run():
     assert np.any(th == np.array(lo)) or np.any(th == np.array(hi)), "the test should reach a bound"
 
 
+def test_equal_bounds_hold_their_estimate_fixed_and_an_inverted_box_is_refused_naming_the_entry():
+    """theta_min_i = theta_max_i: a known theta_i (here theta1 at its initial estimate) that the adaptation
+    never moves, while the other entries adapt; theta_min_i > theta_max_i is one error naming i."""
+    exp = experiment(3, duration=150.0)
+    lo, hi = [-10.0] * 6, [10.0] * 6
+    lo[0] = hi[0] = exp.theta_hat0[0]
+    th = simulate(replace(exp, compensator=CompensatorGains(theta_min=tuple(lo), theta_max=tuple(hi)))).series["theta_hat"]
+    assert np.all(th[:, 0] == exp.theta_hat0[0]) and not np.all(th[:, 1] == exp.theta_hat0[1])
+    lo[4], hi[4] = 0.5, 0.25
+    with pytest.raises(ValueError, match=r"^theta_min\[4\] = 0.5 must not exceed theta_max\[4\] = 0.25$"):
+        CompensatorGains(theta_min=tuple(lo), theta_max=tuple(hi))
+
+
 def test_case3_with_compensate_false_is_the_kinematic_controller_alone():
     """dynamic_compensator compensate: false (from the parameters) passes vd through: the run is Case II's."""
     params = P.all_defaults()

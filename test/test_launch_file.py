@@ -79,6 +79,13 @@ def test_an_existing_bag_and_a_bad_parameters_file_are_refused(tmp_path):
         L.plan({"record": "false", "bag": str(tmp_path / "b")}, ROOT, tmp_path)
     with pytest.raises(L.LaunchArgumentError, match="^physics_preset:=heavy is not valid with plant:=model"):
         L.plan({"plant": "model", "physics_preset": "heavy"}, ROOT, tmp_path)
+    short = tmp_path / "short.yaml"
+    short.write_text("robot_sim:\n  ros__parameters:\n    duration: 3.0\n")
+    with pytest.raises(L.LaunchArgumentError, match=r"^the experiment of these arguments and .*: robot_sim.duration \(3 s\) "
+                                                    r"and reference_trajectory.duration \(200 s\) differ: give both the same "
+                                                    r"value \(or use duration:=S\)$"):
+        L.plan({"params_file": str(short), "record": "false"}, ROOT, tmp_path)
+    L.plan({"params_file": str(short), "duration": "3", "record": "false"}, ROOT, tmp_path)  # duration:= sets both
 
 
 def test_the_physics_plant_is_chosen_by_argument(tmp_path):

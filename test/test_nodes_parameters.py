@@ -50,8 +50,6 @@ REFUSED = [
     ("dynamic_compensator", "gamma", [1.0, 1.0, -1.0, 1.0, 1.0, 1.0], "'gamma' entries must be > 0.0"),
     ("dynamic_compensator", "gamma_sigma", [0.0] * 5, "must hold 6 numbers, got 5"),
     ("dynamic_compensator", "gamma", [1e308] * 6, "gamma must be at most 1e+100"),  # the core's envelope
-    ("dynamic_compensator", "theta_min", [1e100] * 6, "theta_min[0] = 1e+100 must be less than theta_max[0] = 1e+100"),
-    ("dynamic_compensator", "theta_max", [-2e100] * 6, "theta_min[0] = -1e+100 must be less than theta_max[0] = -2e+100"),
     ("dynamic_compensator", "theta_max", [0.2] * 6, "theta_hat0 must lie within"),
     ("dynamic_compensator", "theta_min", [0.0] * 5, "must hold 6 numbers, got 5"),
     ("dynamic_compensator", "theta_min", ["x"] * 6, "must hold finite numbers"),
@@ -96,6 +94,29 @@ def test_a_batch_is_refused_whole_when_one_value_is_invalid(make):
 def test_gains_with_which_the_compensator_cannot_be_finite_are_refused_at_start_up(make):
     with pytest.raises(ConfigError, match="gamma must be at most"):
         make("dynamic_compensator", gamma=[1e308] * 6)
+
+
+def test_an_inverted_box_is_refused_naming_the_entry_and_equal_bounds_hold_theta_hat_i_fixed(make):
+    """The core's one rule (core.compensator._box): theta_min <= theta_max in every entry;
+    theta_min_i = theta_max_i (= theta_hat0_i) is a known theta_i, accepted as the offline run accepts it."""
+    hat0 = list(P.defaults("dynamic_compensator")["theta_hat0"])
+    lo, hi = [v - 1.0 for v in hat0], [v + 1.0 for v in hat0]
+    node = make("dynamic_compensator", theta_min=lo, theta_max=hi)
+    bad = list(hi)
+    bad[2] = lo[2] - 1.0
+    (refused,) = node.set_parameters([Parameter("theta_max", value=bad)])
+    assert not refused.successful and f"theta_min[2] = {lo[2]:g} must not exceed theta_max[2] = {bad[2]:g}" in refused.reason
+    assert node.comp.gains.box[1] == tuple(hi)
+    fixed = list(hi)
+    fixed[3] = hat0[3]
+    fixed_lo = list(lo)
+    fixed_lo[3] = hat0[3]
+    result = node.set_parameters_atomically([Parameter("theta_min", value=fixed_lo), Parameter("theta_max", value=fixed)])
+    assert result.successful, result.reason
+    assert node.comp.gains.box[0][3] == node.comp.gains.box[1][3] == hat0[3]
+    params = P.all_defaults()
+    params["dynamic_compensator"].update(node.p)
+    assert Experiment.from_params(3, params).compensator.box == node.comp.gains.box
 
 
 def test_the_projection_box_reaches_the_core_and_integer_arrays_are_accepted(make):

@@ -17,6 +17,7 @@ from graphutil import run_tool
 from unicycle_control import params as P
 from unicycle_control.tools import simulate as sim
 from unicycle_control.tools import sweep
+from unicycle_control.tools.options import check_durations
 from unicycle_control.tools.plan import expand, parse_seeds, parse_set
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,6 +103,19 @@ def test_bad_options_give_one_line_and_status_2():
     proc = run_tool("tools.sweep", "--set", "robot_sim.substeps=0", timeout=60)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.strip().splitlines() == ["unicycle-sweep: error: --set robot_sim.substeps: parameter 'substeps' must be >= 1, got 0"]
+
+
+def test_a_set_that_makes_plant_and_reference_differ_in_duration_is_one_line(capsys):
+    """options.check_durations on every run, as unicycle-sim on its one run; '*.duration' sets both."""
+    with pytest.raises(SystemExit) as exc:
+        sweep.main(["--set", "robot_sim.duration=5,10", "--no-progress"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["unicycle-sweep: error: robot_sim.duration (5 s) and reference_trajectory.duration (200 s) differ: "
+                   "give both the same value (or use --duration or --set '*.duration=S')"], err
+    runs = expand(P.all_defaults(), [parse_set("*.duration=5,10")], [0])
+    for run in runs:
+        check_durations(run.params)
 
 
 def _dask_cli() -> str:

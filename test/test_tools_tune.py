@@ -68,6 +68,16 @@ def test_bad_tune_options_give_one_line(capsys, tmp_path, args, needle):
     assert len(err) == 1 and needle in err[0], err
 
 
+def test_a_parameters_file_whose_plant_and_reference_differ_in_duration_is_one_line(capsys, tmp_path):
+    params = tmp_path / "p.yaml"
+    params.write_text("robot_sim:\n  ros__parameters:\n    duration: 3.0\n")
+    with pytest.raises(SystemExit) as exc:
+        tune.main(["--trials", "2", "--seeds", "0:2", "--out", str(tmp_path / "t.yaml"), "--params", str(params)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "robot_sim.duration (3 s) and reference_trajectory.duration (200 s) differ" in err[0], err
+
+
 def test_each_gamma_is_searched_on_its_own_and_written_into_gamma():
     base = P.all_defaults()
     gamma = base["dynamic_compensator"]["gamma"]

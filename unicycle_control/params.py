@@ -223,7 +223,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("lu", 1.0, "Saturation level l_u of T().", "m/s^2", min=0.0, min_exclusive=True, max=1000.0),
         _p("lw", 1.0, "Saturation level l_w of T().", "rad/s^2", min=0.0, min_exclusive=True, max=1000.0),
         _p("theta_hat0", [float(v) for v in DEFAULT_THETA_HAT0], "Initial estimate of theta (default: Pioneer 3-DX theta / 1.5).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
-        _p("theta_min", [-ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: lower bound of each theta_hat_i, applied after every update of eq. 13 (default -1e100: no bound beyond the core's envelope); each < theta_max, theta_hat0 within.", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _p("theta_min", [-ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: lower bound of each theta_hat_i, applied after every update of eq. 13 (default -1e100: no bound beyond the core's envelope); each <= theta_max (equal: theta_hat_i held at that value), theta_hat0 within.", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _p("theta_max", [ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: upper bound of each theta_hat_i (default 1e100: no bound).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _p("compensate", True, "Apply the dynamic compensation (eq. 10/11); false passes the desired velocities through (within the output limits) with theta_hat0 held: the kinematic controller alone, for a base that follows its command within a control period (unicycle-identify --out recommends it, see the README)."),
         _p("adapt", True, "Run the adaptive law (eq. 13); false keeps theta_hat0 (with compensate: the fixed compensator of eq. 10/11)."),
@@ -318,6 +318,16 @@ def set_lockstep(params: dict[str, dict[str, Any]], lockstep: bool) -> dict[str,
             values["lockstep"] = lockstep
         values["use_sim_time"] = lockstep
     return params
+
+
+def duration_mismatch(plant: float, reference: float) -> str | None:
+    """The one rule on the two durations of a run: robot_sim's and
+    reference_trajectory's must be equal (else the run ends at the shorter
+    and the other side waits for steps that never come, or the plant runs on
+    past the reference's end). The problem as a phrase, or None."""
+    if plant == reference:
+        return None
+    return f"robot_sim.duration ({plant:g} s) and reference_trajectory.duration ({reference:g} s) differ"
 
 
 def validate(node: str, values: Mapping[str, Any]) -> dict[str, Any]:

@@ -20,7 +20,8 @@ zero at the first step (and after :meth:`DynamicCompensator.reset_derivative`).
 Parameter projection (optional): after each update the estimate is
 projected onto the box [theta_min, theta_max] elementwise (clipped), the
 bounds of :class:`CompensatorGains` (default: none, so Cases I-III run as
-the paper's law). What it guarantees: the estimate stays in the box
+the paper's law; theta_min_i = theta_max_i holds theta_hat_i fixed, a known
+parameter). What it guarantees: the estimate stays in the box
 whatever the data (noise, unmodelled dynamics, a bad excitation); and when
 the box contains the true theta, a projected step is never farther from
 theta than the unprojected one, elementwise |P(x)_i - theta_i| <=
@@ -150,12 +151,20 @@ def _bounds(name: str, values, default: float) -> tuple:
     return out
 
 
+def _text(value) -> str:
+    """A bound for a message: a float as %g, an array (a batch) as its list."""
+    return f"{value:g}" if isinstance(value, float) else str(np.asarray(value).tolist())
+
+
 def _box(theta_min, theta_max) -> tuple:
-    """(lower, upper) of the projection: the bounds within +-ESTIMATE_ENVELOPE."""
+    """(lower, upper) of the projection: the bounds within +-ESTIMATE_ENVELOPE.
+    theta_min <= theta_max in every entry; equal bounds fix that entry of the
+    estimate (theta_hat0's, which must lie in the box)."""
     lo = _bounds("theta_min", theta_min, -math.inf)
     hi = _bounds("theta_max", theta_max, math.inf)
-    if any(np.any(a > b) for a, b in zip(lo, hi)):
-        raise ValueError(f"theta_min must not exceed theta_max, got {list(lo)} and {list(hi)}")
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        if np.any(a > b):  # a == b is a box of one value: theta_hat_i held there
+            raise ValueError(f"theta_min[{i}] = {_text(a)} must not exceed theta_max[{i}] = {_text(b)}")
     env = ESTIMATE_ENVELOPE
     return tuple(clip(v, -env, env) for v in lo), tuple(clip(v, -env, env) for v in hi)
 

@@ -30,7 +30,8 @@ time the commands after the output limits).
 
 The estimate is projected onto the box [``theta_min``, ``theta_max``] after
 every update of eq. 13 (default +-1e100: no bound beyond the core's
-envelope); theta_hat0 must lie in it.
+envelope; theta_min_i = theta_max_i holds theta_hat_i fixed); theta_hat0
+must lie in it.
 
 Real time (``lockstep: false``): computes on each desired command with the
 latest odometry; t is the desired command's stamp (the node clock's time for
@@ -56,7 +57,6 @@ from typing import Any
 from geometry_msgs.msg import Twist, TwistStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .. import params as P
 from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
 from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError
@@ -68,13 +68,6 @@ from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 DESIRED_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
-
-
-def check_box(p) -> None:
-    """theta_min < theta_max in every entry (ParamError naming the first that is not)."""
-    for i, (lo, hi) in enumerate(zip(p["theta_min"], p["theta_max"])):
-        if not lo < hi:
-            raise P.ParamError(f"theta_min[{i}] = {lo:g} must be less than theta_max[{i}] = {hi:g}")
 
 
 def theta_msg(theta) -> Float64MultiArray:
@@ -112,7 +105,6 @@ class DynamicCompensatorNode(ParameterizedNode):
         return f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}{delay}"
 
     def check_parameters(self, values) -> None:
-        check_box(values)
         # The core's own checks: gains and box (CompensatorGains), theta_hat0 finite-safe and in the box.
         DynamicCompensator(CompensatorGains.from_params(values), tuple(values["theta_hat0"]))
         limits_from(values)

@@ -41,6 +41,7 @@ import os
 
 import numpy as np
 
+from .. import params as P
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
 from ..core.path import PathError, PathReference, PathSettings, TimedPath, load_path, settings_from_params
 from ..core.trajectory import Trajectory
@@ -204,18 +205,17 @@ class ReferenceTrajectory(ParameterizedNode):
             self._answer_clock(self._last_ns, resent=False)
 
     def _check_plant_duration(self, future) -> None:
-        """Lockstep: robot_sim's duration must be this reference's (else the
-        run ends at the shorter and the other side waits for steps that never
-        come, or the plant runs on past the reference's end): one line at step 0."""
+        """Lockstep: robot_sim's duration must be this reference's
+        (:func:`~unicycle_control.params.duration_mismatch`): one line at step 0."""
         try:
             plant = future.result().values[0].double_value
         except Exception:  # no answer (robot_sim under another name, shutting down): nothing to say
             return
         mine = self.p["duration"]
-        if plant != mine:
+        problem = P.duration_mismatch(plant, mine)
+        if problem:
             what = f"the plant stops at {plant:g} s" if plant < mine else f"the reference holds its last point from {mine:g} s"
-            self.get_logger().error(f"robot_sim.duration ({plant:g} s) and reference_trajectory.duration ({mine:g} s) "
-                                    f"differ: {what}; give both the same value")
+            self.get_logger().error(f"{problem}: {what}; give both the same value")
 
     def _answer_clock(self, stamp: int, resent: bool) -> None:
         if not self._gate.is_open:

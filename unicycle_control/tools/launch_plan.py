@@ -26,7 +26,7 @@ from .. import params as P
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASES
 from ..core.trajectory import TRAJECTORIES
-from .options import apply_case, apply_reference
+from .options import apply_case, apply_reference, check_durations
 
 MAX_DURATION = P.spec("robot_sim", "duration").max  # [s] the parameter table's bound on duration
 
@@ -202,6 +202,7 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
                             duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"])
         from ..core.simulation import Experiment
 
+        check_durations(params, option="duration:=S")
         Experiment.from_params(case, params)  # the checks of unicycle-sim and unicycle-run
     except (P.ParamError, ValueError) as exc:
         raise LaunchArgumentError(f"the experiment of these arguments and {source}: {exc}") from None

@@ -133,13 +133,12 @@ def load_experiment(parser: argparse.ArgumentParser, args: argparse.Namespace):
         fail(parser.prog, str(exc))
 
 
-def check_durations(params: dict[str, dict[str, Any]]) -> None:
-    """The plant and the reference must run equally long (else the run ends
-    at the shorter and the other side waits for steps that never come)."""
-    sim_d, ref_d = params["robot_sim"]["duration"], params["reference_trajectory"]["duration"]
-    if sim_d != ref_d:
-        raise P.ParamError(f"robot_sim.duration ({sim_d:g} s) and reference_trajectory.duration ({ref_d:g} s) "
-                           "differ: give both the same value (or use --duration)")
+def check_durations(params: dict[str, dict[str, Any]], option: str = "--duration") -> None:
+    """The plant and the reference must run equally long (:func:`params.duration_mismatch`):
+    ParamError naming both and the ``option`` that sets both."""
+    problem = P.duration_mismatch(params["robot_sim"]["duration"], params["reference_trajectory"]["duration"])
+    if problem:
+        raise P.ParamError(f"{problem}: give both the same value (or use {option})")
 
 
 def print_summary(summary: dict[str, Any], as_json: bool = False, file=None) -> None:

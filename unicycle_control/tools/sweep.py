@@ -19,7 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import params as P
-from .options import ArgumentParser, add_experiment_args, experiment_params, fail
+from .options import ArgumentParser, add_experiment_args, check_durations, experiment_params, fail
 from .batch import RESULT_KEYS, make_tasks, summaries
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Axis, Params, Run, describe, expand, parse_seeds, parse_set
@@ -120,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     base, axes, seeds = plan_from_args(parser, args)
     try:
         runs = expand(base, axes, seeds, samples=args.samples, sample_seed=args.sample_seed)
+        for run in runs:  # --set may change either duration
+            check_durations(run.params, option="--duration or --set '*.duration=S'")
         from ..core.simulation import Experiment
 
         Experiment.from_params(args.case, runs[0].params)  # one clear line for a bad combination, before the cluster

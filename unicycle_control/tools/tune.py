@@ -44,7 +44,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import params as P
-from .options import ArgumentParser, add_experiment_args, experiment_params, fail
+from .options import ArgumentParser, add_experiment_args, check_durations, experiment_params, fail
 from .batch import GAINS, RESULT_KEYS, make_tasks  # GAINS: the searched gains, name -> (node, parameter)
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Params, Run, parse_seeds
@@ -391,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.noise is None:
             args.noise = True  # averaged over noise seeds unless --no-noise
         base = experiment_params(args)
+        check_durations(base)
         seeds = parse_seeds(args.seeds)
         holdout = parse_seeds(args.holdout) if args.holdout else list(range(10000 + seeds[0], 10020 + seeds[0]))
         if set(holdout) & set(seeds):
