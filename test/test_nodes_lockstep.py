@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
-from helpers.live import NodeProcess, Probe, wait_for  # noqa: E402
+from helpers.live import NodeProcess, probe_fixture, wait_for  # noqa: E402
 from unicycle_control.core.geometry import h_from_base  # noqa: E402
 from unicycle_control.core.kinematic import KinematicGains, kinematic_control  # noqa: E402
 from unicycle_control.core.trajectory import RefSample  # noqa: E402
@@ -35,11 +35,7 @@ def law() -> tuple[float, float]:
     return kinematic_control(gains, REF.xd, REF.yd, REF.vxd, REF.vyd, xh, yh, 0.0)
 
 
-@pytest.fixture
-def probe():
-    p = Probe("lockstep_probe")
-    yield p
-    p.close()
+probe = probe_fixture("lockstep_probe")
 
 
 def test_kinematic_controller_joins_by_stamp_resends_and_never_answers_nan(probe, tmp_path):

@@ -20,7 +20,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from helpers.live import NodeProcess, Probe, Ticker, wait_for  # noqa: E402
+from helpers.live import NodeProcess, Probe, probe_fixture, Ticker, wait_for  # noqa: E402
 from unicycle_control import params as P  # noqa: E402
 from unicycle_control.core.compensator import CompensatorGains, DynamicCompensator  # noqa: E402
 from unicycle_control.nodes.conversions import odom_to_msg, twist_stamped  # noqa: E402
@@ -76,11 +76,7 @@ class Base:
         self._ticker.stop()
 
 
-@pytest.fixture(scope="module")
-def probe():
-    p = Probe("real_robot_compensator_probe")
-    yield p
-    p.close()
+probe = probe_fixture("real_robot_compensator_probe", scope="module")
 
 
 def assert_quiet_after(rec, t_zero: float, what: str) -> None:

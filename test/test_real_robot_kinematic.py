@@ -26,7 +26,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
-from helpers.live import NodeProcess, Probe, Ticker, wait_for  # noqa: E402
+from helpers.live import NodeProcess, Probe, probe_fixture, Ticker, wait_for  # noqa: E402
 from unicycle_control.core.geometry import h_from_base  # noqa: E402
 from unicycle_control.core.kinematic import KinematicGains, kinematic_control  # noqa: E402
 from unicycle_control.core.trajectory import RefSample  # noqa: E402
@@ -96,11 +96,7 @@ class FakeBase:
         self._ticker.stop()
 
 
-@pytest.fixture(scope="module")
-def probe():
-    p = Probe("real_robot_kinematic_probe")
-    yield p
-    p.close()
+probe = probe_fixture("real_robot_kinematic_probe", scope="module")
 
 
 @pytest.fixture(scope="module")

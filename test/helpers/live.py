@@ -178,6 +178,21 @@ class Probe:
         self._thread.join(timeout=2.0)
 
 
+def probe_fixture(name: str, scope: str = "function"):
+    """A pytest fixture ``probe``: a :class:`Probe` node called ``name``, one
+    per test (or per module: ``scope="module"``), closed at teardown. A test
+    module takes it with ``probe = probe_fixture("..._probe")``."""
+    import pytest
+
+    @pytest.fixture(scope=scope, name="probe")
+    def probe():
+        p = Probe(name)
+        yield p
+        p.close()
+
+    return probe
+
+
 class Ticker:
     """Calls ``fn`` every ``period`` s on its own thread until stopped (a
     fake base publishing odometry)."""
