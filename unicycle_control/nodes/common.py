@@ -4,6 +4,7 @@ QoS profiles, and the Jazzy-style ``main()`` with clean SIGINT/SIGTERM
 shutdown and one-line errors for a bad configuration."""
 from __future__ import annotations
 
+import faulthandler
 import functools
 import os
 import signal
@@ -22,6 +23,11 @@ from rclpy.signals import SignalHandlerOptions
 from .. import params as P
 
 SIGNAL_POLL = 0.1  # [s] longest wait before a signal is handled
+#: On this signal a node writes the Python stack of each of its threads to stderr (its log):
+#: a launcher about to kill a node that did not stop asks it where it is stuck.
+STACK_SIGNAL = signal.SIGUSR1
+#: [s] at shutdown, the longest wait for the executor to let the node go (release_executor)
+EXECUTOR_RELEASE_TIMEOUT = 1.0
 #: [s] at shutdown, the longest wait (all publishers together) for reliable subscribers to acknowledge
 #: what the node published (deliver_published)
 DELIVERY_TIMEOUT = 1.0
@@ -214,6 +220,7 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     _StopRequest.signum = None
     signal.signal(signal.SIGINT, _StopRequest.handler)
     signal.signal(signal.SIGTERM, _StopRequest.handler)
+    faulthandler.register(STACK_SIGNAL, all_threads=True)
     try:
         params_files(sys.argv if args is None else args)
     except ConfigError as exc:
@@ -247,9 +254,25 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
             if code is not None and status == 0:
                 status = code
             deliver_published(node)
+            release_executor(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+def release_executor(node: Node, timeout: float = EXECUTOR_RELEASE_TIMEOUT) -> None:
+    """Before destroy_node: shut down the executor that spun the node (rclpy's
+    Executor.shutdown takes the node off it). An executor holding a node keeps
+    its entities in use, so destroy_node only marks them and their DDS
+    endpoints go when the executor is garbage-collected, at whatever later
+    moment a collection finds it (it and the node refer to each other), or
+    never in a process that ends with os._exit. Seen here: the publisher of
+    a node spun by the events executor was still in the graph 2 s after
+    destroy_node; with this first, it is gone at once, and the other nodes
+    are told their peer has left instead of keeping it matched."""
+    executor = node.executor
+    if executor is not None:
+        executor.shutdown(timeout_sec=timeout)
 
 
 def deliver_published(node: Node, timeout: float = DELIVERY_TIMEOUT) -> None:

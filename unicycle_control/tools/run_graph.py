@@ -697,10 +697,52 @@ def _stop(children: list[Child], timeout: float) -> list[int | None]:
         try:
             codes.append(c.proc.wait(max(0.1, deadline - time.monotonic())))
         except subprocess.TimeoutExpired:
+            where = stack_of(c)
             os.killpg(c.proc.pid, signal.SIGKILL)
             codes.append(c.proc.wait())
-            print(f"unicycle-run: warning: {c.spec.name} ignored SIGINT for {timeout:g} s and was killed", file=sys.stderr)
+            print(f"unicycle-run: warning: {c.spec.name} ignored SIGINT for {timeout:g} s and was killed"
+                  + (f"; it was in {where}" if where else ""), file=sys.stderr)
     return codes
+
+
+STACK_WAIT = 1.0  # [s] the longest wait for a stuck node's stacks (stack_of)
+
+
+def stack_of(child: Child, timeout: float = STACK_WAIT) -> str:
+    """Where a node that does not stop is stuck: asked for its Python stacks
+    (common.STACK_SIGNAL, which faulthandler writes to its log), its frames,
+    innermost first, on one line ('' if none came within ``timeout``)."""
+    from unicycle_control.nodes.common import STACK_SIGNAL
+
+    start = child.log.stat().st_size if child.log.exists() else 0
+    try:
+        os.kill(child.proc.pid, STACK_SIGNAL)
+    except ProcessLookupError:
+        return ""
+    deadline, text = time.monotonic() + timeout, ""
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        with open(child.log, "rb") as f:
+            f.seek(start)
+            now = f.read().decode(errors="replace")
+        if "most recent call first" in now and now == text:
+            break  # the dump is there and complete (its size held for one poll)
+        text = now
+    return stack_frames(text)
+
+
+def stack_frames(text: str) -> str:
+    """The frames of a faulthandler dump on one line: 'function (file:line) <
+    caller (file:line) < ...', thread after thread separated by ' | '."""
+    threads: list[list[str]] = []
+    for line in text.splitlines():
+        if "(most recent call first)" in line:
+            threads.append([])
+        elif threads and line.strip().startswith('File "'):
+            path, _, rest = line.strip()[len('File "'):].partition('", line ')
+            lineno, _, func = rest.partition(" in ")
+            threads[-1].append(f"{func} ({path.rsplit('/', 1)[-1]}:{lineno})")
+    return " | ".join(" < ".join(frames) for frames in threads if frames)
 
 
 def run_graph(run: Run) -> tuple[int, Monitor | None]:
