@@ -20,6 +20,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from helpers.commands import BIG_LIMITS, WAIT, assert_quiet_after, is_zero, uw, wait_zero_after  # noqa: E402
 from helpers.live import NodeProcess, Probe, probe_fixture, Ticker, wait_for  # noqa: E402
 from unicycle_control import params as P  # noqa: E402
 from unicycle_control.core.compensator import CompensatorGains, DynamicCompensator  # noqa: E402
@@ -27,21 +28,10 @@ from unicycle_control.nodes.conversions import odom_to_msg, twist_stamped  # noq
 
 PERIOD = 0.05  # [s]
 TIMEOUT = 0.3  # [s] odom_timeout, desired_timeout
-QUIET_WINDOW = 0.6  # [s] observation window after a zero command
-WAIT = 20.0  # [s]
 U, W = 0.1, 0.05  # measured velocities of the fake base
-BIG_LIMITS = {"u_max": 10.0, "w_max": 10.0, "du_max": 1000.0, "dw_max": 1000.0}
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 NODE_PARAMS = {"lockstep": False, "use_sim_time": False, "period": PERIOD, "odom_timeout": TIMEOUT,
                "desired_timeout": TIMEOUT, "adapt_start": 0.0, "report_period": 1.0, **BIG_LIMITS}
-
-
-def uw(msg) -> tuple[float, float]:
-    return msg.twist.linear.x, msg.twist.angular.z
-
-
-def is_zero(msg) -> bool:
-    return uw(msg) == (0.0, 0.0)
 
 
 class Base:
@@ -77,17 +67,6 @@ class Base:
 
 
 probe = probe_fixture("real_robot_compensator_probe", scope="module")
-
-
-def assert_quiet_after(rec, t_zero: float, what: str) -> None:
-    time.sleep(QUIET_WINDOW)  # an observation window, not a synchronisation
-    after = rec.timed_since(t_zero)
-    assert len(after) == 1 and is_zero(after[0][1]), f"{what}: expected one zero command then silence, got {[uw(m) for _, m in after]}"
-
-
-def wait_zero_after(rec, t0: float, what: str) -> float:
-    wait_for(lambda: any(is_zero(m) for m in rec.since(t0)), WAIT, f"one zero command ({what})")
-    return next(ta for ta, m in rec.timed_since(t0) if is_zero(m))
 
 
 def test_stale_odometry_freezes_the_estimate_and_resets_the_derivative(probe, tmp_path):

@@ -26,6 +26,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
+from helpers.commands import BIG_LIMITS, WAIT, assert_quiet_after, is_zero, uw, wait_zero_after  # noqa: E402
 from helpers.live import NodeProcess, Probe, probe_fixture, Ticker, wait_for  # noqa: E402
 from unicycle_control.core.geometry import h_from_base  # noqa: E402
 from unicycle_control.core.kinematic import KinematicGains, kinematic_control  # noqa: E402
@@ -34,10 +35,7 @@ from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg  # 
 
 PERIOD = 0.05  # [s] 20 Hz
 TIMEOUT = 0.3  # [s] odom_timeout and reference_timeout
-QUIET_WINDOW = 0.6  # [s] observation window: nothing may be published in it
-WAIT = 20.0  # [s] generous timeouts of the condition waits (the machine is shared)
 REF = RefSample(0.5, 0.1, 0.05, 0.0, 0.0, 0.0)  # fixed position, non-zero velocity
-BIG_LIMITS = {"u_max": 10.0, "w_max": 10.0, "du_max": 1000.0, "dw_max": 1000.0}
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -47,14 +45,6 @@ def law(kx=0.1, ky=0.1, lx=0.1, ly=0.1, a=0.2, saturation="sinatan") -> tuple[fl
     gains = KinematicGains(kx=kx, ky=ky, lx=lx, ly=ly, a=a, saturation=saturation)
     xh, yh = h_from_base(0.0, 0.0, 0.0, a)
     return kinematic_control(gains, REF.xd, REF.yd, REF.vxd, REF.vyd, xh, yh, 0.0)
-
-
-def uw(msg) -> tuple[float, float]:
-    return msg.twist.linear.x, msg.twist.angular.z
-
-
-def is_zero(msg) -> bool:
-    return uw(msg) == (0.0, 0.0)
 
 
 class FakeBase:
@@ -130,22 +120,6 @@ def tracking(controller, base, probe):
     return controller
 
 
-def wait_zero_after(base, t0: float, what: str) -> float:
-    """Arrival time of the zero command sent after ``t0``."""
-    def zero_seen():
-        return any(is_zero(m) for m in base.cmd.since(t0))
-
-    wait_for(zero_seen, WAIT, f"one zero command ({what})")
-    return next(ta for ta, m in base.cmd.timed_since(t0) if is_zero(m))
-
-
-def assert_quiet_after(base, t_zero: float, what: str) -> None:
-    """After the zero command: nothing for the observation window."""
-    time.sleep(QUIET_WINDOW)  # an observation window, not a synchronisation
-    after = base.cmd.timed_since(t_zero)
-    assert len(after) == 1 and is_zero(after[0][1]), f"{what}: expected one zero command then silence, got {[uw(m) for _, m in after]}"
-
-
 def param_client(probe):
     from rclpy.parameter_client import AsyncParameterClient
 
@@ -190,8 +164,8 @@ def test_best_effort_odometry_publisher_is_accepted(tracking, base):
 def test_stale_odometry_stops_with_one_zero_then_quiet_and_resumes(tracking, base):
     t0 = time.monotonic()
     base.odom_mode = "paused"
-    t_zero = wait_zero_after(base, t0, "odometry stale")
-    assert_quiet_after(base, t_zero, "odometry stale")
+    t_zero = wait_zero_after(base.cmd, t0, "odometry stale")
+    assert_quiet_after(base.cmd, t_zero, "odometry stale")
     assert "odometry stale" in tracking.text()
     t1 = time.monotonic()
     base.odom_mode = "valid"
@@ -207,8 +181,8 @@ def test_stale_odometry_stops_with_one_zero_then_quiet_and_resumes(tracking, bas
 def test_invalid_input_is_rejected_robot_stopped_node_stays_up(tracking, base, stream, mode, texts):
     t0 = time.monotonic()
     setattr(base, f"{stream}_mode", mode)
-    t_zero = wait_zero_after(base, t0, f"{stream} {mode}")
-    assert_quiet_after(base, t_zero, f"{stream} {mode}")
+    t_zero = wait_zero_after(base.cmd, t0, f"{stream} {mode}")
+    assert_quiet_after(base.cmd, t_zero, f"{stream} {mode}")
     assert tracking.alive() and all(text in tracking.text() for text in texts)
     t1 = time.monotonic()
     setattr(base, f"{stream}_mode", "valid")
@@ -218,11 +192,11 @@ def test_invalid_input_is_rejected_robot_stopped_node_stays_up(tracking, base, s
 def test_missing_reference_stops_at_the_last_point_without_extrapolation(tracking, base):
     t0 = time.monotonic()
     base.ref_mode = "paused"
-    t_zero = wait_zero_after(base, t0, "reference ended")
+    t_zero = wait_zero_after(base.cmd, t0, "reference ended")
     before_zero = [m for ta, m in base.cmd.timed_since(t0) if ta < t_zero]
     # Until the timeout the last point is used as it came (its velocity too); it is never moved on.
     assert all(uw(m) == pytest.approx(law(), abs=1e-12) for m in before_zero)
-    assert_quiet_after(base, t_zero, "reference ended")
+    assert_quiet_after(base.cmd, t_zero, "reference ended")
     assert "reference ended or lost" in tracking.text()
 
 
@@ -233,8 +207,8 @@ def test_enable_service_stops_with_one_zero_and_restarts(tracking, base, probe):
     t0 = time.monotonic()
     answer = probe.call(client, SetBool.Request(data=False))
     assert answer.success and "disabled" in answer.message
-    t_zero = wait_zero_after(base, t0, "disabled")
-    assert_quiet_after(base, t_zero, "disabled")
+    t_zero = wait_zero_after(base.cmd, t0, "disabled")
+    assert_quiet_after(base.cmd, t_zero, "disabled")
     t1 = time.monotonic()
     answer = probe.call(client, SetBool.Request(data=True))
     assert answer.success
@@ -250,7 +224,7 @@ def test_output_limits_bind_are_reported_and_ramp_from_the_measured_velocity(tra
         # Stop and restart, so that the ramp starts again from the measured velocity (0).
         t0 = time.monotonic()
         base.odom_mode = "paused"
-        wait_zero_after(base, t0, "odometry stale")
+        wait_zero_after(base.cmd, t0, "odometry stale")
         t1 = time.monotonic()
         base.odom_mode = "valid"
         wait_for(lambda: len(base.cmd.since(t1)) >= 8, WAIT, "limited commands")
