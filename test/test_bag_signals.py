@@ -25,6 +25,11 @@ TOPICS = ("/n0", "/n1", "/n2")
 TYPED = " ".join(f"{t}:std_msgs/msg/UInt64" for t in TOPICS)
 ROUNDS = 7
 PER_ROUND = 3  # recorders at once: 21 interrupted recordings
+#: Per round, the first recorder is signalled at any moment from the match on
+#: (0-0.6 s: possibly before the middleware delivered it anything); the others
+#: only once their bag on disk holds messages on every topic, so that their
+#: stop is exercised with data flowing whatever the load.
+ANY_MOMENT = 0.6  # [s]
 #: A message the independent subscriber took this long before the signal must
 #: be in the bag (the two subscriptions receive each sample within a few ms).
 SLACK = 0.05  # [s]
@@ -39,6 +44,22 @@ def bag_numbers(bag: Path) -> dict[str, list[int]]:
     with AnyReader([bag]) as reader:
         for conn, _, raw in reader.messages():
             out[conn.topic].append(int.from_bytes(bytes(raw)[4:12], "little"))
+    return out
+
+
+def written(bag: Path) -> dict[str, list[int]]:
+    """Per topic, the numbers the recorder has written to its bag so far: the
+    MCAP read up to the first record cut off (the open chunk reaches the disk
+    every FLUSH_PERIOD, 1 s)."""
+    from unicycle_control.analysis.bagfile import read_stream
+
+    out: dict[str, list[int]] = {t: [] for t in TOPICS}
+    for mcap in bag.glob("*.mcap"):
+        found = read_stream(mcap)
+        for msg in found.messages:
+            channel = found.channels.get(msg.channel_id)
+            if channel is not None and channel.topic in out:
+                out[channel.topic].append(int.from_bytes(bytes(msg.data)[4:12], "little"))
     return out
 
 
@@ -77,18 +98,27 @@ def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path
     pub.wait_line("publishing")
     rng = random.Random(2026)
     runs, expected_total, lost_total, late_total, undelivered, delivered_topics = 0, 0, 0, 0, 0, 0
+    data_runs, kept_total = 0, 0
     for r in range(ROUNDS):
         recs = [(tmp_path / f"bag{r}_{i}", recorder(procs, tmp_path / f"bag{r}_{i}")) for i in range(PER_ROUND)]
         # The recorders matched on the publisher's side (the writer sends to a
         # subscription only from then on).
         wait_for(lambda: subscribers(pub) == 1 + PER_ROUND, 30.0, "the publisher to match the recorders")
         t_ready = time.time() + SETTLE
-        sent = []
-        for bag, rec in recs:
-            time.sleep(rng.uniform(0.2, 0.6))
+        sent, before_signal = [], []
+        for i, (bag, rec) in enumerate(recs):
+            if i == 0:  # any moment, data or not
+                time.sleep(rng.uniform(0.0, ANY_MOMENT))
+                on_disk = None
+            else:  # with data on every topic: the middleware delivers to this recorder
+                wait_for(lambda: all(written(bag).values()), 30.0, f"{bag.name} to write on every topic",
+                         interval=0.1)
+                on_disk = written(bag)  # received before the signal, certainly
+                time.sleep(rng.uniform(0.05, 0.4))
             sent.append(time.time())  # the clock of the middleware's receive times
+            before_signal.append(on_disk)
             rec.signal(rng.choice((signal.SIGINT, signal.SIGTERM)))
-        for (bag, rec), t_signal in zip(recs, sent):
+        for (bag, rec), t_signal, on_disk in zip(recs, sent, before_signal):
             assert rec.wait(20) == 0, rec.stderr_text()
             got = bag_numbers(bag)
             last = {t: max(got[t], default=-1) for t in TOPICS}
@@ -96,6 +126,13 @@ def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path
                      "the independent subscriber to catch up", interval=0.2)
             seen = echo_log(log)
             runs += 1
+            if on_disk is not None:
+                # What the recorder had written before the signal is all still in the bag.
+                data_runs += 1
+                for topic in TOPICS:
+                    missing = set(on_disk[topic]) - set(got[topic])
+                    assert not missing, (bag.name, topic, sorted(missing)[:10])
+                    kept_total += len(on_disk[topic])
             for topic in TOPICS:
                 numbers = got[topic]
                 window = {n for t, n in seen[topic] if t_ready < t < t_signal - SLACK}
@@ -121,14 +158,19 @@ def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path
                 lost_total += len(lost)
                 late_total += len({n for t, n in seen[topic] if n >= start and t_ready < t < t_signal} - set(numbers))
         wait_for(lambda: subscribers(pub) == 1, 30.0, "the publisher to see the recorders gone")
-    print(f"\n{runs} interrupted recordings ({delivered_topics} of {runs * len(TOPICS)} topics delivered before "
-          f"the signal): {expected_total} messages received by the independent subscriber more than "
-          f"{SLACK * 1e3:.0f} ms before the signal and after the recorder's last delivery gap, {lost_total} of "
-          f"them not in the bag ({late_total} counting everything before the signal); {undelivered} never "
-          f"delivered to the recorder by the middleware (start of the match)")
-    assert runs >= 20
-    # The stop must be exercised: most topics delivered before the signal.
-    assert delivered_topics >= 0.75 * runs * len(TOPICS)
+    print(f"\n{runs} interrupted recordings, {data_runs} of them signalled once their bag held messages on every "
+          f"topic ({kept_total} messages written before the signal, all kept); {delivered_topics} of "
+          f"{runs * len(TOPICS)} topics delivered before the signal: {expected_total} messages received by the "
+          f"independent subscriber more than {SLACK * 1e3:.0f} ms before the signal and after the recorder's last "
+          f"delivery gap, {lost_total} of them not in the bag ({late_total} counting everything before the "
+          f"signal); {undelivered} never delivered to the recorder by the middleware (start of the match)")
+    assert runs == ROUNDS * PER_ROUND
+    # The stop is exercised with data flowing: two thirds of the recordings
+    # were stopped only after the recorder had written on every topic (the
+    # wait above; whether the middleware had delivered anything by an
+    # arbitrary moment depends on the load, so it is not counted on).
+    assert data_runs == ROUNDS * (PER_ROUND - 1)
+    assert expected_total > 0
     assert lost_total == 0
 
 
