@@ -104,6 +104,53 @@ def test_lockstep_nodes_are_processes_of_their_own_that_stop_when_the_launcher_i
         assert "Traceback" not in (log_dir / f"{name}.log").read_text(), name
 
 
+#: Forks twice in an interpreter with rcl (and so liblttng-ust) loaded, once
+#: through run_graph.fork_traced and once plainly; prints per fork the child's
+#: blocked signals and thread count; the parent's blocked signals before and after.
+FORK_CHECK = """
+import os
+import rclpy  # noqa: F401 -- rcl links liblttng-ust
+from unicycle_control.tools.run_graph import fork_traced, lttng_fork_hooks
+
+def blocked():
+    return next(line.split()[1] for line in open("/proc/self/status") if line.startswith("SigBlk"))
+
+print(len(lttng_fork_hooks()), blocked())
+for fork in (fork_traced, os.fork):
+    r, w = os.pipe()
+    pid = fork()
+    if pid == 0:
+        os.write(w, f"{blocked()} {len(os.listdir('/proc/self/task'))}".encode())
+        os._exit(0)
+    os.close(w)
+    print(os.read(r, 100).decode())
+    os.waitpid(pid, 0)
+print(blocked())
+"""
+
+
+def test_a_forked_node_gets_a_tracer_of_its_own_and_no_blocked_signal():
+    """fork_node forks through LTTng-UST's fork hooks, as liblttng-ust-fork.so
+    would: the child starts the tracer's listener threads of its own (a plain
+    fork's child has none: only the forking thread survives), and the hooks,
+    which block every signal across the fork, leave neither process with a
+    blocked signal (a node would never see SIGINT). Without a tracer loaded,
+    nothing but the fork."""
+    out = subprocess.run([sys.executable, "-c", FORK_CHECK], cwd=ROOT, env=os.environ.copy(), capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    first, traced, plain, after = out.stdout.split("\n")[:4]
+    hooks, before = first.split()
+    assert int(hooks) >= 1
+    assert traced.split()[0] == plain.split()[0] == before == after
+    assert int(plain.split()[1]) == 1 and int(traced.split()[1]) > 1
+    bare = subprocess.run([sys.executable, "-c", "import os\nfrom unicycle_control.tools import run_graph as r\n"
+                           "print(r.lttng_fork_hooks())\npid = r.fork_traced()\npid or os._exit(3)\n"
+                           "print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]))"],
+                          cwd=ROOT, env=os.environ.copy(), capture_output=True, text=True, timeout=60)
+    assert bare.stdout.split() == ["[]", "3"], bare.stderr
+
+
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer(tmp_path, mode):
     bag = tmp_path / "bag"

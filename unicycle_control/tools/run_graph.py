@@ -37,6 +37,7 @@ import ctypes
 import gc
 import os
 import random
+import re
 import signal
 import struct
 import subprocess
@@ -242,6 +243,62 @@ class ForkedNode:
             os.kill(self.pid, signum)
 
 
+#: A loaded LTTng-UST tracer library in /proc/self/maps (the ROS wheels bundle
+#: ``liblttng-ust-<hash>.so.0``, 2.8; not its -tracepoint, -fork, -dl, ... helpers).
+_LTTNG_UST = re.compile(r"/liblttng-ust(-[0-9a-f]{8})?\.so(\.[0-9]+)*$")
+#: Its fork hooks, (before, after in the parent, after in the child), each taking a sigset_t *:
+#: the names up to 2.12 (lttng-ust-comm.c), then 2.13's (lttng/ust-fork.h).
+_LTTNG_FORK_HOOKS = (("ust_before_fork", "ust_after_fork_parent", "ust_after_fork_child"),
+                     ("lttng_ust_before_fork", "lttng_ust_after_fork_parent", "lttng_ust_after_fork_child"))
+_SIGSET_BYTES = 128  # sizeof(sigset_t), glibc: 1024 signal bits
+
+
+def lttng_fork_hooks() -> list[tuple[Any, Any, Any]]:
+    """The fork hooks of each LTTng-UST tracer loaded in this process (none
+    loaded: []): the library as already loaded (RTLD_NOLOAD: never a second copy)."""
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({line.split(maxsplit=5)[-1].strip() for line in fh if "liblttng-ust" in line})
+    except OSError:
+        return []
+    hooks = []
+    for path in paths:
+        if not _LTTNG_UST.search(path):
+            continue
+        try:
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        except OSError:
+            continue
+        for names in _LTTNG_FORK_HOOKS:
+            if all(hasattr(lib, name) for name in names):
+                hooks.append(tuple(getattr(lib, name) for name in names))
+                break
+    return hooks
+
+
+def fork_traced() -> int:
+    """``os.fork()`` as ``LD_PRELOAD=liblttng-ust-fork.so`` wraps fork(), which
+    LTTng-UST requires of a process that forks without exec: before, the
+    tracer blocks every signal and takes its locks (its listener threads are
+    then outside their critical sections); after, the parent releases them,
+    and the child drops the parent's tracing state, releases them and starts
+    its own listener threads (LTTng 2.8 lttng-ust-comm.c ust_before_fork,
+    ust_after_fork_child), so that a traced run's forked node is traced as
+    itself, not as a copy of this process. Nothing but the fork without a
+    loaded tracer. Returns what os.fork returns (0 in the child)."""
+    hooks = lttng_fork_hooks()
+    saved = [ctypes.create_string_buffer(_SIGSET_BYTES) for _ in hooks]
+    for (before, _, _), sigset in zip(hooks, saved):
+        before(sigset)
+    pid = -1
+    try:
+        pid = os.fork()
+    finally:
+        for (_, in_parent, in_child), sigset in reversed(list(zip(hooks, saved))):
+            (in_child if pid == 0 else in_parent)(sigset)
+    return pid
+
+
 def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -> ForkedNode:
     """Start a node as a fork of this process, its modules imported here
     first (once for all nodes: rclpy, numpy and the core cost ~0.3 s of CPU
@@ -250,8 +307,18 @@ def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -
     The child is a process of its own as :func:`start_node` makes one: its own
     session, SIGTERM when this process dies, the environment ``env``,
     ``sys.argv`` = ``argv`` (the node's command line), stdout and stderr to
-    ``log``; it runs the node's ``main()`` and exits with its status. Only
-    safe while this process runs no other Python thread (before the Monitor)."""
+    ``log``; it runs the node's ``main()`` and exits with its status.
+
+    A fork copies only the calling thread, and this process has others: no
+    Python thread yet (before the Monitor; one holding a lock would leave it
+    held in the child), but C threads of the libraries imported here.
+    OpenBLAS's worker (numpy) is stopped before each fork by OpenBLAS's own
+    pthread_atfork handler (and started again when next needed). LTTng-UST's two listener threads (liblttng-ust,
+    linked by rcl and rmw) wait for a session daemon on a futex, holding no
+    lock while there is none, but handle its commands under the tracer's
+    lock when there is one (a traced run): the fork goes through the
+    tracer's fork hooks (:func:`fork_traced`), and the child starts listener
+    threads of its own."""
     import importlib
 
     module = importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
@@ -259,7 +326,7 @@ def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -
     sys.stdout.flush()
     sys.stderr.flush()
     parent = os.getpid()
-    pid = os.fork()
+    pid = fork_traced()
     if pid == 0:
         _forked_node_main(module, argv, env, fd, parent)
     os.close(fd)
