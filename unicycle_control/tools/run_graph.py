@@ -16,7 +16,7 @@ One run goes through four phases (:func:`run_graph`): :func:`setup` (the
 parameters of the run, its parameters file), :func:`start_graph` (the
 processes, in order, each behind the gates that make the run complete;
 lockstep: all at once, forked from this one, :func:`fork_node`),
-:func:`wait_for_end` and :func:`stop_graph` (SIGINT to the nodes, the plant
+:func:`wait_for_end` and :func:`stop_graph` (SIGINT to the nodes one at a time, the plant
 first and the recorder last, then SIGKILL after a timeout).
 
 Signals: SIGINT, SIGTERM and SIGHUP stop the run the same way at any
@@ -743,33 +743,42 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
 
 
 def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
-    """Stop every node: SIGINT to all but the recorder (the plant first), then,
-    once they are gone, to the recorder (it takes what is queued and closes
-    the bag); SIGKILL to the process group of any that outlives ``timeout``.
-    Returns the exit statuses in start order."""
-    recorders = [c for c in run.children if c.spec.executable == "bag_recorder"]
-    others = [c for c in run.children if c not in recorders]
-    codes = dict(zip(map(id, others), _stop(others, timeout)))
-    codes.update(zip(map(id, recorders), _stop(recorders, timeout)))
+    """Stop every node, one at a time: SIGINT, then wait until it has gone
+    (SIGKILL to the process group of one that outlives ``timeout``), the
+    plant first and the recorder last (it takes what is queued and closes
+    the bag). Returns the exit statuses in start order.
+
+    One at a time, not all at once: Fast DDS 2.14.5 (the Jazzy wheels') can
+    livelock destroying a participant while a discovery callback of it is
+    running, and peers leaving together make exactly those callbacks. Seen
+    here 4 times in about 450 lockstep runs under load (one in CI): a node
+    stuck for good in rcl_node_fini -> DomainParticipant::set_listener(nullptr),
+    which with no timeout waits in a busy loop holding the participant's mutex,
+    while the receive thread inside the callback waits for that mutex to
+    finish it. With each node gone before the next is told to stop, the
+    departure of the one before has been taken in by the time a node tears
+    down its participant."""
+    order = [c for c in reversed(run.children) if c.spec.executable != "bag_recorder"]
+    order += [c for c in run.children if c.spec.executable == "bag_recorder"]
+    codes = {id(c): stop_child(c, timeout) for c in order}
     return [codes[id(c)] for c in run.children]
 
 
-def _stop(children: list[Child], timeout: float) -> list[int | None]:
-    for c in reversed(children):
-        if c.proc.poll() is None:
-            c.proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + timeout
-    codes = []
-    for c in children:
-        try:
-            codes.append(c.proc.wait(max(0.1, deadline - time.monotonic())))
-        except subprocess.TimeoutExpired:
-            where = stack_of(c)
-            os.killpg(c.proc.pid, signal.SIGKILL)
-            codes.append(c.proc.wait())
-            print(f"unicycle-run: warning: {c.spec.name} ignored SIGINT for {timeout:g} s and was killed"
-                  + (f"; it was in {where}" if where else ""), file=sys.stderr)
-    return codes
+def stop_child(c: Child, timeout: float) -> int:
+    """SIGINT to one node and its exit status once it has gone; SIGKILL to its
+    process group if it is still there after ``timeout``, with a warning that
+    says where it was (:func:`stack_of`)."""
+    if c.proc.poll() is None:
+        c.proc.send_signal(signal.SIGINT)
+    try:
+        return c.proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        where = stack_of(c)
+        os.killpg(c.proc.pid, signal.SIGKILL)
+        code = c.proc.wait()
+        print(f"unicycle-run: warning: {c.spec.name} ignored SIGINT for {timeout:g} s and was killed"
+              + (f"; it was in {where}" if where else ""), file=sys.stderr)
+        return code
 
 
 STACK_WAIT = 1.0  # [s] the longest wait for a stuck node's stacks (stack_of)
