@@ -7,7 +7,7 @@ with the arguments on top, every node at once (each publishes nothing
 before its own writers have matched the run's subscribers, the recorder's
 among them: graph.run_parameters, nodes/gate.py; in real time the reference
 starts once the plant has started stepping); when the plant has done its last
-step the nodes are stopped (SIGINT), then the recorder (the bag complete),
+step the nodes are stopped one at a time (SIGINT; graph.stop_order), the recorder last (the bag complete),
 and ``unicycle-analyze`` prints the indexes of the bag. The launch then ends
 by itself, exit status 0 (1 when a node failed or an argument is bad: one
 line naming the argument and the values it takes).
@@ -32,6 +32,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.substitutions import ExecutableInPackage
 
+from unicycle_control import graph as G
 from unicycle_control.graph import PLANT_STARTED
 from unicycle_control.tools import launch_plan
 
@@ -60,6 +61,7 @@ class Run:
         self.gate_open = False
         self.ending = False
         self.running = {name for name in self.nodes if name != "bag_recorder"}
+        self.to_stop = G.stop_order(list(self.nodes.values()))  # one at a time (graph.stop_order says why)
 
     def actions(self):
         """Everything to do now: the nodes (real time: but the reference), the handlers."""
@@ -87,27 +89,29 @@ class Run:
         return [LogInfo(msg=f"the plant started: starting {self.run.gated.name}"), self.nodes[self.run.gated.name]]
 
     def on_end_node_output(self, event):
-        """The experiment is over: SIGINT to every node but the recorder."""
+        """The experiment is over: stop the nodes, one at a time (the next once the one before has gone)."""
         if self.ending:
             return None
         self.end_log = self.end_log[-200:] + event.text.decode(errors="replace")  # a line may come in pieces
         if self.run.end_line not in self.end_log:
             return None
         self.ending = True
-        return [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(n)))
-                for n in self.graph]
+        return self.stop_next()
+
+    def stop_next(self):
+        """SIGINT to the next node of graph.stop_order (the recorder last: it closes the bag)."""
+        node = self.to_stop.pop(0)
+        return [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(node)))]
 
     def on_node_exit(self, event, context):
-        """Once every node has stopped, stop the recorder (it closes the bag)."""
+        """A node has stopped: the next one, and after the last the recorder."""
         if context.is_shutdown:
             return None
         name = self.names[id(event.action)]
         if event.returncode != 0 or not self.ending:
             raise RuntimeError(f"{name} exited with status {event.returncode} before the end of the experiment")
         self.running.discard(name)
-        if self.running:
-            return None
-        return [EmitEvent(event=SignalProcess(signal_number=signal.SIGINT, process_matcher=matches_action(self.recorder)))]
+        return self.stop_next()
 
     def on_recorder_exit(self, event, context):
         """The bag is closed: its params.yaml, then the summary (after

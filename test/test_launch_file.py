@@ -246,16 +246,16 @@ def test_launch_file_runs_the_experiment_to_its_end(launch_module, case, tmp_pat
 
     on_plant = handler("on_stderr", "robot_sim")
     assert on_plant(_Event(plant[0], "[robot_sim]: step 5")) is None
+    # One at a time (graph.stop_order): the plant first, each next once the one before has gone, the recorder last.
+    order = G.stop_order(started)
+    assert order[0] is plant[0] and order[-1] is recorder
     stops = on_plant(_Event(plant[0], "[robot_sim]: experiment finished at t = 200 s (2000 steps)\n"))
-    graph_nodes = started[1:]
-    assert [s.kwargs["event"].kwargs["signal_number"] for s in stops] == [signal.SIGINT] * len(graph_nodes)
-    assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stops] == graph_nodes
-
     on_exit = handler("on_exit", "robot_sim")
-    for node in graph_nodes[:-1]:
-        assert on_exit(_Event(node), _Context()) is None
-    stop_recorder = on_exit(_Event(graph_nodes[-1]), _Context())
-    assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stop_recorder] == [recorder]  # last down
+    for node in order[:-1]:
+        assert [s.kwargs["event"].kwargs["signal_number"] for s in stops] == [signal.SIGINT]
+        assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stops] == [node]
+        stops = on_exit(_Event(node), _Context())
+    assert [s.kwargs["event"].kwargs["process_matcher"][1] for s in stops] == [recorder]  # last down
 
     (tmp_path / "bag").mkdir()  # as the recorder leaves it
     summary = _of(handler("on_exit", "bag_recorder")(_Event(recorder), _Context()), "ExecuteProcess")

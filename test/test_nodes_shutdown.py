@@ -6,12 +6,19 @@ import os
 import subprocess
 import sys
 
-from helpers.live import context_node, own_context
-from helpers.procs import ROOT, wait_for
+import pytest
 
-from unicycle_control.graph import NodeSpec
-from unicycle_control.nodes.common import make_executor, release_executor
-from unicycle_control.tools.run_graph import Child, stack_of
+pytest.importorskip("rclpy", reason="the shutdown tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+from helpers.live import context_node, own_context  # noqa: E402
+from helpers.procs import ROOT, wait_for  # noqa: E402
+
+from unicycle_control.graph import NodeSpec  # noqa: E402
+from unicycle_control.nodes.common import make_executor, release_executor  # noqa: E402
+from unicycle_control.tools.run_graph import Child, stack_of  # noqa: E402
+
+
+WAIT = 20.0  # [s] for a condition that holds in well under a second when nothing else runs
 
 
 def test_a_node_spun_by_the_nodes_executor_leaves_the_graph_when_destroyed():
@@ -32,7 +39,7 @@ def test_a_node_spun_by_the_nodes_executor_leaves_the_graph_when_destroyed():
             executor.spin_once(timeout_sec=0.01)
         release_executor(node)
         node.destroy_node()
-        wait_for(lambda: observer.count_publishers("/leaving_topic") == 0, 5.0,
+        wait_for(lambda: observer.count_publishers("/leaving_topic") == 0, WAIT,
                  "the destroyed node's publisher to leave the graph")
         assert executor is not None  # held to the end: its collection is not what removed the publisher
 
@@ -47,7 +54,7 @@ def test_a_node_asked_for_its_stack_says_where_it_is(tmp_path):
                                 stderr=subprocess.STDOUT, start_new_session=True)
     try:
         wait_for(lambda: "real time" in log.read_text(), 30.0, "the node's start line")
-        where = stack_of(Child(NodeSpec("reference_trajectory"), proc, log))
+        where = stack_of(Child(NodeSpec("reference_trajectory"), proc, log), timeout=WAIT)
         assert "spin_until_stopped (common.py:" in where, where
         assert "run (common.py:" in where, where
         assert proc.poll() is None  # asked, not stopped

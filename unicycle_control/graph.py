@@ -4,7 +4,7 @@ import it, so the two start the same nodes with the same remappings."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Collection
+from typing import Any, Collection, Sequence, TypeVar
 
 from . import params as P
 
@@ -102,6 +102,25 @@ def start_order(case: int, *, realtime: bool, recorder: bool) -> list[NodeSpec]:
     last = gated_node(realtime=realtime)
     nodes = [n for n in nodes if n.executable != last] + [n for n in nodes if n.executable == last]
     return ([NodeSpec("bag_recorder")] if recorder else []) + nodes
+
+
+_T = TypeVar("_T")
+
+
+def stop_order(started: Sequence[_T]) -> list[_T]:
+    """The order a run's nodes are stopped in, given their start order
+    (:func:`start_order`): the reverse, the recorder (started first) last, so
+    that it takes everything the others sent.
+
+    One at a time, each gone before the next is told to stop, in both
+    launchers: Fast DDS 2.14.5 (the Jazzy wheels') can livelock tearing down
+    a participant while one of its discovery callbacks runs
+    (DomainParticipant::set_listener(nullptr) waits in a busy loop holding
+    the participant's mutex, which the callback needs to finish), and peers
+    leaving together make exactly those callbacks. Seen here, all nodes
+    stopped at once: a node stuck for good in rcl_node_fini in 5 of about 535
+    lockstep runs under load, and once in CI."""
+    return list(reversed(started))
 
 
 #: The node of unicycle-run's own process (its monitor): it subscribes what the analysis reads.

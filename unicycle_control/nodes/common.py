@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import faulthandler
 import functools
+import io
 import os
 import signal
 import sys
@@ -26,7 +27,8 @@ SIGNAL_POLL = 0.1  # [s] longest wait before a signal is handled
 #: On this signal a node writes the Python stack of each of its threads to stderr (its log):
 #: a launcher about to kill a node that did not stop asks it where it is stuck.
 STACK_SIGNAL = signal.SIGUSR1
-#: [s] at shutdown, the longest wait for the executor to let the node go (release_executor)
+#: [s] at shutdown, the longest wait for the executor to let the node go (release_executor;
+#: rclpy's executors return at once when nothing is spinning, as here)
 EXECUTOR_RELEASE_TIMEOUT = 1.0
 #: [s] at shutdown, the longest wait (all publishers together) for reliable subscribers to acknowledge
 #: what the node published (deliver_published)
@@ -220,7 +222,10 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     _StopRequest.signum = None
     signal.signal(signal.SIGINT, _StopRequest.handler)
     signal.signal(signal.SIGTERM, _StopRequest.handler)
-    faulthandler.register(STACK_SIGNAL, all_threads=True)
+    try:
+        faulthandler.register(STACK_SIGNAL, all_threads=True)
+    except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
+        pass  # stderr is not a file (an embedding host, a captured stream): no stacks on STACK_SIGNAL
     try:
         params_files(sys.argv if args is None else args)
     except ConfigError as exc:
@@ -271,8 +276,8 @@ def release_executor(node: Node, timeout: float = EXECUTOR_RELEASE_TIMEOUT) -> N
     destroy_node; with this first, it is gone at once, and the other nodes
     are told their peer has left instead of keeping it matched."""
     executor = node.executor
-    if executor is not None:
-        executor.shutdown(timeout_sec=timeout)
+    if executor is not None and not executor.shutdown(timeout_sec=timeout):
+        executor.remove_node(node)  # still spinning somewhere after ``timeout``: at least let go of this node
 
 
 def deliver_published(node: Node, timeout: float = DELIVERY_TIMEOUT) -> None:

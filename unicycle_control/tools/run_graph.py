@@ -50,7 +50,8 @@ from pathlib import Path
 from typing import Any, Iterator, NoReturn
 
 from .. import params as P
-from ..graph import MONITOR_NODE, TOPIC_TYPES, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order, topic_publishers
+from ..graph import (MONITOR_NODE, TOPIC_TYPES, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
+                     stop_order, topic_publishers)
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
@@ -743,24 +744,10 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
 
 
 def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
-    """Stop every node, one at a time: SIGINT, then wait until it has gone
-    (SIGKILL to the process group of one that outlives ``timeout``), the
-    plant first and the recorder last (it takes what is queued and closes
-    the bag). Returns the exit statuses in start order.
-
-    One at a time, not all at once: Fast DDS 2.14.5 (the Jazzy wheels') can
-    livelock destroying a participant while a discovery callback of it is
-    running, and peers leaving together make exactly those callbacks. Seen
-    here 4 times in about 450 lockstep runs under load (one in CI): a node
-    stuck for good in rcl_node_fini -> DomainParticipant::set_listener(nullptr),
-    which with no timeout waits in a busy loop holding the participant's mutex,
-    while the receive thread inside the callback waits for that mutex to
-    finish it. With each node gone before the next is told to stop, the
-    departure of the one before has been taken in by the time a node tears
-    down its participant."""
-    order = [c for c in reversed(run.children) if c.spec.executable != "bag_recorder"]
-    order += [c for c in run.children if c.spec.executable == "bag_recorder"]
-    codes = {id(c): stop_child(c, timeout) for c in order}
+    """Stop every node one at a time, in :func:`~unicycle_control.graph.stop_order`
+    (the reverse of the start: the recorder last): SIGINT, then wait until it
+    has gone (:func:`stop_child`). Returns the exit statuses in start order."""
+    codes = {id(c): stop_child(c, timeout) for c in stop_order(run.children)}
     return [codes[id(c)] for c in run.children]
 
 
@@ -776,7 +763,7 @@ def stop_child(c: Child, timeout: float) -> int:
         where = stack_of(c)
         os.killpg(c.proc.pid, signal.SIGKILL)
         code = c.proc.wait()
-        print(f"unicycle-run: warning: {c.spec.name} ignored SIGINT for {timeout:g} s and was killed"
+        print(f"unicycle-run: warning: {c.spec.name} was still running {timeout:g} s after SIGINT and was killed"
               + (f"; it was in {where}" if where else ""), file=sys.stderr)
         return code
 
@@ -788,7 +775,7 @@ def stack_of(child: Child, timeout: float = STACK_WAIT) -> str:
     """Where a node that does not stop is stuck: asked for its Python stacks
     (common.STACK_SIGNAL, which faulthandler writes to its log), its frames,
     innermost first, on one line ('' if none came within ``timeout``)."""
-    from unicycle_control.nodes.common import STACK_SIGNAL
+    from ..nodes.common import STACK_SIGNAL
 
     start = child.log.stat().st_size if child.log.exists() else 0
     try:
