@@ -18,6 +18,7 @@ from unicycle_control.analysis import bag as B
 from unicycle_control.tools.options import apply_case
 from unicycle_control.core.metrics import INDEX_KEYS, performance_indexes
 from unicycle_control.core.simulation import Experiment, simulate
+from unicycle_control.core.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = (*INDEX_KEYS, "theta_hat_final", "case", "saturation", "noise", "duration", "steps")
@@ -154,6 +155,33 @@ def test_options_override_the_params_file_and_defaults_apply_without_one(tmp_pat
     assert bare.summary["steps"] == 199  # no duration known: the last state (t = 19.9 s) is taken as t_N
     for key in ("iae", "energy"):
         assert bare.summary[key] == pytest.approx(result.summary()[key], rel=0.02)
+
+
+def test_a_bag_from_before_excitation_center_was_folded_into_offset_analyzes_as_it_did(tmp_path, capsys):
+    """Bags recorded until 2026-12-16 (e.g. from 2760097's configs) hold
+    reference_trajectory.excitation_center c, the excitation then centred on
+    offset + c: their params.yaml is read with that meaning (offset + c),
+    noted once on stderr, and analyzes as the same run written with offset."""
+    path, _ = sim_bag(tmp_path, "run", 3, 20.0, reference_trajectory__trajectory="excitation",
+                      reference_trajectory__offset=[1.5, -0.5])
+    written = (path / B.PARAMS_FILE).read_text()
+    want = B.analyze(path)
+    old = written.replace("    offset: [1.5, -0.5]\n", "    offset: [1.0, 0.0]\n    excitation_center: [0.5, -0.5]\n")
+    assert old != written
+    (path / B.PARAMS_FILE).write_text(old)
+    capsys.readouterr()
+    got = B.analyze(path)
+    params = B.load_run_params(path)
+    err = capsys.readouterr().err
+    assert_same_summary(got.summary, want.summary, tol=0)
+    (tmp_path / "now.yaml").write_text(written)
+    assert params == P.load_params_file(tmp_path / "now.yaml")
+    traj, centred = Trajectory.from_params(params["reference_trajectory"]), Trajectory(kind="excitation")
+    for t in (0.0, 3.3, 17.0):  # the old formula: offset + c + p(phi)
+        assert tuple(traj.sample(t)[:2]) == pytest.approx((centred.sample(t)[0] + 1.5, centred.sample(t)[1] - 0.5))
+    notes = [line for line in err.splitlines() if "excitation_center" in line]
+    assert len(notes) == 1 and str(path / B.PARAMS_FILE) in notes[0] and "write offset" in notes[0], err
+    assert "read as offset: [1.5, -0.5]" in notes[0], notes[0]
 
 
 def test_several_bags_give_one_table_and_overlay_plots(tmp_path):

@@ -178,6 +178,18 @@ def test_a_params_file_is_read_once_for_the_start_up_check_and_the_node_s_own_na
     assert reads == [str(good)]
 
 
+def test_a_name_the_node_no_longer_reads_is_refused_saying_what_to_write(make_node, tmp_path, monkeypatch):
+    from unicycle_control.nodes.reference_trajectory import ReferenceTrajectory
+
+    old = tmp_path / "old.yaml"
+    old.write_text("reference_trajectory:\n  ros__parameters:\n    trajectory: excitation\n"
+                   "    excitation_center: [2.0, 0.0]\n")
+    monkeypatch.setattr("sys.argv", ["reference_trajectory", "--ros-args", "--params-file", str(old)])
+    with pytest.raises(ConfigError, match="'excitation_center' is no longer read: write offset instead") as err:
+        make_node(ReferenceTrajectory)
+    assert "\n" not in str(err.value)
+
+
 @pytest.mark.parametrize("text, words", [
     (None, "parameters file not found"),
     ("a: [1,\n", "is not valid YAML at line"),

@@ -17,6 +17,7 @@ A parameters file is the standard ROS 2 format::
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -381,10 +382,46 @@ def read_params_yaml(path: str | Path) -> dict:
     return data
 
 
+#: Names that files written before a change still hold and no node reads any
+#: more, per node: name -> what to write instead. :func:`load_params_file`
+#: reads each with its old meaning (and says so); a node refuses it, saying this.
+LEGACY: Mapping[str, Mapping[str, str]] = {
+    "reference_trajectory": {
+        "excitation_center": "write offset instead (the excitation's figure eight is centred on offset; "
+                             "before 2026-12-16 it was centred on offset + excitation_center)",
+    },
+}
+_EXCITATION_CENTER = _p("excitation_center", [0.0, 0.0], "Old: centre of the excitation, now in offset.", "m", length=2)
+_NOTED: set[str] = set()  # the files whose old names were noted (once per file in the process)
+
+
+def _fold_legacy(path: Path, node: str, values: dict[str, Any], legacy: Mapping[str, Any]) -> None:
+    """Fold the old names ``legacy`` ({name: value}, of ``node``'s section of
+    ``path``) into the node's ``values`` (changed in place) with their old
+    meaning, and say so once per file on stderr. The one old name,
+    reference_trajectory.excitation_center c: the excitation was
+    offset + c + p(phi), now offset + p(phi), so offset += c; the other
+    trajectories never read c."""
+    try:
+        (cx, cy) = _EXCITATION_CENTER.check(legacy["excitation_center"])
+    except ParamError as exc:
+        raise ParamError(f"parameters file {path}: {node}: {exc}") from None
+    if values["trajectory"] == "excitation":
+        values["offset"] = [values["offset"][0] + cx, values["offset"][1] + cy]
+        meaning = f"read as offset: {yaml_value(values['offset'])}"
+    else:
+        meaning = f"ignored (trajectory {values['trajectory']} never read it)"
+    if str(path) not in _NOTED:
+        _NOTED.add(str(path))
+        print(f"note: parameters file {path}: {node}.excitation_center is an old name, {meaning}; "
+              f"{LEGACY[node]['excitation_center']}", file=sys.stderr)
+
+
 def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameters YAML into ``{node: {name: value}}``, merged over
     the defaults and validated. ``/**`` blocks apply to every node that has
-    the parameter. Raises ParamError with a one-line message on any problem."""
+    the parameter; an old name of :data:`LEGACY` is read with its old meaning
+    (:func:`_fold_legacy`). Raises ParamError with a one-line message on any problem."""
     path = Path(path)
     data = read_params_yaml(path)
     merged = {node: defaults(node) for node in nodes}
@@ -409,10 +446,14 @@ def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[s
         name = str(key).lstrip("/")
         if name in ("**", "*"):
             continue
+        values = dict(block["ros__parameters"])
+        legacy = {k: values.pop(k) for k in LEGACY.get(name, ()) if k in values}
         try:
-            merged[name].update(validate(name, block["ros__parameters"]))
+            merged[name].update(validate(name, values))
         except ParamError as exc:
             raise ParamError(f"parameters file {path}: {exc}") from None
+        if legacy:
+            _fold_legacy(path, name, merged[name], legacy)
     return merged
 
 

@@ -38,6 +38,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 import functools
 import math
 import os
+import sys
 
 import numpy as np
 
@@ -45,7 +46,7 @@ from .. import params as P
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
 from ..core.path import PathError, PathReference, PathSettings, TimedPath, load_path, settings_from_params
 from ..core.trajectory import Trajectory
-from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, announce_lockstep, run
+from .common import LATCHED, RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, own_parameter_names, run
 from .conversions import reference_to_msg, stamp_ns
 from .gate import SubscriberGate, when_open
 
@@ -91,7 +92,11 @@ class ReferenceTrajectory(ParameterizedNode):
 
     def __init__(self, **kwargs) -> None:
         """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
-        super().__init__(**kwargs)
+        try:
+            super().__init__(**kwargs)
+        except ConfigError:
+            self._refuse_legacy_names()
+            raise
         self._traj = trajectory_from(self.p)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", RELIABLE_DEEP)
         self.pub_path = self.create_publisher(Path, "reference_path", LATCHED)
@@ -115,6 +120,15 @@ class ReferenceTrajectory(ParameterizedNode):
             self.create_timer(self.p["period"], self._on_timer)
         self._publish_path()
         self.get_logger().info(f"{self.p['trajectory']} reference, {'lockstep on /clock' if self.p['lockstep'] else 'real time'}")
+
+    def _refuse_legacy_names(self) -> None:
+        """Raise ConfigError saying what to write instead when the node was
+        given a name it no longer reads (params.LEGACY, e.g. excitation_center
+        of an older parameters file): the unknown name it was refused for."""
+        given = own_parameter_names(sys.argv, self.get_name(), self.get_namespace())
+        for name, instead in P.LEGACY[self.TABLE].items():
+            if name in given:
+                raise ConfigError(f"parameter {name!r} is no longer read: {instead}")
 
     def check_parameters(self, values) -> None:
         trajectory_from(values)
