@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from graphutil import run_tool
+from unicycle_control.core.geometry import base_velocity
 from unicycle_control.core.limits import Limits
 from unicycle_control.core.path import (
-    CurveTiming, PathError, PathReference, PathSettings, base_velocity, curvature, exact_tracking, limit_usage, load_path,
+    CurveTiming, PathError, PathReference, PathSettings, curvature, exact_tracking, limit_usage, load_path,
     read_waypoints, replace_path, round_corners, time_curve, timed_points,
 )
 from unicycle_control.core.simulation import Experiment, simulate

@@ -42,6 +42,13 @@ def h_from_base(xb, yb, psi, a, cos_sin_psi=None):
     return xb + a * c, yb + a * s
 
 
+def base_velocity(c, s, vx, vy, a):
+    """(u, w) of a base with heading (cos psi, sin psi) = (c, s) whose point h
+    moves at (vx, vy): the inverse of eq. 1's kinematics of h,
+    u = vx c + vy s, w = (-vx s + vy c) / a (eq. 7's A^-1(psi); floats or arrays)."""
+    return c * vx + s * vy, (-s * vx + c * vy) / a
+
+
 def seconds_to_ns(seconds: float) -> int:
     """Float seconds as integer nanoseconds, rounded to the nearest (the one conversion used everywhere)."""
     return int(round(seconds * 1e9))

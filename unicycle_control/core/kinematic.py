@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .geometry import h_from_base
+from .geometry import base_velocity, h_from_base
 from .numeric import bounded, cos_sin as _cos_sin, number
 from .saturation import SATURATIONS, get_saturation, saturated
 
@@ -67,7 +67,8 @@ def kinematic_control(
     vx = bounded(vxd + saturated(sat, gains.kx, gains.lx, xd - x))
     vy = bounded(vyd + saturated(sat, gains.ky, gains.ly, yd - y))
     c, s = _cos_sin(psi) if cos_sin is None else cos_sin
-    return bounded(c * vx + s * vy), bounded((-s * vx + c * vy) / gains.a)
+    u, w = base_velocity(c, s, vx, vy, gains.a)
+    return bounded(u), bounded(w)
 
 
 def kinematic_control_from_base(gains: KinematicGains, xd: float, yd: float, vxd: float, vyd: float,

@@ -78,6 +78,7 @@ from typing import TYPE_CHECKING, Callable, Protocol, Sequence
 
 import numpy as np
 
+from .geometry import base_velocity
 from .limits import Limits
 from .trajectory import RefSample
 
@@ -677,13 +678,6 @@ def limit_usage(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, ax: np.ndarray, a
     out["base_du_max"] = float((np.abs(np.diff(u)) / dt).max() / limits.du_max) if len(t) > 1 else 0.0
     out["base_dw_max"] = float((np.abs(np.diff(w)) / dt).max() / limits.dw_max) if len(t) > 1 else 0.0
     return out
-
-
-def base_velocity(c, s, vx, vy, a: float):
-    """(u, w) of a base with heading (cos psi, sin psi) = (c, s) whose point h
-    moves at (vx, vy): the inverse of eq. 1's kinematics of h,
-    u = vx c + vy s, w = (-vx s + vy c) / a (floats or arrays)."""
-    return c * vx + s * vy, (-s * vx + c * vy) / a
 
 
 def base_commands(t: np.ndarray, vx: np.ndarray, vy: np.ndarray, a: float) -> tuple[np.ndarray, np.ndarray]:
