@@ -143,6 +143,25 @@ def test_a_step_giving_a_non_finite_command_or_estimate_raises_and_keeps_the_who
     assert state() == before
 
 
+def test_a_batch_giving_a_non_finite_command_says_so_in_one_short_line(monkeypatch):
+    """A batch (arrays of N runs) names its values as require_finite does,
+    "(an array)", rather than their multi-line reprs."""
+    from unicycle_control.core import compensator as module
+    from unicycle_control.core.numeric import NonFiniteError
+
+    n = 1000
+    runs = lambda v: np.full(n, v)  # noqa: E731
+    comp = DynamicCompensator(CompensatorGains(), np.ascontiguousarray(np.tile(THETA, (n, 1)).T), adapt_start=0.0)
+    comp.step(0.0, runs(UD), runs(WD), runs(U), runs(W))
+    monkeypatch.setattr(module, "compensate", lambda *args: (runs(math.nan), runs(0.0)))
+    with pytest.raises(NonFiniteError) as err:
+        comp.step(0.1, runs(UD), runs(WD), runs(U), runs(W))
+    message = str(err.value)
+    assert "\n" not in message and len(message) < 300, message
+    assert message.startswith("the compensator gave u_ref (an array), w_ref (an array), theta_hat (an array) "
+                              "from desired ud (an array)") and message.endswith("at t = 0.1 s"), message
+
+
 def test_estimate_moves_only_from_adapt_start_by_one_euler_step_per_period():
     gains = CompensatorGains()
     comp = DynamicCompensator(gains, THETA, adapt_start=0.3)

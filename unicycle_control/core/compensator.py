@@ -64,7 +64,7 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 
 from .model import PIONEER_3DX_THETA
-from .numeric import NonFiniteError, all_finite, bounded, clip, number, require_finite, six
+from .numeric import NonFiniteError, all_finite, bounded, clip, number, require_finite, shown, six
 from .predictor import DelayPredictor
 from .saturation import SATURATIONS, get_saturation, saturated
 
@@ -341,8 +341,10 @@ class DynamicCompensator:
                 th[3] + period * rate[3], th[4] + period * rate[4], th[5] + period * rate[5],
             ), self.gains.box)
         if not all_finite(u_ref, w_ref, *new_th):
-            raise NonFiniteError(f"the compensator gave ({u_ref!r}, {w_ref!r}), estimate {list(new_th)}, from desired "
-                                 f"({given[0]!r}, {given[1]!r}) and measured ({given[2]!r}, {given[3]!r}) at t = {t:g} s")
+            raise NonFiniteError(f"the compensator gave {shown('u_ref', u_ref)}, {shown('w_ref', w_ref)}, "
+                                 f"{shown('theta_hat', list(new_th))} from desired {shown('ud', given[0])}, "
+                                 f"{shown('wd', given[1])} and measured {shown('u', given[2])}, "
+                                 f"{shown('w', given[3])} at t = {t:g} s")
         self._prev, self._dvd, self.theta_hat = (t, ud, wd), dvd, new_th
         self.command_sent(t, u_ref, w_ref)
         return CompensatorOutput(u_ref, w_ref, th)

@@ -113,5 +113,14 @@ def require_finite(what: str, **values) -> None:
         return
     bad = {name: v for name, v in values.items() if not all_finite(v)}
     if bad:
-        shown = ", ".join(f"{name} = {v!r}" if v.__class__ is not _ARRAY else f"{name} (an array)" for name, v in bad.items())
-        raise NonFiniteError(f"non-finite {what}: {shown}")
+        raise NonFiniteError(f"non-finite {what}: {', '.join(shown(name, v) for name, v in bad.items())}")
+
+
+def shown(name: str, value) -> str:
+    """``name = value`` for a number or a list of numbers, ``name (an array)``
+    for the values of a batch (an array's repr runs over many lines): the
+    form of a one-line message."""
+    values = value if isinstance(value, (list, tuple)) else (value,)
+    if any(v.__class__ is _ARRAY for v in values):
+        return f"{name} (an array)"
+    return f"{name} = {value!r}"
