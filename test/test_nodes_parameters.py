@@ -164,7 +164,7 @@ def test_every_parameter_is_declared_with_its_table_default_and_descriptor(make,
             assert (rng.from_value, rng.to_value) == (spec.min, spec.max), spec.name
 
 
-def test_a_params_file_is_read_once_for_the_start_up_check_and_the_node_s_own_names(tmp_path, monkeypatch):
+def test_a_params_file_is_read_once_for_the_start_up_check_and_the_node_s_own_names_each_a_copy(tmp_path, monkeypatch):
     from unicycle_control.nodes import common
 
     good = tmp_path / "good.yaml"
@@ -173,8 +173,10 @@ def test_a_params_file_is_read_once_for_the_start_up_check_and_the_node_s_own_na
     real = P.read_params_yaml
     monkeypatch.setattr(P, "read_params_yaml", lambda path: reads.append(path) or real(path))
     argv = ["node", "--ros-args", "-p", "lx:=0.1", "--params-file", str(good)]
-    common.params_files(argv)  # run's check, before rcl
+    first = common.params_files(argv)  # run's check, before rcl
+    first[0]["kinematic_controller"]["ros__parameters"]["kz"] = 1.0  # a caller's change stays its own
     assert common.own_parameter_names(argv, "kinematic_controller") == {"lx", "kx"}, "not the /** block's"
+    assert common.params_files(argv)[0]["kinematic_controller"]["ros__parameters"] == {"kx": 0.2}
     assert reads == [str(good)]
 
 

@@ -332,7 +332,11 @@ def params_files(argv: list[str]) -> list[dict]:
     read once in the process: :func:`run` checks them before rcl parses them
     (a missing or malformed file gets one clear line; rcl's own message is
     several lines of parser internals), the node takes the names given to
-    it from them (:func:`own_parameter_names`). Raises ConfigError."""
+    it from them (:func:`own_parameter_names`). Each call gets its own copy
+    of the sections: a caller's change reaches neither the cache nor another
+    caller. Raises ConfigError."""
+    import copy
+
     files = []
     for flag, path in _ros_arguments(argv):
         if flag == "--params-file":
@@ -341,7 +345,7 @@ def params_files(argv: list[str]) -> list[dict]:
                 version = (st.st_size, st.st_mtime_ns)
             except OSError:
                 version = None  # read_params_yaml says why
-            files.append(_params_yaml(path, version))
+            files.append(copy.deepcopy(_params_yaml(path, version)))
     return files
 
 
