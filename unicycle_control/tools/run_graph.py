@@ -47,7 +47,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, NoReturn
+from typing import Any, Collection, Iterator, NoReturn
 
 from .. import params as P
 from ..graph import (MONITOR_NODE, TOPIC_TYPES, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
@@ -58,6 +58,7 @@ STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
 TAKE_PERIOD = 0.005  # [s] how often the monitor takes what arrived while the run waits
+DEPARTURE_TIMEOUT = 2.0  # [s] the longest wait, at the end, for the nodes' endpoints to leave the graph (Monitor.close)
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
 #: [s] lockstep: the monitor's time to discover what already runs on the domain, before the run's
 #: last search for foreign publishers (wait_for_end): a participant on Fast DDS's defaults announces
@@ -501,9 +502,23 @@ class Monitor:
                 return f"{info.node_namespace.rstrip('/')}/{info.node_name} on {topic}"
         return None
 
-    def close(self) -> None:
+    def close(self, topics: Collection[str] = (), timeout: float = DEPARTURE_TIMEOUT) -> None:
+        """Destroy the monitor once the graph shows no other endpoint on
+        ``topics`` (at most ``timeout``): the nodes' departures are taken in
+        by then (the graph is updated in the very discovery callbacks that,
+        running while a participant is torn down, livelock Fast DDS 2.14.5:
+        graph.stop_order)."""
         import rclpy
 
+        own = {self.node.resolve_topic_name(name) for name in self.subscriptions}
+
+        def departed() -> bool:
+            return all(self.node.count_publishers(t) == 0 and self.node.count_subscribers(t) == (t in own)
+                       for t in map(self.node.resolve_topic_name, topics))
+
+        deadline = time.monotonic() + timeout
+        while not departed() and time.monotonic() < deadline:
+            time.sleep(TAKE_PERIOD)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
@@ -831,7 +846,7 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
     finally:
         codes = stop_graph(run)
         if monitor is not None:
-            monitor.close()
+            monitor.close(run_topics(run.case))
     for child, code in zip(run.children, codes):
         if code not in (0, None) and status == 0:
             print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {_tail(child.log)}", file=sys.stderr)
