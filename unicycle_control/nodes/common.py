@@ -23,7 +23,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from .. import params as P
 
-SIGNAL_POLL = 0.1  # [s] longest wait before a signal is handled
+SIGNAL_POLL = 0.02  # [s] longest wait before a signal is handled (the nodes stop one at a time: graph.stop_order)
 #: On this signal a node writes the Python stack of each of its threads to stderr (its log):
 #: a launcher about to kill a node that did not stop asks it where it is stuck.
 STACK_SIGNAL = signal.SIGUSR1
