@@ -502,14 +502,11 @@ class Monitor:
                 return f"{info.node_namespace.rstrip('/')}/{info.node_name} on {topic}"
         return None
 
-    def close(self, topics: Collection[str] = (), timeout: float = DEPARTURE_TIMEOUT) -> None:
-        """Destroy the monitor once the graph shows no other endpoint on
-        ``topics`` (at most ``timeout``): the nodes' departures are taken in
-        by then (the graph is updated in the very discovery callbacks that,
-        running while a participant is torn down, livelock Fast DDS 2.14.5:
-        graph.stop_order)."""
-        import rclpy
-
+    def wait_departed(self, topics: Collection[str], timeout: float = DEPARTURE_TIMEOUT) -> None:
+        """Until the graph shows no other endpoint on ``topics`` (at most
+        ``timeout``): the nodes' departures are taken in by then (the graph
+        is updated in the very discovery callbacks that, running while a
+        participant is torn down, livelock Fast DDS 2.14.5: graph.stop_order)."""
         own = {self.node.resolve_topic_name(name) for name in self.subscriptions}
 
         def departed() -> bool:
@@ -519,6 +516,12 @@ class Monitor:
         deadline = time.monotonic() + timeout
         while not departed() and time.monotonic() < deadline:
             time.sleep(TAKE_PERIOD)
+
+    def close(self, topics: Collection[str] = ()) -> None:
+        """Destroy the monitor, once the endpoints on ``topics`` have left (:meth:`wait_departed`)."""
+        import rclpy
+
+        self.wait_departed(topics)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
@@ -749,13 +752,6 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
     while monitor.count("reference") < run.steps + 2 and time.monotonic() < end:
         run.signals.check()
         monitor.spin(0.01)
-    # Every node of the run is discovered by now: a publisher beyond them is
-    # foreign. One already there when the monitor came up (after the nodes,
-    # start_lockstep_nodes) is found within FOREIGN_SETTLE of it, also when
-    # a short run is over before.
-    wait_until(run, monitor, lambda: time.monotonic() - monitor.t_created > FOREIGN_SETTLE, 60.0,
-               "the graph's discovery")
-    check_running(run, monitor, force=True, final=True)
 
 
 def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
@@ -845,13 +841,39 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
         status = 128 + exc.signum
     finally:
         codes = stop_graph(run)
-        if monitor is not None:
-            monitor.close(run_topics(run.case))
     for child, code in zip(run.children, codes):
         if code not in (0, None) and status == 0:
             print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {_tail(child.log)}", file=sys.stderr)
             status = 1
+    if status != 0 and monitor is not None:
+        monitor.close(run_topics(run.case))
     return status, monitor
+
+
+def last_foreign_check(run: Run, monitor: Monitor) -> str | None:
+    """Lockstep, after the nodes have stopped: a publisher on the run's
+    topics now is foreign (its description, else None); then the monitor is
+    closed. The run's own endpoints are waited out first (Monitor.close's
+    wait), and the search waits until the monitor has been up FOREIGN_SETTLE:
+    a foreign participant already there when the monitor came up (after the
+    nodes, start_lockstep_nodes) announces itself within it, also when a
+    short run is over before. Done after the stop, not before it, so that
+    this wait overlaps the stop and the summary (what unicycle-run prints).
+    A stop signal cuts the wait short (no verdict)."""
+    try:
+        if run.realtime:
+            return None
+        monitor.wait_departed(run_topics(run.case))
+        while time.monotonic() - monitor.t_created < FOREIGN_SETTLE and run.signals.signum is None:
+            monitor.spin(0.01)
+        if run.signals.signum is not None:
+            return None
+        foreign = monitor.foreign_publisher({c.spec.executable for c in run.children}, final=True)
+        return None if foreign is None else (
+            f"a publisher not of this run is on its topics: {foreign} "
+            f"(another graph on ROS_DOMAIN_ID {run.env['ROS_DOMAIN_ID']}?); a lockstep run would mix with it")
+    finally:
+        monitor.close()
 
 
 def _tail(path: Path, lines: int = 3) -> str:
@@ -949,7 +971,14 @@ def run_command(argv: list[str] | None = None) -> int:
     try:
         summary = summarize(monitor, run)
     except BagError as exc:
+        last_foreign_check(run, monitor)
         fail(parser.prog, f"cannot compute the indexes: {exc}", status=1)
+    foreign = last_foreign_check(run, monitor)
+    if signals.signum is not None:
+        return 128 + signals.signum
+    if foreign:
+        print(f"unicycle-run: error: {foreign}", file=sys.stderr)
+        return 1
     print_summary(summary, args.json)
     return 0
 
