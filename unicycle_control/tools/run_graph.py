@@ -58,7 +58,7 @@ STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
 TAKE_PERIOD = 0.005  # [s] how often the monitor takes what arrived while the run waits
-DEPARTURE_TIMEOUT = 2.0  # [s] the longest wait, at the end, for the nodes' endpoints to leave the graph (Monitor.close)
+DEPARTURE_TIMEOUT = 5.0  # [s] the longest wait, at the end, for the nodes' endpoints to leave the graph (Monitor.wait_departed)
 FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for foreign publishers
 #: [s] lockstep: the monitor's time to discover what already runs on the domain, before the run's
 #: last search for foreign publishers (wait_for_end): a participant on Fast DDS's defaults announces
@@ -853,7 +853,7 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
 def last_foreign_check(run: Run, monitor: Monitor) -> str | None:
     """Lockstep, after the nodes have stopped: a publisher on the run's
     topics now is foreign (its description, else None); then the monitor is
-    closed. The run's own endpoints are waited out first (Monitor.close's
+    closed. The run's own endpoints are waited out first (Monitor.wait_departed's
     wait), and the search waits until the monitor has been up FOREIGN_SETTLE:
     a foreign participant already there when the monitor came up (after the
     nodes, start_lockstep_nodes) announces itself within it, also when a
@@ -868,7 +868,7 @@ def last_foreign_check(run: Run, monitor: Monitor) -> str | None:
             monitor.spin(0.01)
         if run.signals.signum is not None:
             return None
-        foreign = monitor.foreign_publisher({c.spec.executable for c in run.children}, final=True)
+        foreign = monitor.foreign_publisher(set(), final=True)  # none of the run's nodes is left: any publisher is foreign
         return None if foreign is None else (
             f"a publisher not of this run is on its topics: {foreign} "
             f"(another graph on ROS_DOMAIN_ID {run.env['ROS_DOMAIN_ID']}?); a lockstep run would mix with it")
