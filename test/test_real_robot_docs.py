@@ -1,5 +1,5 @@
 """The generated parameter table (python -m unicycle_control.tools.docs_tables)
-and the README hold every parameter of the controllers."""
+and docs/real_robot.md hold every parameter of the controllers."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,7 +9,7 @@ import pytest
 from unicycle_control import params as P
 from unicycle_control.tools.docs_tables import main, node_table, range_text, render
 
-DOC = Path(__file__).resolve().parents[1] / "README.md"  # section "On a real robot"
+DOC = Path(__file__).resolve().parents[1] / "docs" / "real_robot.md"  # section "Parameters"
 
 
 @pytest.mark.parametrize("node", P.NODES)
@@ -35,5 +35,6 @@ def test_cli_prints_the_chosen_nodes_and_refuses_unknown_ones(capsys):
 
 def test_real_robot_doc_holds_the_generated_table_of_the_controllers():
     text = DOC.read_text()
-    assert render(("kinematic_controller", "dynamic_compensator"), "####") in text, \
-        "regenerate: python -m unicycle_control.tools.docs_tables --heading '####' kinematic_controller dynamic_compensator"
+    assert render(("kinematic_controller", "dynamic_compensator"), "###") in text, \
+        "regenerate into docs/real_robot.md: " \
+        "python -m unicycle_control.tools.docs_tables --heading '###' kinematic_controller dynamic_compensator"
