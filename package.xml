@@ -15,8 +15,7 @@
   <!-- Every key below resolves with upstream rosdep (ros/rosdistro: the Jazzy
        distribution, rosdep/base.yaml, rosdep/python.yaml); "-pip" keys install
        from PyPI. The Python mcap library has no key of its own: the
-       mcap-ros2-support key installs it (it depends on mcap). README, "The ROS
-       way", says how to install the dependencies by hand. -->
+       mcap-ros2-support key installs it (it depends on mcap). docs/workspace.md says how to install the dependencies by hand. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -8,7 +8,7 @@ wall clock (``lockstep: false``, ``use_sim_time: false`` whatever the file
 says), with your parameters file and the base's odometry and command topics.
 Runs until Ctrl-C: each controller then sends one zero command and stops.
 A bad argument ends the launch at once with one line naming it and the
-values it takes. README: "On a real robot".
+values it takes. Guide: docs/real_robot.md.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction

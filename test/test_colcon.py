@@ -55,8 +55,7 @@ def workspace(tmp_path_factory):
 
 
 # The rosdep key of each runtime requirement of setup.py: upstream keys only
-# (checked against ros/rosdistro's rosdep/base.yaml and python.yaml; README,
-# "The ROS way"). mcap has no key of its own: mcap-ros2-support brings it.
+# (checked against ros/rosdistro's rosdep/base.yaml and python.yaml; docs/workspace.md). mcap has no key of its own: mcap-ros2-support brings it.
 ROSDEP_KEYS = {
     "numpy": "python3-numpy", "scipy": "python3-scipy", "pyyaml": "python3-yaml",
     "matplotlib": "python3-matplotlib", "toppra": "python3-toppra-pip", "mcap": "mcap-ros2-support",

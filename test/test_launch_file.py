@@ -9,8 +9,7 @@ hand: the nodes of graph.py start at once with the run's parameters (each
 gates its own output; in real time the reference once the plant has started
 stepping), the end of the experiment
 stops the nodes, then the recorder, then the summary runs. The real launch
-was checked by hand with the Jazzy launch/ros2cli sources (README, "The ROS
-way")."""
+was checked by hand with the Jazzy launch/ros2cli sources (docs/workspace.md)."""
 from __future__ import annotations
 
 import importlib.util

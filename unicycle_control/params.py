@@ -2,8 +2,8 @@
 
 Each node declares exactly the parameters listed for it, with the
 description, unit and range given here; ``unicycle-sim --params`` validates a
-parameters YAML against the same table; the README's parameter table is
-generated from it. Names follow the paper's symbols where it has one.
+parameters YAML against the same table; the parameter tables of
+docs/real_robot.md are generated from it. Names follow the paper's symbols where it has one.
 
 A parameters file is the standard ROS 2 format::
 
@@ -226,7 +226,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("theta_hat0", [float(v) for v in DEFAULT_THETA_HAT0], "Initial estimate of theta (default: Pioneer 3-DX theta / 1.5).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _p("theta_min", [-ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: lower bound of each theta_hat_i, applied after every update of eq. 13 (default -1e100: no bound beyond the core's envelope); each <= theta_max (equal: theta_hat_i held at that value), theta_hat0 within.", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _p("theta_max", [ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: upper bound of each theta_hat_i (default 1e100: no bound).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
-        _p("compensate", True, "Apply the dynamic compensation (eq. 10/11); false passes the desired velocities through (within the output limits) with theta_hat0 held: the kinematic controller alone, for a base that follows its command within a control period (unicycle-identify --out recommends it, see the README)."),
+        _p("compensate", True, "Apply the dynamic compensation (eq. 10/11); false passes the desired velocities through (within the output limits) with theta_hat0 held: the kinematic controller alone, for a base that follows its command within a control period (unicycle-identify --out recommends it, see docs/identify.md)."),
         _p("adapt", True, "Run the adaptive law (eq. 13); false keeps theta_hat0 (with compensate: the fixed compensator of eq. 10/11)."),
         _p("adapt_start", 100.0, "Time from which the estimate adapts.", "s", min=0.0, max=1e9),
         _p("measurement_delay", 0.0, "How late the odometry's velocities are (a rolling-mean twist: about half its window; unicycle-identify estimates it); > 0: the law's feedback uses u, w predicted over it with the estimate's model from the commands sent in that time (Smith-predictor style); 0 (default): as measured.", "s", min=0.0, max=1.0),

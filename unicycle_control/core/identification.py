@@ -768,8 +768,8 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       feedback on the (lagged) odometry then push the velocity ahead of the
       command: nothing is left to compensate that a period can resolve.
 
-    The rule uses no tracking figure (the README has those that support each
-    branch). The box (for switching adaptation on, e.g. for a payload) is
+    The rule uses no tracking figure (docs/physics.md has those that support
+    each branch). The box (for switching adaptation on, e.g. for a payload) is
     :func:`projection_box`.
     """
     tau = (theta[0] / theta[3], theta[1] / theta[5])

@@ -5,7 +5,7 @@ output in :mod:`.options`):
 * :mod:`.run_graph` — ``unicycle-run``: the experiment as the ROS graph;
 * :mod:`.analyze` — ``unicycle-analyze``: indexes and figures from bags;
 * :mod:`.generate_configs` — writes ``config/*.yaml`` from the parameter table;
-* :mod:`.docs_tables` — the parameter tables of the README, in Markdown;
+* :mod:`.docs_tables` — the parameter tables of docs/real_robot.md, in Markdown;
 * :mod:`.sweep` — ``unicycle-sweep``: many runs (grid, random, Monte Carlo) on Dask,
   with :mod:`.plan` (the ``--set`` syntax), :mod:`.batch` (runs into vectorised
   batches) and :mod:`.cluster` (the Dask client, tasks, progress);

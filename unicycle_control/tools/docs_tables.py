@@ -1,5 +1,5 @@
 """The parameter table in Markdown, generated from :data:`params.NODE_PARAMS`
-(the table every node declares), for the README and docs/:
+(the table every node declares), for docs/ (docs/real_robot.md):
 
     python -m unicycle_control.tools.docs_tables                     # every node
     python -m unicycle_control.tools.docs_tables kinematic_controller dynamic_compensator

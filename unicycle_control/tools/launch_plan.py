@@ -254,7 +254,7 @@ def _namespace(text: str) -> str:
 
 
 ROBOT_ARGUMENTS: tuple[Argument, ...] = (
-    Argument("params_file", "", "your parameters YAML (gains, limits, reference; README 'On a real robot'); "
+    Argument("params_file", "", "your parameters YAML (gains, limits, reference; docs/real_robot.md); "
              "empty: the nodes' defaults", "an existing parameters file", _params_file),
     Argument("compensator", "false", "put the adaptive dynamic compensator between the kinematic controller and "
              "the base", "true or false", _bool),
