@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from unicycle_control.core import identification as I  # noqa: E402
+from unicycle_control.core.identification.regression import window_samples  # noqa: E402
 from unicycle_control.core.model import DynamicPlant, Limits, PlantState, RobotParams  # noqa: E402
 from unicycle_control.core.noise import MeasurementNoise  # noqa: E402
 from unicycle_control.core.simulation import Experiment, simulate  # noqa: E402
@@ -103,7 +104,7 @@ def discretisation() -> None:
     rec = offline(0, noise=False)
     got = I.identify([rec], limits=Limits())
     # the coefficients of the sampled derivatives, read as theta1, theta2 (no Tustin inversion)
-    window = I._window_samples(3.0, rec.period)
+    window = window_samples(3.0, rec.period)
     xu, yu, xw, yw = I.regressors(rec.u, rec.w, rec.u_cmd, rec.w_cmd, rec.period)
     c1 = I.least_squares(I.smooth(xu, window), I.smooth(yu, window)).coef[0]
     c2 = I.least_squares(I.smooth(xw, window), I.smooth(yw, window)).coef[0]

@@ -14,6 +14,7 @@ from unicycle_control import params as P
 from unicycle_control.analysis import bag as B
 from unicycle_control.tools.options import apply_case
 from unicycle_control.core import identification as I
+from unicycle_control.core.model import Limits
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.tools.identify import main, read_record
 
@@ -148,9 +149,9 @@ def test_limits_come_from_the_bag_and_the_physics_plant_has_no_acceleration_limi
     params["robot_sim"].update(u_max=0.5, du_max=0.7)
     (tmp_path / "model").mkdir()
     (tmp_path / "model" / "params.yaml").write_text(P.render_params_yaml(params))
-    assert bag_limits(tmp_path / "model") == I.Limits(0.5, 1.745, 0.7, 1.745)
+    assert bag_limits(tmp_path / "model") == Limits(0.5, 1.745, 0.7, 1.745)
     params["robot_sim"]["model"] = "physics"
     (tmp_path / "physics").mkdir()
     (tmp_path / "physics" / "params.yaml").write_text(P.render_params_yaml(params))
-    assert bag_limits(tmp_path / "physics") == I.Limits(0.5, 1.745, NO_LIMIT, NO_LIMIT)
+    assert bag_limits(tmp_path / "physics") == Limits(0.5, 1.745, NO_LIMIT, NO_LIMIT)
     assert bag_limits(tmp_path) is None

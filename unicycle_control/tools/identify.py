@@ -11,9 +11,9 @@ standard error and the variance accounted for on the held-out end of the
 data, and the odometry's measurement delay (estimated and reported;
 ``--delay`` takes a known one, or the estimate, out of the fit); says
 whether dynamic compensation helps this base
-(:func:`~unicycle_control.core.identification.recommend`: its time
-constants and the delay taken out against the control period); ``--out``
-writes a parameters file for robot_sim (theta) and dynamic_compensator
+(:func:`~unicycle_control.core.identification.recommendation.recommend`:
+its time constants and the delay taken out against the control period);
+``--out`` writes a parameters file for robot_sim (theta) and dynamic_compensator
 (theta_hat0 and the recommended compensate, adapt, measurement_delay,
 theta_min, theta_max).
 """
@@ -30,8 +30,11 @@ import numpy as np
 from .. import params as P
 from ..analysis.bag import BagError, decode, first_by_stamp, load_run_params, read_topics
 from .options import ArgumentParser, fail
-from ..core.identification import (MAX_DELAY, THETA_NAMES, Identification, IdentificationError, Recommendation, Record,
-                                   delayed, identify, recommend, replay, resample)
+from ..core.identification.delay import MAX_DELAY, delayed
+from ..core.identification.fit import THETA_NAMES, Identification, identify
+from ..core.identification.recommendation import Recommendation, recommend
+from ..core.identification.record import IdentificationError, Record, resample
+from ..core.identification.validation import replay
 from ..core.model import Limits
 
 PROG = "unicycle-identify"

@@ -1,0 +1,159 @@
+"""theta identified from records: :func:`identify` and its result :class:`Identification`.
+
+:func:`identify` checks the records (one period, long enough, finite,
+excited), estimates the measurement delay when asked (:mod:`.delay`) and
+takes a known or estimated one out, fits theta on the whole records in two
+passes (:func:`~.regression.two_pass`), refuses a theta the data do not
+determine, and scores a fit without the held-out ends on those ends
+(:mod:`.validation`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..model import Limits
+from .delay import DELAY_SIGNIFICANCE, MAX_DELAY, DelayEstimate, delayed, estimate_delay
+from .record import IdentificationError, Record
+from .regression import REL_STD_MAX, UNRESOLVED_LAG, split_holdout, two_pass, window_samples
+from .validation import held_out_vaf
+
+
+#: Shortest record the tool accepts [s] (a few filter windows and loops of the excitation).
+MIN_DURATION = 20.0
+#: The names of theta's entries, as messages and the tool's output spell them.
+THETA_NAMES = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
+
+
+@dataclass(frozen=True)
+class Identification:
+    """theta identified from one or more records, with what qualifies it."""
+
+    theta: tuple[float, ...]
+    theta_std: tuple[float, ...]
+    vaf: dict[str, float]  # held-out variance accounted for [%], keys "u", "w" (NaN without holdout)
+    periods_used: int  # periods the fit used
+    periods_total: int  # periods in the fit parts of the records
+    periods_on_limit: int  # of those, left out (on a limit, with the filter's half window)
+    periods_holdout: int
+    window: float  # [s] filter window
+    period: float  # [s]
+    condition: tuple[float, float]  # of the linear and angular regressor matrices
+    notes: list[str] = field(default_factory=list)
+    delay: float = 0.0  # [s] measurement delay the fit took out (identify's ``delay``)
+    delay_estimate: float = math.nan  # [s] estimate_delay's (NaN when not estimated)
+    delay_std: float = math.nan  # [s] its standard error (NaN when not estimated)
+
+    def summary(self) -> dict:
+        """A JSON-ready dictionary (the object of ``unicycle-identify --json``; NaN written as null)."""
+        def finite(v: float):
+            return v if math.isfinite(v) else None
+
+        return {
+            "theta": list(self.theta), "theta_std": [finite(v) for v in self.theta_std],
+            "vaf": {k: finite(v) for k, v in self.vaf.items()},
+            "periods_used": self.periods_used, "periods_total": self.periods_total,
+            "periods_on_limit": self.periods_on_limit, "periods_holdout": self.periods_holdout,
+            "window": self.window, "period": self.period, "condition": list(self.condition),
+            "notes": list(self.notes), "delay_s": self.delay,
+            "delay_estimate_s": finite(self.delay_estimate), "delay_std_s": finite(self.delay_std),
+        }
+
+
+def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: float = 3.0,
+             holdout: float = 0.25, delay: float | str = 0.0, max_delay: float = 0.0) -> Identification:
+    """theta by least squares from ``records`` (the model: :mod:`~unicycle_control.core.identification`;
+    the fit: :mod:`~unicycle_control.core.identification.regression`).
+
+    Args:
+        records: one or more records with the same period.
+        limits: the plant's limits (periods on them are left out).
+        window: Savitzky-Golay window [s].
+        holdout: share of each record (its end) kept out of the fit for the VAF; 0 = none.
+        delay: the velocities' measurement delay [s] to take out, known (e.g. a
+            rolling mean of N velocities at f Hz: N / (2 f)), or "estimate" (the estimate's):
+            theta is fitted (and the VAF scored) with the commands delayed by it
+            (:func:`delayed`); 0: the velocities are taken as the base's.
+        max_delay: > 0: estimate the delay in [0, max_delay] s (:func:`estimate_delay`)
+            and report it (``delay_estimate``, ``delay_std``; a note when it exceeds
+            :data:`DELAY_SIGNIFICANCE` standard errors) without taking it out.
+    Raises IdentificationError (one line) when the records cannot identify the model.
+    """
+    if not records:
+        raise IdentificationError("no records")
+    period = records[0].period
+    if any(abs(r.period - period) > 1e-6 * period for r in records):
+        raise IdentificationError("the records have different periods: " + ", ".join(f"{r.period:g} s" for r in records))
+    if not 0.0 <= holdout < 1.0:
+        raise ValueError(f"holdout must be in [0, 1), got {holdout!r}")
+    duration = sum(r.duration for r in records)
+    if duration < MIN_DURATION:
+        raise IdentificationError(f"too short: {duration:.1f} s of odometry with commands, need at least {MIN_DURATION:g} s")
+    for r in records:
+        for name in ("u", "w", "u_cmd", "w_cmd"):
+            if not np.all(np.isfinite(getattr(r, name))):
+                raise IdentificationError(f"{r.label or 'record'}: {name} holds NaN or inf")
+    steps = window_samples(window, period)
+    splits = [split_holdout(r, holdout) for r in records]
+    fits = [f for f, _ in splits if len(f.u) > steps]
+    if not fits:
+        raise IdentificationError(f"too short: no record is longer than the filter window ({steps * period:g} s)")
+    std_u = max(float(np.std(f.u)) for f in fits)
+    std_w = max(float(np.std(f.w)) for f in fits)
+    if std_u < 0.01 or std_w < 0.02:
+        raise IdentificationError(
+            f"no excitation: the measured velocities hardly vary (std u {std_u:.3g} m/s, w {std_w:.3g} rad/s); "
+            "drive an excitation run (trajectory: excitation)")
+    notes: list[str] = []
+    estimate = DelayEstimate(math.nan, math.nan, np.zeros(0), np.zeros(0))
+    if max_delay > 0.0 or delay == "estimate":
+        estimate = estimate_delay(records, limits=limits, window=window, holdout=holdout, max_delay=max_delay or MAX_DELAY)
+        if delay == "estimate":
+            delay = estimate.delay
+        elif estimate.delay > DELAY_SIGNIFICANCE * estimate.std:
+            notes.append(f"the velocities seem {1000 * estimate.delay:.0f} +- {1000 * estimate.std:.0f} ms late: fit "
+                         "with that delay taken out (--delay estimate, or the known delay --delay S)")
+    if isinstance(delay, str) or not (delay >= 0.0 and math.isfinite(delay)):
+        raise ValueError(f"delay must be a non-negative number of seconds or 'estimate', got {delay!r}")
+    if delay > 0.0:
+        records = [delayed(r, delay) for r in records]
+        splits = [split_holdout(r, holdout) for r in records]
+        fits = [f for f, _ in splits if len(f.u) > steps]
+    whole = [r for r in records if len(r.u) > steps]
+    try:
+        theta, std, (used, total), cond, fast, _ = two_pass(whole, limits, steps)
+    except IdentificationError as exc:
+        if delay > 0.0:
+            raise IdentificationError(f"with the {1000 * delay:.0f} ms delay taken out (perhaps no lag this period "
+                                      f"resolves is left: try a shorter delay, or none): {exc}") from None
+        raise
+    notes += [
+        f"{name}: the base's velocity follows its command within one period (T = {period:g} s), faster than this "
+        f"period resolves; {name} set to {theta[THETA_NAMES.index(name)]:.3g} (a lag of T/{UNRESOLVED_LAG:g}, no "
+        "different from none at this period; its standard error is unknown). Record at a shorter period to resolve it"
+        for name in fast]
+    for i in (0, 1, 3, 5):
+        if std[i] > REL_STD_MAX * abs(theta[i]):
+            raise IdentificationError(
+                f"no excitation: these data do not determine {THETA_NAMES[i]} (standard error {100 * std[i] / abs(theta[i]):.0f} % "
+                f"of its value, more than {100 * REL_STD_MAX:.0f} %); drive an excitation run (trajectory: excitation)")
+    tests = [h for _, h in splits if h is not None and len(h.u) > 2]
+    scores = {"u": math.nan, "w": math.nan}
+    if tests:
+        try:
+            held = two_pass(fits, limits, steps)[0]
+        except IdentificationError as exc:
+            notes.append(f"no VAF: the fit without the held-out part failed ({exc})")
+        else:
+            scores = held_out_vaf(held, tests, limits)
+    elif holdout > 0.0:
+        notes.append("no held-out part long enough for the VAF")
+    return Identification(
+        theta=tuple(float(v) for v in theta), theta_std=tuple(float(v) for v in std), vaf=scores,
+        periods_used=used, periods_total=total, periods_on_limit=total - used,
+        periods_holdout=sum(len(h.u) - 1 for h in tests), window=steps * period, period=period,
+        condition=(float(cond[0]), float(cond[1])), notes=notes, delay=float(delay),
+        delay_estimate=estimate.delay, delay_std=estimate.std)

@@ -1,0 +1,117 @@
+"""The compensation policy: whether dynamic_compensator helps an identified
+base, and how to run it (:func:`recommend`, :func:`projection_box`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+
+#: Half-width of the projection box of a well-determined theta_i, in standard errors.
+BOUND_STDS = 4.0
+#: Smallest half-width of the box of theta1, theta2, theta4, theta6, as a share of the value.
+BOUND_REL = 0.5
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """How to run dynamic_compensator on the identified base (:func:`recommend`)."""
+
+    compensate: bool  # dynamic_compensator.compensate
+    adapt: bool  # dynamic_compensator.adapt
+    time_constants: tuple[float, float]  # [s] theta1/theta4, theta2/theta6
+    period: float  # [s] control period T
+    theta_min: tuple[float, ...]  # projection box, should adaptation be switched on
+    theta_max: tuple[float, ...]
+    reason: str  # one sentence: the rule and its physical reason
+    measurement_delay: float = 0.0  # [s] dynamic_compensator.measurement_delay (the delay taken out, when compensating)
+
+    @property
+    def mode(self) -> str:
+        """'adaptive', 'fixed' (eq. 10/11, estimate held) or 'off' (pass-through)."""
+        return "off" if not self.compensate else ("adaptive" if self.adapt else "fixed")
+
+    def params(self) -> dict:
+        """dynamic_compensator's parameters for this recommendation."""
+        return {"compensate": self.compensate, "adapt": self.adapt, "measurement_delay": self.measurement_delay,
+                "theta_min": list(self.theta_min), "theta_max": list(self.theta_max)}
+
+
+def projection_box(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Bounds for the adaptive law around an identified theta.
+
+    theta1, theta2, theta4, theta6 (time-constant and gain terms, positive
+    for any base that moves forward when told to): theta_i +- max(BOUND_STDS
+    std_i, BOUND_REL theta_i), so within [theta_i / 2, 3 theta_i / 2] at
+    least, and never below zero; an unresolved lag (std NaN) gets
+    [0, 2 theta_i]. theta3, theta5 (the small Coriolis-like terms, either
+    sign): theta_i +- max(BOUND_STDS std_i, |theta_i|).
+    """
+    lo, hi = [], []
+    for i, (v, s) in enumerate(zip(theta, theta_std)):
+        signed = i in (0, 1, 3, 5)
+        if not math.isfinite(s):
+            half = abs(v)
+        else:
+            half = max(BOUND_STDS * float(s), BOUND_REL * v if signed else abs(v))
+        lo.append(max(v - half, 0.0) if signed else v - half)
+        hi.append(v + half)
+    return tuple(lo), tuple(hi)
+
+
+def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float, delay: float = 0.0) -> Recommendation:
+    """Whether dynamic compensation helps this base, from its identified model and measurement delay.
+
+    The rule compares the base's time constants tau_u = theta1/theta4 and
+    tau_w = theta2/theta6 with the control period T, and looks at the
+    odometry's measurement delay d taken out of the fit (``--delay``):
+
+    * min(tau_u, tau_w) + d >= T: compensate, with the estimate held at the
+      identified theta (``fixed``), and with d > 0 the velocities predicted
+      over the delay (``measurement_delay: d``, core.predictor). The lag the
+      controllers see spans a control period or more, so the kinematic
+      controller alone tracks with a velocity that trails its command over
+      several periods, and eq. 10/11 (a feed-forward of the model's inverse
+      plus feedback on the velocity error) can take that lag out at this
+      sampling rate. Held, not adapting: theta is already the least-squares
+      estimate of the data; the gradient law on a base that is not exactly
+      the model (wheel servos, odometry filtering) moves theta_hat to absorb
+      what the model lacks, not toward theta.
+    * otherwise, with d > 0: ``fixed`` with the predictor too. The base
+      follows its command within a period, and what makes compensation push
+      such a base ahead of its command, feedback on a late velocity, is taken
+      away: the feedback acts on the velocity predicted over d, and the lead
+      terms are those of the short lag fitted without the delay.
+    * otherwise (d = 0): ``off`` (pass the desired velocity through). Within
+      one period the base reaches more than 1 - 1/e of any command (sampled
+      pole exp(-T/tau) < 0.37): at this period it is a unit gain, which is
+      what the kinematic controller assumes. The compensator's lead terms
+      theta1 ud', theta2 wd' (a backward difference over the period) and its
+      feedback on the (lagged) odometry then push the velocity ahead of the
+      command: nothing is left to compensate that a period can resolve.
+
+    The rule uses no tracking figure (docs/physics.md has those that support
+    each branch). The box (for switching adaptation on, e.g. for a payload) is
+    :func:`projection_box`.
+    """
+    tau = (theta[0] / theta[3], theta[1] / theta[5])
+    lo, hi = projection_box(theta, theta_std)
+    tau_min = min(tau)
+    held = ("compensate with the identified theta held (adapt: false)" +
+            (", the velocities predicted over the delay (measurement_delay)" if delay > 0.0 else ""))
+    if tau_min + delay >= period:
+        seen = (f"time constants {1000 * tau[0]:.0f} ms (linear) and {1000 * tau[1]:.0f} ms (angular)" +
+                (f" plus the measurement delay {1000 * delay:.0f} ms" if delay > 0.0 else ""))
+        reason = (f"{seen} are at least the control period {1000 * period:.0f} ms: the base lags over a period or "
+                  f"more, which eq. 10/11 can take out at this rate; {held}")
+        return Recommendation(True, False, tau, period, lo, hi, reason, delay)
+    fast = (f"time constant {1000 * tau_min:.0f} ms is less than the control period {1000 * period:.0f} ms: the base "
+            "follows its command within a period")
+    if delay > 0.0:
+        reason = (f"{fast}, but its odometry is {1000 * delay:.0f} ms late and that is taken out: with the feedback on "
+                  f"the velocity predicted over the delay the compensator no longer pushes it ahead of its command; {held}")
+        return Recommendation(True, False, tau, period, lo, hi, reason, delay)
+    reason = (f"{fast} (what the kinematic controller assumes), and the compensator's lead and velocity feedback would "
+              "only push it ahead of the command; pass the command through (compensate: false)")
+    return Recommendation(False, False, tau, period, lo, hi, reason, 0.0)
