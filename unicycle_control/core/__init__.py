@@ -13,4 +13,11 @@ Modules:
     noise        -- seeded measurement noise of the reference model.
     metrics      -- performance indexes on the distance error.
     simulation   -- the closed loop of the paper's Cases I, II and III.
+    geometry     -- pose helpers (B <-> h, quaternions) and stamp conversions.
+    timing       -- the real-time loop's step decimation and timing statistics.
+    path         -- waypoint paths of h, timed within the robot's limits.
+    predictor    -- the velocity predicted over the odometry's measurement delay.
+    physics      -- a differential-drive base simulated with MuJoCo.
+    identification -- theta of a base from its commands and measured velocities,
+                      and whether dynamic compensation helps it.
 """

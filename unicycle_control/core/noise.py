@@ -55,7 +55,7 @@ class MeasurementNoiseBatch:
     time (the sequence does not depend on how the draws are split, see the
     noise tests); the block is then transposed to (steps, 4, N) in one pass.
     The raw rows of consecutive runs are padded apart to an odd number of
-    cache lines (a power-of-two stride made the transpose several times
+    cache lines (a power-of-two stride makes the transpose several times
     slower).
     """
 

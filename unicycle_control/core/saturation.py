@@ -40,8 +40,8 @@ def sinatan(x):
     within :data:`SINATAN_FLAT`: no overflow for any x, +-1 at +-inf.
 
     On arrays as x / sqrt(1 + x^2) (safe within SINATAN_FLAT; equal to
-    rounding): numpy's hypot costs 5x its sqrt (150 against 27 us for
-    10,000 values), a tenth of a batch step of 10,000 runs.
+    rounding): numpy's hypot costs about five times its sqrt, a tenth of a
+    batch step of 10,000 runs.
     """
     if x.__class__ is np.ndarray:
         x = bounded(x, SINATAN_FLAT)

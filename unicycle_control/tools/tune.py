@@ -3,7 +3,7 @@
     unicycle-tune --case 3 --trials 300 --seeds 0:20 --out tuned.yaml
     unicycle-tune --case 2 --objective iae+0.05*energy --trials 200 --seeds 0:10 --out tuned.yaml --json
     unicycle-tune --case 3 --params my_robot.yaml --tune-gamma ...   # theta of your robot (identified) in robot_sim.theta
-    unicycle-tune --case 3 --tune-gamma each --spread 0 --trials 1200 --seeds 0:10 --out tuned.yaml  # issue 12's figure
+    unicycle-tune --case 3 --tune-gamma each --spread 0 --trials 1200 --seeds 0:10 --out tuned.yaml  # docs/sweeps.md's Case III figure
 
 Search (Optuna ask-and-tell): each generation's candidates are asked at
 once, evaluated together as batches on Dask (every candidate on every
