@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_identify.py [--seeds N] [--no-graph]
 
-The issue's target: from a bag of a 180 s excitation run at 10 Hz with the
+The target: from a bag of a 180 s excitation run at 10 Hz with the
 reference model's noise, theta1, theta2, theta4, theta6 within 5 % and
 theta3, theta5 within 0.02 (absolute).
 

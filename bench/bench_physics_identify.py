@@ -1,4 +1,4 @@
-"""Issue 8's evaluation on the physics plant (not a test: it prints, it never fails).
+"""Identify-then-compensate evaluated on the physics plant (not a test: it prints, it never fails).
 
     .venv/bin/python bench/bench_physics_identify.py [--realtime] [--long] [--seed N] [--keep DIR]
 
@@ -40,7 +40,7 @@ For each preset (light, heavy, slow_servo):
    without the odometry's rolling mean and with P-only wheel servos; and
    the compensator's gains ku = kw from 0.25 to 16 on light.
 
-The issue's "Done when": the compensator never worse than the kinematic
+The target: the compensator never worse than the kinematic
 controller alone by more than 10 %, at least 30 % better on slow_servo. A
 preset the tool refuses to identify has no identified theta to start from:
 that is printed as such.

@@ -1,4 +1,4 @@
-"""Finite by construction (issue 9): the control laws (eq. 7, eq. 10/11 with
+"""Finite by construction: the control laws (eq. 7, eq. 10/11 with
 eq. 13) and the output stage over the whole float range, by Hypothesis.
 
 Finite inputs and in-envelope parameters give finite outputs, and the
@@ -58,7 +58,7 @@ def test_saturated_correction_is_finite_and_within_its_level(name, k, l, x):
 
 @FAST
 @given(saturation, *[positive] * 5, *[finite] * 7)
-@example("sinatan", 100.0, 0.1, 1e-308, 0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the issue's kx, lx
+@example("sinatan", 100.0, 0.1, 1e-308, 0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # kx / lx overflows
 @example("sinatan", 0.1, 0.1, 0.1, 0.1, 0.2, 1e308, 0.0, 0.0, 0.0, -1e308, 0.0, 0.0)  # odom -1e308, ref 1e308
 @example("tanh", 0.1, 0.1, MAX, MAX, TINY, 0.0, 0.0, MAX, MAX, 0.0, 0.0, 0.0)  # sin psi = 0, vx overflows
 def test_kinematic_law_gives_finite_velocities_for_any_finite_input(name, kx, ky, lx, ly, a, xd, yd, vxd, vyd, x, y, psi):
@@ -75,7 +75,7 @@ steps = st.lists(st.tuples(finite, finite, finite, finite, finite), min_size=1, 
 @FAST
 @given(saturation, *[in_envelope] * 4, six_gains, six_sigmas, six_estimates, steps)
 @example("sinatan", 4.0, 4.0, 1.0, 1.0, (1.7, 1.1, 0.5, 0.3, 0.01, 0.5), (0.0,) * 6, (0.17, 0.17, 0.0, 0.66, 0.0, 0.72),
-         [(100.0, 1e308, 1e308, 0.0, 0.0), (100.1, 0.3, 0.2, 0.0, 0.0)])  # the issue's desired (1e308, 1e308)
+         [(100.0, 1e308, 1e308, 0.0, 0.0), (100.1, 0.3, 0.2, 0.0, 0.0)])  # a desired (1e308, 1e308)
 @example("tanh", GAIN_ENVELOPE, GAIN_ENVELOPE, GAIN_ENVELOPE, GAIN_ENVELOPE, (GAIN_ENVELOPE,) * 6, (GAIN_ENVELOPE,) * 6,
          (ESTIMATE_ENVELOPE,) * 6, [(-MAX, MAX, -MAX, MAX, -MAX), (MAX, -MAX, MAX, -MAX, MAX), (MAX, 0.0, 0.0, 0.0, 0.0)])
 def test_compensator_gives_finite_commands_and_estimates_for_any_finite_input(
@@ -156,7 +156,7 @@ def test_kinematic_law_then_compensator_then_output_stage_commands_within_the_li
     assert abs(cmd.u) <= lim.u_max and abs(cmd.w) <= lim.w_max
 
 
-# --- projection (issue 8, item 3) ----------------------------------------------------
+# --- projection ----------------------------------------------------------------------
 
 box_bounds = st.tuples(*[st.floats(min_value=-10.0, max_value=10.0)] * 6)
 

@@ -105,8 +105,8 @@ def test_periods_on_a_limit_are_left_out():
 
 
 def test_round_trip_on_a_simulated_excitation_run_with_noise():
-    """180 s at 10 Hz with the reference model's noise: the issue's tolerances,
-    and errors the reported standard errors account for."""
+    """180 s at 10 Hz with the reference model's noise: theta1, 2, 4, 6 within 5 %,
+    theta3, 5 within 0.02, and errors the reported standard errors account for."""
     _, rec = excitation_run()
     got = I.identify([rec], limits=Limits())
     theta, std = np.array(got.theta), np.array(got.theta_std)

@@ -187,7 +187,7 @@ def test_noise_reaches_the_controllers_but_not_the_indexes_state():
         (1, "sinatan", 1, 1e-6),  # measured ~8e-8: the kinematic plant's pieces are polynomial in t
         (2, "sinatan", 1, 2e-3),  # measured ~8e-4: acceleration clipping makes the RHS kinked
         (2, "sinatan", 4, 1e-4),  # measured ~2e-5
-        (3, "sinatan", 1, 1e-4),  # measured ~3e-5: the issue's accuracy target
+        (3, "sinatan", 1, 1e-4),  # measured ~3e-5: the accuracy target
         (3, "tanh", 1, 1e-4),  # measured ~4e-5
     ],
 )
@@ -301,7 +301,7 @@ def test_a_run_that_goes_non_finite_raises_instead_of_returning_nan_indexes():
         simulate_batch(experiment(2), overrides={"theta": [robot.theta, PIONEER_3DX_THETA]})
 
 
-# --- parameter projection (issue 8, item 3) ------------------------------------------------
+# --- parameter projection ----------------------------------------------------------------
 
 def test_projection_is_off_by_default_and_a_box_that_is_never_reached_changes_nothing():
     assert CompensatorGains().theta_min is None and CompensatorGains().theta_max is None
