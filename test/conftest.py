@@ -6,7 +6,8 @@ and an rclpy Context of its own (``rclpy_context``) with nodes made in it
 Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
 with domain_coordinator, as unicycle-run does, and holds it until the
 session ends; discovery stays on localhost. So concurrent test sessions and
-runs on one machine never share a domain.
+runs on one machine never share a domain. The nodes get the package's Fast
+DDS profile, as in unicycle-run (unless the user has a profile).
 
 What the tools make with ``tempfile`` (unicycle-run's log directories
 without ``--log-dir``, the launch file's run directories, dask's scratch
@@ -33,6 +34,10 @@ if "ROS_DOMAIN_ID" not in os.environ:
         _reservation = reserved_domain(os.environ)
         _reservation.__enter__()  # released when the session's process ends
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# The nodes the tests start get the Fast DDS profile unicycle-run gives its own (unless the user has one).
+from unicycle_control.tools.run_graph import ros_environment  # noqa: E402
+
+os.environ.update({k: v for k, v in ros_environment({**os.environ}).items() if k == "FASTRTPS_DEFAULT_PROFILES_FILE"})
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
