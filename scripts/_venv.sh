@@ -1,12 +1,25 @@
 # Sourced by the scripts in this folder: make sure a virtual environment with
-# the package, the ROS 2 Jazzy wheels and the test tools exists, and export
-# VENV. Re-installs only when setup.py changed. Override the location with
-# UNICYCLE_VENV and the interpreter with PYTHON.
+# the package, all its extras, the ROS 2 Jazzy wheels and the test tools
+# exists, and export VENV.
+#
+# Locked (the default): .venv holds exactly the versions of
+# requirements/lock.txt (pip constraints), so that a commit installs the same
+# packages on every machine and on every day; it is set up again when
+# setup.py, the lock or this file changed (a new venv that does not come out
+# exactly as the lock says is an error: the lock is out of date with setup.py).
+# scripts/lock refreshes the lock.
+# UNICYCLE_UNLOCKED=1: the newest versions that setup.py's ranges allow, into
+# .venv-latest, upgraded at every use, and what differs from the lock is
+# printed (drift seen before users see it).
+# Override the location with UNICYCLE_VENV and the interpreter with PYTHON.
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-VENV=${UNICYCLE_VENV:-$ROOT/.venv}
+LOCK=$ROOT/requirements/lock.txt
+EXTRAS=ros,test,tune  # every extra of setup.py: the scripts set up everything
+UNLOCKED=${UNICYCLE_UNLOCKED:-0}
+if [ "$UNLOCKED" = 1 ]; then VENV=${UNICYCLE_VENV:-$ROOT/.venv-latest}; else VENV=${UNICYCLE_VENV:-$ROOT/.venv}; fi
 if [ -z "${PYTHON:-}" ]; then
-  # The ROS wheels are built for CPython 3.11; prefer it where several exist.
+  # The ROS wheels (and the lock) are for CPython 3.11; prefer it where several exist.
   for candidate in python3.11 python3; do
     if command -v "$candidate" >/dev/null 2>&1; then PYTHON=$candidate; break; fi
   done
@@ -15,17 +28,65 @@ if ! "${PYTHON:-python3}" -c 'import sys; sys.exit(sys.version_info < (3, 10))' 
   echo "unicycle_control needs Python 3.10+ (3.11 for the ROS wheels); set PYTHON=/path/to/python3.11" >&2
   exit 2
 fi
-stamp="$VENV/.unicycle-installed"
-want=$(cat "$ROOT/setup.py" "$ROOT/scripts/_venv.sh" | cksum | cut -d' ' -f1)
-if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-  echo "setting up $VENV (one time; about a minute) ..." >&2
+
+# The installed distributions as name==version lines (pip, setuptools
+# included; the package itself, an editable install, left out), sorted.
+_unicycle_freeze() {
+  "$VENV/bin/python" -m pip freeze --all --exclude-editable | grep -v '^#' | LC_ALL=C sort -f
+}
+_unicycle_locked() {
+  grep -v '^#' "$LOCK" | grep -v '^$' | LC_ALL=C sort -f
+}
+
+_unicycle_make_venv() {
   if [ ! -x "$VENV/bin/python" ]; then
     "$PYTHON" -m venv "$VENV" || { echo "cannot create a venv: install python3-venv (apt-get install python3-venv)" >&2; exit 2; }
   fi
+}
+
+if [ "$UNLOCKED" = 1 ]; then
+  echo "setting up $VENV with the newest versions setup.py allows ..." >&2
+  _unicycle_make_venv
+  rm -f "$VENV/.unicycle-installed"  # not the lock's
   "$VENV/bin/python" -m pip install --quiet --upgrade pip >&2
   # setuptools < 80: colcon-core needs it (the colcon route is tested).
-  "$VENV/bin/python" -m pip install --quiet "setuptools<80" >&2
-  "$VENV/bin/python" -m pip install --quiet -e "$ROOT[ros,test,tune]" >&2
-  echo "$want" > "$stamp"
+  "$VENV/bin/python" -m pip install --quiet --upgrade "setuptools<80" >&2
+  "$VENV/bin/python" -m pip install --quiet --upgrade --upgrade-strategy eager -e "$ROOT[$EXTRAS]" >&2
+  if [ -f "$LOCK" ] && [ -z "${UNICYCLE_QUIET_DRIFT:-}" ]; then
+    drift=$(diff <(_unicycle_locked) <(_unicycle_freeze) || true)
+    if [ -n "$drift" ]; then
+      echo "$VENV differs from requirements/lock.txt (< lock, > installed):" >&2
+      echo "$drift" | grep '^[<>]' >&2
+    else
+      echo "$VENV holds exactly requirements/lock.txt" >&2
+    fi
+  fi
+else
+  if [ ! -f "$LOCK" ]; then
+    echo "no lock file $LOCK: make it with scripts/lock" >&2
+    exit 2
+  fi
+  stamp="$VENV/.unicycle-installed"
+  want=$(cat "$ROOT/setup.py" "$ROOT/scripts/_venv.sh" "$LOCK" | cksum | cut -d' ' -f1)
+  if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    echo "setting up $VENV from requirements/lock.txt (one time; about a minute) ..." >&2
+    rm -f "$stamp"
+    fresh=0; [ -x "$VENV/bin/python" ] || fresh=1
+    _unicycle_make_venv
+    # The lock pins pip and setuptools too (setuptools < 80: colcon-core needs it).
+    "$VENV/bin/python" -m pip install --quiet -c "$LOCK" pip setuptools >&2
+    "$VENV/bin/python" -m pip install --quiet -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
+    drift=$(diff <(_unicycle_locked) <(_unicycle_freeze) || true)
+    if [ -n "$drift" ]; then
+      echo "$VENV does not hold exactly requirements/lock.txt (< lock, > installed):" >&2
+      echo "$drift" | grep '^[<>]' >&2
+      if [ "$fresh" = 1 ]; then
+        echo "a new venv installs what the lock does not name: refresh the lock (scripts/lock)" >&2
+        exit 2
+      fi
+      echo "note: left from before; remove $VENV to set up exactly the lock" >&2
+    fi
+    echo "$want" > "$stamp"
+  fi
 fi
 export VENV ROOT

@@ -21,7 +21,7 @@ PKG = "unicycle_control"
 EXECUTABLES = tuple(sorted(ep.name for ep in importlib.metadata.distribution(PKG).entry_points
                            if ep.group == "console_scripts"))
 # Not part of the package source: environments, build products, caches, recordings.
-IGNORE = shutil.ignore_patterns(".venv", "venv", "build", "install", "log", ".git", "__pycache__", "*.egg-info",
+IGNORE = shutil.ignore_patterns(".venv", ".venv-*", "venv", "build", "install", "log", ".git", "__pycache__", "*.egg-info",
                                 ".pytest_cache", "out", "*.mcap", "*.db3", "figures")
 
 
