@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from unicycle_control import params as P
-from unicycle_control.tools.generate_configs import config_name, render_case
+from unicycle_control.tools.generate_configs import case_params, config_name, render_case
 from unicycle_control.core.saturation import SATURATIONS
 from unicycle_control.core.simulation import CASES
 
@@ -19,6 +19,23 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 def test_checked_in_config_matches_the_table(case, saturation):
     path = CONFIG / config_name(case, saturation)
     assert path.read_text() == render_case(case, saturation), f"regenerate with python -m unicycle_control.tools.generate_configs ({path.name})"
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("saturation", SATURATIONS)
+def test_configs_hold_the_tables_values_exactly(case, saturation):
+    """Every value is a plain Python number of the table (Python's arithmetic,
+    e.g. theta / 1.5: correctly rounded, the same everywhere; never a numpy
+    scalar, whose text and last bits vary between releases) and the file reads
+    back as exactly that value."""
+    params = case_params(case, saturation)
+    data = yaml.safe_load((CONFIG / config_name(case, saturation)).read_text())
+    for node, values in params.items():
+        for name, value in values.items():
+            items = value if isinstance(value, (list, tuple)) else [value]
+            assert all(type(v) in (bool, int, float, str) for v in items), (node, name, value)
+            read = data[node]["ros__parameters"][name]
+            assert (list(read) if isinstance(value, (list, tuple)) else read) == (list(value) if isinstance(value, (list, tuple)) else value), (node, name)
 
 
 @pytest.mark.parametrize("path", sorted(CONFIG.glob("*.yaml")), ids=lambda p: p.name)

@@ -8,7 +8,9 @@ Writes ``OUT/results.md`` and the figures under ``OUT/figures/``. Nothing is
 tuned here: every run is :class:`Experiment` with its defaults (the facts
 sheet), changed only in the case, the saturation and, for the noise
 ensemble, the noise switch and seed. How each claim is turned into a test on
-the numbers is written next to its verdict.
+the numbers is written next to its verdict. Every figure goes through
+:func:`~unicycle_control.tools.pages.figure`, so that the test holds the page
+to the digits it prints.
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ from ..core.metrics import INDEX_KEYS
 from ..core.model import PIONEER_3DX_THETA
 from ..core.saturation import SATURATIONS, sinatan, tanh
 from ..core.simulation import CASES, Experiment, SimResult, simulate, simulate_batch
+from ..tools.pages import figure
 
 ROMAN = {1: "I", 2: "II", 3: "III"}
 CASE_TEXT = {
@@ -55,9 +58,10 @@ def stat(values: np.ndarray, fn) -> float:
 
 
 def fmt(value: float, digits: int = 4) -> str:
+    """A figure of the page to ``digits`` significant digits ("n/a" for None or NaN)."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
-    return f"{value:.{digits}g}"
+    return figure(value, f".{digits}g")
 
 
 @dataclass
@@ -223,15 +227,15 @@ def claims(runs: Runs) -> list[Claim]:
     slope = kin.kx / kin.lx
     x = slope * 0.2  # the argument of S at the largest error here, 0.2 m
     part = float((tanh(x) - sinatan(x)) / tanh(x))
-    rel_text = "; ".join(f"Case {ROMAN[c]} {100 * v:+.2f} %" for c, v in rel.items())
+    rel_text = "; ".join(f"Case {ROMAN[c]} {figure(100 * v, '+.2f')} %" for c, v in rel.items())
     out.append(Claim(
         "sin(arctan) much more accurate than tanh",
         "sin(arctan(x)) instead of tanh(x) 'significantly' reduces the distance error and 'greatly' improves "
         "the tracking accuracy (Cases I-III).",
         "IAE with sinatan at least 10 % below IAE with tanh in every case.",
-        f"IAE change sinatan vs tanh: {rel_text}. With the published gains kx = {kin.kx}, lx = {kin.lx} "
+        f"IAE change sinatan vs tanh: {rel_text}. With the published gains kx = {figure(kin.kx, 'g')}, lx = {figure(kin.lx, 'g')} "
         f"(k/l = {slope:g}) the corrections l S(k/l e) of both have slope k at zero; tanh(x) - sin(arctan(x)) is about x^3 / 6, "
-        f"so at the largest error here (0.2 m) the two corrections differ by {100 * part:.1f} %; they part "
+        f"so at the largest error here (0.2 m) the two corrections differ by {figure(100 * part, '.1f')} %; they part "
         f"noticeably only for errors of the order of l/k = {1 / slope:g} m.",
         verdict(all(v <= -0.10 for v in rel.values()) if rel else None),
     ))
@@ -282,11 +286,11 @@ def theta_table(runs: Runs) -> list[str]:
         rows.append((f"theta_hat_final, {sat}", np.array(runs.results[(3, sat)].theta_hat_final)))
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, values in rows:
-        lines.append("| " + " | ".join([name, *(f"{v:.5g}" for v in values)]) + " |")
+        lines.append("| " + " | ".join([name, *(figure(v, ".5g") for v in values)]) + " |")
     final = np.array(runs.results[(3, "sinatan")].theta_hat_final)
     rel = np.abs(final - theta) / np.abs(theta)
     lines.append("| relative error of theta_hat_final, sinatan (start: 0.333) | "
-                 + " | ".join(f"{v:.3g}" for v in rel) + " |")
+                 + " | ".join(figure(v, ".3g") for v in rel) + " |")
     return lines
 
 
@@ -359,7 +363,7 @@ def render(runs: Runs, figures_rel: str = "figures") -> str:
         f"- Supported: {labels('supported')}.",
         f"- Not supported: {labels('not supported')}.",
         f"- Not decided (run too short): {labels('n/a')}.",
-        f"- tanh vs sin(arctan): the IAE of the two differs by at most {100 * gap:.2f} % in any case.",
+        f"- tanh vs sin(arctan): the IAE of the two differs by at most {figure(100 * gap, '.2f')} % in any case.",
         "",
         "## Performance indexes (no noise)",
         "",

@@ -45,7 +45,7 @@ from ..core.path import exact_tracking
 from ..core.simulation import Experiment
 from .batch import make_tasks, run_task
 from .cluster import concat, open_client
-from .pages import Checksummed, base_params, change, mean_std
+from .pages import Checksummed, base_params, change, figure, mean_std
 from .plan import Params, Run
 from .tune import LIMITS_KEY, apply_gains, clipped, training_thetas, tune
 
@@ -179,8 +179,9 @@ def published_holdout(settings: Settings) -> tuple[np.ndarray, np.ndarray, float
 def point_line(p: Point, pub_iae: float, pub_clip: float) -> str:
     """A row of the front's table (the test recomputes the rows at the published share)."""
     iae, clip = np.asarray(p.iae), np.asarray(p.clipped)
-    return (f"| {p.mode} | {p.factor:g} | {mean_std(iae, 3)} | {change(iae.mean(), pub_iae) * 100:+.1f} % | "
-            f"{clip.mean():.4f} ({clip.mean() / pub_clip:.2f}x) | {p.iae_robust:.3f} | {'yes' if p.found else 'no: published gains'} |")
+    return (f"| {p.mode} | {p.factor:g} | {mean_std(iae, 3)} | {figure(change(iae.mean(), pub_iae) * 100, '+.1f')} % | "
+            f"{figure(clip.mean(), '.4f')} ({figure(clip.mean() / pub_clip, '.2f')}x) | {figure(p.iae_robust, '.3f')} | "
+            f"{'yes' if p.found else 'no: published gains'} |")
 
 
 def plot_front(points: Sequence[Point], pub_iae: float, pub_clip: float, path: Path) -> None:
@@ -235,39 +236,39 @@ def render(settings: Settings, data: dict[str, Any]) -> str:
     ]
     for key, label in (("no_noise", "no"), ("noise", "yes")):
         for (start, end), row in zip(PHASES, ph[key]["phases"]):
-            lines.append(f"| {label} | {start:g}-{end:g} s | {row['iae']:.2f} | {row['u_max']:.4f} | {row['w_max']:.4f} | "
-                         f"{row['du_max']:.4f} | {row['dw_max']:.4f} |")
+            shares = " | ".join(figure(row[k], ".4f") for k in ("u_max", "w_max", "du_max", "dw_max"))
+            lines.append(f"| {label} | {start:g}-{end:g} s | {figure(row['iae'], '.2f')} | {shares} |")
     n, q = ph["noise"]["phases"], ph["no_noise"]["phases"]
     du_noise = sum(r["du_max"] for r in n)
     lines += [
         "",
-        f"* Only the acceleration limit |u'| <= {ref['du_max']:g} m/s^2 binds ({du_noise:.4f} of the steps with noise, "
-        f"{sum(r['du_max'] for r in q):.4f} without). The reference itself asks for up to {ref['du_peak']:.3f} m/s^2 "
-        f"(perfect tracking of hd by h; above 0.25 m/s^2 {ref['du_above_025']:.1%} of the time) and |w'| up to "
-        f"{ref['dw_peak']:.3f} of {ref['dw_max']:g} rad/s^2: any correction or noise near the peaks of |u'| clips.",
-        f"* The initial transient clips {n[0]['du_max']:.4f} of the steps; {n[1]['du_max']:.4f} before the "
-        f"adaptation, {n[2]['du_max']:.4f} after it. The noise adds {n[1]['du_max'] - q[1]['du_max']:.4f} before the "
-        f"adaptation and {n[2]['du_max'] - q[2]['du_max']:.4f} after it: the noise on the measured u reaches u' through "
+        f"* Only the acceleration limit |u'| <= {ref['du_max']:g} m/s^2 binds ({figure(du_noise, '.4f')} of the steps with noise, "
+        f"{figure(sum(r['du_max'] for r in q), '.4f')} without). The reference itself asks for up to {figure(ref['du_peak'], '.3f')} m/s^2 "
+        f"(perfect tracking of hd by h; above 0.25 m/s^2 {figure(ref['du_above_025'], '.1%')} of the time) and |w'| up to "
+        f"{figure(ref['dw_peak'], '.3f')} of {ref['dw_max']:g} rad/s^2: any correction or noise near the peaks of |u'| clips.",
+        f"* The initial transient clips {figure(n[0]['du_max'], '.4f')} of the steps; {figure(n[1]['du_max'], '.4f')} before the "
+        f"adaptation, {figure(n[2]['du_max'], '.4f')} after it. The noise adds {figure(n[1]['du_max'] - q[1]['du_max'], '.4f')} before the "
+        f"adaptation and {figure(n[2]['du_max'] - q[2]['du_max'], '.4f')} after it: the noise on the measured u reaches u' through "
         "theta_hat1 ku (T()'s slope at 0), and the adaptation drives theta_hat1 up, to "
-        f"{ph['noise']['theta_hat1_ratio']:.2f} theta1 at 200 s with noise ({ph['no_noise']['theta_hat1_ratio']:.2f} "
+        f"{figure(ph['noise']['theta_hat1_ratio'], '.2f')} theta1 at 200 s with noise ({figure(ph['no_noise']['theta_hat1_ratio'], '.2f')} "
         "without; it starts at theta/1.5).",
         f"* Part of that rise is the noise itself: s1 and the velocity error of eq. 13 carry the same noise -n_u, so "
-        f"theta_hat1 drifts by gamma1 ku sigma_u^2 = {drift['rate']:.2e} per second, {drift['ratio']:.2f} theta1 over "
+        f"theta_hat1 drifts by gamma1 ku sigma_u^2 = {figure(drift['rate'], '.2e')} per second, {figure(drift['ratio'], '.2f')} theta1 over "
         "the 100 s of adaptation. A smaller gamma1 removes it: this is what one factor on all of gamma cannot do.",
-        f"* Before the adaptation (theta_hat = theta/1.5 held) the published gains lag: {n[1]['iae']:.2f} of the "
-        f"{sum(r['iae'] for r in n):.2f} m s. Removing it takes a faster velocity loop (ku) and kinematic loop, "
+        f"* Before the adaptation (theta_hat = theta/1.5 held) the published gains lag: {figure(n[1]['iae'], '.2f')} of the "
+        f"{figure(sum(r['iae'] for r in n), '.2f')} m s. Removing it takes a faster velocity loop (ku) and kinematic loop, "
         "which pass more noise to u'.",
         f"* The initial transient is not the floor: no controller within the limits can have an IAE below "
-        f"{floor:.3f} m s over the start (from rest, |h'| <= t sqrt(du_max^2 + a^2 dw_max^2), so d(t) >= |hd(t) - h(0)| - "
-        f"the distance h can have covered); the published gains spend {n[0]['iae']:.2f} m s in the first 5 s.",
+        f"{figure(floor, '.3f')} m s over the start (from rest, |h'| <= t sqrt(du_max^2 + a^2 dw_max^2), so d(t) >= |hd(t) - h(0)| - "
+        f"the distance h can have covered); the published gains spend {figure(n[0]['iae'], '.2f')} m s in the first 5 s.",
         "",
         "## The trade-off: best held-out IAE against clipped steps",
         "",
         f"`unicycle-tune --case 3 --spread {settings.spread:g} --trials {settings.trials} --seeds "
         f"{settings.seeds[0]}:{settings.seeds[-1] + 1} --clip-factor F [--tune-gamma scale|each]` (CMA-ES, objective mean IAE "
         "over the training seeds, the paper's robot; bound: clipped steps <= F x the published gains' on the training runs), "
-        f"then the held-out seeds {settings.holdout[0]}..{settings.holdout[-1]}. Published gains: IAE {pub_iae:.3f}, "
-        f"clipped steps {pub_clip:.4f}; with theta x U(0.7, 1.3) IAE {data['published']['iae_robust']:.3f}.",
+        f"then the held-out seeds {settings.holdout[0]}..{settings.holdout[-1]}. Published gains: IAE {figure(pub_iae, '.3f')}, "
+        f"clipped steps {figure(pub_clip, '.4f')}; with theta x U(0.7, 1.3) IAE {figure(data['published']['iae_robust'], '.3f')}.",
         "",
         "![front](figures/tuning/front.png)",
         "",
@@ -307,11 +308,13 @@ def tuned_phase_lines(data: dict[str, Any], at_one: dict[str, Point]) -> list[st
              "| phase | IAE published | IAE tuned | clipped published (du, dw) | clipped tuned (du, dw) |",
              "|---|---|---|---|---|"]
     for (start, end), a, b in zip(PHASES, pub["phases"], tuned["phases"]):
-        lines.append(f"| {start:g}-{end:g} s | {a['iae']:.2f} | {b['iae']:.2f} | {a['du_max']:.4f}, {a['dw_max']:.4f} | "
-                     f"{b['du_max']:.4f}, {b['dw_max']:.4f} |")
+        lines.append(f"| {start:g}-{end:g} s | {figure(a['iae'], '.2f')} | {figure(b['iae'], '.2f')} | "
+                     f"{figure(a['du_max'], '.4f')}, {figure(a['dw_max'], '.4f')} | "
+                     f"{figure(b['du_max'], '.4f')}, {figure(b['dw_max'], '.4f')} |")
     lines += ["", "Tuned / published, largest changes first: "
-              + ", ".join(f"{k} x{ratios[k]:.3g}" for k in order) + f". theta_hat1 at 200 s: "
-              f"{tuned['theta_hat1_ratio']:.2f} theta1 (published gains {pub['theta_hat1_ratio']:.2f}).", ""]
+              + ", ".join(f"{k} x{figure(ratios[k], '.3g')}" for k in order) + f". theta_hat1 at 200 s: "
+              f"{figure(tuned['theta_hat1_ratio'], '.2f')} theta1 (published gains "
+              f"{figure(pub['theta_hat1_ratio'], '.2f')}).", ""]
     return lines
 
 
@@ -322,8 +325,8 @@ def answer(at_one: dict[str, Point], pub_iae: float, pub_clip: float) -> list[st
         iae, clip = float(np.mean(p.iae)), float(np.mean(p.clipped))
         gain = -change(iae, pub_iae)
         ok = gain >= TARGET and clip <= pub_clip
-        out.append(f"* {MODES[mode]}: IAE {iae:.3f} m s, {gain:.1%} below the published gains', clipped steps "
-                   f"{clip:.4f} against {pub_clip:.4f}: the target is {'met' if ok else 'not met'}"
+        out.append(f"* {MODES[mode]}: IAE {figure(iae, '.3f')} m s, {figure(gain, '.1%')} below the published gains', clipped steps "
+                   f"{figure(clip, '.4f')} against {figure(pub_clip, '.4f')}: the target is {'met' if ok else 'not met'}"
                    + ("" if p.found else " (nothing within the bound beat the published gains)") + ".")
     return out
 
