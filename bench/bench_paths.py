@@ -94,6 +94,7 @@ def closed_loop(file: Path, case: int, duration: float, *, tolerance: float, mar
                 adapt_start: float | None = None) -> dict:
     params = apply_case(P.all_defaults(), case, duration=duration, plant="physics" if physics else None,
                         physics_preset="light" if physics else None)
+    params["dynamic_compensator"]["theta_source"] = "paper"  # theta / 1.5 on the physics plant too (its docstring)
     if adapt_start is not None:
         params["dynamic_compensator"]["adapt_start"] = adapt_start
     params["reference_trajectory"].update(trajectory="waypoints", waypoints=str(file), corner_tolerance=tolerance,

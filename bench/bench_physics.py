@@ -44,6 +44,9 @@ def experiment(case: int, preset: str, radius: float, omega: float, *, noise: bo
                         duration=duration)
     params["reference_trajectory"].update(radius=radius, omega=omega)
     params["dynamic_compensator"]["adapt_start"] = 0.0
+    # Started from the paper's estimate (the table's default; apply_case leaves the physics plant's compensator
+    # without one) or from the identified theta.
+    params["dynamic_compensator"]["theta_source"] = "paper" if theta_hat0 is None else "identified"
     if theta_hat0 is not None:
         params["dynamic_compensator"]["theta_hat0"] = list(theta_hat0)
     return Experiment.from_params(case, params)

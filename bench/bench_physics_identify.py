@@ -128,7 +128,7 @@ def realtime_error(case: int, preset: str, r: float, w: float, seed: int, where:
 
     params = {"reference_trajectory": {"radius": r, "omega": w}, "dynamic_compensator": {"adapt_start": 0.0, **(extra or {})}}
     if theta is not None:
-        params["dynamic_compensator"]["theta_hat0"] = list(theta)
+        params["dynamic_compensator"].update(theta_hat0=list(theta), theta_source="identified")
     file = where / f"params_{case}_{preset}_{r:g}.yaml"
     file.write_text(P.render_params_yaml(params))
     bag = where / f"rt_{case}_{preset}_{r:g}_{'id' if theta is not None else 'default'}"

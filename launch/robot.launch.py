@@ -1,11 +1,15 @@
 """ros2 launch unicycle_control robot.launch.py params_file:=robot.yaml \\
-    odom:=/diff_drive_controller/odom cmd_vel:=/diff_drive_controller/cmd_vel [compensator:=true]
+    odom:=/diff_drive_controller/odom cmd_vel:=/diff_drive_controller/cmd_vel \\
+    [compensator:=true theta_file:=robot_theta.yaml]
 
 Trajectory tracking on a real differential-drive base: the reference, the
 kinematic controller and optionally the adaptive dynamic compensator (the
 controller's output then goes to ``cmd_vel_desired``), in real time on the
 wall clock (``lockstep: false``, ``use_sim_time: false`` whatever the file
 says), with your parameters file and the base's odometry and command topics.
+The compensator compensates from the theta of ``theta_file`` (what
+``unicycle-identify --out`` writes); without one it passes the kinematic
+controller's command through and says so in one line at start-up.
 Runs until Ctrl-C: each controller then sends one zero command and stops.
 A bad argument ends the launch at once with one line naming it and the
 values it takes. Guide: docs/real_robot.md.
@@ -23,7 +27,7 @@ PACKAGE = "unicycle_control"
 def _controllers(context):
     values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in launch_plan.ROBOT_ARGUMENTS}
     run = launch_plan.robot_plan(values)
-    parameters = ([run.params_file] if run.params_file else []) + [dict(launch_plan.REAL_TIME)]
+    parameters = run.parameters_files + [dict(launch_plan.REAL_TIME)]
     return [Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
                  parameters=parameters, remappings=list(spec.remappings), output="screen")
             for spec in run.nodes]

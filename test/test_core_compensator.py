@@ -14,6 +14,8 @@ from unicycle_control.core.compensator import (
     DynamicCompensator,
     adaptation_rate,
     compensate,
+    compensates,
+    mode,
     regressor,
 )
 from unicycle_control.core.model import PIONEER_3DX_THETA
@@ -199,6 +201,24 @@ def test_compensate_false_passes_the_desired_velocities_through_and_holds_the_es
     out = comp.step(0.5, UD, WD, U, W)
     g1, g2 = regressor(comp.gains, UD, WD, 0.0, 0.0, U, W)
     assert (out.u_ref, out.w_ref) == pytest.approx(compensate(THETA, g1, g2), rel=1e-14)
+
+
+@pytest.mark.parametrize("asked, source, runs", [
+    (True, "identified", True), (True, "paper", True), (True, "none", False),
+    (False, "identified", False), (False, "paper", False), (False, "none", False),
+])
+def test_the_compensation_runs_only_when_asked_and_from_an_identified_or_the_paper_s_theta(asked, source, runs):
+    assert compensates(asked, source) is runs, (asked, source)
+
+
+def test_an_unknown_theta_source_is_refused_naming_the_choices():
+    with pytest.raises(ValueError, match="^theta_source must be one of none, identified, paper, got 'robot'$"):
+        compensates(True, "robot")
+
+
+def test_the_modes_are_named_as_unicycle_identify_recommends_them():
+    assert [mode(True, True), mode(True, False), mode(False, True), mode(False, False)] == \
+        ["adaptive", "fixed", "off", "off"]
 
 
 def test_fixed_compensation_is_eq_11_with_the_estimate_held():

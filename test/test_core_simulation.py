@@ -16,6 +16,7 @@ from unicycle_control.core.metrics import INDEX_KEYS
 from unicycle_control.core.model import PIONEER_3DX_THETA, PlantState, RobotParams
 from unicycle_control.core.simulation import Experiment, SimulationDiverged, simulate, simulate_batch, with_overrides
 from unicycle_control.core.trajectory import Trajectory
+from unicycle_control.tools.options import apply_case
 
 
 def experiment(case: int, saturation: str = "sinatan", **changes) -> Experiment:
@@ -46,7 +47,11 @@ def test_default_experiment_is_the_facts_sheet_setup():
     assert exp.initial == PlantState(0.2, 0.0, 0.0, 0.0, 0.0)
     assert exp.theta_hat0 == pytest.approx(tuple(v / 1.5 for v in PIONEER_3DX_THETA))
     assert exp.trajectory == Trajectory() and exp.noise is False
-    assert Experiment.from_params(3, P.all_defaults()) == exp, "the default parameters are this experiment"
+    paper = apply_case(P.all_defaults(), 3)
+    assert paper["dynamic_compensator"]["theta_source"] == "paper"
+    assert Experiment.from_params(3, paper) == exp, "the default parameters of Case III are this experiment"
+    # The table's defaults alone (theta_source: none, no theta of the robot): the command passed through.
+    assert Experiment.from_params(3, P.all_defaults()) == replace(exp, compensate=False)
 
 
 @pytest.mark.parametrize(
@@ -341,7 +346,7 @@ def test_case3_with_compensate_false_is_the_kinematic_controller_alone():
     """dynamic_compensator compensate: false (from the parameters) passes vd through: the run is Case II's."""
     params = P.all_defaults()
     params["robot_sim"]["duration"] = 5.0
-    params["dynamic_compensator"].update(compensate=False, adapt_start=0.0)
+    params["dynamic_compensator"].update(compensate=False, adapt_start=0.0, theta_source="paper")
     off = simulate(Experiment.from_params(3, params))
     alone = simulate(replace(Experiment.from_params(3, params), case=2))
     for key in ("x", "y", "u_ref", "w_ref", "d"):

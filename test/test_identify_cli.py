@@ -75,6 +75,7 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     loaded = P.load_params_file(out)
     assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
     assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(summary["theta"], rel=1e-12)
+    assert loaded["dynamic_compensator"]["theta_source"] == "identified"  # the compensator runs from it
     # the Pioneer lags ~0.25 s, more than the 0.1 s period: compensate, estimate held, box around theta
     rec = summary["recommendation"]
     assert rec["mode"] == "fixed" and rec["period"] == pytest.approx(0.1)

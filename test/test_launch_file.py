@@ -328,8 +328,58 @@ def test_robot_launch_starts_the_controllers_on_the_bases_topics_in_real_time(ro
         assert node.kwargs["namespace"] == "robot1"
 
 
+def test_robot_launch_without_a_theta_file_passes_the_command_through(robot_module, tmp_path):
+    """compensator:=true and the user's file alone: the compensator has no
+    theta of the robot (theta_source none), so it passes the kinematic
+    command through (and its start-up line says so, test_nodes_parameters)."""
+    from unicycle_control.core.compensator import compensates
+
+    user = tmp_path / "robot.yaml"
+    user.write_text("dynamic_compensator:\n  ros__parameters:\n    u_max: 0.5\n")
+    nodes = robot_module.generate_launch_description().args[0][-1].kwargs["function"](
+        {"params_file": str(user), "compensator": "true"})
+    (comp,) = [n for n in nodes if n.kwargs["executable"] == "dynamic_compensator"]
+    assert comp.kwargs["parameters"] == [str(user), {"lockstep": False, "use_sim_time": False}]
+    values = P.load_params_file(user)["dynamic_compensator"]
+    assert values["theta_source"] == "none" and not compensates(values["compensate"], values["theta_source"])
+
+
+def test_robot_launch_gives_the_identified_theta_after_the_users_file(robot_module, tmp_path):
+    user, theta = tmp_path / "robot.yaml", tmp_path / "robot_theta.yaml"
+    user.write_text("dynamic_compensator:\n  ros__parameters:\n    u_max: 0.5\n")
+    theta.write_text(P.render_params_yaml({"robot_sim": {"theta": [0.2, 0.2, 0.0, 1.0, 0.0, 1.0]},
+                                           "dynamic_compensator": {"theta_hat0": [0.2, 0.2, 0.0, 1.0, 0.0, 1.0],
+                                                                   "theta_source": "identified", "adapt": False}}))
+    function = robot_module.generate_launch_description().args[0][-1].kwargs["function"]
+    nodes = function({"params_file": str(user), "compensator": "true", "theta_file": str(theta)})
+    for node in nodes:  # the user's file, the identified theta over it, real time on top
+        assert node.kwargs["parameters"] == [str(user), str(theta), {"lockstep": False, "use_sim_time": False}]
+    with pytest.raises(L.LaunchArgumentError, match=r"^theta_file:=.* is not valid with compensator:=false"):
+        function({"theta_file": str(theta)})
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("dynamic_compensator:\n  ros__parameters:\n    theta_source: robot\n")
+    with pytest.raises(L.LaunchArgumentError, match=r"^theta_file:=.*bad.yaml: .*theta_source"):
+        function({"compensator": "true", "theta_file": str(bad)})
+
+
+def test_the_paper_s_theta_goes_with_the_paper_s_model_and_an_identified_one_is_kept(tmp_path):
+    """Case III on the paper's model starts from the paper's theta (its
+    config file says so); on the physics plant, whose theta nobody gave, the
+    compensator passes the command through, as unicycle-run's does."""
+    assert L.plan({"record": "false"}, ROOT, tmp_path).params["dynamic_compensator"]["theta_source"] == "paper"
+    assert "theta_source: paper" in (ROOT / "config" / "case3_sinatan.yaml").read_text()
+    physics = L.plan({"physics_preset": "light", "record": "false"}, ROOT, tmp_path).params
+    assert physics["dynamic_compensator"]["theta_source"] == "none"
+    assert apply_case(P.all_defaults(), 3, physics_preset="light")["dynamic_compensator"]["theta_source"] == "none"
+    identified = P.all_defaults()
+    identified["dynamic_compensator"]["theta_source"] = "identified"
+    for plant in ("model", "physics"):
+        assert apply_case(identified, 3, plant=plant)["dynamic_compensator"]["theta_source"] == "identified"
+
+
 @pytest.mark.parametrize("name, text", [("compensator", "maybe"), ("odom", "not a topic"), ("cmd_vel", ""),
-                                        ("params_file", "/no/such.yaml"), ("namespace", "~x")])
+                                        ("params_file", "/no/such.yaml"), ("theta_file", "/no/such.yaml"),
+                                        ("namespace", "~x")])
 def test_robot_launch_refuses_a_bad_argument_in_one_line(robot_module, name, text):
     function = robot_module.generate_launch_description().args[0][-1].kwargs["function"]
     allowed = {a.name: a.allowed for a in L.ROBOT_ARGUMENTS}[name]

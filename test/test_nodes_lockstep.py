@@ -80,7 +80,7 @@ def test_compensator_answers_a_nan_desired_velocity_with_one_zero_then_nothing(p
     cmd = probe.record(TwistStamped, "cmd_vel", RELIABLE)
     theta = probe.record(Float64MultiArray, "theta_hat", RELIABLE)
     node = NodeProcess("dynamic_compensator", tmp_path / "dynamic_compensator.log",
-                       {"lockstep": True, "use_sim_time": True})
+                       {"lockstep": True, "use_sim_time": True, "theta_source": "paper"})
 
     def send(k: int, ud: float, wd: float) -> None:
         desired_pub.publish(twist_stamped(k * STEP, "base_link", ud, wd))

@@ -142,6 +142,39 @@ def test_the_measurement_delay_reaches_the_core_and_a_negative_one_is_refused_at
         make("dynamic_compensator", measurement_delay=-0.01)
 
 
+def test_without_a_theta_of_the_robot_the_command_passes_through_and_one_line_says_what_to_do(make, capfd):
+    from unicycle_control.nodes.conversions import OdomState
+    from unicycle_control.nodes.dynamic_compensator import NO_THETA
+
+    odom = OdomState(0, 0.0, 0.0, 0.0, 0.1, 0.05)
+    node = make("dynamic_compensator", adapt_start=0.0)  # the table's defaults: theta_source none
+    assert node.comp.compensate is False
+    for k in range(3):
+        out, fault = node.compensate(0.1 * k, 0.3 + 0.01 * k, 0.2, odom)
+        assert fault is None and (out.u_ref, out.w_ref) == (0.3 + 0.01 * k, 0.2)
+        assert out.theta_hat == tuple(P.defaults("dynamic_compensator")["theta_hat0"])  # held, still published
+    err = capfd.readouterr().err
+    assert [line for line in err.splitlines() if NO_THETA in line], err
+    assert "unicycle-identify" in NO_THETA and "theta_source: paper" in NO_THETA
+    # compensate cannot switch it on without a theta; theta_source is fixed at start-up
+    assert node.set_parameters([Parameter("compensate", value=True)])[0].successful
+    assert node.comp.compensate is False
+    assert not node.set_parameters([Parameter("theta_source", value="paper")])[0].successful
+
+
+@pytest.mark.parametrize("source", ["identified", "paper"])
+def test_an_identified_or_the_paper_s_theta_is_compensated_from_without_the_note(make, capfd, source):
+    from unicycle_control.nodes.dynamic_compensator import NO_THETA
+
+    node = make("dynamic_compensator", theta_source=source)
+    assert node.comp.compensate is True
+    assert NO_THETA not in capfd.readouterr().err
+    assert node.set_parameters([Parameter("compensate", value=False)])[0].successful
+    assert node.comp.compensate is False
+    with pytest.raises(ConfigError, match="theta_source"):
+        make("dynamic_compensator", theta_source="robot")
+
+
 def test_without_bounds_the_estimate_adapts_as_the_paper_s_law(make):
     node = make("dynamic_compensator")
     assert node.comp.gains.box == CompensatorGains().box  # default +-1e100: the core's envelope, no bound

@@ -37,7 +37,10 @@ def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run(tmp_path):
     from unicycle_control.core.simulation import Experiment, simulate
     from unicycle_control.tools.identify import read_record
 
-    args = ("--case", "3", "--physics-preset", "slow_servo", "--noise", "--duration", "10", "--json")
+    # A theta given for the base (here the paper's start, as if identified): the compensator's law runs on it.
+    theta = tmp_path / "theta.yaml"
+    theta.write_text("dynamic_compensator:\n  ros__parameters:\n    theta_source: identified\n    adapt_start: 0.0\n")
+    args = ("--case", "3", "--physics-preset", "slow_servo", "--noise", "--duration", "10", "--params", str(theta), "--json")
     bag = tmp_path / "run"
     graph = run_tool("tools.run_graph", *args, "--bag", str(bag))
     assert graph.returncode == 0, graph.stderr
@@ -46,6 +49,7 @@ def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run(tmp_path):
     for key in KEYS:
         assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
     assert g["theta_hat_final"] == pytest.approx(o["theta_hat_final"], rel=1e-9, abs=1e-12)
+    assert o["theta_hat_final"] != P.defaults("dynamic_compensator")["theta_hat0"]  # it compensated and adapted
     rec = read_record(bag)
     want = I.record_from_simulation(simulate(Experiment.from_params(3, P.load_params_file(bag / "params.yaml"))))
     n = len(want.u)
@@ -97,3 +101,21 @@ def test_the_launch_file_takes_the_physics_plant(tmp_path):
     sim = L.plan({"physics_preset": "slow_servo", "record": "false"}, ROOT, tmp_path).params["robot_sim"]
     assert (sim["model"], sim["physics_preset"]) == ("physics", "slow_servo")
     assert L.plan({"record": "false"}, ROOT, tmp_path).params["robot_sim"]["model"] == "dynamic"  # the paper's by default
+
+
+@pytest.mark.parametrize("preset", ["light", "heavy", "slow_servo"])
+def test_without_a_theta_of_the_base_case_3_on_the_physics_plant_is_the_kinematic_controller_alone(preset):
+    """The paper's theta is not a physics base's: with none given the
+    compensator passes the command through, so Case III tracks exactly as
+    Case II (the kinematic controller alone) and does no harm."""
+    import numpy as np
+
+    from unicycle_control import params as P
+    from unicycle_control.core.simulation import Experiment, simulate
+    from unicycle_control.tools.options import apply_case
+
+    runs = {case: simulate(Experiment.from_params(case, apply_case(P.all_defaults(), case, physics_preset=preset,
+                                                                    duration=5.0, noise=True)))
+            for case in (2, 3)}
+    for key in ("x", "y", "u_ref", "w_ref", "d"):
+        np.testing.assert_array_equal(runs[3].series[key], runs[2].series[key], err_msg=f"{preset}: {key}")

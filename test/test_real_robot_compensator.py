@@ -31,7 +31,7 @@ TIMEOUT = 0.3  # [s] odom_timeout, desired_timeout
 U, W = 0.1, 0.05  # measured velocities of the fake base
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 NODE_PARAMS = {"lockstep": False, "use_sim_time": False, "period": PERIOD, "odom_timeout": TIMEOUT,
-               "desired_timeout": TIMEOUT, "adapt_start": 0.0, "report_period": 1.0, **BIG_LIMITS}
+               "desired_timeout": TIMEOUT, "adapt_start": 0.0, "report_period": 1.0, "theta_source": "paper", **BIG_LIMITS}
 
 
 class Base:
@@ -278,7 +278,8 @@ def test_desired_velocities_at_the_float_limit_never_give_a_non_finite_command(p
         desired_pub.publish(twist_stamped(now, "base_footprint", *desired[0]))
 
     node = NodeProcess("dynamic_compensator", tmp_path / "compensator.log",
-                       {"period": PERIOD, "odom_timeout": 5.0, "desired_timeout": 5.0}, remap=[("__ns", ns)])
+                       {"period": PERIOD, "odom_timeout": 5.0, "desired_timeout": 5.0, "theta_source": "paper"},
+                       remap=[("__ns", ns)])
     ticker = Ticker(PERIOD, tick)
     # What the compensator answers to a steady (0.3, 0.2) with the derivative settled (no adaptation before 100 s).
     replica = DynamicCompensator(CompensatorGains(), tuple(P.defaults("dynamic_compensator")["theta_hat0"]), True, 100.0)

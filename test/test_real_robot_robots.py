@@ -78,7 +78,7 @@ def test_live_realtime_graph_on_a_wheelchair_like_robot_with_noise_stays_within_
         NodeProcess("reference_trajectory", tmp_path / "reference.log", {**rt, "duration": 0.0, "time_origin": origin}),
         NodeProcess("kinematic_controller", tmp_path / "kinematic.log", rt, remap=[("cmd_vel", "cmd_vel_desired")]),
         NodeProcess("dynamic_compensator", tmp_path / "compensator.log",
-                    {**rt, "time_origin": origin, "adapt_start": 0.0}),
+                    {**rt, "time_origin": origin, "adapt_start": 0.0, "theta_source": "paper"}),
         NodeProcess("robot_sim", tmp_path / "robot_sim.log",
                     {**rt, "duration": 0.0, "theta": list(ROBOTS["wheelchair_like"]), "noise": True, "noise_seed": 5}),
     ]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0, ESTIMATE_ENVELOPE
+from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0, ESTIMATE_ENVELOPE, THETA_SOURCES
 from .core.model import PIONEER_3DX_THETA
 from .core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY
 from .core.physics import PRESETS as _PHYSICS_PRESETS
@@ -223,10 +223,11 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("kw", 4.0, "Gain k_w of T().", "1/s", min=0.0, min_exclusive=True, max=1000.0),
         _p("lu", 1.0, "Saturation level l_u of T().", "m/s^2", min=0.0, min_exclusive=True, max=1000.0),
         _p("lw", 1.0, "Saturation level l_w of T().", "rad/s^2", min=0.0, min_exclusive=True, max=1000.0),
-        _p("theta_hat0", [float(v) for v in DEFAULT_THETA_HAT0], "Initial estimate of theta (default: Pioneer 3-DX theta / 1.5).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _p("theta_hat0", [float(v) for v in DEFAULT_THETA_HAT0], "Initial estimate of theta (default: Pioneer 3-DX theta / 1.5, the paper's Case III start); what it is, theta_source says.", "[s, s, s m/rad^2, -, s/m, -]", length=6),
+        _p("theta_source", "none", "What theta_hat0 is: 'identified' (your robot's; unicycle-identify --out writes it with theta_hat0) or 'paper' (the paper's Pioneer start: config/case*.yaml, unicycle-sim and unicycle-run on the paper's model set it); 'none' (default): no theta of the robot, so the desired velocities pass through as with compensate: false, estimate held, and the start-up log says so.", choices=THETA_SOURCES),
         _p("theta_min", [-ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: lower bound of each theta_hat_i, applied after every update of eq. 13 (default -1e100: no bound beyond the core's envelope); each <= theta_max (equal: theta_hat_i held at that value), theta_hat0 within.", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _p("theta_max", [ESTIMATE_ENVELOPE] * 6, "Projection of the estimate: upper bound of each theta_hat_i (default 1e100: no bound).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
-        _p("compensate", True, "Apply the dynamic compensation (eq. 10/11); false passes the desired velocities through (within the output limits) with theta_hat0 held: the kinematic controller alone, for a base that follows its command within a control period (unicycle-identify --out recommends it, see docs/identify.md)."),
+        _p("compensate", True, "Apply the dynamic compensation (eq. 10/11; with theta_source identified or paper, else it is off); false passes the desired velocities through (within the output limits) with theta_hat0 held: the kinematic controller alone, for a base that follows its command within a control period (unicycle-identify --out recommends it, see docs/identify.md)."),
         _p("adapt", True, "Run the adaptive law (eq. 13); false keeps theta_hat0 (with compensate: the fixed compensator of eq. 10/11)."),
         _p("adapt_start", 100.0, "Time from which the estimate adapts.", "s", min=0.0, max=1e9),
         _p("measurement_delay", 0.0, "How late the odometry's velocities are (a rolling-mean twist: about half its window; unicycle-identify estimates it); > 0: the law's feedback uses u, w predicted over it with the estimate's model from the commands sent in that time (Smith-predictor style); 0 (default): as measured.", "s", min=0.0, max=1.0),

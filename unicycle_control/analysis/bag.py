@@ -359,7 +359,7 @@ def _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp_p, adapt_s
     """The estimate after the last row: that step's estimate moved by one step
     of the adaptive law, as the compensator did (it publishes the estimate it
     used, not the one it moved to)."""
-    from ..core.compensator import CompensatorGains, DynamicCompensator
+    from ..core.compensator import CompensatorGains, DynamicCompensator, compensates
 
     last = keys[-1]
     th = theta_by_stamp.get(last)
@@ -370,7 +370,8 @@ def _final_estimate(theta_by_stamp, desired, odom, keys, origin, comp_p, adapt_s
         notes.append("no cmd_vel_desired or odom for the last step: theta_hat_final is the last estimate published")
         return th
     gains = CompensatorGains.from_params(comp_p)
-    comp = DynamicCompensator(gains, th, comp_p["adapt"], adapt_start, comp_p.get("compensate", True))
+    comp = DynamicCompensator(gains, th, comp_p["adapt"], adapt_start,
+                              compensates(comp_p.get("compensate", True), comp_p.get("theta_source", "none")))
     earlier = [s for s in desired if s < last]
     if earlier:  # the previous step sets the time step and ud', wd' (estimate untouched)
         prev = max(earlier)

@@ -54,6 +54,15 @@ Modes (what ``unicycle-identify`` recommends, core.identification.recommend):
 unchanged, (u_ref, w_ref) = (ud, wd), and the estimate is held ("off": the
 kinematic controller alone; output limits, where the node applies them,
 still apply).
+
+Where the estimate starts (``theta_source``, :func:`compensates`): the
+compensation runs only from a theta of the robot (``identified``, what
+``unicycle-identify --out`` writes) or from the paper's Pioneer start when
+asked for (``paper``: the paper's Case III). With neither (``none``) it is
+"off" whatever ``compensate`` says: started from an estimate that is not
+the robot's, eq. 10/11 can track worse than the kinematic controller alone
+(on a base whose speed loop is faster than the Pioneer's, several times
+worse), while passing the command through never does.
 """
 from __future__ import annotations
 
@@ -73,6 +82,9 @@ DEFAULT_GAMMA = (1.7, 1.1, 0.5, 0.3, 0.01, 0.5)
 DEFAULT_GAMMA_SIGMA = (0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001)
 #: Initial estimate of the published model: theta / 1.5.
 DEFAULT_THETA_HAT0 = tuple(v / 1.5 for v in PIONEER_3DX_THETA)
+#: What theta_hat0 is (dynamic_compensator theta_source): no theta of the robot,
+#: the robot's identified theta, or the paper's Pioneer start.
+THETA_SOURCES = ("none", "identified", "paper")
 
 #: |ud|, |wd|, |u|, |w| entering the law are held within this [m/s, rad/s].
 VELOCITY_ENVELOPE = 1e30
@@ -250,6 +262,22 @@ class CompensatorOutput(NamedTuple):
     u_ref: float  # [m/s] command to the robot
     w_ref: float  # [rad/s]
     theta_hat: tuple[float, ...]  # estimate used for this command
+
+
+def compensates(compensate: bool, theta_source: str) -> bool:
+    """Whether eq. 10/11 runs: asked for (``compensate``) and with an
+    estimate to run it from (``theta_source`` 'identified' or 'paper'); with
+    'none' the desired velocities pass through (module docstring)."""
+    if theta_source not in THETA_SOURCES:
+        raise ValueError(f"theta_source must be one of {', '.join(THETA_SOURCES)}, got {theta_source!r}")
+    return bool(compensate) and theta_source != "none"
+
+
+def mode(compensate: bool, adapt: bool) -> str:
+    """The mode's name, as ``unicycle-identify`` recommends it: 'adaptive'
+    (eq. 10/11 with eq. 13), 'fixed' (eq. 10/11, estimate held) or 'off'
+    (pass-through)."""
+    return "off" if not compensate else ("adaptive" if adapt else "fixed")
 
 
 @dataclass

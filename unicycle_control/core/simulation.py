@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .compensator import CompensatorGains, DynamicCompensator
+from .compensator import CompensatorGains, DynamicCompensator, compensates
 from .geometry import base_from_h, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
 from .kinematic import KinematicGains, kinematic_control_from_base
 from .limits import LIMIT_NAMES, Limits
@@ -51,7 +51,7 @@ class Experiment:
     theta_hat0: tuple[float, ...] = tuple(v / 1.5 for v in RobotParams().theta)
     adapt: bool = True
     adapt_start: float = 100.0  # [s]
-    #: Case III: False passes vd through (dynamic_compensator compensate: false).
+    #: Case III: False passes vd through (dynamic_compensator compensate: false, or theta_source: none).
     compensate: bool = True
     #: Case III: dynamic_compensator's measurement_delay [s] (0: the measured velocities used as they are).
     measurement_delay: float = 0.0
@@ -97,7 +97,7 @@ class Experiment:
             theta_hat0=tuple(comp["theta_hat0"]),
             adapt=comp["adapt"],
             adapt_start=comp["adapt_start"],
-            compensate=comp.get("compensate", True),
+            compensate=compensates(comp.get("compensate", True), comp.get("theta_source", "none")),
             measurement_delay=comp.get("measurement_delay", 0.0),
             robot=RobotParams(
                 theta=tuple(sim["theta"]), a=sim["a"],

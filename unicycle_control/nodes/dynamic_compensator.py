@@ -22,7 +22,12 @@ when set.
 With ``compensate: false`` the desired velocities pass through (the
 estimate held, theta_hat still published): the kinematic controller alone,
 for a base that follows its command within a control period
-(``unicycle-identify`` says which; everything below applies unchanged).
+(``unicycle-identify`` says which; everything below applies unchanged). So
+they do with ``theta_source: none`` (the default: no theta of the robot
+given), whatever ``compensate`` says, and the start-up log says so in one
+line and how to identify the robot (core.compensator.compensates);
+``theta_source: identified`` (what ``unicycle-identify --out`` writes) or
+``paper`` (the paper's Case III) lets the compensation run from theta_hat0.
 
 With ``measurement_delay`` > 0 the law's u, w are the odometry's predicted
 over that delay from the commands this node sent (core.predictor; in real
@@ -57,7 +62,7 @@ from typing import Any
 from geometry_msgs.msg import Twist, TwistStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator
+from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator, compensates, mode
 from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
@@ -67,6 +72,11 @@ from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 DESIRED_QOS_DEPTH = 10
+#: The start-up line of a compensator asked to compensate without a theta of the robot.
+NO_THETA = ("no identified theta (theta_source: none): passing the kinematic command through; drive an excitation "
+            "run, run unicycle-identify BAG --out robot_theta.yaml and pass that file (--params-file "
+            "robot_theta.yaml; robot.launch.py theta_file:=robot_theta.yaml), or set theta_source: paper for the "
+            "paper's Pioneer estimate")
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
 
 
@@ -79,8 +89,8 @@ def theta_msg(theta) -> Float64MultiArray:
 
 class DynamicCompensatorNode(ParameterizedNode):
     TABLE = "dynamic_compensator"
-    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "measurement_delay", "odom_qos_reliability",
-                           "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
+    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "theta_hat0", "theta_source", "measurement_delay",
+                           "odom_qos_reliability", "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth",
                            "cmd_vel_desired_qos_reliability", "report_period", "thread_priority"})
 
     def __init__(self, **kwargs: Any) -> None:
@@ -90,19 +100,24 @@ class DynamicCompensatorNode(ParameterizedNode):
         if p["lockstep"] and not p["enable_stamped_cmd_vel"]:
             raise ConfigError("dynamic_compensator: lockstep needs stamped commands (enable_stamped_cmd_vel: true)")
         self.comp = DynamicCompensator(CompensatorGains.from_params(p), tuple(p["theta_hat0"]), p["adapt"], p["adapt_start"],
-                                       p["compensate"], p["measurement_delay"])
+                                       compensates(p["compensate"], p["theta_source"]), p["measurement_delay"])
         self.mode = LockstepCompensation(self) if p["lockstep"] else RealtimeCompensation(self)
         self.get_logger().info(
             f"compensating {self.resolve_topic_name('cmd_vel_desired')} -> {self.mode.topic_name} "
             f"({'geometry_msgs/TwistStamped' if p['enable_stamped_cmd_vel'] else 'geometry_msgs/Twist'}); "
             f"{self._mode_text()}; {self.mode.describe()}")
+        if p["compensate"] and p["theta_source"] == "none":
+            self.get_logger().warning(NO_THETA)
 
     def _mode_text(self) -> str:
         p = self.p
         if not p["compensate"]:
             return "compensation off (compensate: false): desired velocities passed through"
+        if p["theta_source"] == "none":
+            return "compensation off (theta_source: none, no theta of the robot): desired velocities passed through"
         delay = f"; velocities predicted over a measurement delay of {p['measurement_delay']:g} s" if p["measurement_delay"] > 0 else ""
-        return f"adaptation {'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}{delay}"
+        return (f"compensation {mode(True, p['adapt'])} from the {p['theta_source']} theta_hat0, adaptation "
+                f"{'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}{delay}")
 
     def check_parameters(self, values) -> None:
         # The core's own checks: gains and box (CompensatorGains), theta_hat0 finite-safe and in the box.
@@ -112,7 +127,7 @@ class DynamicCompensatorNode(ParameterizedNode):
     def on_parameters(self, changed) -> None:
         self.comp.gains = CompensatorGains.from_params(self.p)
         self.comp.adapt = self.p["adapt"]
-        self.comp.compensate = self.p["compensate"]
+        self.comp.compensate = compensates(self.p["compensate"], self.p["theta_source"])
         self.comp.adapt_start = self.p["adapt_start"]
         self.mode.apply(self.p, changed)
 

@@ -14,7 +14,8 @@ whether dynamic compensation helps this base
 (:func:`~unicycle_control.core.identification.recommendation.recommend`:
 its time constants and the delay taken out against the control period);
 ``--out`` writes a parameters file for robot_sim (theta) and dynamic_compensator
-(theta_hat0 and the recommended compensate, adapt, measurement_delay,
+(theta_hat0 with ``theta_source: identified``, which lets the compensator
+run from it, and the recommended compensate, adapt, measurement_delay,
 theta_min, theta_max).
 """
 from __future__ import annotations
@@ -170,7 +171,7 @@ def render_yaml(result: Identification, advice: Recommendation, bags: list[str])
               f"recommended compensation: {advice.mode}: {advice.reason}\n"
               "Use: robot_sim --ros-args --params-file THIS (a simulated twin of the robot), or\n"
               "     dynamic_compensator --ros-args --params-file robot.yaml --params-file THIS")
-    comp = {"theta_hat0": theta, **advice.params()}
+    comp = {"theta_hat0": theta, "theta_source": "identified", **advice.params()}
     return P.render_params_yaml({"robot_sim": {"theta": theta}, "dynamic_compensator": comp}, header=header)
 
 

@@ -257,7 +257,10 @@ ROBOT_ARGUMENTS: tuple[Argument, ...] = (
     Argument("params_file", "", "your parameters YAML (gains, limits, reference; docs/real_robot.md); "
              "empty: the nodes' defaults", "an existing parameters file", _params_file),
     Argument("compensator", "false", "put the adaptive dynamic compensator between the kinematic controller and "
-             "the base", "true or false", _bool),
+             "the base (without theta_file it passes the command through and says so)", "true or false", _bool),
+    Argument("theta_file", "", "the parameters file unicycle-identify --out wrote for this base (its theta and "
+             "the recommended compensation; README 'Identify your robot'); needs compensator:=true",
+             "an existing parameters file", _params_file),
     Argument("odom", "odom", "the base's odometry topic (nav_msgs/Odometry)", "a ROS topic name", _topic),
     Argument("cmd_vel", "cmd_vel", "the base's velocity command topic (TwistStamped, or Twist with "
              "enable_stamped_cmd_vel: false)", "a ROS topic name", _topic),
@@ -274,6 +277,12 @@ class RobotPlan:
     nodes: list[G.NodeSpec]
     params_file: str | None
     namespace: str
+    theta_file: str | None = None
+
+    @property
+    def parameters_files(self) -> list[str]:
+        """The nodes' parameters files in order: the user's, then the identified theta's."""
+        return [f for f in (self.params_file, self.theta_file) if f]
 
 
 def robot_plan(values: Mapping[str, str]) -> RobotPlan:
@@ -286,6 +295,15 @@ def robot_plan(values: Mapping[str, str]) -> RobotPlan:
             P.load_params_file(args["params_file"], nodes)
         except P.ParamError as exc:
             raise LaunchArgumentError(f"params_file:={args['params_file']}: {exc}") from None
+    if args["theta_file"]:
+        if not args["compensator"]:
+            raise LaunchArgumentError(f"theta_file:={args['theta_file']} is not valid with compensator:=false: "
+                                      "theta_file takes a file only with the compensator")
+        try:  # unicycle-identify's file also holds robot_sim's theta (a simulated twin), which no node here reads
+            P.load_params_file(args["theta_file"])
+        except P.ParamError as exc:
+            raise LaunchArgumentError(f"theta_file:={args['theta_file']}: {exc}") from None
     return RobotPlan(nodes=G.robot_nodes(compensator=bool(args["compensator"]), odom=args["odom"],
                                          cmd_vel=args["cmd_vel"]),
-                     params_file=args["params_file"], namespace=args["namespace"] or "")
+                     params_file=args["params_file"], namespace=args["namespace"] or "",
+                     theta_file=args["theta_file"])

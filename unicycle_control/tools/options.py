@@ -87,6 +87,18 @@ def apply_reference(params: dict[str, dict[str, Any]], waypoints: str | None, tr
     return params
 
 
+def paper_theta(theta_source: str, plant: str) -> str:
+    """The compensator's theta_source on ``plant`` ('model' or 'physics'):
+    the paper's theta belongs to the paper's model, so the model plant's
+    compensator starts from it ('none' becomes 'paper': the paper's Case
+    III) and the physics plant's does not ('paper' becomes 'none': pass the
+    command through until an identified theta is given); 'identified' (a
+    theta of the robot, e.g. ``--params robot_theta.yaml``) is kept."""
+    if theta_source == "identified":
+        return theta_source
+    return "paper" if plant == "model" else "none"
+
+
 def apply_case(
     params: dict[str, dict[str, Any]], case: int, *, saturation: str | None = None, noise: bool | None = None,
     seed: int | None = None, duration: float | None = None, plant: str | None = None, physics_preset: str | None = None,
@@ -95,7 +107,8 @@ def apply_case(
 
     The plant is the case's model unless ``plant`` is "physics", a
     ``physics_preset`` is given, or (``plant`` None) the parameters already
-    say ``model: physics``."""
+    say ``model: physics``; the compensator's theta_source follows the
+    plant (:func:`paper_theta`)."""
     params = {node: dict(values) for node, values in params.items()}
     sim = params["robot_sim"]
     if physics_preset is not None:
@@ -106,6 +119,7 @@ def apply_case(
     if plant is None:
         plant = "physics" if sim["model"] == "physics" else "model"
     sim["model"] = "physics" if plant == "physics" else CASE_MODEL[case]
+    params["dynamic_compensator"]["theta_source"] = paper_theta(params["dynamic_compensator"]["theta_source"], plant)
     if saturation is not None:
         params["kinematic_controller"]["saturation"] = saturation
         params["dynamic_compensator"]["saturation"] = saturation
