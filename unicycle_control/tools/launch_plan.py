@@ -259,7 +259,7 @@ ROBOT_ARGUMENTS: tuple[Argument, ...] = (
     Argument("compensator", "false", "put the adaptive dynamic compensator between the kinematic controller and "
              "the base (without theta_file it passes the command through and says so)", "true or false", _bool),
     Argument("theta_file", "", "the parameters file unicycle-identify --out wrote for this base (its theta and "
-             "the recommended compensation; README 'Identify your robot'); needs compensator:=true",
+             "the recommended compensation; docs/identify.md); needs compensator:=true",
              "an existing parameters file", _params_file),
     Argument("odom", "odom", "the base's odometry topic (nav_msgs/Odometry)", "a ROS topic name", _topic),
     Argument("cmd_vel", "cmd_vel", "the base's velocity command topic (TwistStamped, or Twist with "
