@@ -1,7 +1,8 @@
 """reference_trajectory's path sources in process (a node in its own
 Context, parameters set and messages handed to it directly, no spinning):
 a bad waypoints file set at runtime is refused and the old path kept; a
-path in another frame, with NaN or with one pose stops the reference."""
+path in another frame, with NaN, with one pose or beyond what its timing
+may cost stops the reference."""
 from __future__ import annotations
 
 import math
@@ -15,6 +16,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
+from unicycle_control.core.path import MAX_POINTS  # noqa: E402
 from unicycle_control.nodes.reference_trajectory import ReferenceTrajectory  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +46,11 @@ def test_a_bad_waypoints_file_set_at_runtime_is_refused_and_the_old_path_kept(ma
     result = node.set_parameters([Parameter("waypoints", value=str(bad))])[0]
     assert not result.successful and "points 2 and 3 are the same point" in result.reason
     assert node._traj.path is path and node.get_parameter("waypoints").value.endswith("hairpin.csv")
+    far = tmp_path / "far.csv"
+    far.write_text("x,y\n0.2,0.0\n1e5,0.0\n")
+    result = node.set_parameters([Parameter("waypoints", value=str(far))])[0]
+    assert not result.successful and "more than the 500 m that can be timed" in result.reason, result.reason
+    assert node._traj.path is path
     good = node.set_parameters([Parameter("waypoints", value=str(ROOT / "config" / "paths" / "lawn_mower.yaml"))])[0]
     assert good.successful and node._traj.path is not path
 
@@ -53,6 +60,9 @@ def test_a_bad_waypoints_file_set_at_runtime_is_refused_and_the_old_path_kept(ma
     ([(0.0, 0.0), (math.nan, 1.0)], "odom", "not a finite number"),
     ([(2.0, 0.0)], "odom", "need at least two points"),
     ([(1.0, 0.0), (1.0, 0.0), (2.0, 0.0)], "odom", "are the same point"),
+    ([(0.2, 0.0), (1e308, 1e308)], "odom", "point 2 (1e+308, 1e+308) is beyond 1e+06 m of the origin"),
+    ([(0.2, 0.0), (1e5, 0.0)], "odom", "99,999.8 m long, more than the 500 m that can be timed"),
+    ([(0.01 * i, 0.0) for i in range(MAX_POINTS + 1)], "odom", f"{MAX_POINTS + 1:,} poses, more than {MAX_POINTS:,}"),
 ])
 def test_a_path_that_cannot_be_followed_stops_the_reference_with_one_line(make, points, frame, words):
     node = make(trajectory="path")

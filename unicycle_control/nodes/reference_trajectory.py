@@ -22,8 +22,9 @@ one from its first point at rest, each later one from the present
 reference (position and velocity continuous; core.path.PathReference);
 an empty path brings the reference to rest along the current one. Before
 the first path, and after a path it cannot follow (fewer than two poses,
-NaN, two consecutive poses equal, another frame), the node publishes no
-reference (one line says why), so the controller stops the robot (one zero
+NaN, two consecutive poses equal, another frame, more than the timing
+may cost: core.path.check_waypoints), the node publishes no reference (one
+line says why), so the controller stops the robot (one zero
 command) and it stays stopped until a good path arrives. In lockstep the
 loop waits for a path. ``reference_path`` shows the timed path.
 """
@@ -44,7 +45,9 @@ import numpy as np
 
 from .. import params as P
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
-from ..core.path import PathError, PathReference, PathSettings, TimedPath, load_path, settings_from_params
+from ..core.path import (
+    MAX_POINTS, PathError, PathReference, PathSettings, TimedPath, load_path, settings_from_params,
+)
 from ..core.trajectory import Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, own_parameter_names, run
 from .conversions import reference_to_msg, stamp_ns
@@ -78,7 +81,10 @@ def trajectory_from(p) -> Trajectory | None:
 
 def points_from_msg(msg: Path, frame_id: str) -> np.ndarray:
     """(N, 2) positions of a nav_msgs/Path in ``frame_id``; raises PathError
-    for another frame (the points are checked by PathReference.replace)."""
+    for more than MAX_POINTS poses (before copying them) or another frame
+    (the points are checked by PathReference.replace)."""
+    if len(msg.poses) > MAX_POINTS:
+        raise PathError(f"path: {len(msg.poses):,} poses, more than {MAX_POINTS:,}")
     frames = {msg.header.frame_id} | {pose.header.frame_id for pose in msg.poses if pose.header.frame_id}
     if frames != {frame_id}:
         other = sorted(frames - {frame_id}) or [""]
