@@ -37,11 +37,17 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-toppra-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mujoco-pip</exec_depend>
 
+  <!-- The extras of setup.py: not needed by the nodes on a robot, needed by the
+       tests. A command that needs a missing one names it and exits 2.
+       rosdep install installs test_depend keys too unless told
+       (dependency-types exec: the robot's runtime alone). -->
+  <!-- the physics plant (the "physics" extra: robot_sim model physics, plant physics) -->
+  <test_depend>python3-mujoco-pip</test_depend>
+  <!-- the figures (the "analysis" extra) -->
+  <test_depend>python3-matplotlib</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
 

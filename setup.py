@@ -30,24 +30,30 @@ setup(
         ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
     ],
     python_requires=">=3.10",
-    # Versions that install together from PyPI on Python 3.11 (see README).
+    # Ranges that install together from PyPI on Python 3.11; the scripts' venv
+    # installs the exact versions of requirements/lock.txt (scripts/lock).
+    # Required: what the nodes and the offline simulation import.
     install_requires=[
         "numpy>=1.24,<3",
         "scipy>=1.10,<2",
         "toppra>=0.6,<0.7",  # time parameterisation of paths (core/path.py)
         "PyYAML>=6",
-        "matplotlib>=3.7,<4",
         "mcap>=1.1,<2",
         "rosbags>=0.10,<0.12",
-        # The physics plant (core/physics.py): rigid bodies, wheel contact, servo loops.
-        "mujoco>=3.1,<5",
     ],
+    # The rest is imported only where it is used (unicycle_control/extras.py:
+    # a command that needs a missing extra names it and exits 2).
     extras_require={
         # The ROS 2 Jazzy runtime from PyPI wheels (a ROS install provides it instead).
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<7.2", "ros-jazzy-common-interfaces>=5.3,<5.4",
                 "ros-jazzy-domain-coordinator>=0.12,<0.13"],
-        # unicycle-sweep / unicycle-tune / the saturation study: search and distribution.
-        "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1"],
+        # The physics plant (core/physics.py, --plant physics, robot_sim model: physics):
+        # rigid bodies, wheel contact, servo loops.
+        "physics": ["mujoco>=3.1,<5"],
+        # The figures: unicycle-sim --out, unicycle-analyze --plots, unicycle-identify --plots.
+        "analysis": ["matplotlib>=3.7,<4"],
+        # unicycle-sweep / unicycle-tune / the saturation study: search, distribution, its figures.
+        "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1", "matplotlib>=3.7,<4"],
         "test": ["pytest>=8", "hypothesis>=6", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
     },
     zip_safe=True,

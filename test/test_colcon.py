@@ -81,6 +81,22 @@ def test_every_runtime_requirement_has_its_rosdep_key_in_package_xml():
     assert {name for name in ros if name != "common_interfaces"} <= depends  # the messages are named one by one
 
 
+def test_the_physics_and_analysis_extras_are_test_dependencies_in_package_xml():
+    """package.xml follows setup.py's split: what an extra brings is not an
+    exec_depend (a robot's runtime goes without it) but the tests need it."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(ROOT / "package.xml").getroot()
+    exec_depends = {e.text for e in root if e.tag in ("exec_depend", "depend")}
+    test_depends = {e.text for e in root if e.tag == "test_depend"}
+    for extra in ("physics", "analysis"):
+        names = [re.match(r"[A-Za-z0-9_.-]+", r).group(0).lower()
+                 for r in importlib.metadata.requires(PKG) or [] if re.search(rf"extra == ['\"]{extra}['\"]", r)]
+        assert names, f"setup.py has the {extra} extra"
+        keys = {ROSDEP_KEYS[n] for n in names}
+        assert keys <= test_depends and not keys & exec_depends, (extra, keys)
+
+
 def test_executables_are_installed_where_ros2_run_looks(workspace):
     lib = workspace / "install" / PKG / "lib" / PKG
     assert {"kinematic_controller", "bag_player", "unicycle-run", "unicycle-analyze"} <= set(EXECUTABLES)

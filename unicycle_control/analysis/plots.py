@@ -12,16 +12,13 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from ..extras import pyplot
+
 CSV_COLUMNS = ("t", "x", "y", "psi", "u", "w", "xd", "yd", "ud", "wd", "u_ref", "w_ref", "d")
 
 
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def write_csv(series: Mapping[str, np.ndarray], path: Path) -> Path:

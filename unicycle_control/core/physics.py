@@ -45,6 +45,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 
+from ..extras import require
 from .geometry import base_from_h, h_from_base, quaternion_to_yaw
 from .limits import clip_velocity
 from .model import PlantState, RobotParams
@@ -231,7 +232,7 @@ class PhysicsPlant:
     """
 
     def __init__(self, robot: RobotParams, initial: PlantState, params: PhysicsParams | None = None) -> None:
-        import mujoco  # here, not at the top: the presets stay importable without it (params.py)
+        mujoco = require("mujoco")  # here, not at the top: the presets stay importable without it (params.py)
 
         self._mj = mujoco
         self.robot = robot

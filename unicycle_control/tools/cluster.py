@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 import numpy as np
 
+from ..extras import require
 from .batch import Task, run_task
 
 if TYPE_CHECKING:  # imported where the client is made (dask is slow to import)
@@ -35,7 +36,8 @@ def open_client(scheduler: str | None = None, *, workers: int | None = None) -> 
     a new LocalCluster of ``workers`` processes (default: one per core), one
     thread each (the batch is single-threaded numpy), its HTTP server on a free
     port of 127.0.0.1."""
-    from distributed import Client, LocalCluster
+    distributed = require("distributed")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
     if scheduler:
         try:
@@ -80,7 +82,7 @@ class Progress:
 def run_tasks(client, tasks: Sequence[Task], *, progress: bool = True,
               fn: Callable[[Task], dict[str, np.ndarray]] = run_task) -> list[dict[str, np.ndarray]]:
     """``fn(task)`` for every task on the cluster; the results in task order."""
-    from distributed import as_completed
+    as_completed = require("distributed").as_completed
 
     bar = Progress(len(tasks), sum(t.count for t in tasks), enabled=progress)
     bar.update(0, 0)

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import params as P
+from ..extras import pyplot
 from ..analysis.bag import BagError, decode, first_by_stamp, load_run_params, read_topics
 from .options import ArgumentParser, fail
 from ..core.identification.delay import MAX_DELAY, delayed
@@ -203,10 +204,7 @@ def print_text(result: Identification, advice: Recommendation, records: list[Rec
 
 def write_plots(result: Identification, records: list[Record], limits: Limits, holdout: float, directory: Path) -> list[Path]:
     """One PNG per record: measured u, w and the identified model replayed from the commands."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     directory.mkdir(parents=True, exist_ok=True)
     out = []

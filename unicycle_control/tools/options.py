@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import params as P
+from ..extras import require
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASE_MODEL, CASES
 from ..core.trajectory import TRAJECTORIES
@@ -142,9 +143,12 @@ def load_experiment(parser: argparse.ArgumentParser, args: argparse.Namespace):
     try:
         params = experiment_params(args)
         check_durations(params)
-        return params, Experiment.from_params(args.case, params)
+        exp = Experiment.from_params(args.case, params)
     except (P.ParamError, ValueError) as exc:
         fail(parser.prog, str(exc))
+    if exp.model == "physics":
+        require("mujoco")  # before any node starts or any step is taken
+    return params, exp
 
 
 def check_durations(params: dict[str, dict[str, Any]], option: str = "--duration") -> None:

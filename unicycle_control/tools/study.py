@@ -30,6 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..extras import pyplot
 from .batch import RESULT_KEYS
 from .cluster import open_client
 from .pages import Checksummed, base_params, change, mean_std, paired
@@ -156,10 +157,7 @@ def evaluate_tuned(client, case: int, settings: Settings, gains: dict[str, dict[
 
 def plot_grid(grid: Grid, path: Path) -> None:
     """Two heat maps: the ratio sin(arctan)/tanh (blue: sin(arctan) better) and tanh's IAE."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.colors import LogNorm, TwoSlopeNorm
 
     ratio, sig = grid.ratio(), grid.significant()

@@ -44,6 +44,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import params as P
+from ..extras import pyplot, require
 from .options import ArgumentParser, add_experiment_args, check_durations, experiment_params, fail
 from .batch import GAINS, RESULT_KEYS, make_tasks  # GAINS: the searched gains, name -> (node, parameter)
 from .cluster import ClusterError, concat, open_client, run_tasks
@@ -236,8 +237,7 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
             return tune(case, base, trials=trials, seeds=seeds, holdout=holdout, objective=objective, spread=spread,
                         sampler=sampler, sampler_seed=sampler_seed, tune_gamma=tune_gamma, clip_rule=clip_rule,
                         clip_factor=clip_factor, popsize=popsize, log=log, client=own)
-    import optuna
-
+    optuna = require("optuna")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     start = time.perf_counter()
     space = search_space(case, tune_gamma, base)
@@ -249,6 +249,7 @@ def tune(case: int, base: Params, *, trials: int, seeds: Sequence[int], holdout:
     limit = {k: clip_factor * v for k, v in clip_shares(reference, clip_rule).items()}
     objective_published = score(reference, objective)
     if sampler == "cmaes":
+        require("cmaes")  # optuna's CmaEsSampler imports it
         popsize = popsize or 4 + int(3 * math.log(len(space)))
         opt_sampler = optuna.samplers.CmaEsSampler(seed=sampler_seed, popsize=popsize)
     else:
@@ -331,10 +332,7 @@ def render_report(result: TuneResult, *, case: int, objective: str, seeds: Seque
 
 def plot_convergence(result: TuneResult, path: Path, objective: str) -> None:
     """Each trial's objective (feasible / not), the best so far and the published gains'."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = np.arange(1, len(result.history) + 1)
     value = np.array([h["objective"] for h in result.history])
@@ -415,6 +413,8 @@ def main(argv: list[str] | None = None) -> int:
             raise P.ParamError(f"--out: no such directory {out.parent}")
     except (P.ParamError, ValueError) as exc:
         fail(parser.prog, str(exc))
+    for module in ("distributed", "optuna", "matplotlib"):  # before the search, not after it
+        require(module)
     try:
         result = tune(args.case, base, trials=args.trials, seeds=seeds, holdout=holdout, objective=weights,
                       spread=args.spread, sampler=args.sampler, sampler_seed=args.sampler_seed,

@@ -43,6 +43,7 @@ from ..core.compensator import noise_drift_rate
 from ..core.limits import transient_floor
 from ..core.path import exact_tracking
 from ..core.simulation import Experiment
+from ..extras import pyplot
 from .batch import make_tasks, run_task
 from .cluster import concat, open_client
 from .pages import Checksummed, base_params, change, figure, mean_std
@@ -186,10 +187,7 @@ def point_line(p: Point, pub_iae: float, pub_clip: float) -> str:
 
 def plot_front(points: Sequence[Point], pub_iae: float, pub_clip: float, path: Path) -> None:
     """Held-out IAE against held-out clipped steps, one line per mode."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for mode, marker in zip(MODES, "osD"):
