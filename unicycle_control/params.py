@@ -276,7 +276,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("bag", "", "Bag directory to create (rosbag2: metadata.yaml + one MCAP file); empty = bags/<local date-time>. An existing path is never overwritten."),
         _p("topics", "reference:trajectory_msgs/msg/MultiDOFJointTrajectory reference_path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray /clock:rosgraph_msgs/msg/Clock",
            "Topics to record, separated by spaces or commas. 'name:type' is subscribed at once (reliable); a bare name once a publisher shows its type in the graph (with the publishers' reliability and durability). Relative names follow the node's namespace and remappings."),
-        _p("depth", 1000, "Queue depth (keep last) of each subscription.", "", min=1, max=100000),
+        _p("depth", 1000, "Most messages taken from one subscription per callback (the subscriptions keep all: every message waits until taken).", "", min=1, max=100000),
         _p("discovery_period", 0.2, "How often the graph is checked for publishers of the topics (new topics, new types).", "s", min=0.01, max=60.0),
         _p("log_time", "receive", "Log time of a message in the bag: 'receive' = receive time on the node clock (strictly increasing, as rosbag2) or 'header' = its header stamp (/clock: its time; messages without a header: receive time), the step time in lockstep.", choices=("receive", "header")),
     ),

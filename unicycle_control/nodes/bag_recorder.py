@@ -24,6 +24,23 @@ header (and /clock) are logged at their stamp, the step they belong to, and
 read back step by step; the others (theta_hat) at their receive time. The
 analysis needs neither: it uses the stamps in the payloads.
 
+Queues: every subscription keeps all (``KEEP_ALL``, reliable unless the
+publishers are all best effort), so the middleware's receive threads, which
+run in C++ whatever this process's Python thread is doing, store every sample
+that arrives until the recorder takes it; none is ever overwritten by a newer
+one. The store is bounded by Fast DDS's default resource limits (5,000
+samples per subscription); a reliable sample that arrives at a full store is
+not acknowledged, and its writer sends it again. A keep-last queue, which
+this replaces, dropped its oldest samples whenever the process was starved
+of CPU for longer than the queue covered, the tail before a stop included.
+
+Losses the recorder cannot prevent are counted, per topic, and said at the
+end (a warning line, and ``unicycle_control.lost`` in the bag's
+``custom_data``): samples the middleware reports lost (the subscription's
+``message_lost`` event: a writer gave up on them) and samples skipped in the
+publisher's sequence numbers (counted while one publisher is matched, whose
+numbers then run without a gap).
+
 Speed: the Python executor dispatches about 2,600 callbacks/s here, so each
 callback takes every message waiting on its subscription (up to ``depth``)
 before it returns; the recorder then costs about 30 us of CPU per message
@@ -39,7 +56,7 @@ for these counts before it starts the run (``unicycle-run`` does).
 
 Stop with SIGINT or SIGTERM at any time: the handlers only set a flag, so a
 write is never cut in half; the recorder then takes every message sent before
-the signal and is still queued on every subscription, closes the MCAP
+the signal, on every subscription, closes the MCAP
 (index, summary) and writes ``metadata.yaml``. A crash (SIGKILL, power cut)
 or a full disk loses at most the last FLUSH_PERIOD (1 s) of messages: the
 open chunk is closed and flushed that often; ``unicycle-bag reindex BAG``
@@ -67,8 +84,9 @@ from .common import SIGNAL_POLL, ConfigError, ParameterizedNode, _one_line, run
 
 PROG = "bag_recorder"
 DRAIN_QUIET = 0.1  # [s] on stop: a topic whose publishers are gone is done after this long without a message
-DRAIN_LIMIT = 4.0  # [s] on stop: at most this long for every topic to show a message sent after the stop
-#                    (more than Fast DDS's 3 s heartbeat period, which paces the repair of lost samples)
+DRAIN_LIMIT = 4.0  # [s] on stop: at most this long without a message written, for every topic to show one
+#                    sent after the stop (more than Fast DDS's 3 s heartbeat period, which paces the
+#                    repair of lost samples)
 FLUSH_PERIOD = 1.0  # [s] the open MCAP chunk is closed and flushed this often: what a crash can lose
 
 #: QoS of ``~/matched``: latched, so a launcher that subscribes late gets the last counts.
@@ -206,6 +224,9 @@ class Recorded:
     count: int = 0
     matched: int = 0  # publishers matched, as last logged
     past_cutoff: bool = False  # on stop: a message sent after the stop request was seen
+    lost: int = 0  # samples the middleware reported lost (message_lost events)
+    skipped: int = 0  # publication sequence numbers skipped while one publisher was matched
+    last_seq: int = 0  # publication sequence number of the last message taken
 
 
 @dataclass
@@ -214,11 +235,13 @@ class _Stats:
     last_stamp: int = 0  # [ns] last receive-time log stamp (kept strictly increasing)
 
 
-def bag_qos(depth: int, publishers: list | None = None) -> QoSProfile:
-    """Reliable, keep last ``depth``, volatile -- unless every publisher offers
-    best effort (then best effort, or nothing would match) or transient local
-    (then transient local, to receive the latched history), as rosbag2 does."""
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+def bag_qos(publishers: list | None = None) -> QoSProfile:
+    """Reliable, keep all, volatile -- unless every publisher offers best
+    effort (then best effort, or nothing would match) or transient local (then
+    transient local, to receive the latched history), as rosbag2 does. Keep
+    all: a sample is never dropped for a newer one while the recorder is
+    starved of CPU (see the module docstring)."""
+    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
     if publishers:
         if all(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers):
@@ -336,13 +359,21 @@ class BagRecorder(ParameterizedNode):
             self._skipped.add(key)
             self.get_logger().warning(f"not recording {topic} ({msgtype}): {_one_line(exc)}")
             return
-        rec = Recorded(topic, msgtype, msg_class, bag_qos(self.p["depth"], publishers), self._types.stamped(msgtype))
+        rec = Recorded(topic, msgtype, msg_class, bag_qos(publishers), self._types.stamped(msgtype))
         rec.subscription = self.create_subscription(
             msg_class, topic, self._callback(rec), rec.qos, raw=True,
-            event_callbacks=SubscriptionEventCallbacks(matched=self._report_matched))
+            event_callbacks=SubscriptionEventCallbacks(matched=self._report_matched,
+                                                       message_lost=self._on_lost(rec)))
         self._recorded[key] = rec
         if publishers is not None:
             self.get_logger().info(f"subscribed {topic} ({msgtype})")
+
+    @staticmethod
+    def _on_lost(rec: Recorded):
+        def on_lost(info) -> None:  # the middleware gave these samples up (a writer's GAP)
+            rec.lost += info.total_count_change
+
+        return on_lost
 
     def _callback(self, rec: Recorded):
         handle = None  # the subscription exists only after create_subscription returns
@@ -362,6 +393,10 @@ class BagRecorder(ParameterizedNode):
             sim_now = clock.now().nanoseconds if clock.ros_time_is_active else None
             cutoff = self._cutoff
             last, written = stats.last_stamp, 0
+            # One matched publisher: its sequence numbers run without a gap
+            # (several interleave theirs, so a jump means nothing then).
+            single = rec.subscription.get_publisher_count() == 1
+            last_seq, skipped = rec.last_seq, 0
             try:
                 conn = rec.connection
                 if conn is None:
@@ -375,6 +410,10 @@ class BagRecorder(ParameterizedNode):
                         rec.past_cutoff = True  # sent after the stop request: not ours
                         break
                     buf = item[0]
+                    seq = item[1].get("publication_sequence_number") or 0
+                    if single and last_seq and seq > last_seq + 1:
+                        skipped += seq - last_seq - 1
+                    last_seq = seq
                     if by_header:  # header.stamp (Clock.clock): the first 8 bytes of the data
                         sec, nsec = (_LE_STAMP if buf[1] == 1 else _BE_STAMP).unpack_from(buf, 4)
                         write(conn, sec * 1_000_000_000 + nsec, buf)
@@ -394,6 +433,8 @@ class BagRecorder(ParameterizedNode):
                 self._fail(exc)
             finally:
                 stats.last_stamp = last
+                rec.last_seq = last_seq
+                rec.skipped += skipped
                 rec.count += written
                 stats.received += written
 
@@ -418,16 +459,18 @@ class BagRecorder(ParameterizedNode):
         """Take every message sent before the stop request, on every
         subscription: spin until each has shown one sent later (the
         publisher's source timestamp; one publisher's samples arrive in
-        order) or, its publishers gone, nothing came for DRAIN_QUIET; at most
-        DRAIN_LIMIT (a topic whose live publisher is silent costs that much).
-        (Issue 9: stopping at the first later message on any topic lost the
-        queued tails of the others; judging by this process's receive time
-        lost what its middleware took late under load.)"""
+        order) or, its publishers gone, nothing came for DRAIN_QUIET; it
+        gives up once nothing was written for DRAIN_LIMIT (a topic whose live
+        publisher is silent costs that much). The limit runs from the last
+        write, not from the stop: a recorder that was starved of CPU may
+        hold thousands of messages per topic when it stops, and takes them
+        all. Stopping at the first later message on any topic would leave
+        the queued tails of the others; judging by this process's receive
+        time would leave what its middleware took late under load."""
         self._cutoff = time.time_ns()  # the clock of the rmw source/receive time stamps
         self._discovery.cancel()
         self._flush_timer.cancel()
         recorded = [r for r in self._recorded.values() if r.subscription is not None]
-        deadline = time.monotonic() + DRAIN_LIMIT
         last_write = time.monotonic()
 
         def done(rec: Recorded, now: float) -> bool:
@@ -438,7 +481,7 @@ class BagRecorder(ParameterizedNode):
 
         while self.writer is not None and self.error is None:
             now = time.monotonic()
-            if now >= deadline or all(done(r, now) for r in recorded):
+            if now - last_write >= DRAIN_LIMIT or all(done(r, now) for r in recorded):
                 break
             before = self.received
             executor.spin_once(timeout_sec=DRAIN_QUIET / 2)
@@ -497,6 +540,10 @@ class BagRecorder(ParameterizedNode):
             if rec.subscription is not None:
                 self.destroy_subscription(rec.subscription)
                 rec.subscription = None
+        losses = self.losses()
+        if losses:
+            writer.set_custom_data("unicycle_control.lost", " ".join(
+                f"{topic}:lost={lost},skipped={skipped}" for topic, (lost, skipped) in sorted(losses.items())))
         writer.close()
         rewrite_metadata(self.path / "metadata.yaml")
         counts = {}
@@ -507,6 +554,20 @@ class BagRecorder(ParameterizedNode):
         self.get_logger().info(
             f"wrote {self.received} messages on {len(counts)} topics to {self.path}"
             + (f"; nothing received on {', '.join(silent)}" if silent else ""))
+        if losses:
+            self.get_logger().warning("messages that never reached the recorder: " + ", ".join(
+                f"{topic} {lost} reported lost by the middleware, {skipped} skipped in the publisher's sequence"
+                for topic, (lost, skipped) in sorted(losses.items())))
+
+    def losses(self) -> dict[str, tuple[int, int]]:
+        """Per topic with a loss, (samples the middleware reported lost,
+        sequence numbers skipped)."""
+        out: dict[str, tuple[int, int]] = {}
+        for rec in self._recorded.values():
+            if rec.lost or rec.skipped:
+                lost, skipped = out.get(rec.topic, (0, 0))
+                out[rec.topic] = (lost + rec.lost, skipped + rec.skipped)
+        return out
 
 
 def _record(recorder: BagRecorder, stopping) -> int:
