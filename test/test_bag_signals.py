@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import resource
 import signal
 import subprocess
@@ -84,6 +85,32 @@ def subscribers(pub) -> int:
     return int(lines[-1].split()[1]) if lines else 0
 
 
+_LOG_TIME = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[[^\]]*\]: (.*)$")
+_MATCHED = re.compile(r"^matched 1 publisher\(s\) on (\S+) ")
+_LOSS = re.compile(r"(\S+) (\d+) reported lost by the middleware, (\d+) skipped in the publisher's sequence")
+
+
+def reader_matched(rec) -> dict[str, float]:
+    """Per topic, when [s, system clock] the recorder logged its subscription's match with the publisher."""
+    out: dict[str, float] = {}
+    for line in rec.err:
+        m = _LOG_TIME.match(line)
+        found = m and _MATCHED.match(m.group(2))
+        if found:
+            out.setdefault(found.group(1), float(m.group(1)))
+    return out
+
+
+def recorder_losses(rec) -> dict[str, tuple[int, int]]:
+    """Per topic, (reported lost by the middleware, skipped in the sequence) as the recorder said at its end."""
+    out: dict[str, tuple[int, int]] = {}
+    for line in rec.err:
+        if "never reached the recorder" in line:
+            for topic, lost, skipped in _LOSS.findall(line):
+                out[topic] = (int(lost), int(skipped))
+    return out
+
+
 def matched_all(rec) -> bool:
     return all(any(f"matched 1 publisher(s) on {t} " in line for line in rec.err) for t in TOPICS)
 
@@ -97,8 +124,8 @@ def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path
     pub = procs.helper("publish_numbered.py", *TOPICS, "--burst", "5", "--period", "0.01")
     pub.wait_line("publishing")
     rng = random.Random(2026)
-    runs, expected_total, lost_total, late_total, undelivered, delivered_topics = 0, 0, 0, 0, 0, 0
-    data_runs, kept_total = 0, 0
+    runs, expected_total, lost_total, late_total, before_match, delivered_topics = 0, 0, 0, 0, 0, 0
+    data_runs, kept_total, counted_lost = 0, 0, 0
     for r in range(ROUNDS):
         recs = [(tmp_path / f"bag{r}_{i}", recorder(procs, tmp_path / f"bag{r}_{i}")) for i in range(PER_ROUND)]
         # The recorders matched on the publisher's side (the writer sends to a
@@ -133,37 +160,46 @@ def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path
                     missing = set(on_disk[topic]) - set(got[topic])
                     assert not missing, (bag.name, topic, sorted(missing)[:10])
                     kept_total += len(on_disk[topic])
+            matched_at, reported = reader_matched(rec), recorder_losses(rec)
             for topic in TOPICS:
                 numbers = got[topic]
-                window = {n for t, n in seen[topic] if t_ready < t < t_signal - SLACK}
+                # Every gap in the bag is one the recorder counted as skipped
+                # in the publisher's sequence (never delivered to it): it
+                # wrote every message it took.
+                gaps = sum(b - a - 1 for a, b in zip(numbers[:-1], numbers[1:]))
+                assert gaps == reported.get(topic, (0, 0))[1], (bag.name, topic, gaps, rec.stderr_text())
+                counted_lost += sum(reported.get(topic, (0, 0)))
+                window = {n: t for t, n in seen[topic] if t_ready < t < t_signal - SLACK}
                 if not window:  # the independent subscriber itself fell behind (load): nothing to compare
                     continue
-                # What the stop must keep starts after the last sample the
-                # middleware never delivered to the recorder: a just-matched
-                # Fast DDS reader can miss samples for up to a heartbeat
-                # period (never in the process, so no stop can keep them; see
-                # docs/bags.md). Those are counted apart; from the recorder's
-                # last contiguous run of samples on, nothing received before
-                # the signal may be missing.
+                # What the stop must keep: every message received after the
+                # recorder's own subscription had matched the publisher (its
+                # "matched" line, logged when its executor took the event: no
+                # earlier than the match), and, as before, every one from the
+                # recorder's last contiguous run of messages on. Before its
+                # side of the match a reliable volatile reader drops what
+                # arrives (it knows no such writer): those never reach the
+                # recorder, and are counted apart.
                 start = next((b for a, b in zip(reversed(numbers[:-1]), reversed(numbers[1:])) if b != a + 1),
                              numbers[0] if numbers else None)
-                if start is None or start > max(window):
-                    undelivered += len(window)
-                    continue
-                delivered_topics += 1
-                undelivered += len({n for n in window if n < start} - set(numbers))
-                before = {n for n in window if n >= start}
-                lost = before - set(numbers)
-                expected_total += len(before)
+                since = matched_at.get(topic, float("inf")) + SLACK
+                required = {n for n, t in window.items() if t > since or (start is not None and n >= start)}
+                if required:
+                    delivered_topics += 1
+                lost = required - set(numbers)
+                expected_total += len(required)
                 lost_total += len(lost)
-                late_total += len({n for t, n in seen[topic] if n >= start and t_ready < t < t_signal} - set(numbers))
+                before_match += len(set(window) - required - set(numbers))
+                late_total += len({n for t, n in seen[topic] if t_ready < t < t_signal and (t > since or (
+                    start is not None and n >= start))} - set(numbers))
         wait_for(lambda: subscribers(pub) == 1, 30.0, "the publisher to see the recorders gone")
     print(f"\n{runs} interrupted recordings, {data_runs} of them signalled once their bag held messages on every "
           f"topic ({kept_total} messages written before the signal, all kept); {delivered_topics} of "
-          f"{runs * len(TOPICS)} topics delivered before the signal: {expected_total} messages received by the "
-          f"independent subscriber more than {SLACK * 1e3:.0f} ms before the signal and after the recorder's last "
-          f"delivery gap, {lost_total} of them not in the bag ({late_total} counting everything before the "
-          f"signal); {undelivered} never delivered to the recorder by the middleware (start of the match)")
+          f"{runs * len(TOPICS)} topics with messages to check: {expected_total} messages checked (received by the "
+          f"independent subscriber more than {SLACK * 1e3:.0f} ms before the signal, after the recorder's "
+          f"subscription had matched or from its last contiguous run on), {lost_total} of them not in the bag "
+          f"({late_total} counting everything before the signal); {before_match} received before the recorder's "
+          f"subscription matched and not delivered to it; {counted_lost} reported lost or skipped by the recorder")
     assert runs == ROUNDS * PER_ROUND
     # The stop is exercised with data flowing: two thirds of the recordings
     # were stopped only after the recorder had written on every topic (the
@@ -172,6 +208,54 @@ def test_a_signal_at_any_moment_loses_nothing_received_before_it(procs, tmp_path
     assert data_runs == ROUNDS * (PER_ROUND - 1)
     assert expected_total > 0
     assert lost_total == 0
+
+
+def test_a_recorder_starved_of_cpu_then_signalled_loses_nothing(procs, tmp_path):
+    """The recorder's process is stopped (SIGSTOP: no CPU at all, its
+    middleware's threads included) while the publisher goes on, until the
+    independent subscriber has received more messages than a keep-last queue
+    of the recorder's ``depth`` would hold; then it is signalled and let go
+    on. Everything the independent subscriber received before the signal,
+    from the recorder's first message on, is in the bag, and the recorder
+    reports no loss."""
+    log = tmp_path / "echo.log"
+    echo = procs.helper("echo_subscriber.py", str(log), *(f"{t}:std_msgs/msg/UInt64" for t in TOPICS))
+    echo.wait_line("subscribed")
+    pub = procs.helper("publish_numbered.py", *TOPICS, "--burst", "5", "--period", "0.01")
+    pub.wait_line("publishing")
+    bag = tmp_path / "starved"
+    rec = recorder(procs, bag)
+    wait_for(lambda: subscribers(pub) == 2, 30.0, "the publisher to match the recorder")
+    wait_for(lambda: all(written(bag).values()), 30.0, "the recorder to write on every topic", interval=0.1)
+    backlog = 1500  # [messages per topic] more than the default depth (1000): a keep-last queue would drop
+    rec.proc.send_signal(signal.SIGSTOP)
+    try:
+        stopped_at = {t: max((n for _, n in echo_log(log)[t]), default=-1) for t in TOPICS}
+        wait_for(lambda: all(max((n for _, n in echo_log(log)[t]), default=-1) >= stopped_at[t] + backlog
+                             for t in TOPICS), 60.0, f"{backlog} more messages per topic at the independent "
+                 "subscriber", interval=0.1)
+        t_signal = time.time()
+        rec.signal(signal.SIGINT)
+    finally:
+        rec.proc.send_signal(signal.SIGCONT)
+    assert rec.wait(60) == 0, rec.stderr_text()
+    got = bag_numbers(bag)
+    wait_for(lambda: all(any(n >= max(got[t]) for _, n in echo_log(log)[t]) for t in TOPICS), 30.0,
+             "the independent subscriber to catch up", interval=0.2)
+    seen = echo_log(log)
+    checked = 0
+    for topic in TOPICS:
+        numbers = got[topic]
+        assert numbers == list(range(numbers[0], numbers[0] + len(numbers))), (topic, "a gap in the bag")
+        before = {n for t, n in seen[topic] if t < t_signal - SLACK and n >= numbers[0]}
+        assert max(before) >= stopped_at[topic] + backlog, topic
+        missing = before - set(numbers)
+        assert not missing, (topic, len(missing), sorted(missing)[:10])
+        checked += len(before)
+    assert not any("never reached the recorder" in line for line in rec.err), rec.stderr_text()
+    print(f"\nstarved recorder: {checked} messages received by the independent subscriber more than "
+          f"{SLACK * 1e3:.0f} ms before the signal, from the recorder's first on, 0 of them not in the bag "
+          f"(backlog at the signal: at least {backlog} per topic)")
 
 
 def test_after_sigkill_reindex_recovers_all_but_the_last_second(procs, tmp_path):
