@@ -1,21 +1,27 @@
 """docs/saturation_study.md is what unicycle_control.tools.study computes:
-the settings' checksum, a few grid cells recomputed, and the tuned gains
-re-evaluated on the held-out seeds (the whole study takes minutes)."""
+the settings' checksum, the page rendered from its raw numbers, a few grid
+cells recomputed, and the tuned gains re-evaluated on the held-out seeds (the
+whole study takes minutes). The page is compared to the digits it prints
+(:func:`~unicycle_control.tools.pages.differences`); a cell near instability
+by its mark, not its digits."""
 from __future__ import annotations
 
 import json
 import re
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
 
-from unicycle_control.tools import study
+from unicycle_control.tools import pages, study
 from unicycle_control.tools.cluster import open_client
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "saturation_study.md"
+DATA = DOC.parent / "figures" / "study" / "study_data.json"
 ROMAN = {"I": 1, "II": 2, "III": 3}
 PNG = b"\x89PNG\r\n\x1a\n"
+REGENERATE = "regenerate: python -m unicycle_control.tools.study --out docs"
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +37,25 @@ def doc() -> str:
     return DOC.read_text()
 
 
+def same(page: str, render) -> list[str]:
+    """:func:`pages.differences` of ``page`` and what ``render()`` prints."""
+    with pages.recording() as figures:
+        template = render()
+    return pages.differences(page, template, figures)
+
+
+def test_the_settings_are_the_values_they_mean():
+    """The grids are written as decimals (not computed, whose last bits vary
+    between numpy releases), so the checksum is of exact values."""
+    settings = study.Settings()
+    for name in ("k_grid", "l_grid", "ku_grid", "lu_grid"):
+        grid = getattr(settings, name)
+        assert all(type(v) is float and float(f"{v:.4g}") == v for v in grid), (name, grid)
+        assert all(b == 2.0 * a for a, b in zip(grid, grid[1:])), (name, grid)  # factors of 2, exactly
+    text = json.dumps(asdict(settings), sort_keys=True)
+    assert "0.19999" not in text and "00000000" not in text, text
+
+
 def test_doc_was_made_with_the_current_settings_and_shows_its_heat_maps(doc):
     assert f"Settings checksum `{study.Settings().checksum()}`" in doc, \
         "the study's settings changed: python -m unicycle_control.tools.study --out docs"
@@ -38,41 +63,66 @@ def test_doc_was_made_with_the_current_settings_and_shows_its_heat_maps(doc):
         link = f"figures/study/case{case}_ratio.png"
         assert link in doc and (DOC.parent / link).read_bytes()[:8] == PNG, link
     assert "## The answer" in doc
-    data = json.loads((DOC.parent / "figures" / "study" / "study_data.json").read_text())
+    data = json.loads(DATA.read_text())
     assert data["checksum"] == study.Settings().checksum(), "the raw numbers are from other settings"
 
 
 def test_the_page_renders_from_its_raw_numbers(doc):
     """--render-only: the page is a function of figures/study/study_data.json."""
-    grids, tuned = study.load(DOC.parent / "figures" / "study" / "study_data.json")
-    assert study.render(study.Settings(), grids, tuned) == doc
+    grids, tuned = study.load(DATA)
+    assert same(doc, lambda: study.render(study.Settings(), grids, tuned)) == [], REGENERATE
+
+
+def cell_rows(doc: str) -> dict[int, list[str]]:
+    rows: dict[int, list[str]] = {}
+    for line in doc.splitlines():
+        if re.match(r"^\| (I|II|III) \| [0-9.e+-]+ \| [0-9.e+-]+ \| ", line):
+            rows.setdefault(ROMAN[line.split("|")[1].strip()], []).append(line)
+    return rows
 
 
 def test_some_cells_of_the_doc_are_what_the_code_computes(doc, client):
+    """The first, a middle and the last cell of each case, run again with and
+    without the perturbed gain: the figures of a cell to the digits the page
+    prints, a cell near instability by its mark (the last cells of Cases I and
+    II are near instability)."""
     settings = study.Settings()
-    rows = [line for line in doc.splitlines() if re.match(r"^\| (I|II|III) \| [0-9.e+-]+ \| [0-9.e+-]+ \| ", line)]
-    by_case: dict[int, list[str]] = {}
-    for line in rows:
-        by_case.setdefault(ROMAN[line.split("|")[1].strip()], []).append(line)
-    for case, lines in by_case.items():
+    marked = 0
+    for case, lines in cell_rows(doc).items():
         grid_a = settings.ku_grid if case == 3 else settings.k_grid
         grid_b = settings.lu_grid if case == 3 else settings.l_grid
         assert len(lines) == len(grid_a) * len(grid_b), case
-        picks = [0, len(lines) - 1]  # first and last cell of each case
+        picks = [0, len(lines) // 2, len(lines) - 1]
         cells = [(grid_a[i // len(grid_b)], grid_b[i % len(grid_b)]) for i in picks]
         iae = study.run_cells(client, case, settings, cells)
+        moved = study.run_cells(client, case, settings, study.perturbed(cells, settings.perturbation))
         for n, i in enumerate(picks):
-            grid = study.Grid(case, (cells[n][0],), (cells[n][1],), {k: v[n].reshape(1, 1, -1) for k, v in iae.items()})
-            assert study.cell_line(grid, 0, 0) == lines[i], "regenerate: python -m unicycle_control.tools.study --out docs"
+            grid = study.Grid(case, (cells[n][0],), (cells[n][1],),
+                              {k: v[n].reshape(1, 1, -1) for k, v in iae.items()},
+                              {k: v[n].reshape(1, 1, -1) for k, v in moved.items()}, settings.sensitive)
+            marked += bool(grid.unstable()[0, 0])
+            assert same(lines[i], lambda: study.cell_line(grid, 0, 0)) == [], REGENERATE
+    assert marked >= 2, "the cells near instability are compared by their mark"
 
 
 def test_the_tuned_gains_of_the_doc_give_its_held_out_figures(doc, client):
+    """The tuned rows to the digits they print; and none of them is near
+    instability (so their digits are comparable)."""
     settings = study.Settings()
     gains: dict[int, dict[str, dict]] = {}
     for case, sat, text in re.findall(r"^\| (I|II|III) \| (sinatan|tanh) \| `(\{.*\})` \|$", doc, re.M):
         gains.setdefault(ROMAN[case], {})[sat] = json.loads(text)
     assert set(gains) == {1, 2, 3}
+    section = doc.split("## Each saturation at its own tuned gains")[1].split("Tuned gains")[0]
+    rows = {ROMAN[line.split("|")[1].strip()]: line for line in section.splitlines() if re.match(r"^\| I+ \| ", line)}
+    published = {sat: {} for sat in study.SATURATIONS}
     for case, own in gains.items():
         tuned = study.Tuned(case, own, study.evaluate_tuned(client, case, settings, own),
-                            study.evaluate_tuned(client, case, settings, {"sinatan": {}, "tanh": {}}))
-        assert study.tuned_line(tuned) in doc, f"Case {case}: regenerate with python -m unicycle_control.tools.study --out docs"
+                            study.evaluate_tuned(client, case, settings, published))
+        assert same(rows[case], lambda: study.tuned_line(tuned)) == [], f"Case {case}: {REGENERATE}"
+        for chosen, iae in ((own, tuned.iae), (published, tuned.iae_published)):
+            moved = study.evaluate_tuned(client, case, settings,
+                                         {sat: study.perturbed_gains(case, chosen[sat], settings.perturbation)
+                                          for sat in study.SATURATIONS})
+            for sat in study.SATURATIONS:
+                assert pages.relative_change(moved[sat], iae[sat]) <= settings.sensitive, (case, sat, chosen[sat])
