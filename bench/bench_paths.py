@@ -12,8 +12,8 @@ do):
 2. the largest fraction of each limit the published reference asks for,
    sampled every period (0.1 s): on h's path (|h'|, theta', |h'|', theta'')
    and for the base that follows h exactly (u, w, u', w'; see
-   core.path.limit_usage), and the same for a plain forward-backward pass
-   (the alternative to toppra, see core/path.py);
+   core.path.feasibility.limit_usage), and the same for a plain forward-backward pass
+   (the alternative to toppra, see core/path/timing.py);
 3. closed loop offline (the lockstep graph computes the same, see
    test_graph): Cases I, II, III (published gains, no noise; Case III's
    adaptation starts at the default 100 s, after these paths end, so it is
@@ -40,9 +40,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from unicycle_control import params as P  # noqa: E402
 from unicycle_control.core.limits import limit_command  # noqa: E402
 from unicycle_control.core.limits import Limits  # noqa: E402
-from unicycle_control.core.path import (  # noqa: E402
-    GRID_STEP, CurveTiming, PathSettings, curvature, limit_usage, read_waypoints, round_corners, time_curve,
-)
+from unicycle_control.core.path.curve import curvature, round_corners  # noqa: E402
+from unicycle_control.core.path.feasibility import limit_usage  # noqa: E402
+from unicycle_control.core.path.timing import CurveTiming, PathSettings, time_curve  # noqa: E402
+from unicycle_control.core.path.waypoints import GRID_STEP, read_waypoints  # noqa: E402
 from unicycle_control.core.simulation import Experiment, simulate  # noqa: E402
 from unicycle_control.tools.options import apply_case  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Paths of h from waypoints (core/path.py): reading, rounding, timing within
+"""Paths of h from waypoints (core/path/): reading, rounding, timing within
 the limits, timed points, replacing a path while it is followed."""
 from __future__ import annotations
 
@@ -11,10 +11,11 @@ import pytest
 from graphutil import run_tool
 from unicycle_control.core.geometry import base_velocity
 from unicycle_control.core.limits import Limits
-from unicycle_control.core.path import (
-    CurveTiming, PathError, PathReference, PathSettings, curvature, exact_tracking, limit_usage, load_path,
-    read_waypoints, replace_path, round_corners, time_curve, timed_points,
-)
+from unicycle_control.core.path.curve import curvature, round_corners
+from unicycle_control.core.path.feasibility import exact_tracking, limit_usage
+from unicycle_control.core.path.reference import PathReference, replace_path
+from unicycle_control.core.path.timing import CurveTiming, PathSettings, load_path, time_curve, timed_points
+from unicycle_control.core.path.waypoints import PathError, read_waypoints
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.core.trajectory import Trajectory
 
@@ -180,7 +181,7 @@ def test_unicycle_sim_runs_a_waypoints_file_and_refuses_a_bad_one(tmp_path):
 
 
 def test_at_rest_a_plan_starting_at_the_base_behind_h_is_joined_forwards():
-    from unicycle_control.core.path import HeldPoint
+    from unicycle_control.core.path.timing import HeldPoint
 
     h = HeldPoint(1.2, 0.0)  # stopped; the base is 0.2 m behind, where a planner's path starts
     plan = np.array([[1.0 + 0.05 * i, 0.0] for i in range(9)] + [[1.4, 0.5], [1.4, 1.5]])

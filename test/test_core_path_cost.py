@@ -1,4 +1,4 @@
-"""What a path may cost (core/path.py, check_waypoints): points that cannot
+"""What a path may cost (core/path/waypoints.py, check_waypoints): points that cannot
 be timed within the bounds are refused in one line (PathError) before
 anything is allocated, from a file and from the topic's PathReference alike;
 everything else is timed. Hypothesis over coordinates and counts, the
@@ -16,8 +16,11 @@ from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from graphutil import run_tool
-from unicycle_control.core import path as P
-from unicycle_control.core.path import PathError, PathReference, PathSettings, load_path, plan, read_waypoints
+from unicycle_control.core.path import waypoints as P
+from unicycle_control.core.path.curve import round_corners
+from unicycle_control.core.path.reference import PathReference
+from unicycle_control.core.path.timing import PathSettings, load_path, plan
+from unicycle_control.core.path.waypoints import PathError, read_waypoints
 
 ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = PathSettings()
@@ -149,7 +152,7 @@ def test_the_sample_estimate_is_never_below_what_the_curve_takes():
     for xy in examples + polylines:
         _, estimate = P.rounding_samples(xy, np.hypot(*np.diff(xy, axis=0).T))
         try:
-            curve = P.round_corners(xy, SETTINGS.tolerance)
+            curve = round_corners(xy, SETTINGS.tolerance)
         except PathError as exc:
             assert "turns back on itself" in str(exc)
             continue

@@ -16,7 +16,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from unicycle_control.core.path import MAX_POINTS  # noqa: E402
+from unicycle_control.core.path.waypoints import MAX_POINTS  # noqa: E402
 from unicycle_control.nodes.reference_trajectory import ReferenceTrajectory  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

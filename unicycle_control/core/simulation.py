@@ -31,7 +31,7 @@ from .metrics import INDEX_KEYS, performance_indexes
 from .model import PlantState, RobotParams, make_plant
 from .noise import MeasurementNoise, MeasurementNoiseBatch
 from .numeric import NonFiniteError, cos_sin, hypot
-from .path import path_from_params
+from .path.timing import path_from_params
 from .trajectory import Trajectory
 
 CASES = (1, 2, 3)

@@ -13,8 +13,8 @@ Kinds (the published model's types):
                   ``radius_step`` every ``radius_step_period`` seconds
     line          xd = x0 + vx t,    yd = y0 + vy t           (x0=1, vy=0.25)
     fixed_point   xd = px, yd = py                             ((1, -2))
-    waypoints     a path of h (``path``: a core.path TimedPath, e.g. waypoints
-                  timed within the robot's limits, see core/path.py)
+    waypoints     a path of h (``path``: a core.path.timing TimedPath, e.g. waypoints
+                  timed within the robot's limits, see core/path/)
     excitation    a figure eight for identification (:func:`excitation_sample`):
                   xd = (Sx/2) sin(phi), yd = (Sy/2) sin(2 phi) around ``offset``,
                   its phase rate sweeping so that the speed of h sweeps its range
@@ -54,7 +54,7 @@ class Trajectory:
     line_start: tuple[float, float] = (1.0, 0.0)  # [m]
     line_velocity: tuple[float, float] = (0.0, 0.25)  # [m/s]
     point: tuple[float, float] = (1.0, -2.0)  # [m]
-    path: Any = None  # waypoints only: a core.path TimedPath (sample(tau) -> RefSample)
+    path: Any = None  # waypoints only: a core.path.timing TimedPath (sample(tau) -> RefSample)
     excitation_size: tuple[float, float] = (4.0, 2.0)  # [m] excitation only: (Sx, Sy), the extents
     excitation_speed: tuple[float, float] = (0.1, 0.7)  # [m/s] excitation only: peak speed of h, slowest and fastest
     excitation_sweep_period: float = 27.5  # [s] excitation only: slowest -> fastest -> slowest

@@ -13,17 +13,17 @@ point, held). With ``duration`` > 0 the reference ends at t = start_time +
 duration: the last point is published once more (held, zero velocity) and
 then nothing, so a controller stops at the last point (it never extrapolates).
 
-Paths (core/path.py): ``trajectory: waypoints`` follows the file
+Paths (core/path/): ``trajectory: waypoints`` follows the file
 ``waypoints`` (untimed points timed within ``limit_margin`` x the limits
 ``u_max`` .. ``dw_max``, corners cut by at most ``corner_tolerance``);
 ``trajectory: path`` follows the nav_msgs/Path messages on ``path``
 (remap it to /plan for Nav2's planner; poses in ``frame_id``): the first
 one from its first point at rest, each later one from the present
-reference (position and velocity continuous; core.path.PathReference);
+reference (position and velocity continuous; core.path.reference.PathReference);
 an empty path brings the reference to rest along the current one. Before
 the first path, and after a path it cannot follow (fewer than two poses,
 NaN, two consecutive poses equal, another frame, more than the timing
-may cost: core.path.check_waypoints), the node publishes no reference (one
+may cost: core.path.waypoints.check_waypoints), the node publishes no reference (one
 line says why), so the controller stops the robot (one zero
 command) and it stays stopped until a good path arrives. In lockstep the
 loop waits for a path. ``reference_path`` shows the timed path.
@@ -45,9 +45,9 @@ import numpy as np
 
 from .. import params as P
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
-from ..core.path import (
-    MAX_POINTS, PathError, PathReference, PathSettings, TimedPath, load_path, settings_from_params,
-)
+from ..core.path.reference import PathReference
+from ..core.path.timing import PathSettings, TimedPath, load_path, settings_from_params
+from ..core.path.waypoints import MAX_POINTS, PathError
 from ..core.trajectory import Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, own_parameter_names, run
 from .conversions import reference_to_msg, stamp_ns

@@ -41,7 +41,7 @@ import numpy as np
 from .. import params as P
 from ..core.compensator import noise_drift_rate
 from ..core.limits import transient_floor
-from ..core.path import exact_tracking
+from ..core.path.feasibility import exact_tracking
 from ..core.simulation import Experiment
 from ..extras import pyplot
 from .batch import make_tasks, run_task
@@ -129,7 +129,7 @@ def noise_drift() -> dict[str, float]:
 
 
 def reference_demand() -> dict[str, float]:
-    """The reference's own demands (:func:`~unicycle_control.core.path.exact_tracking`
+    """The reference's own demands (:func:`~unicycle_control.core.path.feasibility.exact_tracking`
     of Case III's reference): peak |u'|, |w'| after 5 s, the share of that time
     |u'| > 0.25 m/s^2, peak |u| and |w|, against du_max, dw_max."""
     exp = Experiment.from_params(3, base_params(3))
