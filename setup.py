@@ -21,7 +21,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={package_name: ["fastdds_local.xml"]},  # the Fast DDS profile of local runs (tools/run_graph.py)
+    package_data={package_name: ["fastdds_local.xml", "fastdds_announcements.xml"]},  # Fast DDS profiles (tools/run_graph.py)
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),

@@ -37,7 +37,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "test"))
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+from unicycle_control.tools.run_graph import middleware_environment
+
+middleware_environment(os.environ)  # unicycle-run's middleware settings, unless the user chose
 
 TARGET_RATE = 20_000  # messages/s, zero drops
 TARGET_ANALYSIS = 1.0  # s for a 200 s Case III bag

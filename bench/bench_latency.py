@@ -196,7 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--priority", type=int, default=40,
                         help="SCHED_FIFO priority of the second round (nodes' thread_priority and this process; default 40)")
     args = parser.parse_args(argv)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from unicycle_control.tools.run_graph import middleware_environment
+
+    middleware_environment(os.environ)  # unicycle-run's middleware settings, unless the user chose
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     log_dir = Path(tempfile.mkdtemp(prefix="bench-latency-"))
     print(f"python {platform.python_version()}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}, "

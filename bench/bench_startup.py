@@ -190,7 +190,10 @@ def ping_pong(env: dict[str, str]) -> float:
 
     from unicycle_control.nodes.common import RELIABLE_DEEP, make_executor
 
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    from unicycle_control.tools.run_graph import MONITOR_ENV, middleware_environment
+
+    env = middleware_environment(dict(env))  # what the launchers' nodes run with
+    os.environ.update({k: env[k] for k in MONITOR_ENV if k in env})
     child = subprocess.Popen([sys.executable, __file__, "--pong"], env=env, stdout=subprocess.DEVNULL)
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -276,7 +279,6 @@ def main() -> int:
     trees = [("this tree", ROOT)] + ([("base " + args.base.name, args.base.resolve())] if args.base else [])
     # The user's environment: each tree's launcher adds what it adds (this one a Fast DDS profile).
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     load0 = os.getloadavg()
     results: dict[tuple[str, bool], list[dict]] = {}
     floors = []

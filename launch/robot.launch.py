@@ -14,8 +14,10 @@ Runs until Ctrl-C: each controller then sends one zero command and stops.
 A bad argument ends the launch at once with one line naming it and the
 values it takes. Guide: docs/real_robot.md.
 """
+import os
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -37,4 +39,6 @@ def generate_launch_description():
     return LaunchDescription(
         [DeclareLaunchArgument(arg.name, default_value=arg.default, description=f"{arg.description} ({arg.allowed})")
          for arg in launch_plan.ROBOT_ARGUMENTS]
+        + [SetEnvironmentVariable(name, value)
+           for name, value in launch_plan.middleware_variables(os.environ, local=False).items()]
         + [OpaqueFunction(function=_controllers)])

@@ -17,6 +17,7 @@ Everything but the launch actions is decided in
 ``ros2 launch unicycle_control tracking.launch.py --show-args`` lists the
 arguments.
 """
+import os
 import shutil
 import signal
 import tempfile
@@ -24,7 +25,7 @@ import tempfile
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, ExecuteProcess, LogInfo, OpaqueFunction, \
-    RegisterEventHandler
+    RegisterEventHandler, SetEnvironmentVariable
 from launch.event_handlers import OnProcessExit, OnProcessIO
 from launch.events import matches_action
 from launch.events.process import SignalProcess
@@ -152,4 +153,6 @@ def generate_launch_description():
     return LaunchDescription(
         [DeclareLaunchArgument(arg.name, default_value=arg.default, description=f"{arg.description} ({arg.allowed})")
          for arg in launch_plan.ARGUMENTS]
+        + [SetEnvironmentVariable(name, value)
+           for name, value in launch_plan.middleware_variables(os.environ, local=True).items()]
         + [OpaqueFunction(function=_experiment)])

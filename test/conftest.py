@@ -6,8 +6,12 @@ and an rclpy Context of its own (``rclpy_context``) with nodes made in it
 Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
 with domain_coordinator, as unicycle-run does, and holds it until the
 session ends; discovery stays on localhost. So concurrent test sessions and
-runs on one machine never share a domain. The nodes get the package's Fast
-DDS profile, as in unicycle-run (unless the user has a profile).
+runs on one machine never share a domain. The nodes run with unicycle-run's
+middleware settings (run_graph.middleware_environment): the package's Fast
+DDS profile, UDPv4 only, unless the user chose transports, a discovery range
+or a profile of their own. Without the shared-memory transport a node that
+a test kills leaves no files in /dev/shm; the session checks that
+(``_no_middleware_leftovers``).
 
 What the tools make with ``tempfile`` (unicycle-run's log directories
 without ``--log-dir``, the launch file's run directories, dask's scratch
@@ -22,6 +26,8 @@ import tempfile
 
 import pytest
 
+from unicycle_control.tools.run_graph import middleware_environment
+
 _reservation = None
 if "ROS_DOMAIN_ID" not in os.environ:
     if importlib.util.find_spec("domain_coordinator") is None:  # a ROS install without it: unchecked
@@ -33,11 +39,7 @@ if "ROS_DOMAIN_ID" not in os.environ:
 
         _reservation = reserved_domain(os.environ)
         _reservation.__enter__()  # released when the session's process ends
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-# The nodes the tests start get the Fast DDS profile unicycle-run gives its own (unless the user has one).
-from unicycle_control.tools.run_graph import ros_environment  # noqa: E402
-
-os.environ.update({k: v for k, v in ros_environment({**os.environ}).items() if k == "FASTRTPS_DEFAULT_PROFILES_FILE"})
+middleware_environment(os.environ)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
@@ -101,3 +103,37 @@ def make_node(rclpy_context):
     yield factory
     for node in made:
         node.destroy_node()
+
+
+# -- middleware leftovers -----------------------------------------------------------
+_shm_counts: dict[str, int] = {}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_middleware_leftovers():
+    """The session leaves no Fast DDS file in /dev/shm: a node the suite
+    kills (SIGKILL) would leave its shared-memory segments there, were they
+    used. At the end, every Fast DDS file that appeared during the session
+    and that no live process holds is a leftover; the session fails if one
+    is of its own domain (its port files; other sessions on this machine
+    make files too, and those of a participant's own segment do not say
+    whose it was). The counts go to the terminal summary."""
+    from helpers.shm import SHM_DIR, domain_port_files, fastdds_shm_files, held_shm_files
+
+    before = fastdds_shm_files()
+    _shm_counts["start"] = len(before)
+    yield
+    after = fastdds_shm_files()
+    _shm_counts["end"] = len(after)
+    new = after - before
+    left = new - held_shm_files() if new else set()
+    _shm_counts["left"] = len(left)
+    ours = domain_port_files(left, int(os.environ["ROS_DOMAIN_ID"]))
+    assert not ours, f"Fast DDS shared-memory files of this session's domain left in {SHM_DIR}: {sorted(ours)}"
+
+
+def pytest_terminal_summary(terminalreporter):
+    if "end" in _shm_counts:
+        terminalreporter.write_line(
+            f"Fast DDS files in /dev/shm: {_shm_counts['start']} at the start, {_shm_counts['end']} at the end; "
+            f"{_shm_counts['left']} new that no live process holds")

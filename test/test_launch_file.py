@@ -184,7 +184,7 @@ def launch_module(monkeypatch, tmp_path):
         "launch": types.SimpleNamespace(LaunchDescription=_Recorder),
         "launch.actions": types.SimpleNamespace(**{n: type(n, (_Recorder,), {}) for n in (
             "DeclareLaunchArgument", "EmitEvent", "ExecuteProcess", "LogInfo", "OpaqueFunction",
-            "RegisterEventHandler")}),
+            "RegisterEventHandler", "SetEnvironmentVariable")}),
         "launch.event_handlers": types.SimpleNamespace(OnProcessExit=_Recorder, OnProcessIO=_Recorder),
         "launch.events": types.SimpleNamespace(matches_action=lambda action: ("matches", action)),
         "launch.events.process": types.SimpleNamespace(SignalProcess=_Recorder),

@@ -7,7 +7,8 @@ processes run with ``ip netns exec NS <python> -m ...`` and inherit the
 environment, with: discovery range SUBNET (not the session's LOCALHOST), a
 fresh ROS_DOMAIN_ID, the peer's address in ROS_STATIC_PEERS and Fast DDS
 restricted to UDPv4 (so that no shared-memory shortcut is taken: the data
-must cross the veth link).
+must cross the veth link), without the session's Fast DDS profile (it keeps
+discovery on localhost).
 
 ``ns_ctrl``: reference_trajectory + kinematic_controller (real time).
 ``ns_plant``: robot_sim (real time) + a probe process that waits for
@@ -29,6 +30,7 @@ import pytest
 pytest.importorskip("rclpy", reason="the real-robot tests need rclpy")
 
 from helpers.live import ROOT, NodeProcess  # noqa: E402
+from unicycle_control.tools.run_graph import FASTDDS_PROFILE  # noqa: E402
 
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -79,6 +81,8 @@ def _env(peer: str, domain: int) -> dict[str, str]:
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_DOMAIN_ID=str(domain), ROS_STATIC_PEERS=peer,
                FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
+    if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") == str(FASTDDS_PROFILE):  # the session's: localhost only
+        del env["FASTRTPS_DEFAULT_PROFILES_FILE"]
     return env
 
 

@@ -28,7 +28,8 @@ command, the recorder closing the bag.
 
 Isolation: unless ROS_DOMAIN_ID is set, each run reserves a free domain id
 (1..232) with ``domain_coordinator`` (as launch_testing does) for as long as
-it runs; discovery stays on localhost. A lockstep run that finds a
+it runs; discovery stays on localhost, over UDP only (no shared-memory
+files left in /dev/shm by a killed node: :func:`middleware_environment`). A lockstep run that finds a
 publisher on its topics that is not its own refuses to go on.
 """
 from __future__ import annotations
@@ -152,8 +153,13 @@ def reserved_domain(env: dict[str, str]) -> Iterator[int]:
 
 #: Nodes that read no clock in lockstep: unicycle-run runs them without use_sim_time (setup).
 CLOCKLESS_IN_LOCKSTEP = ("robot_sim", "kinematic_controller", "dynamic_compensator")
-#: The Fast DDS profile of local runs: faster initial announcements (see the file).
+#: The Fast DDS profile of local runs: UDPv4 on localhost only, no shared-memory transport (whose
+#: files a killed process leaves in /dev/shm), faster initial announcements (see the file).
 FASTDDS_PROFILE = Path(__file__).resolve().parents[1] / "fastdds_local.xml"
+#: The profile when the user chose transports or a discovery range: the announcements only.
+FASTDDS_ANNOUNCEMENTS_PROFILE = Path(__file__).resolve().parents[1] / "fastdds_announcements.xml"
+#: The variables by which a user chooses the middleware's transports or discovery range.
+TRANSPORT_CHOICES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY", "FASTDDS_BUILTIN_TRANSPORTS")
 #: The node environment variables this process's monitor takes over too (rclpy reads them at init).
 MONITOR_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
@@ -166,15 +172,33 @@ def uses_default_fastdds_profile(env: dict[str, str]) -> bool:
             and not Path("DEFAULT_FASTRTPS_PROFILES.xml").exists())
 
 
+def middleware_environment(env: dict[str, str]) -> dict[str, str]:
+    """What the nodes' middleware settings add to ``env`` (updated in place
+    and returned): discovery on localhost and, on Fast DDS without a profile
+    of the user's, the package's profile.
+
+    Without a transport or range of the user's (:data:`TRANSPORT_CHOICES`)
+    that is :data:`FASTDDS_PROFILE` with the discovery range SYSTEM_DEFAULT:
+    UDPv4 only, on localhost (rmw_fastrtps adds its shared-memory transport
+    to any profile under the LOCALHOST range). Otherwise the range is the
+    user's (LOCALHOST when only the transports are) and the profile
+    :data:`FASTDDS_ANNOUNCEMENTS_PROFILE`."""
+    if uses_default_fastdds_profile(env):
+        if any(env.get(name) for name in TRANSPORT_CHOICES):
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_ANNOUNCEMENTS_PROFILE)
+        else:
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
+            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return env
+
+
 def ros_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     """The environment for the nodes: everything the ROS wheels need is
-    inherited; discovery stays on localhost unless the user set otherwise
-    (the domain id: :func:`reserved_domain`); Fast DDS gets the package's
-    profile (:data:`FASTDDS_PROFILE`) unless the user has one."""
-    env = dict(os.environ if base is None else base)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if uses_default_fastdds_profile(env):
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
+    inherited; discovery stays on localhost, on UDP, unless the user set
+    otherwise (:func:`middleware_environment`; the domain id:
+    :func:`reserved_domain`)."""
+    env = middleware_environment(dict(os.environ if base is None else base))
     env.setdefault("PYTHONUNBUFFERED", "1")
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
