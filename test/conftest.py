@@ -105,6 +105,65 @@ def make_node(rclpy_context):
         node.destroy_node()
 
 
+# -- markers (setup.cfg) ------------------------------------------------------------
+#: Modules whose tests start DDS participants or ROS node processes (unicycle-run, ros2
+#: launch, colcon's install space): marked ``ros``; so is a test of another module that
+#: takes one of :data:`ROS_FIXTURES` or carries the marker itself.
+ROS_MODULES = frozenset({
+    "test_bag_lockstep", "test_bag_player", "test_bag_recorder", "test_bag_signals", "test_colcon", "test_graph",
+    "test_nodes_lockstep", "test_nodes_output", "test_nodes_parameters", "test_nodes_shutdown", "test_path_topic",
+    "test_physics_graph", "test_real_robot_compensator", "test_real_robot_kinematic", "test_real_robot_reference",
+    "test_real_robot_robots", "test_real_robot_two_hosts", "test_reference_paths_in_process", "test_run_graph",
+    "test_start_gate",
+})
+#: Fixtures that make DDS participants in the test process.
+ROS_FIXTURES = frozenset({"rclpy_context", "make_node", "probe", "ros_node"})
+#: Tests of 10 s or more under load (about 4 s or more on an idle 2-core machine), by
+#: module: marked ``slow``. One list here, so that the modules need not carry it.
+SLOW = {
+    "test_bag_signals": {"test_a_signal_at_any_moment_loses_nothing_received_before_it",
+                         "test_after_sigkill_reindex_recovers_all_but_the_last_second",
+                         "test_a_full_disk_is_one_line_and_the_partial_bag_reindexes"},
+    "test_colcon": {"test_executables_are_installed_where_ros2_run_looks",
+                    "test_ament_index_marker_and_package_xml_are_installed",
+                    "test_config_and_launch_files_are_installed_in_share",
+                    "test_installed_unicycle_sim_runs_from_the_install_space"},  # one colcon build for the module
+    "test_core_simulation": {"test_indexes_at_few_substeps_are_close_to_100_rk4_substeps"},
+    "test_graph": {"test_lockstep_case3_with_noise_reproduces_the_offline_simulation_and_adaptation_helps",
+                   "test_realtime_run_tracks_the_reference",
+                   "test_sigint_to_the_launcher_stops_every_node_and_leaves_no_orphans"},
+    "test_identify_cli": {"test_json_out_and_plots", "test_a_run_recorded_by_unicycle_run_identifies_as_offline"},
+    "test_path_topic": {"test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_another_frame_stops"},
+    "test_physics_graph": {"test_lockstep_graph_on_the_physics_plant_equals_the_offline_run"},
+    "test_real_robot_kinematic": {"test_the_real_time_loop_runs_at_100_hz"},
+    "test_real_robot_robots": {"test_live_realtime_graph_on_a_wheelchair_like_robot_with_noise_stays_within_limits_and_bounded"},
+    "test_results": {"test_results_module_writes_the_report_and_its_figures",
+                     "test_checked_in_results_are_what_the_module_computes"},
+    "test_run_graph": {"test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer",
+                       "test_a_signal_to_a_background_run_stops_every_node_and_completes_the_bag",
+                       "test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag",
+                       "test_a_lockstep_run_refuses_a_foreign_publisher_on_its_topics"},
+    "test_sim_cli": {"test_out_writes_csv_and_pngs"},
+    "test_start_gate": {"test_quick_lockstep_runs_without_a_margin_each_have_every_message_in_their_bag",
+                        "test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages"},
+    "test_tools_study": {"test_the_tuned_gains_of_the_doc_give_its_held_out_figures",
+                         "test_some_cells_of_the_doc_are_what_the_code_computes"},
+    "test_tools_sweep": {"test_two_dask_workers_give_exactly_what_one_local_worker_gives",
+                         "test_each_run_equals_unicycle_sim_with_the_same_options_and_seed"},
+    "test_tools_tune": {"test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures"},
+    "test_tools_tuning": {"test_the_phases_of_the_published_and_the_best_gains_are_what_the_code_computes"},
+}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        module = item.path.stem
+        if module in ROS_MODULES or ROS_FIXTURES & set(item.fixturenames):
+            item.add_marker(pytest.mark.ros)
+        if getattr(item, "originalname", item.name) in SLOW.get(module, ()):
+            item.add_marker(pytest.mark.slow)
+
+
 # -- middleware leftovers -----------------------------------------------------------
 _shm_counts: dict[str, int] = {}
 

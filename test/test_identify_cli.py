@@ -126,6 +126,7 @@ def test_no_such_bag_and_bad_options(tmp_path, capsys):
     assert_one_line_error(capsys, [tmp_path, "--delay", "soon"], "--delay must be a number of seconds in [0, 1] or 'estimate'")
 
 
+@pytest.mark.ros
 def test_a_run_recorded_by_unicycle_run_identifies_as_offline(tmp_path, capsys):
     """The lockstep graph over real DDS records what the offline run computes:
     the same samples, so the same theta (the bag also holds the final state)."""

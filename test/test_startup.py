@@ -97,6 +97,7 @@ def shm_mappings(pid: int) -> set[str]:
         return {line.rsplit("/", 1)[1].strip() for line in maps if "/dev/shm/fast" in line}
 
 
+@pytest.mark.ros
 def test_a_killed_node_leaves_no_fast_dds_file_in_dev_shm(procs):
     """The session's environment is unicycle-run's (conftest.py): a node
     that has delivered messages to this process holds no shared-memory
