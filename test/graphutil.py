@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from helpers.procs import ROOT
@@ -42,6 +43,33 @@ def run_tool(tool: str, *args: str | os.PathLike, timeout: float = 180.0) -> sub
     """Run ``python -m unicycle_control.<tool>`` to completion (paths as arguments are written as strings)."""
     return subprocess.run([sys.executable, "-m", f"unicycle_control.{tool}", *map(str, args)], cwd=ROOT,
                           env=os.environ.copy(), capture_output=True, text=True, timeout=timeout)
+
+
+def run_tools(*runs: tuple[str, ...], own_domains: bool = False,
+              timeout: float = 180.0) -> list[subprocess.CompletedProcess]:
+    """Run several tools at once, each ``(tool, *args)`` as :func:`run_tool`
+    runs it, to completion; their results in the same order. What one waits
+    for (discovery, a lockstep run's last search for foreign publishers) is
+    the others' time to compute. Two runs of the graph at once need
+    ``own_domains`` (each reserves a domain of its own, as unicycle-run does
+    without ROS_DOMAIN_ID): a lockstep run refuses another's publishers."""
+    env = os.environ.copy()
+    if own_domains:
+        env.pop("ROS_DOMAIN_ID", None)
+    procs = [subprocess.Popen([sys.executable, "-m", f"unicycle_control.{tool}", *map(str, args)], cwd=ROOT, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for tool, *args in runs]
+    deadline = time.monotonic() + timeout
+    results = []
+    try:
+        for proc in procs:
+            out, err = proc.communicate(timeout=max(0.1, deadline - time.monotonic()))
+            results.append(subprocess.CompletedProcess(proc.args, proc.returncode, out, err))
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return results
 
 
 def processes_mentioning(text: str) -> list[int]:

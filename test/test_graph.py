@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from graphutil import ROOT, processes_mentioning, run_tool, start_node, stop
+from graphutil import ROOT, processes_mentioning, run_tool, run_tools, start_node, stop
 from helpers.live import context_node
 from helpers.procs import wait_for
 
@@ -76,21 +76,36 @@ def test_graph_has_the_topics_and_types_of_the_interface(ros_node, tmp_path):
 
 def test_lockstep_case3_with_noise_reproduces_the_offline_simulation_and_adaptation_helps():
     args = ("--case", "3", "--noise", "--seed", "7", "--json")
-    graph = run_tool("tools.run_graph", *args, "--no-record")
+    graph, offline = run_tools(("tools.run_graph", *args, "--no-record"), ("tools.simulate", *args))
     assert graph.returncode == 0, graph.stderr
-    offline = run_tool("tools.simulate", *args)
     g, o = json.loads(graph.stdout), json.loads(offline.stdout)
     assert g["steps"] == o["steps"] == 2000
     assert_same_indexes(g, o)
     assert g["iae_after_adaptation"] < 0.5 * g["iae_before_adaptation"]
 
 
-@pytest.mark.parametrize("case, saturation", [(1, "sinatan"), (2, "tanh"), (3, "tanh")])
-def test_lockstep_equals_offline_for_each_case(case, saturation):
-    args = ("--case", str(case), "--saturation", saturation, "--duration", "30", "--json")
-    graph = run_tool("tools.run_graph", *args, "--no-record")
+CASES = [(1, "sinatan"), (2, "tanh"), (3, "tanh")]
+
+
+@pytest.fixture(scope="module")
+def each_case():
+    """{(case, saturation): (graph, offline)}: a 30 s lockstep run of each of
+    CASES and the offline tool's, the six started at once (each graph on a
+    domain of its own). In lockstep the plant is the clock: the load of the
+    others changes when a step comes, never what it computes."""
+    runs = []
+    for case, saturation in CASES:
+        args = ("--case", str(case), "--saturation", saturation, "--duration", "30", "--json")
+        runs += [("tools.run_graph", *args, "--no-record"), ("tools.simulate", *args)]
+    done = run_tools(*runs, own_domains=True)
+    return {key: (done[2 * i], done[2 * i + 1]) for i, key in enumerate(CASES)}
+
+
+@pytest.mark.parametrize("case, saturation", CASES)
+def test_lockstep_equals_offline_for_each_case(each_case, case, saturation):
+    graph, offline = each_case[case, saturation]
     assert graph.returncode == 0, graph.stderr
-    assert_same_indexes(json.loads(graph.stdout), json.loads(run_tool("tools.simulate", *args).stdout))
+    assert_same_indexes(json.loads(graph.stdout), json.loads(offline.stdout))
 
 
 def test_realtime_run_tracks_the_reference():

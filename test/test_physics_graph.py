@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from graphutil import run_tool
+from graphutil import run_tool, run_tools
 
 pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
 
@@ -13,9 +13,11 @@ KEYS = ("iae", "ise", "itae", "itse", "energy")
 
 
 def test_offline_tool_runs_cases_on_the_physics_plant():
-    model = json.loads(run_tool("tools.simulate", "--case", "2", "--duration", "10", "--json").stdout)
-    light = run_tool("tools.simulate", "--case", "2", "--plant", "physics", "--duration", "10", "--json")
-    heavy = run_tool("tools.simulate", "--case", "3", "--physics-preset", "heavy", "--duration", "10", "--json")
+    model, light, heavy = run_tools(("tools.simulate", "--case", "2", "--duration", "10", "--json"),
+                                    ("tools.simulate", "--case", "2", "--plant", "physics", "--duration", "10", "--json"),
+                                    ("tools.simulate", "--case", "3", "--physics-preset", "heavy", "--duration", "10",
+                                     "--json"))
+    model = json.loads(model.stdout)
     assert light.returncode == 0 and heavy.returncode == 0, light.stderr + heavy.stderr
     light, heavy = json.loads(light.stdout), json.loads(heavy.stdout)
     assert light["steps"] == heavy["steps"] == 100
@@ -42,9 +44,9 @@ def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run(tmp_path):
     theta.write_text("dynamic_compensator:\n  ros__parameters:\n    theta_source: identified\n    adapt_start: 0.0\n")
     args = ("--case", "3", "--physics-preset", "slow_servo", "--noise", "--duration", "10", "--params", str(theta), "--json")
     bag = tmp_path / "run"
-    graph = run_tool("tools.run_graph", *args, "--bag", str(bag))
+    graph, offline = run_tools(("tools.run_graph", *args, "--bag", str(bag)), ("tools.simulate", *args))
     assert graph.returncode == 0, graph.stderr
-    g, o = json.loads(graph.stdout), json.loads(run_tool("tools.simulate", *args).stdout)
+    g, o = json.loads(graph.stdout), json.loads(offline.stdout)
     assert g["steps"] == o["steps"] == 100
     for key in KEYS:
         assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
