@@ -152,14 +152,17 @@ def dask_cluster(tmp_path):
         client.close()
         yield address
     finally:
-        for proc in reversed(procs):
-            proc.terminate()
-        for proc in procs:
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        # The workers first, each leaving the scheduler it is still connected to; a worker
+        # whose scheduler went first keeps trying to reach it until it is killed.
+        for group in (procs[1:], procs[:1]):
+            for proc in group:
+                proc.terminate()
+            for proc in group:
+                try:
+                    proc.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
 
 
 def test_two_dask_workers_give_exactly_what_one_local_worker_gives(capsys, dask_cluster):
