@@ -186,6 +186,17 @@ def test_noise_reaches_the_controllers_but_not_the_indexes_state():
 
 # --- accuracy of the integration -------------------------------------------------------
 
+@functools.lru_cache(maxsize=None)
+def _fine_indexes(case: int, saturation: str) -> tuple:
+    return tuple(run(case, saturation, substeps=100).indexes.items())
+
+
+def fine_indexes(case: int, saturation: str) -> dict:
+    """The indexes at 100 RK4 substeps, computed once per case and
+    saturation (the reference of every substep count below)."""
+    return dict(_fine_indexes(case, saturation))
+
+
 @pytest.mark.parametrize(
     "case, saturation, substeps, bound",
     [
@@ -197,7 +208,7 @@ def test_noise_reaches_the_controllers_but_not_the_indexes_state():
     ],
 )
 def test_indexes_at_few_substeps_are_close_to_100_rk4_substeps(case, saturation, substeps, bound):
-    fine = run(case, saturation, substeps=100).indexes
+    fine = fine_indexes(case, saturation)
     coarse = run(case, saturation, substeps=substeps).indexes
     assert max_relative_difference(coarse, fine) < bound
 
