@@ -14,7 +14,9 @@ from unicycle_control.core.limits import Limits
 from unicycle_control.core.path.curve import curvature, round_corners
 from unicycle_control.core.path.feasibility import exact_tracking, limit_usage
 from unicycle_control.core.path.reference import PathReference, replace_path
-from unicycle_control.core.path.timing import CurveTiming, PathSettings, load_path, time_curve, timed_points
+from unicycle_control.core.path.timing import (
+    START_SLACK, CurveTiming, PathSettings, load_path, time_curve, timed_points,
+)
 from unicycle_control.core.path.waypoints import PathError, read_waypoints
 from unicycle_control.core.simulation import Experiment, simulate
 from unicycle_control.core.trajectory import Trajectory
@@ -162,6 +164,21 @@ def test_an_empty_path_stops_along_the_current_one_without_a_jump():
     assert stop.duration <= 1.01 * speed / (0.8 * LIMITS.du_max) + 0.2
     end = stop.sample(stop.duration + 1.0)
     assert end.vxd == end.vyd == 0.0
+
+
+@pytest.mark.parametrize("name", ["hairpin.csv", "warehouse_loop.csv"])
+def test_an_empty_path_stops_along_the_current_one_from_any_moment_even_braking_for_a_corner(name):
+    """While the path brakes for a corner ahead, the braking distance is too
+    short and the path's speed is on the limit of what its own grid allows."""
+    old = load_path(ROOT / "config" / "paths" / name, SETTINGS)
+    for tau in np.arange(0.5, old.duration, 0.5):
+        before = old.sample(tau)
+        stop = replace_path(old, tau, np.empty((0, 2)), SETTINGS)
+        start, end = stop.sample(0.0), stop.sample(stop.duration)
+        speed = math.hypot(before.vxd, before.vyd)
+        assert math.hypot(start.xd - before.xd, start.yd - before.yd) < 1e-9, tau
+        assert math.hypot(start.vxd - before.vxd, start.vyd - before.vyd) <= START_SLACK * speed + 1e-6, tau
+        assert (end.vxd, end.vyd) == (0.0, 0.0) and stop.curve.spline is old.curve.spline, tau
 
 
 def test_offline_simulation_follows_an_example_path_closely():

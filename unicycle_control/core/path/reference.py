@@ -75,14 +75,23 @@ def replace_path(current: TimedPath, tau: float, xy: np.ndarray, settings: PathS
 
 def stop_path(current: TimedPath, tau: float, settings: PathSettings) -> TimedPath:
     """Come to rest from the present reference of ``current`` at ``tau``:
-    along its own curve when it has one, else straight ahead."""
+    along its own curve when it has one (over the braking distance, or
+    twice, four times ... that while a corner ahead needs more room, at
+    most to the curve's end), else straight ahead."""
     ref = current.sample(tau)
     speed = math.hypot(ref.vxd, ref.vyd)
     reach = speed * speed / (2.0 * settings.margin * settings.limits.du_max)
     if isinstance(current, CurveTiming) and speed > 1e-6:
         s = current.progress(tau)[0]
-        end = min(current.curve.s1, s + 1.02 * reach + 0.01)
-        return time_curve(current.curve.part(s, end), settings, v_start=speed)
+        length = 1.02 * reach + 0.01
+        while True:
+            end = min(current.curve.s1, s + length)
+            try:
+                return time_curve(current.curve.part(s, end), settings, v_start=speed)
+            except PathError:
+                if end >= current.curve.s1:
+                    raise
+            length *= 2.0
     if speed < 1e-6:
         return HeldPoint(ref.xd, ref.yd)
     ahead = lead_in((ref.xd, ref.yd), (ref.vxd, ref.vyd), 1.02 * reach + 0.01)

@@ -69,6 +69,8 @@ if TYPE_CHECKING:  # imported where the splines are made (start-up time)
 
 #: Largest |sin delta| = |a kappa| of the settled base's heading offset (a kappa >= 1 has none).
 SETTLED_SIN_MAX = 0.95
+#: Fraction by which time_curve may lower a start speed to one the limits can stop from.
+START_SLACK = 0.05
 
 
 class TimedPath(Protocol):
@@ -176,7 +178,14 @@ class CurveTiming:
 def time_curve(curve: Curve, settings: PathSettings, v_start: float = 0.0) -> CurveTiming:
     """The time-optimal speed profile along ``curve`` within the margin x
     the limits of ``settings`` (module docstring), from speed ``v_start``
-    [m/s] to rest. Raises PathError when toppra finds none."""
+    [m/s] to rest. Raises PathError when toppra finds none.
+
+    A start speed at most START_SLACK above the highest one from which the
+    limits still allow a stop on this grid starts at that one instead: a
+    path braking for a corner ahead runs on the boundary of what its own
+    grid allows, and a curve cut from it at that speed has other
+    gridpoints (toppra itself lowers a speed by 0.1 % when a step is just
+    infeasible)."""
     import toppra
     from toppra import constraint
 
@@ -191,7 +200,11 @@ def time_curve(curve: Curve, settings: PathSettings, v_start: float = 0.0) -> Cu
     count = max(MIN_GRID, int(math.ceil(curve.length / GRID_STEP)))
     grid = np.linspace(curve.s0, curve.s1, count + 1)
     algo = toppra.algorithm.TOPPRA([vel, acc], _toppra_path(curve, a), gridpoints=grid, solver_wrapper="seidel")
-    _, sd, _ = algo.compute_parameterization(float(v_start), 0.0)
+    _, sd, _, controllable = algo.compute_parameterization(float(v_start), 0.0, return_data=True)
+    if sd is None and v_start > 0.0 and np.isfinite(controllable[0]).all():
+        highest = math.sqrt(max(float(controllable[0, 1]), 0.0))  # K holds squared speeds
+        if highest >= (1.0 - START_SLACK) * v_start:
+            _, sd, _ = algo.compute_parameterization(highest, 0.0)
     if sd is None or not np.isfinite(sd).all():
         raise PathError(f"no speed profile within the limits along the path ({curve.length:.2f} m from {v_start:.2f} m/s)")
     sd = np.maximum(sd, 0.0)
