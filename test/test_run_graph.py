@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from graphutil import ROOT, processes_mentioning, run_tool
+from graphutil import ROOT, processes_mentioning, run_tool, run_tools
 from helpers.procs import wait_for
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
@@ -26,30 +26,56 @@ def node_pids(log_dir: Path) -> list[int]:
     return processes_mentioning(str(log_dir / "params.yaml"))
 
 
-def background_run(tmp_path: Path, signame: str, *args: str) -> tuple[subprocess.CompletedProcess, Path]:
+def background_run(tmp_path: Path, signame: str, *args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     """``unicycle-run ... &`` from a non-interactive bash (SIGINT arrives
     ignored, as POSIX shells set it for background jobs), the signal sent
     once commands go out (the compensator logs the line "compensating" at its first
-    command); the shell prints the run's exit status."""
+    command); the shell prints the run's exit status. Started, not waited for."""
     log_dir = tmp_path / "run"
-    ready = log_dir / "reference_trajectory.log"
     script = (f"{RUN} {' '.join(args)} --log-dir {log_dir} > {tmp_path}/out 2> {tmp_path}/err & pid=$!\n"
               f"for i in $(seq 600); do grep -qsE ': compensating$' {log_dir}/dynamic_compensator.log && break; "
               f"sleep 0.1; done\n"
               f"kill -{signame} $pid; wait $pid; echo $?\n")
-    proc = subprocess.run(["bash", "-c", script], cwd=ROOT, env=os.environ.copy(), capture_output=True, text=True,
-                          timeout=120)
-    assert ready.exists() or (log_dir / "robot_sim.log").exists(), (tmp_path / "err").read_text()
-    return proc, log_dir
+    return subprocess.Popen(["bash", "-c", script], cwd=ROOT, env=os.environ.copy() if env is None else env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.parametrize("signame, status", [("INT", 130), ("TERM", 143), ("HUP", 129)])
-def test_a_signal_to_a_background_run_stops_every_node_and_completes_the_bag(tmp_path, signame, status):
-    bag = tmp_path / "bag"
-    proc, log_dir = background_run(tmp_path, signame, "--case", "3", "--realtime", "--duration", "60",
-                                   "--bag", str(bag))
+SIGNALS = [("INT", 130), ("TERM", 143), ("HUP", 129)]
+
+
+@pytest.fixture(scope="module")
+def signalled_runs(tmp_path_factory):
+    """{signal name: (the shell's output, the run's directory)}: a
+    background run with a bag for each of SIGNALS, the three at once, each
+    on a domain of its own. A real-time run goes on until its signal, which
+    comes once its commands go out, whatever the load; the others change
+    when, not what."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves its own domain
+    started = {}
+    for signame, _ in SIGNALS:
+        tmp_path = tmp_path_factory.mktemp(f"sig{signame}")
+        started[signame] = (background_run(tmp_path, signame, "--case", "3", "--realtime", "--duration", "60",
+                                           "--bag", str(tmp_path / "bag"), env=env), tmp_path)
+    done = {}
+    try:
+        for signame, (shell, tmp_path) in started.items():
+            out, _ = shell.communicate(timeout=180)
+            done[signame] = (out, tmp_path)
+    finally:
+        for shell, _ in started.values():
+            if shell.poll() is None:
+                shell.kill()
+                shell.communicate()
+    return done
+
+
+@pytest.mark.parametrize("signame, status", SIGNALS)
+def test_a_signal_to_a_background_run_stops_every_node_and_completes_the_bag(signalled_runs, signame, status):
+    out, tmp_path = signalled_runs[signame]
+    log_dir, bag = tmp_path / "run", tmp_path / "bag"
     err = (tmp_path / "err").read_text()
-    assert proc.stdout.strip() == str(status), err
+    assert (log_dir / "reference_trajectory.log").exists() or (log_dir / "robot_sim.log").exists(), err
+    assert out.strip() == str(status), err
     assert "interrupted" in err and "Traceback" not in err
     wait_for(lambda: not node_pids(log_dir), 10.0, "no process of the run left")
     from rosbags.highlevel import AnyReader
@@ -151,15 +177,26 @@ def test_a_forked_node_gets_a_tracer_of_its_own_and_no_blocked_signal():
     assert bare.stdout.split() == ["[]", "3"], bare.stderr
 
 
-@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
-def test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer(tmp_path, mode):
-    bag = tmp_path / "bag"
-    args = ["--case", "3", "--duration", "5" if mode == "realtime" else "20", "--json", "--bag", str(bag)]
-    if mode == "realtime":
-        args.append("--realtime")
-    run = run_tool("tools.run_graph", *args)
+MODES = ["lockstep", "realtime"]
+
+
+@pytest.fixture(scope="module")
+def analyzed_runs(tmp_path_factory):
+    """{mode: (the run, unicycle-analyze of its bag)} for each of MODES: the
+    two runs at once, each on a domain of its own, then the two analyses at
+    once. What each compares is one run's output with its own bag."""
+    bags = {mode: tmp_path_factory.mktemp(mode) / "bag" for mode in MODES}
+    runs = run_tools(*[("tools.run_graph", "--case", "3", "--duration", "5" if mode == "realtime" else "20", "--json",
+                        "--bag", bags[mode], *(["--realtime"] if mode == "realtime" else [])) for mode in MODES],
+                     own_domains=True)
+    analyses = run_tools(*[("tools.analyze", bags[mode], "--json") for mode in MODES])
+    return {mode: (run, analyzed) for mode, run, analyzed in zip(MODES, runs, analyses)}
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer(analyzed_runs, mode):
+    run, analyzed = analyzed_runs[mode]
     assert run.returncode == 0, run.stderr
-    analyzed = run_tool("tools.analyze", str(bag), "--json")
     assert analyzed.returncode == 0, analyzed.stderr
     got, want = json.loads(run.stdout), json.loads(analyzed.stdout)
     for key in (*KEYS, "theta_hat_final", "steps", "duration", "case", "saturation", "noise"):
