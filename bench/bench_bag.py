@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "test"))
 
-from unicycle_control.tools.run_graph import middleware_environment
+from unicycle_control.nodes.middleware import middleware_environment
 
 middleware_environment(os.environ)  # unicycle-run's middleware settings, unless the user chose
 
@@ -180,7 +180,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from unicycle_control.tools.run_graph import reserved_domain
+    from unicycle_control.tools.isolation import reserved_domain
 
     with reserved_domain(os.environ):  # a domain of its own, as the tests and unicycle-run reserve theirs
         status = main()

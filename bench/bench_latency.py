@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--priority", type=int, default=40,
                         help="SCHED_FIFO priority of the second round (nodes' thread_priority and this process; default 40)")
     args = parser.parse_args(argv)
-    from unicycle_control.tools.run_graph import middleware_environment
+    from unicycle_control.nodes.middleware import middleware_environment
 
     middleware_environment(os.environ)  # unicycle-run's middleware settings, unless the user chose
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from unicycle_control.tools.run_graph import reserved_domain
+    from unicycle_control.tools.isolation import reserved_domain
 
     with reserved_domain(os.environ):  # a domain of its own, as the tests and unicycle-run reserve theirs
         status = main()

@@ -189,8 +189,8 @@ def ping_pong(env: dict[str, str]) -> float:
     from nav_msgs.msg import Odometry
 
     from unicycle_control.nodes.common import RELIABLE_DEEP, make_executor
-
-    from unicycle_control.tools.run_graph import MONITOR_ENV, middleware_environment
+    from unicycle_control.nodes.middleware import middleware_environment
+    from unicycle_control.tools.run_graph import MONITOR_ENV
 
     env = middleware_environment(dict(env))  # what the launchers' nodes run with
     os.environ.update({k: env[k] for k in MONITOR_ENV if k in env})
@@ -274,7 +274,7 @@ def main() -> int:
     parser.add_argument("--base", type=Path, default=None, help="another checkout to measure beside this tree")
     parser.add_argument("--no-timeline", action="store_true", help="figures only")
     args = parser.parse_args()
-    from unicycle_control.tools.run_graph import reserved_domain
+    from unicycle_control.tools.isolation import reserved_domain
 
     trees = [("this tree", ROOT)] + ([("base " + args.base.name, args.base.resolve())] if args.base else [])
     # The user's environment: each tree's launcher adds what it adds (this one a Fast DDS profile).

@@ -7,7 +7,7 @@ Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
 with domain_coordinator, as unicycle-run does, and holds it until the
 session ends; discovery stays on localhost. So concurrent test sessions and
 runs on one machine never share a domain. The nodes run with unicycle-run's
-middleware settings (run_graph.middleware_environment): the package's Fast
+middleware settings (nodes/middleware.py, middleware_environment): the package's Fast
 DDS profile, UDPv4 only, unless the user chose transports, a discovery range
 or a profile of their own. Without the shared-memory transport a node that
 a test kills leaves no files in /dev/shm; the session checks that
@@ -26,7 +26,7 @@ import tempfile
 
 import pytest
 
-from unicycle_control.tools.run_graph import middleware_environment
+from unicycle_control.nodes.middleware import middleware_environment
 
 _reservation = None
 if "ROS_DOMAIN_ID" not in os.environ:
@@ -35,7 +35,7 @@ if "ROS_DOMAIN_ID" not in os.environ:
 
         os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 232))
     else:
-        from unicycle_control.tools.run_graph import reserved_domain
+        from unicycle_control.tools.isolation import reserved_domain
 
         _reservation = reserved_domain(os.environ)
         _reservation.__enter__()  # released when the session's process ends

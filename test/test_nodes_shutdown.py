@@ -15,7 +15,7 @@ from helpers.procs import ROOT, wait_for  # noqa: E402
 
 from unicycle_control.graph import NodeSpec  # noqa: E402
 from unicycle_control.nodes.common import make_executor, release_executor  # noqa: E402
-from unicycle_control.tools.run_graph import Child, stack_of  # noqa: E402
+from unicycle_control.tools.processes import Child, stack_of  # noqa: E402
 
 
 WAIT = 20.0  # [s] for a condition that holds in well under a second when nothing else runs
@@ -54,8 +54,14 @@ def test_a_node_asked_for_its_stack_says_where_it_is(tmp_path):
                                 stderr=subprocess.STDOUT, start_new_session=True)
     try:
         wait_for(lambda: "real time" in log.read_text(), 30.0, "the node's start line")
-        where = stack_of(Child(NodeSpec("reference_trajectory"), proc, log), timeout=WAIT)
-        assert "spin_until_stopped (common.py:" in where, where
+        child, where = Child(NodeSpec("reference_trajectory"), proc, log), ""
+
+        def spinning() -> bool:  # the start line is written just before the loop: ask until it is there
+            nonlocal where
+            where = stack_of(child, timeout=WAIT)
+            return "spin_until_stopped (common.py:" in where
+
+        wait_for(spinning, 30.0, "the node's stack to show its spin loop")
         assert "run (common.py:" in where, where
         assert proc.poll() is None  # asked, not stopped
     finally:

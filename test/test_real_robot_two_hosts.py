@@ -30,7 +30,7 @@ import pytest
 pytest.importorskip("rclpy", reason="the real-robot tests need rclpy")
 
 from helpers.live import ROOT, NodeProcess  # noqa: E402
-from unicycle_control.tools.run_graph import FASTDDS_PROFILE  # noqa: E402
+from unicycle_control.nodes.middleware import FASTDDS_PROFILE  # noqa: E402
 
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:

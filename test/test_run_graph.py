@@ -109,7 +109,7 @@ def test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag
 
 
 def test_lockstep_nodes_are_processes_of_their_own_that_stop_when_the_launcher_is_killed(tmp_path):
-    """Lockstep nodes are forked from the launcher (run_graph.fork_node): four
+    """Lockstep nodes are forked from the launcher (processes.fork_node): four
     processes beside it, each stopped by the kernel's SIGTERM when it dies."""
     log_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "600",
@@ -131,12 +131,12 @@ def test_lockstep_nodes_are_processes_of_their_own_that_stop_when_the_launcher_i
 
 
 #: Forks twice in an interpreter with rcl (and so liblttng-ust) loaded, once
-#: through run_graph.fork_traced and once plainly; prints per fork the child's
+#: through processes.fork_traced and once plainly; prints per fork the child's
 #: blocked signals and thread count; the parent's blocked signals before and after.
 FORK_CHECK = """
 import os
 import rclpy  # noqa: F401 -- rcl links liblttng-ust
-from unicycle_control.tools.run_graph import fork_traced, lttng_fork_hooks
+from unicycle_control.tools.processes import fork_traced, lttng_fork_hooks
 
 def blocked():
     return next(line.split()[1] for line in open("/proc/self/status") if line.startswith("SigBlk"))
@@ -170,7 +170,7 @@ def test_a_forked_node_gets_a_tracer_of_its_own_and_no_blocked_signal():
     assert int(hooks) >= 1
     assert traced.split()[0] == plain.split()[0] == before == after
     assert int(plain.split()[1]) == 1 and int(traced.split()[1]) > 1
-    bare = subprocess.run([sys.executable, "-c", "import os\nfrom unicycle_control.tools import run_graph as r\n"
+    bare = subprocess.run([sys.executable, "-c", "import os\nfrom unicycle_control.tools import processes as r\n"
                            "print(r.lttng_fork_hooks())\npid = r.fork_traced()\npid or os._exit(3)\n"
                            "print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]))"],
                           cwd=ROOT, env=os.environ.copy(), capture_output=True, text=True, timeout=60)
@@ -212,7 +212,7 @@ def test_a_domain_id_fast_dds_refuses_is_one_line(tmp_path, monkeypatch):
 
 
 def test_concurrent_runs_reserve_different_domains():
-    from unicycle_control.tools.run_graph import reserved_domain
+    from unicycle_control.tools.isolation import reserved_domain
 
     first, second = {}, {}
     with reserved_domain(first) as a, reserved_domain(second) as b:

@@ -13,7 +13,8 @@ import pytest
 
 from helpers.procs import wait_for
 from helpers.shm import domain_port_files, fastdds_shm_files, held_shm_files
-from unicycle_control.tools.run_graph import FASTDDS_ANNOUNCEMENTS_PROFILE, FASTDDS_PROFILE, ros_environment
+from unicycle_control.nodes.middleware import FASTDDS_ANNOUNCEMENTS_PROFILE, FASTDDS_PROFILE
+from unicycle_control.tools.isolation import ros_environment
 
 NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
 

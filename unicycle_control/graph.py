@@ -112,14 +112,8 @@ def stop_order(started: Sequence[_T]) -> list[_T]:
     (:func:`start_order`): the reverse, the recorder (started first) last, so
     that it takes everything the others sent.
 
-    One at a time, each gone before the next is told to stop, in both
-    launchers: Fast DDS 2.14.5 (the Jazzy wheels') can livelock tearing down
-    a participant while one of its discovery callbacks runs
-    (DomainParticipant::set_listener(nullptr) waits in a busy loop holding
-    the participant's mutex, which the callback needs to finish), and peers
-    leaving together make exactly those callbacks. Seen here, all nodes
-    stopped at once: a node stuck for good in rcl_node_fini in 5 of about 535
-    lockstep runs under load, and once in CI."""
+    Both launchers stop the nodes one at a time, each gone before the next
+    is told: nodes/middleware.py, item 1 (a Fast DDS teardown livelock)."""
     return list(reversed(started))
 
 

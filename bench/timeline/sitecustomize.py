@@ -102,7 +102,7 @@ def _patch_common(common) -> None:
 
 
 def _patch_os() -> None:
-    """Nodes forked by the launcher (run_graph.fork_node): ``fork PID`` in
+    """Nodes forked by the launcher (processes.fork_node): ``fork PID`` in
     the launcher (the child names itself in its ``node`` event), ``exit`` in
     the child, which leaves with os._exit (past atexit)."""
     fork, _exit = os.fork, os._exit

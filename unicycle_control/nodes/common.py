@@ -22,14 +22,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from .. import params as P
+from .middleware import SIGNAL_POLL, release_executor  # noqa: F401 -- SIGNAL_POLL: the nodes take it from here
 
-SIGNAL_POLL = 0.02  # [s] longest wait before a signal is handled (the nodes stop one at a time: graph.stop_order)
 #: On this signal a node writes the Python stack of each of its threads to stderr (its log):
 #: a launcher about to kill a node that did not stop asks it where it is stuck.
 STACK_SIGNAL = signal.SIGUSR1
-#: [s] at shutdown, the longest wait for the executor to let the node go (release_executor;
-#: rclpy's executors return at once when nothing is spinning, as here)
-EXECUTOR_RELEASE_TIMEOUT = 1.0
 #: [s] at shutdown, the longest wait (all publishers together) for reliable subscribers to acknowledge
 #: what the node published (deliver_published)
 DELIVERY_TIMEOUT = 1.0
@@ -265,28 +262,12 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     return status
 
 
-def release_executor(node: Node, timeout: float = EXECUTOR_RELEASE_TIMEOUT) -> None:
-    """Before destroy_node: shut down the executor that spun the node (rclpy's
-    Executor.shutdown takes the node off it). An executor holding a node keeps
-    its entities in use, so destroy_node only marks them and their DDS
-    endpoints go when the executor is garbage-collected, at whatever later
-    moment a collection finds it (it and the node refer to each other), or
-    never in a process that ends with os._exit. Seen here: the publisher of
-    a node spun by the events executor was still in the graph 2 s after
-    destroy_node; with this first, it is gone at once, and the other nodes
-    are told their peer has left instead of keeping it matched."""
-    executor = node.executor
-    if executor is not None and not executor.shutdown(timeout_sec=timeout):
-        executor.remove_node(node)  # still spinning somewhere after ``timeout``: at least let go of this node
-
-
 def deliver_published(node: Node, timeout: float = DELIVERY_TIMEOUT) -> None:
     """Before the node's writers go: wait (at most ``timeout`` in all) until
     every reliable subscriber has acknowledged what was published. A writer
     destroyed earlier drops the samples a lagging reader (a recorder under
-    load) has not received yet; in lockstep the plant is stopped before the
-    recorder, so its last steps were lost that way (seen once: /clock's last
-    25 of 51 steps missing from a bag)."""
+    load) has not received yet; in lockstep the plant stops before the
+    recorder. (How long an acknowledgement takes: middleware, item 2.)"""
     from rclpy.duration import Duration
 
     deadline = time.monotonic() + timeout

@@ -313,14 +313,14 @@ def middleware_variables(env: Mapping[str, str], *, local: bool) -> dict[str, st
     """The environment variables a launch file sets for its nodes, so that
     no node of it uses Fast DDS's shared-memory transport (whose files a
     killed node leaves in /dev/shm): none when the user chose the transports,
-    a discovery range or a profile (``run_graph.TRANSPORT_CHOICES``, their
+    a discovery range or a profile (``middleware.TRANSPORT_CHOICES``, their
     own profile file) or another RMW. ``local`` (tracking.launch.py): the
-    nodes run as unicycle-run's (``run_graph.middleware_environment``: UDPv4
+    nodes run as unicycle-run's (``middleware.middleware_environment``: UDPv4
     only, discovery on localhost). Otherwise (robot.launch.py: the base may
     be another host) ROS's discovery stays and only the transports are
     UDPv4's (``FASTDDS_BUILTIN_TRANSPORTS``; rmw_fastrtps replaces them
     under the LOCALHOST range)."""
-    from .run_graph import TRANSPORT_CHOICES, middleware_environment, uses_default_fastdds_profile
+    from ..nodes.middleware import TRANSPORT_CHOICES, middleware_environment, uses_default_fastdds_profile
 
     if not uses_default_fastdds_profile(dict(env)) or any(env.get(name) for name in TRANSPORT_CHOICES):
         return {}
