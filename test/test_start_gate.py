@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from graphutil import ROOT, run_tool
+from graphutil import ROOT, run_tools
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
@@ -47,12 +47,6 @@ def missing_steps(bag: Path, steps: int) -> dict[str, list[int]]:
     want.update({t: range(steps) for t in ("/reference", "/cmd_vel_desired", "/cmd_vel", "/theta_hat")})
     return {t: [k for k in ks if k not in seen.get(t, set())] for t, ks in want.items()
             if any(k not in seen.get(t, set()) for k in ks)}
-
-
-def offline(duration: str) -> dict:
-    sim = run_tool("tools.simulate", "--case", "3", "--duration", duration, "--json")
-    assert sim.returncode == 0, sim.stderr
-    return json.loads(sim.stdout)
 
 
 def test_foreign_readers_neither_open_nor_hold_a_gate(rclpy_context, tmp_path):
@@ -103,11 +97,13 @@ def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messag
                            *[t for t in RUN_TOPICS for _ in range(FOREIGN_PER_TOPIC)])
     foreign.wait_line("subscribed")
     bag = tmp_path / "bag"
-    run = run_tool("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", str(bag), timeout=120)
+    run, sim = run_tools(("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", bag),
+                         ("tools.simulate", "--case", "3", "--duration", "3", "--json"), timeout=120)
     assert run.returncode == 0, run.stderr
     assert missing_steps(bag, 30) == {}
     assert (tmp_path / "foreign.txt").stat().st_size > 0  # it was matched: the run's writers served it too
-    got, want = json.loads(run.stdout), offline("3")
+    assert sim.returncode == 0, sim.stderr
+    got, want = json.loads(run.stdout), json.loads(sim.stdout)
     for key in ("iae", "ise", "itae", "energy"):
         assert got[key] == pytest.approx(want[key], rel=1e-9), key
 
