@@ -1,4 +1,4 @@
-"""Start-up and lockstep speed of ``unicycle-run`` (issue 14), side by side
+"""Start-up and lockstep speed of ``unicycle-run``, side by side
 with another checkout of the package, next to the DDS floor of this machine.
 
 Per run of Case III (200 s, lockstep; the command ``scripts/run-experiment``
@@ -28,7 +28,7 @@ Medians of ``--repeat`` runs (default 5), the trees' runs interleaved so that
 both see the same load; the load average is printed with the figures.
 
     .venv/bin/python bench/bench_startup.py                       # this tree
-    .venv/bin/python bench/bench_startup.py --base /tmp/base      # and a checkout of b567675 beside it
+    .venv/bin/python bench/bench_startup.py --base /tmp/base      # and another checkout beside it
 """
 from __future__ import annotations
 
@@ -71,13 +71,27 @@ def process_cpu(pid: int) -> tuple[str, float] | None:
 
 def run_launcher(tree: Path, args: list[str], env: dict[str, str], timeout: float = 900) -> dict:
     """One Case III run of ``tree``'s unicycle-run (``--case 3 --json`` and
-    ``args``): ``whole`` (the command's wall time [s]), ``steps`` and ``wall``
+    ``args``): ``whole`` (the command's wall time [s]), ``tail`` (from the
+    line it prints at the last step to its exit [s]), ``steps`` and ``wall``
     (the lockstep's, as it prints them), ``startup`` (launch to step 0 as it
     prints it [s]), ``summary`` (its JSON) and ``cpu``: samples every 50 ms,
     ``(unix time [s], {process: CPU seconds})`` for the launcher and its children."""
+    import threading
+
     cmd = [sys.executable, "-m", launcher_module(tree), "--case", "3", "--json", *args]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err_lines: list[str] = []
+    last_step: list[float] = []
+
+    def read_stderr() -> None:
+        for line in proc.stderr:
+            if " steps in " in line and not last_step:
+                last_step.append(time.perf_counter())
+            err_lines.append(line)
+
+    reader = threading.Thread(target=read_stderr, daemon=True)
+    reader.start()
     samples = []
     while proc.poll() is None and time.perf_counter() - t0 < timeout:
         try:
@@ -88,12 +102,16 @@ def run_launcher(tree: Path, args: list[str], env: dict[str, str], timeout: floa
         cpu = dict(filter(None, (process_cpu(pid) for pid in [proc.pid, *map(int, children)])))
         samples.append((now, cpu))
         time.sleep(0.05)
-    out, err = proc.communicate(timeout=max(1.0, timeout - (time.perf_counter() - t0)))
-    whole = time.perf_counter() - t0
+    out = proc.stdout.read()
+    proc.wait(timeout=max(1.0, timeout - (time.perf_counter() - t0)))
+    t_exit = time.perf_counter()
+    whole = t_exit - t0
+    reader.join(timeout=5.0)
+    err = "".join(err_lines)
     if proc.returncode != 0:
         raise SystemExit(f"{tree}: unicycle-run failed: {err.strip()[-500:]}")
     match = re.search(r"(\d+) steps in ([0-9.]+) s wall.*start-up ([0-9.]+) s", err)
-    return {"whole": whole, "steps": int(match.group(1)), "wall": float(match.group(2)),
+    return {"whole": whole, "tail": t_exit - last_step[0], "steps": int(match.group(1)), "wall": float(match.group(2)),
             "startup": float(match.group(3)), "summary": json.loads(out), "cpu": samples}
 
 
@@ -119,7 +137,8 @@ def run_once(tree: Path, record: bool, env: dict[str, str]) -> dict:
     step0 = launch + timeline["robot_sim"]["step0"]
     cpu = cpu_between(run["cpu"], step0, step0 + run["wall"])
     per_step = {name: c / run["steps"] * 1e6 for name, c in cpu.items()}
-    return {"whole": run["whole"], "rtf": run["steps"] * PERIOD / run["wall"], "startup": timeline["robot_sim"]["step0"],
+    return {"whole": run["whole"], "tail": run["tail"], "rtf": run["steps"] * PERIOD / run["wall"],
+            "startup": timeline["robot_sim"]["step0"],
             "timeline": timeline, "iae": run["summary"]["iae"], "cpu_per_step": per_step,
             "wall_per_step": run["wall"] / run["steps"] * 1e6}
 
@@ -301,18 +320,20 @@ def main() -> int:
             runs = results[(label, record)]
             rtf = median([r["rtf"] for r in runs])
             print(f"  {label:16} start-up {median([r['startup'] for r in runs]):5.2f} s, whole command "
-                  f"{median([r['whole'] for r in runs]):5.2f} s, lockstep {rtf:4.0f}x real time "
+                  f"{median([r['whole'] for r in runs]):5.2f} s (tail after the last step "
+                  f"{median([r['tail'] for r in runs]):4.2f} s), lockstep {rtf:4.0f}x real time "
                   f"({rtf / floor_rtf:.0%} of the DDS floor); iae {runs[0]['iae']:.4f}")
             listed = {key: ", ".join(f"{r[key]:.{digits}f}" for r in runs)
-                      for key, digits in (("startup", 2), ("whole", 2), ("rtf", 0))}
-            print(f"  {'':16} runs: start-up {listed['startup']}; whole {listed['whole']}; x {listed['rtf']}")
+                      for key, digits in (("startup", 2), ("whole", 2), ("tail", 2), ("rtf", 0))}
+            print(f"  {'':16} runs: start-up {listed['startup']}; whole {listed['whole']}; tail {listed['tail']}; "
+                  f"x {listed['rtf']}")
         for label, _ in trees:
             print_cpu(label, results[(label, record)])
         if not args.no_timeline:
             for label, _ in trees:
                 print_timeline(f"{label}, {'recorder' if record else 'no recording'}", results[(label, record)])
-    print("\ntargets (issue 14, idle machine): start-up < 1 s; whole command <= half of b567675's; "
-          "lockstep >= 80x without recording, >= 65x with")
+    print("\ntargets (idle machine): start-up < 1 s; whole command <= 0.7x f685d1b's; tail after the last step "
+          "< 0.5 s; lockstep >= 80x without recording, >= 65x with")
     return 0
 
 
