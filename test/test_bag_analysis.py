@@ -184,6 +184,43 @@ def test_a_bag_from_before_excitation_center_was_folded_into_offset_analyzes_as_
     assert "read as offset: [1.5, -0.5]" in notes[0], notes[0]
 
 
+@pytest.mark.parametrize("scale, source", [(1.0, "paper"), (1.2, "identified")], ids=["paper-start", "other-start"])
+def test_a_case_iii_bag_recorded_without_theta_source_analyzes_as_its_compensator_compensated(
+        tmp_path, capsys, scale, source):
+    """A params set recorded without dynamic_compensator.theta_source is a
+    run whose compensator compensated from its theta_hat0: the bag reads it
+    so ('paper' for the paper's start, else 'identified'), noted once on
+    stderr, and gives the theta_hat_final of the run, not that of a
+    pass-through (the default 'none')."""
+    theta_hat0 = [v * scale for v in P.defaults("dynamic_compensator")["theta_hat0"]]
+    path, result = sim_bag(tmp_path, "run", 3, 10.0, dynamic_compensator__theta_hat0=theta_hat0,
+                           dynamic_compensator__adapt_start=0.0)
+    written = (path / B.PARAMS_FILE).read_text()
+    old = written.replace("    theta_source: paper\n", "")
+    assert old != written and "theta_source" not in old
+    (path / B.PARAMS_FILE).write_text(old)
+    capsys.readouterr()
+    got = B.analyze(path)
+    params = B.load_run_params(path)
+    err = capsys.readouterr().err
+    assert params["dynamic_compensator"]["theta_source"] == source
+    assert got.summary["theta_hat_final"] == pytest.approx(list(result.theta_hat_final), rel=1e-9, abs=1e-12)
+    assert got.summary["theta_hat_final"] != pytest.approx(list(got.series["theta_hat"][-1]), rel=1e-9), \
+        "the last step adapts the estimate: a pass-through would hold it"
+    notes = [line for line in err.splitlines() if "theta_source" in line]
+    assert len(notes) == 1 and str(path / B.PARAMS_FILE) in notes[0], err
+    assert notes[0].startswith("note: ") and f"read as theta_source: {source}" in notes[0], notes[0]
+    # A parameters file given to a tool or node is not a record: a missing theta_source is the default.
+    assert P.load_params_file(path / B.PARAMS_FILE)["dynamic_compensator"]["theta_source"] == "none"
+
+
+def test_a_bag_recorded_with_theta_source_is_read_as_recorded_without_a_note(tmp_path, capsys):
+    path, _ = sim_bag(tmp_path, "run", 3, 5.0, dynamic_compensator__theta_source="none")
+    capsys.readouterr()
+    assert B.load_run_params(path)["dynamic_compensator"]["theta_source"] == "none"
+    assert "theta_source" not in capsys.readouterr().err
+
+
 def test_several_bags_give_one_table_and_overlay_plots(tmp_path):
     a, ra = sim_bag(tmp_path, "tanh", 3, 15.0, saturation="tanh")
     b, rb = sim_bag(tmp_path, "sinatan", 3, 15.0, saturation="sinatan")

@@ -393,7 +393,34 @@ LEGACY: Mapping[str, Mapping[str, str]] = {
     },
 }
 _EXCITATION_CENTER = _p("excitation_center", [0.0, 0.0], "Old: centre of the excitation, now in offset.", "m", length=2)
-_NOTED: set[str] = set()  # the files whose old names were noted (once per file in the process)
+_NOTED: set[tuple[str, str]] = set()  # (file, name) of the old names noted (once each in the process)
+
+
+def _recorded_theta_source(values: Mapping[str, Any]) -> str:
+    """dynamic_compensator's theta_source for a recorded params set without
+    it: such a run's compensator compensated from its theta_hat0 whenever
+    ``compensate`` was true, so it reads as 'paper' (theta_hat0 is the
+    paper's start) or 'identified' (any other theta_hat0), either of which
+    compensates as that run did."""
+    paper = all(math.isclose(v, d, rel_tol=1e-12, abs_tol=0.0) for v, d in zip(values["theta_hat0"], DEFAULT_THETA_HAT0))
+    return "paper" if paper else "identified"
+
+
+#: Parameters whose default is not what a run recorded without them did, per
+#: node: name -> the value, from the node's other values, that reads such a
+#: recorded params set (a bag's params.yaml, every node's every parameter)
+#: as its run behaved. :func:`load_params_file` with ``recorded=True``
+#: applies it where the file does not set the name (and says so); a
+#: parameters file given to a node or a tool gets the default.
+RECORDED_WITHOUT: Mapping[str, Mapping[str, Any]] = {
+    "dynamic_compensator": {"theta_source": _recorded_theta_source},
+}
+
+
+def _note_once(path: Path, name: str, text: str) -> None:
+    if (str(path), name) not in _NOTED:
+        _NOTED.add((str(path), name))
+        print(f"note: parameters file {path}: {text}", file=sys.stderr)
 
 
 def _fold_legacy(path: Path, node: str, values: dict[str, Any], legacy: Mapping[str, Any]) -> None:
@@ -412,17 +439,32 @@ def _fold_legacy(path: Path, node: str, values: dict[str, Any], legacy: Mapping[
         meaning = f"read as offset: {yaml_value(values['offset'])}"
     else:
         meaning = f"ignored (trajectory {values['trajectory']} never read it)"
-    if str(path) not in _NOTED:
-        _NOTED.add(str(path))
-        print(f"note: parameters file {path}: {node}.excitation_center is an old name, {meaning}; "
-              f"{LEGACY[node]['excitation_center']}", file=sys.stderr)
+    _note_once(path, f"{node}.excitation_center",
+               f"{node}.excitation_center is an old name, {meaning}; {LEGACY[node]['excitation_center']}")
 
 
-def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[str, dict[str, Any]]:
+def _fold_recorded(path: Path, node: str, values: dict[str, Any], given: set[str]) -> None:
+    """Set the names of :data:`RECORDED_WITHOUT` that the recorded file
+    ``path`` does not set (``given``: the names it sets for ``node``) in the
+    node's ``values`` (changed in place) as its run behaved, and say so once
+    per file."""
+    for name, recorded in RECORDED_WITHOUT.get(node, {}).items():
+        if name not in given:
+            values[name] = recorded(values)
+            _note_once(path, f"{node}.{name}",
+                       f"{node} has no {name}, a params set recorded without it: read as {name}: "
+                       f"{yaml_value(values[name])}, as its run behaved")
+
+
+def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES, *,
+                     recorded: bool = False) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameters YAML into ``{node: {name: value}}``, merged over
     the defaults and validated. ``/**`` blocks apply to every node that has
     the parameter; an old name of :data:`LEGACY` is read with its old meaning
-    (:func:`_fold_legacy`). Raises ParamError with a one-line message on any problem."""
+    (:func:`_fold_legacy`). ``recorded``: the file is a run's record (a bag's
+    params.yaml), and a name of :data:`RECORDED_WITHOUT` it does not set is
+    read as that run behaved (:func:`_fold_recorded`). Raises ParamError with
+    a one-line message on any problem."""
     path = Path(path)
     data = read_params_yaml(path)
     merged = {node: defaults(node) for node in nodes}
@@ -455,6 +497,13 @@ def load_params_file(path: str | Path, nodes: tuple[str, ...] = NODES) -> dict[s
             raise ParamError(f"parameters file {path}: {exc}") from None
         if legacy:
             _fold_legacy(path, name, merged[name], legacy)
+    if recorded:
+        for node in nodes:
+            given = set(wildcard)
+            for key, block in data.items():
+                if str(key).lstrip("/") == node:
+                    given |= set(block["ros__parameters"])
+            _fold_recorded(path, node, merged[node], given)
     return merged
 
 

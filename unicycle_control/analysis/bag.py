@@ -180,7 +180,7 @@ def load_run_params(bag: Path) -> dict[str, dict[str, Any]] | None:
     if not path.is_file():
         return None
     try:
-        return P.load_params_file(path)
+        return P.load_params_file(path, recorded=True)
     except P.ParamError as exc:
         raise BagError(f"{exc}") from None
 
