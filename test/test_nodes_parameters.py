@@ -162,6 +162,50 @@ def test_without_a_theta_of_the_robot_the_command_passes_through_and_one_line_sa
     assert not node.set_parameters([Parameter("theta_source", value="paper")])[0].successful
 
 
+def test_a_theta_file_without_theta_source_passes_through_and_the_line_names_what_to_add_to_it(
+        make, capfd, tmp_path, monkeypatch):
+    """A theta file of unicycle-identify without theta_source (theta_hat0,
+    compensate, adapt): nothing guesses whose theta it is, so the command
+    passes through, and the start-up line says what to add to that file."""
+    from unicycle_control.nodes.conversions import OdomState
+    from unicycle_control.nodes.dynamic_compensator import NO_THETA, THETA_NOT_NAMED
+
+    theta = [round(v * 1.3, 6) for v in P.defaults("dynamic_compensator")["theta_hat0"]]
+    old = tmp_path / "robot_theta.yaml"
+    old.write_text(f"dynamic_compensator:\n  ros__parameters:\n    theta_hat0: {theta}\n    compensate: true\n"
+                   "    adapt: false\n")
+    monkeypatch.setattr("sys.argv", ["dynamic_compensator", "--ros-args", "--params-file", str(old)])
+    node = make("dynamic_compensator", theta_hat0=theta, compensate=True, adapt=False)
+    assert node.comp.compensate is False
+    out, fault = node.compensate(0.0, 0.3, 0.2, OdomState(0, 0.0, 0.0, 0.0, 0.1, 0.05))
+    assert fault is None and (out.u_ref, out.w_ref) == (0.3, 0.2)
+    err = capfd.readouterr().err
+    line = (f"theta_hat0 is set but theta_source is none: add theta_source: identified to {old} if it is your "
+            "robot's identified theta")
+    assert [text for text in err.splitlines() if line in text], err
+    assert THETA_NOT_NAMED.format(where=old) in err and NO_THETA not in err
+    # Without a file (overrides, -p) the line says to add it to the node's parameters.
+    monkeypatch.setattr("sys.argv", ["dynamic_compensator"])
+    make("dynamic_compensator", theta_hat0=theta)
+    assert THETA_NOT_NAMED.format(where="its parameters") in capfd.readouterr().err
+
+
+def test_the_file_a_parameter_comes_from_is_the_last_that_sets_it_for_the_node(tmp_path):
+    from unicycle_control.nodes.common import params_file_of
+
+    mine, wild, other = tmp_path / "mine.yaml", tmp_path / "wild.yaml", tmp_path / "other.yaml"
+    mine.write_text("dynamic_compensator:\n  ros__parameters:\n    theta_hat0: [1, 2, 3, 4, 5, 6]\n")
+    wild.write_text("/**:\n  ros__parameters:\n    theta_hat0: [1, 2, 3, 4, 5, 6]\n")
+    other.write_text("robot_sim:\n  ros__parameters:\n    theta_hat0: [1, 2, 3, 4, 5, 6]\n")
+    args = ["node", "--ros-args", "--params-file", str(mine), "--params-file", str(other)]
+    assert params_file_of(args, "dynamic_compensator", "theta_hat0") == str(mine)
+    assert params_file_of(args + ["--params-file", str(wild)], "dynamic_compensator", "theta_hat0") == str(wild)
+    assert params_file_of(args + ["-p", "theta_hat0:=[1.0]"], "dynamic_compensator", "theta_hat0") is None
+    assert params_file_of(args, "dynamic_compensator", "adapt") is None
+    assert params_file_of(["node", "--ros-args", "--params-file", str(mine)], "dynamic_compensator", "theta_hat0",
+                          "/robot1") == str(mine)
+
+
 @pytest.mark.parametrize("source", ["identified", "paper"])
 def test_an_identified_or_the_paper_s_theta_is_compensated_from_without_the_note(make, capfd, source):
     from unicycle_control.nodes.dynamic_compensator import NO_THETA

@@ -346,6 +346,30 @@ def own_parameter_names(argv: list[str], name: str, namespace: str = "/") -> set
     return names
 
 
+def params_file_of(argv: list[str], name: str, parameter: str, namespace: str = "/") -> str | None:
+    """The ``--params-file`` the value of ``parameter`` for this node comes
+    from (its section or ``/**``; the last of the ROS arguments that sets it,
+    as rcl applies them in order), for a message that names the file; None
+    when none sets it or a later ``-p`` does."""
+    full = (namespace.rstrip("/") + "/" + name).lstrip("/")
+    source = None
+    for flag, value in _ros_arguments(argv):
+        if flag != "--params-file":
+            if value.split(":=", 1)[0] == parameter:
+                source = None
+            continue
+        try:
+            st = os.stat(value)
+            data = _params_yaml(value, (st.st_size, st.st_mtime_ns))
+        except (OSError, ConfigError):
+            continue
+        for key, block in data.items():
+            values = block.get("ros__parameters") if isinstance(block, dict) else None
+            if str(key).lstrip("/") in (name, full, "**", "*") and isinstance(values, dict) and parameter in values:
+                source = value
+    return source
+
+
 def _flatten(values: dict, prefix: str = "") -> set[str]:
     out: set[str] = set()
     for key, value in values.items():

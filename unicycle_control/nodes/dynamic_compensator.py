@@ -25,7 +25,9 @@ for a base that follows its command within a control period
 (``unicycle-identify`` says which; everything below applies unchanged). So
 they do with ``theta_source: none`` (the default: no theta of the robot
 given), whatever ``compensate`` says, and the start-up log says so in one
-line and how to identify the robot (core.compensator.compensates);
+line and how to identify the robot, or, when theta_hat0 is not the paper's
+start (a theta file without theta_source), to add ``theta_source:
+identified`` to the file that sets it (core.compensator.compensates);
 ``theta_source: identified`` (what ``unicycle-identify --out`` writes) or
 ``paper`` (the paper's Case III) lets the compensation run from theta_hat0.
 
@@ -57,15 +59,17 @@ parameter error).
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..core.compensator import CompensatorGains, CompensatorOutput, DynamicCompensator, compensates, mode
+from ..core.compensator import (DEFAULT_THETA_HAT0, CompensatorGains, CompensatorOutput, DynamicCompensator,
+                                 compensates, mode)
 from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError
-from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
+from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, params_file_of, run
 from .conversions import OdomState, stamp_ns
 from .lockstep import LockstepMode
 from .output import LockstepOutput
@@ -77,6 +81,10 @@ NO_THETA = ("no identified theta (theta_source: none): passing the kinematic com
             "run, run unicycle-identify BAG --out robot_theta.yaml and pass that file (--params-file "
             "robot_theta.yaml; robot.launch.py theta_file:=robot_theta.yaml), or set theta_source: paper for the "
             "paper's Pioneer estimate")
+#: The start-up line instead, when theta_hat0 is not the paper's start (a theta file of
+#: unicycle-identify without theta_source): what to add, and where (the file that sets it).
+THETA_NOT_NAMED = ("theta_hat0 is set but theta_source is none: add theta_source: identified to {where} if it is "
+                   "your robot's identified theta (until then the kinematic command passes through)")
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs
 
 
@@ -107,14 +115,24 @@ class DynamicCompensatorNode(ParameterizedNode):
             f"({'geometry_msgs/TwistStamped' if p['enable_stamped_cmd_vel'] else 'geometry_msgs/Twist'}); "
             f"{self._mode_text()}; {self.mode.describe()}")
         if p["compensate"] and p["theta_source"] == "none":
-            self.get_logger().warning(NO_THETA)
+            self.get_logger().warning(self._no_theta_text())
+
+    def _no_theta_text(self) -> str:
+        """What to do about compensate without theta_source: with a
+        theta_hat0 of its own, name theta_source (and the file to add it
+        to); else how to identify the robot. Either way the command passes
+        through: theta_hat0 alone does not say whose theta it is."""
+        if all(math.isclose(v, d, rel_tol=1e-12, abs_tol=0.0) for v, d in zip(self.p["theta_hat0"], DEFAULT_THETA_HAT0)):
+            return NO_THETA
+        where = params_file_of(sys.argv, self.get_name(), "theta_hat0", self.get_namespace())
+        return THETA_NOT_NAMED.format(where=where or "its parameters")
 
     def _mode_text(self) -> str:
         p = self.p
         if not p["compensate"]:
             return "compensation off (compensate: false): desired velocities passed through"
         if p["theta_source"] == "none":
-            return "compensation off (theta_source: none, no theta of the robot): desired velocities passed through"
+            return "compensation off (theta_source: none): desired velocities passed through"
         delay = f"; velocities predicted over a measurement delay of {p['measurement_delay']:g} s" if p["measurement_delay"] > 0 else ""
         return (f"compensation {mode(True, p['adapt'])} from the {p['theta_source']} theta_hat0, adaptation "
                 f"{'on from t = %g s' % p['adapt_start'] if p['adapt'] else 'off'}{delay}")
