@@ -32,6 +32,35 @@ def node_command(spec: NodeSpec, params_file: Path, extra: dict[str, Any] | None
     return cmd
 
 
+class Interrupted(Exception):
+    """A stop signal arrived; ``signum`` is which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class StopSignals:
+    """SIGINT, SIGTERM and SIGHUP as a stop request. The handlers are
+    installed explicitly, so an inherited SIG_IGN (SIGINT of a background job
+    of a non-interactive shell) is replaced; they only record the signal, and
+    the waits of the run raise :class:`Interrupted` (nothing is cut in half:
+    no process is left unrecorded between fork and bookkeeping)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        if self.signum is None:
+            self.signum = signum
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+
 _PR_SET_PDEATHSIG = 1
 _prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
 

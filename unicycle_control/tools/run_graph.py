@@ -33,10 +33,10 @@ from __future__ import annotations
 
 import gc
 import os
-import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,8 +48,8 @@ from ..nodes.middleware import FOREIGN_SETTLE, foreign_possible
 from .isolation import check_domain_id, reserved_domain, ros_environment
 from .monitor import Monitor, monitor_topics
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
-from .processes import (STOP_SIGNALS, STOP_TIMEOUT, Child, die_with_parent, fork_node, load_type_supports, log_tail,
-                        node_command, stop_child)
+from .processes import (STOP_TIMEOUT, Child, Interrupted, StopSignals, die_with_parent, fork_node, load_type_supports,
+                        log_tail, node_command, stop_child)
 
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
@@ -58,36 +58,6 @@ FOREIGN_CHECK_PERIOD = 0.2  # [s] lockstep: how often the graph is searched for 
 
 class RunError(Exception):
     """The run failed (message is one line); exit status 1."""
-
-
-class Interrupted(Exception):
-    """A stop signal arrived; ``signum`` is which."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-class StopSignals:
-    """SIGINT, SIGTERM and SIGHUP as a stop request. The handlers are
-    installed explicitly, so an inherited SIG_IGN (SIGINT of a background job
-    of a non-interactive shell) is replaced; they only record the signal, and
-    the waits of the run raise :class:`Interrupted` (nothing is cut in half:
-    no process is left unrecorded between fork and bookkeeping)."""
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        for signum in STOP_SIGNALS:
-            signal.signal(signum, self._on_signal)
-
-    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
-        if self.signum is None:
-            self.signum = signum
-
-    def check(self) -> None:
-        if self.signum is not None:
-            raise Interrupted(self.signum)
-
 
 
 #: Nodes that read no clock in lockstep: unicycle-run runs them without use_sim_time (setup).
@@ -118,6 +88,9 @@ class Run:
     #: Whether a participant not of the run could be on its domain before it started
     #: (middleware.foreign_possible): then the last search waits FOREIGN_SETTLE.
     foreign_before: bool = True
+    #: The indexes, or the BagError that says why there are none, where they were computed
+    #: while the nodes stopped (:func:`stop_while_summarizing`).
+    summary: Any = None
 
     @property
     def duration(self) -> float:
@@ -357,7 +330,10 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
         print(f"\nunicycle-run: interrupted ({exc}), stopping the nodes", file=sys.stderr)
         status = 128 + exc.signum
     finally:
-        codes = stop_graph(run)
+        if status == 0 and run.bag is None and monitor is not None:
+            codes = stop_while_summarizing(run, monitor)
+        else:
+            codes = stop_graph(run)
     for child, code in zip(run.children, codes):
         if code not in (0, None) and status == 0:
             print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {log_tail(child.log)}", file=sys.stderr)
@@ -365,6 +341,25 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
     if status != 0 and monitor is not None:
         monitor.close(run_topics(run.case))
     return status, monitor
+
+
+def stop_while_summarizing(run: Run, monitor: Monitor) -> list[int | None]:
+    """:func:`stop_graph` on a thread of its own while this one computes the
+    indexes into ``run.summary`` (:func:`summarize`): in a run without a bag
+    the monitor holds all they need once the run is over, and the stop is
+    mostly waiting, so the two overlap. The exit statuses, as stop_graph's."""
+    from ..analysis.bag import BagError
+
+    codes: list[int | None] = []
+    stopper = threading.Thread(target=lambda: codes.extend(stop_graph(run)), name="stop", daemon=True)
+    stopper.start()
+    try:
+        run.summary = summarize(monitor, run)
+    except BagError as exc:
+        run.summary = exc
+    finally:
+        stopper.join()
+    return codes
 
 
 def last_foreign_check(run: Run, monitor: Monitor) -> str | None:
@@ -479,7 +474,9 @@ def run_command(argv: list[str] | None = None) -> int:
     from ..analysis.bag import BagError
 
     try:
-        summary = summarize(monitor, run)
+        summary = summarize(monitor, run) if run.summary is None else run.summary
+        if isinstance(summary, BagError):
+            raise summary
     except BagError as exc:
         last_foreign_check(run, monitor)
         fail(parser.prog, f"cannot compute the indexes: {exc}", status=1)
