@@ -9,7 +9,7 @@
    ``--repeat`` times (other processes on the machine disturb single runs);
    the figure is the highest rate with a complete bag, plus the recorder's
    own CPU time per message (from /proc), which gives what one core can take
-   when nothing else runs. Target (issue 4): at least 20,000 messages/s.
+   when nothing else runs. Target: at least 20,000 messages/s.
 2. For scale, the rosbags writer alone: pre-serialized Odometry into MCAP,
    in this process.
 3. Analysis of a 200 s Case III bag (2000 steps, written from the offline

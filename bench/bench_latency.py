@@ -31,7 +31,7 @@ On a shared machine the tail of the first round is the other processes'
 (the process is preempted during a step); the second round shows what the
 code itself costs.
 
-Targets (issue 5): p99 under 2 ms for the kinematic controller alone and
+Targets: p99 under 2 ms for the kinematic controller alone and
 under 5 ms for the chain, on this machine.
 """
 from __future__ import annotations

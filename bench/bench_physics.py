@@ -12,7 +12,7 @@
    m, W = 0.2 rad/s and the default r = 1, W = 0.25), the kinematic
    controller alone (Case II config) and with the adaptive compensator (Case
    III, theta_hat0 default = Pioneer theta / 1.5, adapt_start 0), for each
-   preset: the table of issue 8 on our own physics plant.
+   preset: the paper's Case II/III comparison on the package's own physics plant.
 """
 from __future__ import annotations
 

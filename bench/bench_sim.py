@@ -13,7 +13,7 @@ wall time punishes the long batch more than the short single run; CPU
 time does not). The batch is timed once at 10,000 runs (about ten
 seconds a timing), best of ``--repeat`` below.
 
-Targets (issue 13): one run at least 4000x real time (200 s in under
+Targets: one run at least 4000x real time (200 s in under
 0.05 s); the batch's per-run cost reported at 1,000 and 10,000 runs, at
 10,000 runs at most 1/30 of one single run's time.
 """

@@ -52,7 +52,7 @@ EVENTS = ("spawn", "imported", "node", "matched", "step0", "end")
 
 # -- one run of the launcher ---------------------------------------------------------
 def launcher_module(tree: Path) -> str:
-    """unicycle-run's module in a tree (b567675 had unicycle_control/launcher.py)."""
+    """unicycle-run's module in a tree (tools/run_graph.py, or unicycle_control/launcher.py in older trees)."""
     return "unicycle_control.tools.run_graph" if (tree / "unicycle_control/tools/run_graph.py").exists() \
         else "unicycle_control.launcher"
 

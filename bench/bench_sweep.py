@@ -13,14 +13,14 @@ The load average is printed beside the figures: the machine is shared.
 Then the gains of Case III tuned as ``unicycle-tune --case 3 --tune-gamma
 each --spread 0 --trials 1200 --seeds 0:10`` does (noise, the paper's
 robot, clipped steps <= the published gains'), compared on 20 held-out seeds
-in the paper's setup (nominal robot, noise): the issue's figure. Then, unless
+in the paper's setup (nominal robot, noise): the tuning target. Then, unless
 ``--tune-target-only``: the 8 gains alone and with one factor on gamma
 (``--tune-gamma scale``), the same search trained with theta +-30 %
 (``--spread 0.3``, robustness), and the 8 gains without the clipping
 constraint (``--clip-rule none``), to show what it costs. docs/tuning.md
 has the whole trade-off.
 
-Targets (issue 12): 100,000 runs in under 3 minutes on 2 cores; tuned IAE at
+Targets: 100,000 runs in under 3 minutes on 2 cores; tuned IAE at
 least 30 % below the published gains' with no more clipped steps.
 """
 from __future__ import annotations
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH, help=f"runs per task (default {DEFAULT_BATCH})")
     parser.add_argument("--skip-one-worker", action="store_true", help="no 1-worker run (no identity check)")
     parser.add_argument("--tune-trials", type=int, default=1200, help="trials of each Case III tuning (default 1200)")
-    parser.add_argument("--tune-target-only", action="store_true", help="only the tuning of the issue's figure")
+    parser.add_argument("--tune-target-only", action="store_true", help="only the tuning of the target's figure")
     parser.add_argument("--skip-sweep", action="store_true", help="only the tuning")
     parser.add_argument("--skip-tune", action="store_true", help="only the sweep")
     args = parser.parse_args(argv)
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_sweep:
         bench_sweep(args)
     if not args.skip_tune:
-        bench_tune(args.tune_trials, "total", "each", 0.0)  # the issue's target: no more clipped steps, each gamma_i
+        bench_tune(args.tune_trials, "total", "each", 0.0)  # the target: no more clipped steps, each gamma_i
         if not args.tune_target_only:
             bench_tune(args.tune_trials, "total", None, 0.0)  # the 8 gains alone
             bench_tune(args.tune_trials, "total", "scale", 0.0)  # one factor on gamma

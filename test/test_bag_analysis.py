@@ -157,11 +157,11 @@ def test_options_override_the_params_file_and_defaults_apply_without_one(tmp_pat
         assert bare.summary[key] == pytest.approx(result.summary()[key], rel=0.02)
 
 
-def test_a_bag_from_before_excitation_center_was_folded_into_offset_analyzes_as_it_did(tmp_path, capsys):
-    """Bags recorded until 2026-12-16 (e.g. from 2760097's configs) hold
-    reference_trajectory.excitation_center c, the excitation then centred on
-    offset + c: their params.yaml is read with that meaning (offset + c),
-    noted once on stderr, and analyzes as the same run written with offset."""
+def test_a_bag_with_the_old_excitation_center_analyzes_as_the_same_run_with_offset(tmp_path, capsys):
+    """A bag's params.yaml with the old name reference_trajectory.excitation_center
+    c (the excitation centred on offset + c) is read with that meaning
+    (offset + c), noted once on stderr, and analyzes as the same run written
+    with offset."""
     path, _ = sim_bag(tmp_path, "run", 3, 20.0, reference_trajectory__trajectory="excitation",
                       reference_trajectory__offset=[1.5, -0.5])
     written = (path / B.PARAMS_FILE).read_text()

@@ -302,8 +302,8 @@ def test_batch_input_errors():
 
 # --- finite runs, or a clear error ----------------------------------------------------------
 
-def test_gains_that_once_gave_nan_now_give_a_finite_run():
-    """kx = 100, lx = 1e-308 (both in range) made every command NaN; eq. 7 is now finite for any gain."""
+def test_gains_whose_ratio_overflows_a_float_give_a_finite_run():
+    """kx = 100, lx = 1e-308 (both in range, kx/lx beyond the float range): eq. 7 is finite for any gain."""
     result = simulate(experiment(3, kinematic=KinematicGains(kx=100.0, lx=1e-308)))
     assert all(math.isfinite(v) for v in result.indexes.values())
 

@@ -264,7 +264,7 @@ def test_a_lowered_velocity_limit_holds_from_the_next_command(tracking, base, pr
         assert all(r.successful for r in results)
 
 
-def test_gains_that_once_overflowed_eq7_give_finite_commands(tracking, base, probe):
+def test_gains_whose_ratio_overflows_a_float_give_finite_commands(tracking, base, probe):
     """kx = 100, lx = 1e-308 (each within its range; kx/lx beyond the float
     range): accepted, since the core computes eq. 7 without overflow, and
     every command is finite and within the limits."""

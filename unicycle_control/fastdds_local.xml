@@ -24,15 +24,15 @@
 
   announcements: Fast DDS announces a new participant 5 times, 0.1 s apart,
   then every 3 s. The graph's processes come up over a second or more, so a
-  participant whose first announcements went out before the others existed
-  was found only at its next periodic one. Announcing every 0.1 s for the
+  participant whose first announcements go out before the others exist is
+  found only at its next periodic one. Announcing every 0.1 s for the
   first 5 s covers the start-up.
 
   data_writer: a reliable writer sends a heartbeat every 3 s by default, and
   its readers acknowledge what they received only in answer to one; so
   Publisher.wait_for_all_acked, which every node calls before it destroys its
-  writers (a lagging recorder must not lose the last samples), waited up to
-  3 s for samples that had long arrived. A 50 ms heartbeat bounds that wait by
+  writers (a lagging recorder must not lose the last samples), would wait up
+  to 3 s for samples that have long arrived. A 50 ms heartbeat bounds that wait by
   50 ms. Nothing else of the writers' QoS is set here: the ROS QoS of each
   endpoint applies on top as usual.
 -->

@@ -383,13 +383,13 @@ def read_params_yaml(path: str | Path) -> dict:
     return data
 
 
-#: Names that files written before a change still hold and no node reads any
-#: more, per node: name -> what to write instead. :func:`load_params_file`
-#: reads each with its old meaning (and says so); a node refuses it, saying this.
+#: Old names that files may still hold and no node reads, per node: name ->
+#: what to write instead. :func:`load_params_file` reads each with its old
+#: meaning (and says so); a node refuses it, saying this.
 LEGACY: Mapping[str, Mapping[str, str]] = {
     "reference_trajectory": {
         "excitation_center": "write offset instead (the excitation's figure eight is centred on offset; "
-                             "before 2026-12-16 it was centred on offset + excitation_center)",
+                             "with excitation_center it was centred on offset + excitation_center)",
     },
 }
 _EXCITATION_CENTER = _p("excitation_center", [0.0, 0.0], "Old: centre of the excitation, now in offset.", "m", length=2)

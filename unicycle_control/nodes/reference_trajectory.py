@@ -128,9 +128,10 @@ class ReferenceTrajectory(ParameterizedNode):
         self.get_logger().info(f"{self.p['trajectory']} reference, {'lockstep on /clock' if self.p['lockstep'] else 'real time'}")
 
     def _refuse_legacy_names(self) -> None:
-        """Raise ConfigError saying what to write instead when the node was
-        given a name it no longer reads (params.LEGACY, e.g. excitation_center
-        of an older parameters file): the unknown name it was refused for."""
+        """Raise ConfigError saying what to write instead when the node is
+        given an old name it does not read (params.LEGACY, e.g.
+        excitation_center in an old parameters file), rather than only
+        calling it unknown."""
         given = own_parameter_names(sys.argv, self.get_name(), self.get_namespace())
         for name, instead in P.LEGACY[self.TABLE].items():
             if name in given:

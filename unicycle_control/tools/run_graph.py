@@ -420,8 +420,8 @@ def build_parser() -> ArgumentParser:
 def main(argv: list[str] | None = None) -> NoReturn:
     """The command: :func:`run_command`, then the process ends at once with
     its status (the output flushed): the interpreter's teardown after rclpy
-    and Fast DDS took 0.16 s idle, 0.4-0.75 s with other jobs on the cores,
-    and there is nothing left to release (the nodes are stopped, the
+    and Fast DDS costs tenths of a second (more with other jobs on the
+    cores), and there is nothing left to release (the nodes are stopped, the
     monitor's context shut down, its logging closed, the domain returned)."""
     status = run_command(argv)
     sys.stdout.flush()

@@ -24,21 +24,20 @@ sin(theta - psi), psi' = w) and is no property of the path (it depends on
 where the robot starts and on the controller), so the settled base is the
 model; the benchmark checks the exact ideal commands along the published
 reference too (:func:`.feasibility.limit_usage`). The u constraints matter:
-without them the base's u' reached 1.07-1.18x du_max at the corner spirals
-of the examples and 3-5 % of the Case I commands were limited; with them
+without them the base's u' reaches 1.07-1.18x du_max at the corner spirals
+of the examples and 3-5 % of the Case I commands are limited; with them
 0-3 % (the exact base's u' still reaches 1.00-1.12x du_max for a moment,
 while its heading turns in).
 
 Time parameterisation by toppra (TOPP-RA, reachability analysis): the path
 is handed to it as the "joints" q = (s, theta(s), b(s)), b the settled
 base's distance (b' = cos delta), so its joint velocity and acceleration
-constraints are exactly the limits above. Tried against a hand-written
-forward-backward pass over the same grid (speed caps min(m u_max, m
-w_max/|kappa|), then |v'| <= m du_max forwards and backwards;
-``bench/bench_paths.py`` prints both): the pass is 3-7 % faster but
-ignores the coupled bounds (theta'' and u' depend on v' and v^2 at once),
-and on the three example paths asked for 1.26x, 1.68x and 1.66x dw_max at
-the corner spirals. Adding those bounds by hand is what TOPP-RA already does
+constraints are exactly the limits above. A hand-written forward-backward
+pass over the same grid (speed caps min(m u_max, m w_max/|kappa|), then
+|v'| <= m du_max forwards and backwards; ``bench/bench_paths.py`` prints
+both) is 3-7 % faster but ignores the coupled bounds (theta'' and u' depend
+on v' and v^2 at once), and on the three example paths asks for 1.26x,
+1.68x and 1.66x dw_max at the corner spirals. Adding those bounds by hand is what TOPP-RA already does
 (its per-gridpoint LPs take any constraint linear in v' and v^2), so
 toppra it is.
 toppra's solution is piecewise constant in s'' between gridpoints; the
