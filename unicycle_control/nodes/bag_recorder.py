@@ -30,9 +30,10 @@ run in C++ whatever this process's Python thread is doing, store every sample
 that arrives until the recorder takes it; none is ever overwritten by a newer
 one. The store is bounded by Fast DDS's default resource limits (5,000
 samples per subscription); a reliable sample that arrives at a full store is
-not acknowledged, and its writer sends it again. A keep-last queue would
-drop its oldest samples whenever the process is starved of CPU for longer
-than the queue covers, the tail before a stop included.
+not acknowledged, so a writer that still holds it sends it again. A keep-last
+queue would drop its oldest samples whenever the process is starved of CPU
+for longer than the queue covers, the tail before a stop included (the drain
+then meets a message sent after the stop and ends, with no gap in the bag).
 
 Losses the recorder cannot prevent are counted, per topic, and said at the
 end (a warning line, and ``unicycle_control.lost`` in the bag's
