@@ -288,3 +288,71 @@ def test_a_measurement_delay_is_estimated_and_taken_out():
     assert I.identify([late]).theta[0] > got.theta[0] + 0.02
     on_time = I.estimate_delay([late_measurement(rec, 0.0)])
     assert on_time.delay < 3.0 * on_time.std, on_time
+
+
+# -- refusals name the cause the data show ---------------------------------------
+NO_ACCEL = Limits(du_max=1e9, dw_max=1e9)
+
+
+def lag_record(tau: float, *, delay: float = 0.0, period: float = 0.1, duration: float = 120.0, noise: float = 0.005,
+               gain: float = 1.0, seed: int = 0) -> I.Record:
+    """A base of two first-order lags (time constant ``tau``, unit gain times ``gain``) driven by held
+    multisine commands, its velocities measured ``delay`` late with white noise (20 substeps a period)."""
+    rng = np.random.default_rng(seed)
+    n, sub = int(round(duration / period)), 20
+    t = np.arange(n) * period
+    u_cmd = 0.35 + 0.2 * np.sin(0.3 * t) + 0.08 * np.sin(1.3 * t + 1.0) + 0.05 * np.sin(2.9 * t)
+    w_cmd = 0.6 * np.sin(0.17 * t) + 0.2 * np.sin(0.9 * t) + 0.1 * np.sin(2.3 * t + 2.0)
+    h = period / sub
+    a = math.exp(-h / tau)
+    u, w = gain * u_cmd[0], gain * w_cmd[0]
+    out = np.empty((n, 2))
+    for k in range(n):
+        out[k] = u, w
+        for j in range(sub):
+            i = max(int(math.floor((k * period + j * h - delay) / period + 1e-9)), 0)  # the command held delay ago
+            u = a * u + (1.0 - a) * gain * u_cmd[i]
+            w = a * w + (1.0 - a) * gain * w_cmd[i]
+    out += noise * rng.standard_normal(out.shape)
+    return I.Record(period, out[:, 0], out[:, 1], u_cmd, w_cmd)
+
+
+def test_a_delay_taken_out_that_leaves_no_resolvable_lag_is_an_unresolved_lag():
+    """A fast servo measured 50 ms late at 50 Hz: with the delay taken out the 15 ms left is
+    below what the data resolve; that is noted as an unresolved lag, not refused as no excitation."""
+    rec = lag_record(0.015, delay=0.05, period=0.02, duration=60.0, noise=0.04)
+    got = I.identify([rec], limits=NO_ACCEL, delay=0.05)
+    assert math.isnan(got.theta_std[0]) and math.isnan(got.theta_std[1])
+    assert got.theta[0] == pytest.approx(got.theta[3] * 0.02 / I.UNRESOLVED_LAG)
+    assert any("with the 50 ms delay taken out, what is left of the base's lag" in n for n in got.notes), got.notes
+    assert got.theta[3] == pytest.approx(1.0, rel=0.02) and got.theta[5] == pytest.approx(1.0, rel=0.02)
+    # the same data without the delay taken out resolve the lag the delay makes
+    plain = I.identify([rec], limits=NO_ACCEL)
+    assert plain.theta[0] / plain.theta[3] > 0.04
+
+
+def test_too_little_data_for_a_lag_is_too_short_with_how_long_to_record():
+    rec = lag_record(0.3, duration=30.0, noise=0.05)
+    with pytest.raises(I.IdentificationError, match=r"^too short: these data do not determine theta\d .*record about \d+ s"):
+        I.identify([rec], limits=NO_ACCEL)
+    # twice as long determines it
+    got = I.identify([lag_record(0.3, duration=60.0, noise=0.05)], limits=NO_ACCEL)
+    assert got.theta[0] == pytest.approx(0.3, rel=0.2)
+
+
+def test_far_too_little_variation_against_the_noise_is_no_excitation():
+    rec = lag_record(0.5, duration=25.0, noise=0.2)
+    with pytest.raises(I.IdentificationError, match=r"^no excitation: these data do not determine theta\d .*hardly varies"):
+        I.identify([rec], limits=NO_ACCEL)
+
+
+def test_a_run_mostly_on_a_limit_is_refused_as_on_a_limit():
+    rec = lag_record(0.3, duration=120.0)
+    with pytest.raises(I.IdentificationError, match=r"^on a limit: .*slow the excitation down"):
+        I.identify([rec], limits=Limits(u_max=0.3, w_max=0.4, du_max=1e9, dw_max=1e9))
+
+
+def test_a_base_that_moves_against_its_command_does_not_fit_the_model():
+    rec = lag_record(0.3, gain=-1.0)
+    with pytest.raises(I.IdentificationError, match=r"^the model does not fit: .*check that the commands and the odometry"):
+        I.identify([rec], limits=NO_ACCEL)

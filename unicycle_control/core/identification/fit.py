@@ -63,6 +63,54 @@ class Identification:
         }
 
 
+#: Share of the periods on a limit from which a theta the data do not determine is put down to the limits.
+LIMIT_SHARE = 0.5
+#: A theta the data do not determine is put down to the record's length when this many times the data
+#: would bring its standard error within REL_STD_MAX (the error falls as 1 / sqrt(duration)).
+LONGER_MAX = 4.0
+#: What an axis's terms need to vary, for the refusal's advice.
+_VARIES = {0: "the speed's rate of change u'", 1: "the turn rate's rate of change w'", 3: "the speed u",
+           5: "the turn rate w"}
+
+
+def _unresolved_note(name: str, why: str, value: float, period: float, delay: float) -> str:
+    """The note of an unresolved lag (:func:`~.regression._lag`'s ``why``)."""
+    tail = (f"{name} set to {value:.3g} (a lag of T/{UNRESOLVED_LAG:g}, no different from none at this period; its "
+            "standard error is unknown)")
+    if why == "within":
+        return (f"{name}: the base's velocity follows its command within one period (T = {period:g} s), faster than "
+                f"this period resolves; {tail}. Record at a shorter period to resolve it")
+    left = f"with the {1000 * delay:.0f} ms delay taken out, what is left of " if delay > 0.0 else ""
+    return (f"{name}: {left}the base's lag may be shorter than one period (T = {period:g} s) and is below what "
+            f"these data resolve; {tail}. Record at a shorter period, or longer, to resolve it")
+
+
+def _undetermined(i: int, theta, std, used: int, total: int, duration: float, delay: float) -> str:
+    """The one-line refusal of a theta_i the data do not determine, with the cause the data show.
+
+    * on a limit: more than LIMIT_SHARE of the periods were left out on a
+      limit, so what is left is too little: slow the excitation down.
+    * too short: more data would bring the error within REL_STD_MAX (it falls
+      as 1 / sqrt(duration)) with at most LONGER_MAX times as much: record longer,
+      by the amount that takes.
+    * unexcited: anything more: the run does not vary what the term multiplies.
+    """
+    name, rel = THETA_NAMES[i], std[i] / abs(theta[i])
+    what = (f"these data do not determine {name} (standard error {100 * rel:.0f} % of its value, more than "
+            f"{100 * REL_STD_MAX:.0f} %")
+    what += f", with the {1000 * delay:.0f} ms delay taken out)" if delay > 0.0 else ")"
+    share = (total - used) / total if total else 0.0
+    if share > LIMIT_SHARE:
+        return (f"on a limit: {what}: {100 * share:.0f} % of the periods were on a limit and left out; slow the "
+                "excitation down (excitation_speed) or give the base's limits")
+    need = duration * (rel / REL_STD_MAX) ** 2
+    if need <= LONGER_MAX * duration:
+        return (f"too short: {what}: {duration:.0f} s of data; record about {math.ceil(need / 10.0) * 10:.0f} s "
+                "(duration), or fit several bags of the run together")
+    return (f"no excitation: {what}, and {LONGER_MAX:g} times the data would not: the run hardly varies "
+            f"{_VARIES[i]} against the odometry's noise; drive an excitation run (trajectory: excitation) over a wider excitation_speed")
+
+
 def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: float = 3.0,
              holdout: float = 0.25, delay: float | str = 0.0, max_delay: float = 0.0) -> Identification:
     """theta by least squares from ``records`` (the model: :mod:`~unicycle_control.core.identification`;
@@ -124,27 +172,20 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         fits = [f for f, _ in splits if len(f.u) > steps]
     whole = [r for r in records if len(r.u) > steps]
     try:
-        theta, std, (used, total), cond, fast, _ = two_pass(whole, limits, steps)
+        theta, std, (used, total), cond, fast, _, why = two_pass(whole, limits, steps, delay > 0.0)
     except IdentificationError as exc:
         if delay > 0.0:
-            raise IdentificationError(f"with the {1000 * delay:.0f} ms delay taken out (perhaps no lag this period "
-                                      f"resolves is left: try a shorter delay, or none): {exc}") from None
+            raise IdentificationError(f"with the {1000 * delay:.0f} ms delay taken out: {exc}") from None
         raise
-    notes += [
-        f"{name}: the base's velocity follows its command within one period (T = {period:g} s), faster than this "
-        f"period resolves; {name} set to {theta[THETA_NAMES.index(name)]:.3g} (a lag of T/{UNRESOLVED_LAG:g}, no "
-        "different from none at this period; its standard error is unknown). Record at a shorter period to resolve it"
-        for name in fast]
+    notes += [_unresolved_note(name, why[name], theta[THETA_NAMES.index(name)], period, delay) for name in fast]
     for i in (0, 1, 3, 5):
         if std[i] > REL_STD_MAX * abs(theta[i]):
-            raise IdentificationError(
-                f"no excitation: these data do not determine {THETA_NAMES[i]} (standard error {100 * std[i] / abs(theta[i]):.0f} % "
-                f"of its value, more than {100 * REL_STD_MAX:.0f} %); drive an excitation run (trajectory: excitation)")
+            raise IdentificationError(_undetermined(i, theta, std, used, total, duration, delay))
     tests = [h for _, h in splits if h is not None and len(h.u) > 2]
     scores = {"u": math.nan, "w": math.nan}
     if tests:
         try:
-            held = two_pass(fits, limits, steps)[0]
+            held = two_pass(fits, limits, steps, delay > 0.0)[0]
         except IdentificationError as exc:
             notes.append(f"no VAF: the fit without the held-out part failed ({exc})")
         else:

@@ -39,9 +39,11 @@ the measured (smoothed) velocities and accelerations, then by the
 accelerations the first fit predicts from the commands.
 
 Fast bases. A base whose velocity follows its command within one period
-(a sampled pole at or below zero) has a lag this period cannot resolve:
-theta1 (theta2) is then set to a time constant of T/10 with a note, and the
-rest of the fit stands (:func:`_lag`).
+(a sampled pole at or below zero) has a lag this period cannot resolve, and
+so has one whose time constant is under a period but which the data do not
+determine while they determine the axis's gain (what is left of a lag after
+a measurement delay is taken out): theta1 (theta2) is then set to a time
+constant of T/10 with a note, and the rest of the fit stands (:func:`_lag`).
 
 Uncertainty. The filtered residuals are correlated over about one window, so
 the standard errors come from a Newey-West (Bartlett) covariance with that
@@ -219,13 +221,14 @@ def filtered_rows(parts: Sequence[Record], limits: Limits, window: int, fit, ext
         used += int(keep.sum())
     if used < MIN_PERIODS:
         raise IdentificationError(
-            f"the plant is on a limit most of the time: {used} of {total} periods off the limits (with the filter's "
+            f"on a limit: the plant is on a limit most of the time: {used} of {total} periods off the limits (with the filter's "
             f"reach), need at least {MIN_PERIODS}; slow the excitation down (excitation_speed) or give the base's limits")
     return np.concatenate(rows_u), np.concatenate(rows_w), used, total
 
 
-def one_pass(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple:
-    """One least-squares pass over the fit parts; returns (theta, std, counts, conditions, unresolved, (lsu, lsw))."""
+def one_pass(parts: Sequence[Record], limits: Limits, window: int, fit, delayed: bool = False) -> tuple:
+    """One least-squares pass over the fit parts; returns (theta, std, counts, conditions, unresolved, (lsu, lsw),
+    why), ``why`` mapping each unresolved lag's name to :func:`_lag`'s reason ("within" or "undetermined")."""
     au, aw, used, total = filtered_rows(parts, limits, window, fit)
     lsu = least_squares(au[:, :3], au[:, 3], lags=window)
     lsw = least_squares(aw[:, :3], aw[:, 3], lags=window)
@@ -235,47 +238,64 @@ def one_pass(parts: Sequence[Record], limits: Limits, window: int, fit) -> tuple
                 f"no excitation on the {axis} axis: the regressors are nearly dependent (condition {ls.condition:.3g} > "
                 f"{COND_MAX:g}); drive an excitation run whose speed and turn rate vary (trajectory: excitation)")
     period = parts[0].period
-    t1, s1, fast1 = _lag(lsu, period, "theta1")
-    t2, s2, fast2 = _lag(lsw, period, "theta2")
+    t1, s1, why1 = _lag(lsu, period, "theta1", delayed)
+    t2, s2, why2 = _lag(lsw, period, "theta2", delayed)
     theta = (t1, t2, lsu.coef[1], lsu.coef[2], lsw.coef[1], lsw.coef[2])
     std = (s1, s2, *(math.sqrt(max(v, 0.0)) for v in (lsu.cov[1, 1], lsu.cov[2, 2], lsw.cov[1, 1], lsw.cov[2, 2])))
-    fast = tuple(name for name, f in (("theta1", fast1), ("theta2", fast2)) if f)
-    return theta, std, (used, total), (lsu.condition, lsw.condition), fast, (lsu, lsw)
+    why = {name: w for name, w in (("theta1", why1), ("theta2", why2)) if w}
+    return theta, std, (used, total), (lsu.condition, lsw.condition), tuple(why), (lsu, lsw), why
 
 
-def _lag(ls: LeastSquares, period: float, name: str) -> tuple[float, float, bool]:
-    """(theta1 or theta2, its standard error, unresolved) from one axis's fit (c, theta3|5, theta4|6).
+def _lag(ls: LeastSquares, period: float, name: str, delayed: bool = False) -> tuple[float, float, str]:
+    """(theta1 or theta2, its standard error, why unresolved: "" if resolved) from one axis's fit (c, theta3|5, theta4|6).
 
     A fitted Tustin coefficient c at or below k T / 2 (a sampled pole <= 0) is
     what a base gives whose velocity follows its command within a period: if
     c is at or below k T / 2 (no first-order lag has that response), or
     well determined (standard error below REL_STD_MAX of k T / 2) and not
     above k T / 2 by more than two standard errors, the lag is taken as
-    unresolved, theta = k T / :data:`UNRESOLVED_LAG` (a time
+    unresolved ("within"), theta = k T / :data:`UNRESOLVED_LAG` (a time
     constant of T/10, no different from none at this period) and its standard
-    error NaN; otherwise the data do not determine it (IdentificationError).
+    error NaN.
+
+    A lag the data do not determine (relative standard error over
+    REL_STD_MAX) while they do determine the axis's gain k (so the axis is
+    excited), and whose time constant theta / k is under the period, is
+    unresolved too ("undetermined"): the base reaches more than 63 % of any
+    command within a period and the data cannot tell its lag from none.
+    With a measurement delay taken out (``delayed``) it is enough that the
+    time constant may be under the period (theta - 2 std below k T): the
+    delay and the lag trade, and what is left of the lag is what the delay
+    did not take. Any other lag stays resolved, and
+    :func:`~.fit.identify` refuses it with its cause.
     """
     c, _, k = ls.coef
     std_c = math.sqrt(max(ls.cov[0, 0], 0.0))
+    std_k = math.sqrt(max(ls.cov[2, 2], 0.0))
     bound = 0.5 * k * period
     if k > 0.0 and (c <= bound or (std_c < REL_STD_MAX * bound and c - 2.0 * std_c <= bound)):
-        return k * period / UNRESOLVED_LAG, math.nan, True
+        return k * period / UNRESOLVED_LAG, math.nan, "within"
     try:
         theta, (jc, jk) = from_tustin(c, k, period)
     except IdentificationError as exc:
-        raise IdentificationError(f"no excitation, or not this model: {exc}; drive an excitation run "
-                                  "(trajectory: excitation)") from None
+        raise IdentificationError(f"the model does not fit: {exc}, so the base does not move with its command as a "
+                                  "first-order lag; check that the commands and the odometry are the same base's "
+                                  "(topics, remaps, signs)") from None
     var = jc**2 * ls.cov[0, 0] + 2.0 * jc * jk * ls.cov[0, 2] + jk**2 * ls.cov[2, 2]
-    return theta, math.sqrt(max(var, 0.0)), False
+    std = math.sqrt(max(var, 0.0))
+    reach = theta - 2.0 * std if delayed else theta
+    if std > REL_STD_MAX * theta and reach / k < period and std_k <= REL_STD_MAX * k:
+        return k * period / UNRESOLVED_LAG, math.nan, "undetermined"
+    return theta, std, ""
 
 
-def two_pass(records: Sequence[Record], limits: Limits, window: int) -> tuple:
+def two_pass(records: Sequence[Record], limits: Limits, window: int, delayed: bool = False) -> tuple:
     """:func:`one_pass` twice: the second pass also leaves out the periods where the
     first fit predicts an acceleration beyond the limits (on the axes whose lag
     it resolved)."""
-    first = one_pass(records, limits, window, None)
+    first = one_pass(records, limits, window, None, delayed)
     _check_physical(first[0])
-    out = one_pass(records, limits, window, (first[0], first[4]))
+    out = one_pass(records, limits, window, (first[0], first[4]), delayed)
     _check_physical(out[0])
     return out
 
