@@ -44,6 +44,19 @@ kinematic_controller:
     ky: 0.1
     lx: 0.1
     ly: 0.1
+    law: point_h
+    kanayama_kx: 1.0
+    kanayama_ky: 4.0
+    kanayama_ktheta: 4.0
+    pp_lookahead_time: 1.5
+    pp_min_lookahead: 0.3
+    pp_max_lookahead: 0.9
+    pp_min_radius: 0.9
+    pp_min_speed: 0.25
+    pp_approach_distance: 0.6
+    pp_min_approach_speed: 0.05
+    pp_goal_tolerance: 0.25
+    pp_search_distance: 1.0
     enable_stamped_cmd_vel: true
     base_frame_id: ''
     trigger: odom

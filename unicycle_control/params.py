@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .core.compensator import DEFAULT_GAMMA, DEFAULT_GAMMA_SIGMA, DEFAULT_THETA_HAT0, ESTIMATE_ENVELOPE, THETA_SOURCES
+from .core.laws import LAWS
 from .core.model import PIONEER_3DX_THETA
 from .core.noise import DEFAULT_STD_UW, DEFAULT_STD_XY
 from .core.physics import PRESETS as _PHYSICS_PRESETS
@@ -203,6 +204,19 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("ky", 0.1, "Gain k_y of eq. 7.", "1/s", min=0.0, min_exclusive=True, max=100.0),
         _p("lx", 0.1, "Saturation level l_x of eq. 7 (largest correction on x).", "m/s", min=0.0, min_exclusive=True, max=100.0),
         _p("ly", 0.1, "Saturation level l_y of eq. 7.", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("law", "point_h", "Tracking law: 'point_h' (the paper's eq. 7 on point h, default), 'kanayama' (Kanayama et al. 1990 on the base, toward the reference unicycle whose h follows the reference) or 'pure_pursuit' (Nav2's Regulated Pure Pursuit on the base along reference_path, at the reference's speed); see core/laws.py.", choices=LAWS),
+        _p("kanayama_kx", 1.0, "Kanayama: gain K_x on the along-track error e_x.", "1/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("kanayama_ky", 4.0, "Kanayama: gain K_y on the cross-track error e_y (critically damped with K_y = K_theta^2 / 4).", "1/m^2", min=0.0, min_exclusive=True, max=1e4),
+        _p("kanayama_ktheta", 4.0, "Kanayama: gain K_theta on the heading error sin(e_theta).", "1/m", min=0.0, min_exclusive=True, max=1e3),
+        _p("pp_lookahead_time", 1.5, "Pure pursuit: lookahead distance = |measured u| x this (Nav2 lookahead_time).", "s", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_min_lookahead", 0.3, "Pure pursuit: shortest lookahead distance (Nav2 min_lookahead_dist).", "m", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_max_lookahead", 0.9, "Pure pursuit: longest lookahead distance (Nav2 max_lookahead_dist; not below pp_min_lookahead).", "m", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_min_radius", 0.9, "Pure pursuit: curves of smaller radius slow the robot by radius / this (Nav2 regulated_linear_scaling_min_radius).", "m", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_min_speed", 0.25, "Pure pursuit: the curvature regulation slows to no less than this (Nav2 regulated_linear_scaling_min_speed; never above the reference's speed).", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_approach_distance", 0.6, "Pure pursuit: within this distance of the path's end, slow by distance / this (Nav2 approach_velocity_scaling_dist).", "m", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_min_approach_speed", 0.05, "Pure pursuit: the approach slows to no less than this (Nav2 min_approach_linear_velocity).", "m/s", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_goal_tolerance", 0.25, "Pure pursuit: within this distance of the path's end the robot stops (Nav2 xy_goal_tolerance).", "m", min=0.0, min_exclusive=True, max=100.0),
+        _p("pp_search_distance", 1.0, "Pure pursuit: the closest path point is searched this far along the path ahead of the last one (Nav2 max_robot_pose_search_dist; keeps a crossing path from jumping).", "m", min=0.0, min_exclusive=True, max=1e4),
         _STAMPED,
         _BASE_FRAME,
         _p("trigger", "odom", "Real time: 'odom' steps when odometry arrives (at most once per period; lowest latency) or 'timer' steps on a wall-clock timer at period with the latest odometry.", choices=("odom", "timer")),

@@ -6,7 +6,7 @@ Per control step k (t_k = k T, T = ``period``)::
     measure    h~, psi~, v~  = the plant's sensors (the true state; the
                              physics plant's wheel odometry) + noise, through
                              the same pose conversions the ROS graph applies (odom of B)
-    kinematic  vd = eq. 7 (h~, psi~)
+    kinematic  vd = eq. 7 (h~, psi~), or the ``law`` chosen instead (core.laws)
     dynamic    Case III: v_ref = compensator(vd, v~) (eq. 10/11, adapts by
                eq. 13 from adapt_start); Cases I, II: v_ref = vd
     plant      state_{k+1} = plant(state_k, v_ref) over T
@@ -26,6 +26,8 @@ import numpy as np
 from .compensator import CompensatorGains, DynamicCompensator, compensates
 from .geometry import base_from_h, ns_to_seconds, quaternion_to_yaw, step_time_ns, yaw_to_quaternion
 from .kinematic import KinematicGains, kinematic_control_from_base
+from .laws import (LAWS, REFERENCE_PATH_POINTS, KanayamaGains, KanayamaTracker, PurePursuitGains, PurePursuitTracker,
+                   reference_path_points, reference_path_window)
 from .limits import LIMIT_NAMES, Limits
 from .metrics import INDEX_KEYS, performance_indexes
 from .model import PlantState, RobotParams, make_plant
@@ -47,6 +49,10 @@ class Experiment:
     duration: float = 200.0  # [s]
     trajectory: Trajectory = field(default_factory=Trajectory)
     kinematic: KinematicGains = field(default_factory=KinematicGains)
+    #: The tracking law (core.laws.LAWS): "point_h" is eq. 7 with ``kinematic``.
+    law: str = "point_h"
+    kanayama: KanayamaGains = field(default_factory=KanayamaGains)
+    pure_pursuit: PurePursuitGains = field(default_factory=PurePursuitGains)
     compensator: CompensatorGains = field(default_factory=CompensatorGains)
     theta_hat0: tuple[float, ...] = tuple(v / 1.5 for v in RobotParams().theta)
     adapt: bool = True
@@ -66,6 +72,8 @@ class Experiment:
     physics: Any = None
 
     def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise ValueError(f"unknown law {self.law!r}: expected one of {', '.join(LAWS)}")
         if self.case not in CASES:
             raise ValueError(f"unknown case {self.case!r}: expected 1, 2 or 3")
         if not (self.period > 0.0 and math.isfinite(self.period)):
@@ -93,6 +101,9 @@ class Experiment:
             trajectory=Trajectory.from_params(
                 ref, path=path_from_params(ref) if ref["trajectory"] in ("waypoints", "path") else None),
             kinematic=KinematicGains.from_params(kin),
+            law=kin.get("law", "point_h"),
+            kanayama=KanayamaGains.from_params(kin) if "kanayama_kx" in kin else KanayamaGains(a=kin["a"]),
+            pure_pursuit=PurePursuitGains.from_params(kin) if "pp_lookahead_time" in kin else PurePursuitGains(),
             compensator=CompensatorGains.from_params(comp),
             theta_hat0=tuple(comp["theta_hat0"]),
             adapt=comp["adapt"],
@@ -187,6 +198,22 @@ def _check_finite(series: Mapping[str, np.ndarray], what: str) -> None:
                                  "no index of it is valid")
 
 
+def make_tracker(exp: Experiment):
+    """The tracker of ``exp.law`` other than point_h (None for point_h, which
+    :func:`closed_loop` calls directly): Kanayama's with its state, or pure
+    pursuit on the reference's path as reference_trajectory publishes it on
+    ``reference_path`` (core.laws.reference_path_points)."""
+    if exp.law == "kanayama":
+        return KanayamaTracker(exp.kanayama)
+    if exp.law == "pure_pursuit":
+        traj = exp.trajectory
+        start, span = reference_path_window(traj.kind, traj.start_time, exp.duration, traj.omega,
+                                            traj.path.duration if traj.kind == "waypoints" else None)
+        return PurePursuitTracker(exp.pure_pursuit,
+                                  reference_path_points(traj.sample, start, span, exp.period, REFERENCE_PATH_POINTS))
+    return None
+
+
 def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompensator | None, noise, record) -> tuple:
     """The loop of the module docstring over ``exp.steps`` steps, for one run
     (floats) or for N at once (the plant's state, gains, theta and noise
@@ -210,13 +237,17 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
     on_u = on_w = on_du = on_dw = 0
     limits_active = getattr(plant, "limits_active", None)
     state = plant.state
+    tracker = make_tracker(exp)
     for k in range(exp.steps):
         t = ns_to_seconds(step_time_ns(k, period))
         try:
             xd, yd, vxd, vyd, _, _ = sample(t)
             seen = plant.measured
             xb, yb, psi, um, wm, cs = measure(seen, draw(), a_plant)
-            ud, wd = kinematic_control_from_base(kin, xd, yd, vxd, vyd, xb, yb, psi, cs)
+            if tracker is None:
+                ud, wd = kinematic_control_from_base(kin, xd, yd, vxd, vyd, xb, yb, psi, cs)
+            else:
+                ud, wd = tracker.command(t, xd, yd, vxd, vyd, xb, yb, psi, um, cs)
             if comp is not None:
                 u_ref, w_ref, th = comp.step(t, ud, wd, um, wm)
             else:
@@ -324,6 +355,8 @@ def simulate_batch(exp: Experiment, seeds=None, overrides: Mapping[str, Any] | N
     """
     if exp.case == 1 or exp.physics is not None:
         raise ValueError("simulate_batch runs Cases II and III on the model (the kinematic-only and physics plants are not batched)")
+    if exp.law == "pure_pursuit":
+        raise ValueError("simulate_batch does not run pure_pursuit (its path search is per run): use simulate")
     overrides = dict(overrides or {})
     unknown = set(overrides) - set(BATCH_SIX) - {n for names in BATCH_GAINS.values() for n in names}
     if unknown:

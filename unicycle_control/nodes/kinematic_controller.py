@@ -1,4 +1,11 @@
-"""``kinematic_controller``: the trajectory tracker of eq. 7.
+"""``kinematic_controller``: the trajectory tracker of eq. 7, or another law.
+
+``law`` picks the tracking law (core/laws.py): ``point_h``, the paper's eq.
+7 (default); ``kanayama`` (Kanayama et al. 1990, toward the reference
+unicycle whose point h follows the reference); or ``pure_pursuit`` (Nav2's
+Regulated Pure Pursuit along the path the reference traces, which it takes
+from ``reference_path``, nav_msgs/Path, latched, as reference_trajectory
+publishes it). Everything below applies to every law alike.
 
 Subscribes ``reference`` (trajectory_msgs/MultiDOFJointTrajectory) and
 ``odom`` (nav_msgs/Odometry: pose of the base frame in ``header.frame_id``,
@@ -36,13 +43,15 @@ from __future__ import annotations
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Path
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core.geometry import period_ns
+from ..core.geometry import ns_to_seconds, period_ns
 from ..core.kinematic import KinematicGains, kinematic_control_from_base
+from ..core.laws import KanayamaGains, KanayamaTracker, PurePursuitGains, PurePursuitTracker
 from ..core.timing import RateGate
-from .common import RELIABLE_DEEP, ParameterizedNode, run
+from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, OdomState, reference_from_msg
 from .lockstep import LockstepMode
 from .output import LockstepOutput
@@ -50,9 +59,22 @@ from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
-def law(gains: KinematicGains, odom: OdomState, ref) -> tuple[float, float]:
-    """(ud, wd) of eq. 7 for the odometry (base pose) and the reference sample."""
-    return kinematic_control_from_base(gains, ref.xd, ref.yd, ref.vxd, ref.vyd, odom.xb, odom.yb, odom.psi)
+
+def make_tracker(p):
+    """The tracker of ``p["law"]`` (core/laws.py); None for point_h (stateless, eq. 7)."""
+    if p["law"] == "kanayama":
+        return KanayamaTracker(KanayamaGains.from_params(p))
+    if p["law"] == "pure_pursuit":
+        return PurePursuitTracker(PurePursuitGains.from_params(p))
+    return None
+
+
+def law(gains: KinematicGains, odom: OdomState, ref, tracker=None, stamp: int = 0) -> tuple[float, float]:
+    """(ud, wd) of the law for the odometry (base pose) and the reference
+    sample of time ``stamp`` [ns]: eq. 7 without a tracker, else the tracker's."""
+    if tracker is None:
+        return kinematic_control_from_base(gains, ref.xd, ref.yd, ref.vxd, ref.vyd, odom.xb, odom.yb, odom.psi)
+    return tracker.command(ns_to_seconds(stamp), ref.xd, ref.yd, ref.vxd, ref.vyd, odom.xb, odom.yb, odom.psi, odom.u)
 
 
 def inputs_text(odom: OdomState, ref) -> str:
@@ -62,26 +84,44 @@ def inputs_text(odom: OdomState, ref) -> str:
 
 class KinematicController(ParameterizedNode):
     TABLE = "kinematic_controller"
-    READ_ONLY = frozenset({"lockstep", "period", "enable_stamped_cmd_vel", "trigger", "odom_qos_reliability",
+    READ_ONLY = frozenset({"lockstep", "period", "law", "enable_stamped_cmd_vel", "trigger", "odom_qos_reliability",
                            "odom_qos_depth", "cmd_vel_qos_reliability", "cmd_vel_qos_depth", "report_period", "thread_priority"})
 
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
         super().__init__(**kwargs)
         self.gains = KinematicGains.from_params(self.p)
+        self.tracker = make_tracker(self.p)
+        if self.p["law"] == "pure_pursuit":
+            self.create_subscription(Path, "reference_path", self._take_path, LATCHED)
         self.mode = LockstepTracking(self) if self.p["lockstep"] else RealtimeTracking(self)
         stamped = self.p["enable_stamped_cmd_vel"]
+        law_text = f"saturation {self.p['saturation']}" if self.tracker is None else f"law {self.p['law']}"
         self.get_logger().info(
             f"publishing {'geometry_msgs/TwistStamped' if stamped else 'geometry_msgs/Twist'} on "
-            f"{self.mode.topic_name}; saturation {self.p['saturation']}, {self.mode.describe()}")
+            f"{self.mode.topic_name}; {law_text}, {self.mode.describe()}")
 
     def check_parameters(self, values) -> None:
         KinematicGains.from_params(values)  # eq. 7 is finite for every gain the core accepts (core/kinematic.py)
+        KanayamaGains.from_params(values)
+        PurePursuitGains.from_params(values)  # also min_lookahead <= max_lookahead
         limits_from(values)
 
     def on_parameters(self, changed) -> None:
         self.gains = KinematicGains.from_params(self.p)
+        if self.p["law"] == "kanayama":
+            self.tracker.gains = KanayamaGains.from_params(self.p)
+        elif self.p["law"] == "pure_pursuit":
+            self.tracker.gains = PurePursuitGains.from_params(self.p)
         self.mode.apply(self.p, changed)
+
+    def _take_path(self, msg: Path) -> None:
+        """A new reference_path: pure pursuit follows it from its start."""
+        if not msg.poses:
+            self.get_logger().warning("reference_path is empty: pure pursuit holds the robot")
+            self.tracker.set_path(None)
+            return
+        self.tracker.set_path([(pose.pose.position.x, pose.pose.position.y) for pose in msg.poses])
 
     def on_shutdown(self) -> None:
         self.mode.shutdown()
@@ -108,7 +148,10 @@ class LockstepTracking(LockstepMode):
         self.join.offer(1, stamp, ref)
 
     def _step(self, stamp: int, odom: OdomState, ref) -> None:
-        ud, wd = law(self._node.gains, odom, ref)
+        node = self._node
+        if node.p["law"] == "pure_pursuit" and node.tracker.path is None:
+            node.get_logger().warning("pure pursuit: no reference_path yet, commanding zero", throttle_duration_sec=1.0)
+        ud, wd = law(node.gains, odom, ref, node.tracker, stamp)
         self.output.answer(stamp, self._node.p["base_frame_id"] or self.odom.child_frame, ud, wd,
                            inputs=lambda: inputs_text(odom, ref))
 
@@ -123,10 +166,11 @@ class RealtimeTracking:
         self._node = node
         self._p = p
         self.gate = RateGate(period_ns(p["period"]))
-        self.loop = RealtimeLoop(node, running="tracking", on_odom=self._on_odom, on_stop=self.gate.reset)
+        self.loop = RealtimeLoop(node, running="tracking", on_odom=self._on_odom, on_stop=self._on_stop)
         self.enabled = p["autostart"]
         self.ref = None  # the latest valid reference sample
         self.ref_arrival = 0  # [ns, monotonic]
+        self.ref_stamp = 0  # [ns] header stamp of the latest reference (the sample's time)
         self.ref_frame = ""
         self._frames_warned = False
         node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference,
@@ -154,13 +198,20 @@ class RealtimeTracking:
 
     def _take_reference(self, msg: MultiDOFJointTrajectory) -> None:
         try:
-            _, ref = reference_from_msg(msg)
+            stamp, ref = reference_from_msg(msg)
         except InvalidMessage as exc:
             self.ref = None
             self._node.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
             self.loop.stop(f"invalid reference: {exc}", fault=True)
             return
         self.ref, self.ref_arrival, self.ref_frame = ref, monotonic_ns(), msg.header.frame_id
+        self.ref_stamp = stamp
+
+    def _on_stop(self) -> None:
+        """A stop: the gate restarts; Kanayama's reference heading starts afresh on resuming."""
+        self.gate.reset()
+        if isinstance(self._node.tracker, KanayamaTracker):
+            self._node.tracker.reset()
 
     def _on_timer(self) -> None:
         now = monotonic_ns()
@@ -180,6 +231,9 @@ class RealtimeTracking:
             return problem
         if self.ref is None:
             return "no valid reference yet", True
+        tracker = self._node.tracker
+        if isinstance(tracker, PurePursuitTracker) and tracker.path is None:
+            return "pure pursuit: no reference_path yet", True
         age = (now - self.ref_arrival) / 1e9
         if age > self._p["reference_timeout"]:
             return (f"reference ended or lost: none for {age:.2f} s > reference_timeout "
@@ -197,7 +251,7 @@ class RealtimeTracking:
             self._node.get_logger().warning(
                 f"the reference is in frame {self.ref_frame!r} but odometry in {self.loop.odom_frame!r}: without tf2 "
                 "the reference is used as if it were in the odometry frame (set reference_trajectory frame_id)")
-        ud, wd = law(self._node.gains, odom, ref)
+        ud, wd = law(self._node.gains, odom, ref, self._node.tracker, self.ref_stamp)
         self.loop.send(ud, wd, arrival, lambda: inputs_text(odom, ref))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:

@@ -37,7 +37,6 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 import functools
-import math
 import os
 import sys
 
@@ -45,6 +44,7 @@ import numpy as np
 
 from .. import params as P
 from ..core.geometry import ns_to_seconds, period_ns, seconds_to_ns
+from ..core.laws import REFERENCE_PATH_POINTS, reference_path_points, reference_path_window
 from ..core.path.reference import PathReference
 from ..core.path.timing import PathSettings, TimedPath, load_path, settings_from_params
 from ..core.path.waypoints import MAX_POINTS, PathError
@@ -53,7 +53,7 @@ from .common import LATCHED, RELIABLE_DEEP, ConfigError, ParameterizedNode, anno
 from .conversions import reference_to_msg, stamp_ns
 from .gate import SubscriberGate, when_open
 
-PATH_POINTS_MAX = 5000
+PATH_POINTS_MAX = REFERENCE_PATH_POINTS
 
 
 @functools.lru_cache(maxsize=4)
@@ -158,20 +158,16 @@ class ReferenceTrajectory(ParameterizedNode):
                 return
             start, span, sample = 0.0, self._paths.path.duration, self._paths.path.sample
         else:
-            start, sample = p["start_time"], self._traj.sample
-            if p["trajectory"] == "waypoints":
-                span = min(self._traj.path.duration, p["duration"]) if p["duration"] > 0 else self._traj.path.duration
-            else:
-                span = p["duration"] if p["duration"] > 0 else 8.0 * math.pi / max(abs(p["omega"]), 1e-3)
-        count = min(PATH_POINTS_MAX, max(2, int(span / p["period"]) + 1))
+            sample = self._traj.sample
+            start, span = reference_path_window(p["trajectory"], p["start_time"], p["duration"], p["omega"],
+                                                self._traj.path.duration if p["trajectory"] == "waypoints" else None)
         path = Path()
         path.header.frame_id = p["frame_id"]
         path.header.stamp = self.get_clock().now().to_msg()
-        for i in range(count):
-            ref = sample(start + span * i / (count - 1))
+        for x, y in reference_path_points(sample, start, span, p["period"], PATH_POINTS_MAX).tolist():
             pose = PoseStamped()
             pose.header.frame_id = p["frame_id"]
-            pose.pose.position.x, pose.pose.position.y = ref.xd, ref.yd
+            pose.pose.position.x, pose.pose.position.y = x, y
             pose.pose.orientation.w = 1.0
             path.poses.append(pose)
         self.pub_path.publish(path)

@@ -108,10 +108,10 @@ def evaluate_batch(exp: Experiment, per_run: dict[str, np.ndarray]) -> dict[str,
     """Indexes of N runs of ``exp``, run i with the i-th row of every entry of
     ``per_run`` (the keys of :data:`PER_RUN`): one ``simulate_batch`` call;
     each run equals ``simulate(exp)`` with those values (to rounding, 1e-9
-    relative). Case I and the physics plant (not batched) run one by one.
+    relative). Case I, the physics plant and pure_pursuit (not batched) run one by one.
     """
     count = len(per_run["seeds"])
-    if exp.case != 1 and exp.model != "physics":
+    if exp.case != 1 and exp.model != "physics" and exp.law != "pure_pursuit":
         overrides = {k: v for k, v in per_run.items() if k != "seeds"}
         batch = simulate_batch(exp, seeds=[int(s) for s in per_run["seeds"]], overrides=overrides)
         out = {key: np.asarray(batch.indexes[key], dtype=float) for key in RESULT_KEYS}

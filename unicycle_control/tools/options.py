@@ -10,6 +10,7 @@ from typing import Any, NoReturn
 
 from .. import params as P
 from ..extras import require
+from ..core.laws import LAWS
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASE_MODEL, CASES
 from ..core.trajectory import TRAJECTORIES
@@ -46,6 +47,9 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
                         help="paper case: 1 kinematic model only, 2 with dynamics, 3 with adaptive compensation (default 3)")
     parser.add_argument("--saturation", choices=SATURATIONS, default=None,
                         help="saturation of eq. 7 and of T(): sinatan (the paper's, default) or tanh ([16])")
+    parser.add_argument("--law", choices=LAWS, default=None,
+                        help="tracking law of kinematic_controller: point_h (the paper's eq. 7, default), kanayama "
+                             "(Kanayama et al. 1990) or pure_pursuit (Nav2's Regulated Pure Pursuit); see core/laws.py")
     noise = parser.add_mutually_exclusive_group()
     noise.add_argument("--noise", dest="noise", action="store_true", default=None,
                        help="add the reference model's measurement noise (seeded)")
@@ -72,7 +76,7 @@ def experiment_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     params = P.load_params_file(args.params) if args.params else P.all_defaults()
     params = apply_reference(params, args.waypoints, args.trajectory)
     return apply_case(params, args.case, saturation=args.saturation, noise=args.noise, seed=args.seed, duration=args.duration,
-                      plant=args.plant, physics_preset=args.physics_preset)
+                      plant=args.plant, physics_preset=args.physics_preset, law=getattr(args, "law", None))
 
 
 def apply_reference(params: dict[str, dict[str, Any]], waypoints: str | None, trajectory: str | None
@@ -103,6 +107,7 @@ def paper_theta(theta_source: str, plant: str) -> str:
 def apply_case(
     params: dict[str, dict[str, Any]], case: int, *, saturation: str | None = None, noise: bool | None = None,
     seed: int | None = None, duration: float | None = None, plant: str | None = None, physics_preset: str | None = None,
+    law: str | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Set what the case decides (the plant model) and the given overrides.
 
@@ -124,6 +129,8 @@ def apply_case(
     if saturation is not None:
         params["kinematic_controller"]["saturation"] = saturation
         params["dynamic_compensator"]["saturation"] = saturation
+    if law is not None:
+        params["kinematic_controller"]["law"] = law
     if noise is not None:
         params["robot_sim"]["noise"] = noise
     if seed is not None:
