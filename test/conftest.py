@@ -112,7 +112,7 @@ def make_node(rclpy_context):
 ROS_MODULES = frozenset({
     "test_bag_lockstep", "test_bag_player", "test_bag_recorder", "test_bag_signals", "test_colcon", "test_graph",
     "test_nodes_lockstep", "test_nodes_output", "test_nodes_parameters", "test_nodes_shutdown", "test_path_topic",
-    "test_physics_graph", "test_real_robot_compensator", "test_real_robot_kinematic", "test_real_robot_reference",
+    "test_laws_graph", "test_physics_graph", "test_real_robot_compensator", "test_real_robot_kinematic", "test_real_robot_reference",
     "test_real_robot_robots", "test_real_robot_two_hosts", "test_reference_paths_in_process", "test_run_graph",
     "test_start_gate",
 })
@@ -133,6 +133,8 @@ SLOW = {
                    "test_realtime_run_tracks_the_reference",
                    "test_sigint_to_the_launcher_stops_every_node_and_leaves_no_orphans"},
     "test_identify_cli": {"test_json_out_and_plots", "test_a_run_recorded_by_unicycle_run_identifies_as_offline"},
+    "test_laws_graph": {"test_lockstep_run_of_each_law_equals_its_offline_run",
+                        "test_each_law_drives_the_simulated_base_in_real_time"},
     "test_path_topic": {"test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_another_frame_stops"},
     "test_physics_graph": {"test_lockstep_graph_on_the_physics_plant_equals_the_offline_run"},
     "test_real_robot_kinematic": {"test_the_real_time_loop_runs_at_100_hz"},

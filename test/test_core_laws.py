@@ -149,3 +149,13 @@ def test_gains_are_checked():
         Experiment(law="lqr")
     with pytest.raises(ValueError, match="pure_pursuit"):
         simulate_batch(Experiment(law="pure_pursuit"), seeds=[0])
+
+
+def test_the_parameter_table_refuses_an_unknown_law_and_a_bad_gain():
+    from unicycle_control import params as P
+
+    assert P.defaults("kinematic_controller")["law"] == "point_h"
+    with pytest.raises(P.ParamError, match="law"):
+        P.validate("kinematic_controller", {"law": "lqr"})
+    with pytest.raises(P.ParamError, match="kanayama_ky"):
+        P.validate("kinematic_controller", {"kanayama_ky": 0.0})

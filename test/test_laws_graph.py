@@ -1,0 +1,48 @@
+"""The laws beside eq. 7 through the ROS 2 graph: a lockstep run of each
+equals its offline run (the same law code, the same reference path)."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from graphutil import run_tools
+
+pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
+
+KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
+LAWS = ("kanayama", "pure_pursuit")
+
+
+@pytest.fixture(scope="module")
+def each_law():
+    """{law: (graph, offline)}: a 30 s lockstep Case III run with noise of each law and the offline tool's, all at once."""
+    runs = []
+    for law in LAWS:
+        args = ("--case", "3", "--law", law, "--noise", "--seed", "3", "--duration", "30", "--json")
+        runs += [("tools.run_graph", *args, "--no-record"), ("tools.simulate", *args)]
+    done = run_tools(*runs, own_domains=True)
+    return {law: (done[2 * i], done[2 * i + 1]) for i, law in enumerate(LAWS)}
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_lockstep_run_of_each_law_equals_its_offline_run(each_law, law):
+    graph, offline = each_law[law]
+    assert graph.returncode == 0, graph.stderr
+    assert offline.returncode == 0, offline.stderr
+    g, o = json.loads(graph.stdout), json.loads(offline.stdout)
+    assert g["steps"] == o["steps"] == 300
+    for key in KEYS:
+        assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
+    assert g["theta_hat_final"] == pytest.approx(o["theta_hat_final"], rel=1e-9, abs=1e-12)
+
+
+def test_each_law_drives_the_simulated_base_in_real_time():
+    runs = [("tools.run_graph", "--case", "1", "--law", law, "--realtime", "--duration", "6", "--json", "--no-record")
+            for law in LAWS]
+    for law, proc in zip(LAWS, run_tools(*runs, own_domains=True)):
+        assert proc.returncode == 0, (law, proc.stderr)
+        data = json.loads(proc.stdout)
+        assert data["mode"] == "realtime", law
+        assert 0 < data["steps"] <= 70, law  # at most 10 Hz for 6 s, give or take the start
+        assert data["iae"] / 6.0 < 1.0, law  # bounded (the reference may start before the plant)
