@@ -118,9 +118,17 @@ ROS_MODULES = frozenset({
 })
 #: Fixtures that make DDS participants in the test process.
 ROS_FIXTURES = frozenset({"rclpy_context", "make_node", "probe", "ros_node"})
-#: Tests of 10 s or more under load (about 4 s or more on an idle 2-core machine), by
-#: module: marked ``slow``. One list here, so that the modules need not carry it.
+#: Tests of 10 s or more under load, or of 1.5 s of CPU or more (the test's process and its
+#: children; one core is about that much wall time when idle), by module: marked ``slow``.
+#: One list here, so that the modules need not carry it (test_markers.py checks the names).
 SLOW = {
+    "test_bag_analysis": {"test_several_bags_give_one_table_and_overlay_plots",
+                          "test_plots_of_one_bag_are_the_papers_figures",
+                          "test_bad_input_gets_one_line_naming_what_is_wrong"},
+    "test_core_identification": {"test_a_measurement_delay_is_estimated_and_taken_out"},
+    "test_core_is_pure": {"test_core_runs_without_rclpy_or_matplotlib"},
+    "test_core_path": {"test_unicycle_sim_runs_a_waypoints_file_and_refuses_a_bad_one"},
+    "test_docs": {"test_every_long_option_of_a_tool_in_the_docs_is_in_its_help"},
     "test_bag_signals": {"test_a_signal_at_any_moment_loses_nothing_received_before_it",
                          "test_after_sigkill_reindex_recovers_all_but_the_last_second",
                          "test_a_full_disk_is_one_line_and_the_partial_bag_reindexes"},
@@ -140,7 +148,8 @@ SLOW = {
     "test_real_robot_kinematic": {"test_the_real_time_loop_runs_at_100_hz"},
     "test_real_robot_robots": {"test_live_realtime_graph_on_a_wheelchair_like_robot_with_noise_stays_within_limits_and_bounded"},
     "test_results": {"test_results_module_writes_the_report_and_its_figures",
-                     "test_checked_in_results_are_what_the_module_computes"},
+                     "test_checked_in_results_are_what_the_module_computes",
+                     "test_no_figure_of_the_results_is_near_instability"},
     "test_run_graph": {"test_the_launcher_and_unicycle_analyze_of_its_bag_give_one_answer",
                        "test_a_signal_to_a_background_run_stops_every_node_and_completes_the_bag",
                        "test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag",
@@ -153,7 +162,8 @@ SLOW = {
     "test_tools_sweep": {"test_two_dask_workers_give_exactly_what_one_local_worker_gives",
                          "test_each_run_equals_unicycle_sim_with_the_same_options_and_seed"},
     "test_tools_tune": {"test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures"},
-    "test_tools_tuning": {"test_the_phases_of_the_published_and_the_best_gains_are_what_the_code_computes"},
+    "test_tools_tuning": {"test_the_phases_of_the_published_and_the_best_gains_are_what_the_code_computes",
+                          "test_the_gains_at_the_published_share_give_the_doc_held_out_figures"},
 }
 
 
