@@ -157,3 +157,39 @@ def test_limits_come_from_the_bag_and_the_physics_plant_has_no_acceleration_limi
     (tmp_path / "physics" / "params.yaml").write_text(P.render_params_yaml(params))
     assert bag_limits(tmp_path / "physics") == Limits(0.5, 1.745, NO_LIMIT, NO_LIMIT)
     assert bag_limits(tmp_path) is None
+
+
+def test_the_control_period_comes_from_the_nodes_parameters_file(excitation_bag, tmp_path, capsys):
+    """A bag recorded beside the robot's own controller has no params.yaml: --params robot.yaml
+    gives the controller's period (the output says which it used and from where)."""
+    import shutil
+
+    bag = tmp_path / "excitation"
+    shutil.copytree(excitation_bag[0], bag)
+    (bag / B.PARAMS_FILE).unlink()
+    robot = tmp_path / "robot.yaml"
+    robot.write_text("/**:\n  ros__parameters:\n    lockstep: false\n    period: 0.05\n"
+                     "controller_manager:\n  ros__parameters:\n    update_rate: 100\n"
+                     "kinematic_controller:\n  ros__parameters:\n    u_max: 0.9\n")
+    assert main([str(bag), "--params", str(robot), "--max-delay", "0"]) == 0
+    assert "control period: 50 ms, from robot.yaml (/**.period)" in capsys.readouterr().out
+    assert main([str(bag), "--max-delay", "0"]) == 0
+    assert "control period: 100 ms, from the odometry's period" in capsys.readouterr().out
+    assert main([str(excitation_bag[0]), "--max-delay", "0", "--period", "0.2"]) == 0
+    assert "control period: 200 ms, from --period" in capsys.readouterr().out
+
+
+def test_the_controller_sections_give_the_period_in_order(tmp_path):
+    from unicycle_control.tools.identify import _file_limits, file_setting
+
+    robot = tmp_path / "robot.yaml"
+    robot.write_text("/**:\n  ros__parameters:\n    period: 0.05\n"
+                     "kinematic_controller:\n  ros__parameters:\n    period: 0.04\n    u_max: 0.5\n"
+                     "dynamic_compensator:\n  ros__parameters:\n    period: 0.02\n")
+    assert file_setting(robot, "period") == (0.02, "robot.yaml (dynamic_compensator.period)")
+    assert file_setting(robot, "w_max") is None
+    limits = _file_limits(str(robot))
+    assert limits.u_max == 0.5 and limits.w_max == Limits().w_max
+    robot.write_text("kinematic_controller:\n  ros__parameters:\n    period: fast\n")
+    with pytest.raises(P.ParamError, match="kinematic_controller.period must be a positive number"):
+        file_setting(robot, "period")

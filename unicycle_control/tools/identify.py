@@ -61,8 +61,12 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--window", type=float, default=3.0, metavar="S",
                         help="Savitzky-Golay filter window [s] (default 3)")
     parser.add_argument("--period", type=float, default=None, metavar="S",
-                        help="the control period the compensator will run at [s] (default: dynamic_compensator's in "
-                             "the bag's params.yaml, else the odometry's period)")
+                        help="the control period the compensator will run at [s] (default: the --params file's, "
+                             "else dynamic_compensator's in the bag's params.yaml, else the odometry's period)")
+    parser.add_argument("--params", metavar="FILE.yaml", default=None,
+                        help="the parameters file the nodes run with (robot.yaml): the control period (period of "
+                             "dynamic_compensator, else kinematic_controller, else /**) and, when the bag has no "
+                             "params.yaml, the limits (u_max, w_max, du_max, dw_max of the same sections)")
     parser.add_argument("--max-delay", type=float, default=MAX_DELAY, metavar="S",
                         help=f"estimate the odometry's measurement delay in [0, S] s and report it (default {MAX_DELAY:g}; "
                              "0 = do not estimate)")
@@ -104,6 +108,15 @@ def _check_args(parser: ArgumentParser, args: argparse.Namespace) -> None:
 
 def _label(path: Path) -> str:
     return path.stem if path.suffix == ".mcap" else path.name
+
+
+def _file_limits(path: str | None) -> Limits:
+    """The limits the nodes' parameters file sets (:func:`file_setting`), the Pioneer's for the rest."""
+    pioneer = Limits()
+    if not path:
+        return pioneer
+    found = {n: file_setting(path, n) for n in LIMIT_NAMES}
+    return Limits(*(found[n][0] if found[n] is not None else getattr(pioneer, n) for n in LIMIT_NAMES))
 
 
 def read_record(path: str | Path, cmd_topic: str = "cmd_vel", odom_topic: str = "odom") -> Record:
@@ -162,7 +175,45 @@ def control_period(path: str | Path) -> float | None:
     return float(params["dynamic_compensator"]["period"]) if params is not None else None
 
 
-def render_yaml(result: Identification, advice: Recommendation, bags: list[str]) -> str:
+#: The sections of a nodes' parameters file that give the controller's period and limits, in order.
+CONTROLLER_SECTIONS = ("dynamic_compensator", "kinematic_controller", "**")
+
+
+def file_setting(path: str | Path, name: str) -> tuple[float, str] | None:
+    """(value, where) of ``name`` in the nodes' parameters file ``path`` (the first of
+    :data:`CONTROLLER_SECTIONS` that sets it; ``where`` e.g. "robot.yaml (dynamic_compensator.period)"),
+    or None. The file may hold other packages' sections (a robot's controller_manager,
+    diff_drive_controller): only these are read. Raises ParamError for an unreadable file or a bad value."""
+    data = P.read_params_yaml(path)
+    blocks = {str(k).lstrip("/"): v for k, v in data.items()}
+    for section in CONTROLLER_SECTIONS:
+        block = blocks.get(section) or blocks.get("*" if section == "**" else section)
+        values = block.get("ros__parameters") if isinstance(block, dict) else None
+        if isinstance(values, dict) and name in values:
+            value = values[name]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                raise P.ParamError(f"parameters file {path}: {section}.{name} must be a positive number, got {value!r}")
+            return float(value), f"{Path(path).name} ({'/**' if section == '**' else section}.{name})"
+    return None
+
+
+def choose_period(args: argparse.Namespace, bags: list[str], odom_period: float) -> tuple[float, str]:
+    """The control period the recommendation compares the base with, and where it came from:
+    --period, the --params file, the bag's params.yaml, else (last resort) the odometry's period."""
+    if args.period is not None:
+        return args.period, "--period"
+    if args.params:
+        found = file_setting(args.params, "period")
+        if found is not None:
+            return found
+    for bag in bags:
+        value = control_period(bag)
+        if value is not None:
+            return value, "the bag's params.yaml (dynamic_compensator.period)"
+    return odom_period, ("the odometry's period, as no controller period was given (a last resort: pass the "
+                         "parameters file the nodes run with, --params robot.yaml, or --period)")
+
+def render_yaml(result: Identification, advice: Recommendation, bags: list[str], period_source: str = "") -> str:
     """The parameters file of ``--out`` (standard ROS 2 format)."""
     theta = [float(v) for v in result.theta]
     header = (f"theta identified by {PROG} from {', '.join(bags)}\n"
@@ -170,6 +221,7 @@ def render_yaml(result: Identification, advice: Recommendation, bags: list[str])
               f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %\n"
               f"measurement delay: {_delay_text(result)}\n"
               f"recommended compensation: {advice.mode}: {advice.reason}\n"
+              + (f"control period: {1000 * advice.period:g} ms, from {period_source}\n" if period_source else "") +
               "Use: robot_sim --ros-args --params-file THIS (a simulated twin of the robot), or\n"
               "     dynamic_compensator --ros-args --params-file robot.yaml --params-file THIS")
     comp = {"theta_hat0": theta, "theta_source": "identified", **advice.params()}
@@ -183,7 +235,8 @@ def _delay_text(result: Identification) -> str:
     return f"{est}; {1000 * result.delay:.0f} ms taken out of the fit"
 
 
-def print_text(result: Identification, advice: Recommendation, records: list[Record], file=None) -> None:
+def print_text(result: Identification, advice: Recommendation, records: list[Record], file=None,
+               period_source: str = "") -> None:
     file = file or sys.stdout
     dur = sum(r.duration for r in records)
     print(f"{len(records)} bag(s), {dur:.1f} s at {result.period:g} s; filter window {result.window:g} s", file=file)
@@ -199,6 +252,8 @@ def print_text(result: Identification, advice: Recommendation, records: list[Rec
     print(f"measurement delay: {_delay_text(result)}", file=file)
     for note in result.notes:
         print(f"note: {note}", file=file)
+    if period_source:
+        print(f"control period: {1000 * advice.period:g} ms, from {period_source}", file=file)
     print(f"compensation: {advice.mode} -- {advice.reason}", file=file)
 
 
@@ -238,17 +293,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         records = [read_record(b, args.cmd_topic, args.odom_topic) for b in args.bags]
         given = [bag_limits(b) for b in args.bags]
-        base = next((lim for lim in given if lim is not None), None) or Limits()
+        base = next((lim for lim in given if lim is not None), None) or _file_limits(args.params)
         limits = Limits(*(getattr(args, n) if getattr(args, n) is not None else getattr(base, n) for n in LIMIT_NAMES))
         result = identify(records, limits=limits, window=args.window, holdout=args.holdout, delay=args.delay,
                           max_delay=args.max_delay)
-        period = args.period or next((p for p in map(control_period, args.bags) if p is not None), result.period)
+        period, period_source = choose_period(args, args.bags, result.period)
     except (BagError, IdentificationError, P.ParamError) as exc:
         fail(PROG, str(exc))
     advice = recommend(result.theta, result.theta_std, period, result.delay)
     if args.out:
         try:
-            Path(args.out).write_text(render_yaml(result, advice, args.bags))
+            Path(args.out).write_text(render_yaml(result, advice, args.bags, period_source))
         except OSError as exc:
             fail(PROG, f"cannot write {args.out}: {exc.strerror}")
     if args.plots:
@@ -261,10 +316,11 @@ def main(argv: list[str] | None = None) -> int:
         summary = result.summary()
         summary["bags"] = list(args.bags)
         summary["recommendation"] = {"mode": advice.mode, **advice.params(), "period": period,
+                                     "period_source": period_source,
                                      "time_constants": list(advice.time_constants), "reason": advice.reason}
         print(json.dumps(summary))
     else:
-        print_text(result, advice, records)
+        print_text(result, advice, records, period_source=period_source)
     return 0
 
 
