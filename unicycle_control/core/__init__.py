@@ -9,6 +9,8 @@ Modules:
     model        -- robot parameters (theta, offset a, limits) and the plants.
     trajectory   -- reference trajectories with analytic derivatives.
     kinematic    -- the kinematic controller (paper eq. 7).
+    laws         -- the tracking laws beside eq. 7: Kanayama et al. (1990) and
+                    Regulated Pure Pursuit (Nav2's default).
     compensator  -- the dynamic compensator (eq. 10/11) and adaptive law (eq. 13).
     noise        -- seeded measurement noise of the reference model.
     metrics      -- performance indexes on the distance error.
