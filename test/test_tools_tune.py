@@ -59,6 +59,7 @@ def test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures(ca
     (["--holdout", "0:5"], "--holdout"),
     (["--case", "2", "--tune-gamma"], "--tune-gamma"),
     (["--spread", "1.5"], "--spread"),
+    (["--law", "kanayama"], "law point_h"),
 ])
 def test_bad_tune_options_give_one_line(capsys, tmp_path, args, needle):
     with pytest.raises(SystemExit) as exc:

@@ -405,6 +405,9 @@ def main(argv: list[str] | None = None) -> int:
             raise P.ParamError(f"--clip-factor must be a positive number, got {args.clip_factor}")
         if args.tune_gamma and args.case != 3:
             raise P.ParamError("--tune-gamma needs --case 3 (the adaptive compensator)")
+        if base["kinematic_controller"]["law"] != "point_h":
+            raise P.ParamError(f"unicycle-tune searches eq. 7's gains (law point_h), not those of law "
+                               f"{base['kinematic_controller']['law']} (sweep them with unicycle-sweep --set)")
         from ..core.simulation import Experiment
 
         Experiment.from_params(args.case, base)
