@@ -28,7 +28,8 @@ updated at ``odom_rate``: per update the wheel travels ds_l, ds_r [m] give
 ds = (ds_r + ds_l)/2 and dpsi = (ds_r - ds_l)/d, the pose is integrated
 exactly along the arc (second-order Runge-Kutta when dpsi ~ 0) and the twist
 is the rolling mean over the last ``odom_window`` updates of ds/dt and
-dpsi/dt (so it lags the true velocity by about half the window).
+dpsi/dt (so it lags the true velocity by about half the window), reported
+``odom_delay`` updates late (an extra measurement delay: transport, filtering).
 
 Ground truth comes from the physics: B is the chassis frame origin, psi its
 yaw (unwrapped), u the velocity of B along the heading, w the yaw rate.
@@ -73,6 +74,7 @@ class PhysicsParams:
     timestep: float = 0.001  # [s] physics step = servo period
     odom_rate: float = 100.0  # [Hz] odometry updates (the diff_drive_controller's update rate)
     odom_window: int = 10  # [updates] rolling-mean window of the twist (velocity_rolling_window_size)
+    odom_delay: int = 0  # [updates] the odometry is reported this many updates late (transport, filtering)
 
     def __post_init__(self) -> None:
         for name in ("chassis_mass", "wheel_mass", "wheel_radius", "wheel_width", "wheel_separation",
@@ -90,6 +92,8 @@ class PhysicsParams:
             raise ValueError("physics parameter caster_radius must be smaller than wheel_radius")
         if int(self.odom_window) != self.odom_window or self.odom_window < 1:
             raise ValueError(f"physics parameter odom_window must be a positive integer, got {self.odom_window!r}")
+        if int(self.odom_delay) != self.odom_delay or self.odom_delay < 0:
+            raise ValueError(f"physics parameter odom_delay must be a non-negative integer, got {self.odom_delay!r}")
         ratio = 1.0 / (self.odom_rate * self.timestep)
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError("physics parameter odom_rate must divide the physics rate 1/timestep")
@@ -191,10 +195,13 @@ class WheelOdometry:
     (u, w) [m/s, rad/s], the rolling means over ``window`` updates.
     """
 
-    def __init__(self, radius: float, separation: float, window: int, pose: tuple[float, float, float]) -> None:
+    def __init__(self, radius: float, separation: float, window: int, pose: tuple[float, float, float],
+                 delay: int = 0) -> None:
         self.radius, self.separation = radius, separation
         self.pose = pose
         self.twist = (0.0, 0.0)
+        #: (pose, twist) of the last ``delay`` + 1 updates: the reported one is the oldest (:attr:`reported`).
+        self._out: deque[tuple] = deque([(pose, self.twist)], maxlen=delay + 1)
         self._last: tuple[float, float] | None = None
         self._lin: deque[float] = deque(maxlen=window)
         self._ang: deque[float] = deque(maxlen=window)
@@ -222,6 +229,12 @@ class WheelOdometry:
         self._lin.append(ds / dt)
         self._ang.append(dpsi / dt)
         self.twist = (sum(self._lin) / len(self._lin), sum(self._ang) / len(self._ang))
+        self._out.append((self.pose, self.twist))
+
+    @property
+    def reported(self) -> tuple[tuple[float, float, float], tuple[float, float]]:
+        """(pose, twist) as reported: ``delay`` updates old (the latest with no delay)."""
+        return self._out[0]
 
 
 class PhysicsPlant:
@@ -251,7 +264,7 @@ class PhysicsPlant:
         self.time = 0.0  # [s] physics time
         self._steps = 0  # physics steps taken
         mujoco.mj_forward(self.model, self.data)
-        self.odometry = WheelOdometry(p.wheel_radius, p.wheel_separation, p.odom_window, (xb, yb, psi))
+        self.odometry = WheelOdometry(p.wheel_radius, p.wheel_separation, p.odom_window, (xb, yb, psi), p.odom_delay)
         self.odometry.update(self.data.qpos[self._jl], self.data.qpos[self._jr], 0.0)
         self.state = self._truth()
 
@@ -273,9 +286,8 @@ class PhysicsPlant:
     @property
     def measured(self) -> PlantState:
         """Point h as the odometry reports it (pose by dead reckoning, rolling-mean twist)."""
-        xb, yb, psi = self.odometry.pose
+        (xb, yb, psi), (u, w) = self.odometry.reported
         xh, yh = h_from_base(xb, yb, psi, self.robot.a)
-        u, w = self.odometry.twist
         return PlantState(xh, yh, psi, u, w)
 
     def wheel_commands(self, u_ref: float, w_ref: float) -> tuple[float, float]:

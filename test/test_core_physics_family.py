@@ -1,0 +1,53 @@
+"""The family of physics bases (core.physics_family): seeded, within the envelope, written and read back
+as a file; and the physics odometry's extra measurement delay (core.physics.WheelOdometry), no MuJoCo needed."""
+from __future__ import annotations
+
+import pytest
+
+from unicycle_control.core import physics_family as F
+from unicycle_control.core.physics import PhysicsParams, WheelOdometry
+
+
+def test_a_base_is_the_same_for_the_same_seed_and_differs_between_seeds():
+    assert F.sample(3) == F.sample(3)
+    assert F.sample(3)[0] != F.sample(4)[0]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_every_base_is_within_the_envelope_and_round_trips_as_a_file(seed):
+    p, design = F.sample(seed)
+    for name, r in F.ENVELOPE.items():
+        if name != "odom_delay_s":  # the design holds the delay in whole updates (checked below)
+            assert r.low <= design[name] <= r.high, name
+    assert F.ENVELOPE["chassis_mass"].low <= p.chassis_mass <= F.ENVELOPE["chassis_mass"].high
+    assert p.odom_rate in F.ODOM_RATES and 1 <= p.odom_window <= min(20, F.WINDOW_SPAN * p.odom_rate)
+    assert p.odom_delay / p.odom_rate <= F.ENVELOPE["odom_delay_s"].high + 0.5 / p.odom_rate
+    # the servo's time constant is the design's: kp = J / tau
+    assert F.wheel_inertia(p) / p.servo_kp == pytest.approx(design["servo_tau"])
+    mass = p.chassis_mass + 2.0 * p.wheel_mass
+    assert 2.0 * p.torque_max / (p.wheel_radius * mass) == pytest.approx(design["acceleration"])
+    assert F.from_yaml(F.to_yaml(p, f"base {seed}")) == p
+
+
+def test_a_file_with_an_unknown_field_is_refused():
+    with pytest.raises(ValueError, match="unknown physics parameter 'mass'"):
+        F.from_yaml("physics:\n  mass: 3\n")
+
+
+def test_the_odometry_is_reported_the_given_number_of_updates_late():
+    on_time, late = WheelOdometry(0.1, 0.3, 1, (0.0, 0.0, 0.0)), WheelOdometry(0.1, 0.3, 1, (0.0, 0.0, 0.0), delay=2)
+    reported = []
+    for k in range(6):
+        for odo in (on_time, late):
+            odo.update(float(k * k), float(k * k), 0.01)
+        reported.append((on_time.reported[1][0], late.reported[1][0]))
+    # the wheel travels 0.1 (2k - 1) per update: speed 10 (2k - 1); the late one shows it two updates later
+    assert [a for a, _ in reported][1:] == pytest.approx([10.0, 30.0, 50.0, 70.0, 90.0])
+    assert [b for _, b in reported][3:] == pytest.approx([10.0, 30.0, 50.0])
+    assert on_time.reported == (on_time.pose, on_time.twist)
+
+
+def test_a_negative_or_fractional_odometry_delay_is_refused():
+    for bad in (-1, 1.5):
+        with pytest.raises(ValueError, match="odom_delay"):
+            PhysicsParams(odom_delay=bad)
