@@ -356,3 +356,17 @@ def test_a_base_that_moves_against_its_command_does_not_fit_the_model():
     rec = lag_record(0.3, gain=-1.0)
     with pytest.raises(I.IdentificationError, match=r"^the model does not fit: .*check that the commands and the odometry"):
         I.identify([rec], limits=NO_ACCEL)
+
+
+def test_a_delay_the_held_out_data_refute_is_not_taken_out():
+    """A base with no measurement delay, fitted with 100 ms taken out: the held-out replay is clearly
+    worse with it, so the fit is the one without, with a note; a true 50 ms delay is kept."""
+    rec = lag_record(0.05, period=0.02, noise=0.01)
+    got = I.identify([rec], limits=NO_ACCEL, delay=0.1)
+    assert got.delay == 0.0 and got.delay_given == 0.1
+    assert got.notes[0].startswith("the 100 ms delay was not taken out: the held-out replay is clearly worse")
+    assert got.vaf_given_delay["u"] < got.vaf["u"]
+    assert got.theta == I.identify([rec], limits=NO_ACCEL).theta
+    late = I.identify([lag_record(0.05, delay=0.05, period=0.02, noise=0.01)], limits=NO_ACCEL, delay=0.05)
+    assert late.delay == 0.05 and math.isfinite(late.vaf_without_delay["u"])
+    assert late.summary()["vaf_without_delay"]["u"] == late.vaf_without_delay["u"]

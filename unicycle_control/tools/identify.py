@@ -250,6 +250,9 @@ def print_text(result: Identification, advice: Recommendation, records: list[Rec
         print(f"  {name} = {value: .5g} +- {std:.2g} {unit}{rel}", file=file)
     print(f"held-out VAF: u {result.vaf['u']:.2f} %, w {result.vaf['w']:.2f} %", file=file)
     print(f"measurement delay: {_delay_text(result)}", file=file)
+    if math.isfinite(result.vaf_without_delay["u"]):
+        print(f"held-out VAF without the delay taken out: u {result.vaf_without_delay['u']:.2f} %, "
+              f"w {result.vaf_without_delay['w']:.2f} %", file=file)
     for note in result.notes:
         print(f"note: {note}", file=file)
     if period_source:

@@ -10,7 +10,7 @@ determine, and scores a fit without the held-out ends on those ends
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -46,6 +46,10 @@ class Identification:
     delay: float = 0.0  # [s] measurement delay the fit took out (identify's ``delay``)
     delay_estimate: float = math.nan  # [s] estimate_delay's (NaN when not estimated)
     delay_std: float = math.nan  # [s] its standard error (NaN when not estimated)
+    #: with a delay given: the held-out VAF of the fit without it (the data's say on taking it out), and the delay given
+    vaf_without_delay: dict = field(default_factory=lambda: {"u": math.nan, "w": math.nan})
+    vaf_given_delay: dict = field(default_factory=lambda: {"u": math.nan, "w": math.nan})
+    delay_given: float = 0.0
 
     def summary(self) -> dict:
         """A JSON-ready dictionary (the object of ``unicycle-identify --json``; NaN written as null)."""
@@ -60,6 +64,9 @@ class Identification:
             "window": self.window, "period": self.period, "condition": list(self.condition),
             "notes": list(self.notes), "delay_s": self.delay,
             "delay_estimate_s": finite(self.delay_estimate), "delay_std_s": finite(self.delay_std),
+            "delay_given_s": self.delay_given,
+            "vaf_without_delay": {k: finite(v) for k, v in self.vaf_without_delay.items()},
+            "vaf_given_delay": {k: finite(v) for k, v in self.vaf_given_delay.items()},
         }
 
 
@@ -124,7 +131,11 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
         delay: the velocities' measurement delay [s] to take out, known (e.g. a
             rolling mean of N velocities at f Hz: N / (2 f)), or "estimate" (the estimate's):
             theta is fitted (and the VAF scored) with the commands delayed by it
-            (:func:`delayed`); 0: the velocities are taken as the base's.
+            (:func:`delayed`); 0: the velocities are taken as the base's. With a delay
+            taken out the fit without it is scored on the held-out data too
+            (``vaf_without_delay``): where the replay is clearly worse with the delay
+            (:data:`DELAY_WORSE`), the data say the velocities are not that late and
+            the result is the fit without it, with a note (``delay_given`` keeps the delay).
         max_delay: > 0: estimate the delay in [0, max_delay] s (:func:`estimate_delay`)
             and report it (``delay_estimate``, ``delay_std``; a note when it exceeds
             :data:`DELAY_SIGNIFICANCE` standard errors) without taking it out.
@@ -166,6 +177,7 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
                          "with that delay taken out (--delay estimate, or the known delay --delay S)")
     if isinstance(delay, str) or not (delay >= 0.0 and math.isfinite(delay)):
         raise ValueError(f"delay must be a non-negative number of seconds or 'estimate', got {delay!r}")
+    raw = records
     if delay > 0.0:
         records = [delayed(r, delay) for r in records]
         splits = [split_holdout(r, holdout) for r in records]
@@ -192,9 +204,42 @@ def identify(records: Sequence[Record], *, limits: Limits = Limits(), window: fl
             scores = held_out_vaf(held, tests, limits)
     elif holdout > 0.0:
         notes.append("no held-out part long enough for the VAF")
+    without = {"u": math.nan, "w": math.nan}
+    if delay > 0.0 and tests and math.isfinite(scores["u"]):
+        without = _vaf_without_delay(raw, holdout, steps, limits)
+        if _clearly_worse(scores, without):
+            result = identify(raw, limits=limits, window=window, holdout=holdout, delay=0.0, max_delay=max_delay)
+            note = (f"the {1000 * delay:.0f} ms delay was not taken out: the held-out replay is clearly worse with it "
+                    f"(VAF u {scores['u']:.2f} %, w {scores['w']:.2f} %) than without (u {without['u']:.2f} %, w "
+                    f"{without['w']:.2f} %), so the velocities are not that late; the fit is the one without")
+            return replace(result, notes=[note] + result.notes, vaf_given_delay=scores, delay_given=float(delay))
     return Identification(
         theta=tuple(float(v) for v in theta), theta_std=tuple(float(v) for v in std), vaf=scores,
         periods_used=used, periods_total=total, periods_on_limit=total - used,
         periods_holdout=sum(len(h.u) - 1 for h in tests), window=steps * period, period=period,
         condition=(float(cond[0]), float(cond[1])), notes=notes, delay=float(delay),
-        delay_estimate=estimate.delay, delay_std=estimate.std)
+        delay_estimate=estimate.delay, delay_std=estimate.std, vaf_without_delay=without, delay_given=float(delay))
+
+
+#: A delay taken out is dropped when the held-out unexplained variance with it is at least this many times that
+#: without it, on the two axes together (and by at least DELAY_WORSE_POINTS percentage points).
+DELAY_WORSE = 1.2
+DELAY_WORSE_POINTS = 0.2
+
+
+def _vaf_without_delay(raw: Sequence[Record], holdout: float, steps: int, limits: Limits) -> dict[str, float]:
+    """The held-out VAF of the fit with no delay taken out (NaN where that fit fails)."""
+    splits = [split_holdout(r, holdout) for r in raw]
+    fits = [f for f, _ in splits if len(f.u) > steps]
+    tests = [h for _, h in splits if h is not None and len(h.u) > 2]
+    try:
+        return held_out_vaf(two_pass(fits, limits, steps)[0], tests, limits)
+    except IdentificationError:
+        return {"u": math.nan, "w": math.nan}
+
+
+def _clearly_worse(with_delay: dict[str, float], without: dict[str, float]) -> bool:
+    """Whether the held-out data say the delay taken out makes the model worse (:data:`DELAY_WORSE`)."""
+    a = (100.0 - with_delay["u"]) + (100.0 - with_delay["w"])
+    b = (100.0 - without["u"]) + (100.0 - without["w"])
+    return math.isfinite(a) and math.isfinite(b) and a >= DELAY_WORSE * b and a - b >= DELAY_WORSE_POINTS
