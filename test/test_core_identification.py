@@ -295,14 +295,14 @@ NO_ACCEL = Limits(du_max=1e9, dw_max=1e9)
 
 
 def lag_record(tau: float, *, delay: float = 0.0, period: float = 0.1, duration: float = 120.0, noise: float = 0.005,
-               gain: float = 1.0, seed: int = 0) -> I.Record:
+               gain: float = 1.0, seed: int = 0, amp: float = 1.0) -> I.Record:
     """A base of two first-order lags (time constant ``tau``, unit gain times ``gain``) driven by held
-    multisine commands, its velocities measured ``delay`` late with white noise (20 substeps a period)."""
+    multisine commands (their variation times ``amp``), its velocities measured ``delay`` late with white noise (20 substeps a period)."""
     rng = np.random.default_rng(seed)
     n, sub = int(round(duration / period)), 20
     t = np.arange(n) * period
-    u_cmd = 0.35 + 0.2 * np.sin(0.3 * t) + 0.08 * np.sin(1.3 * t + 1.0) + 0.05 * np.sin(2.9 * t)
-    w_cmd = 0.6 * np.sin(0.17 * t) + 0.2 * np.sin(0.9 * t) + 0.1 * np.sin(2.3 * t + 2.0)
+    u_cmd = 0.35 + amp * (0.2 * np.sin(0.3 * t) + 0.08 * np.sin(1.3 * t + 1.0) + 0.05 * np.sin(2.9 * t))
+    w_cmd = amp * (0.6 * np.sin(0.17 * t) + 0.2 * np.sin(0.9 * t) + 0.1 * np.sin(2.3 * t + 2.0))
     h = period / sub
     a = math.exp(-h / tau)
     u, w = gain * u_cmd[0], gain * w_cmd[0]
@@ -326,9 +326,15 @@ def test_a_delay_taken_out_that_leaves_no_resolvable_lag_is_an_unresolved_lag():
     assert got.theta[0] == pytest.approx(got.theta[3] * 0.02 / I.UNRESOLVED_LAG)
     assert any("with the 50 ms delay taken out, what is left of the base's lag" in n for n in got.notes), got.notes
     assert got.theta[3] == pytest.approx(1.0, rel=0.02) and got.theta[5] == pytest.approx(1.0, rel=0.02)
-    # the same data without the delay taken out resolve the lag the delay makes
-    plain = I.identify([rec], limits=NO_ACCEL)
-    assert plain.theta[0] / plain.theta[3] > 0.04
+
+
+def test_a_lag_the_data_cannot_tell_from_one_within_a_period_is_unresolved_not_refused():
+    """A 300 ms lag under heavy noise, 30 s: theta1 - 2 std reaches below the period; the gains are
+    determined, so the lag is noted as unresolved (the recommendation then passes the command through)."""
+    got = I.identify([lag_record(0.6, duration=30.0, noise=0.1)], limits=NO_ACCEL)
+    assert math.isnan(got.theta_std[0]) and got.theta[0] == pytest.approx(got.theta[3] * 0.1 / I.UNRESOLVED_LAG)
+    assert any(n.startswith("theta1: the base's lag may be shorter than one period") for n in got.notes), got.notes
+    assert I.recommend(got.theta, got.theta_std, 0.1).mode == "off"
 
 
 def test_too_little_data_for_a_lag_is_too_short_with_how_long_to_record():
@@ -341,7 +347,8 @@ def test_too_little_data_for_a_lag_is_too_short_with_how_long_to_record():
 
 
 def test_far_too_little_variation_against_the_noise_is_no_excitation():
-    rec = lag_record(0.5, duration=25.0, noise=0.2)
+    """Commands that vary a twentieth of the excitation's: the gains are not determined, and more data would not."""
+    rec = lag_record(0.3, duration=60.0, noise=0.03, amp=0.05)
     with pytest.raises(I.IdentificationError, match=r"^no excitation: these data do not determine theta\d .*hardly varies"):
         I.identify([rec], limits=NO_ACCEL)
 

@@ -260,14 +260,15 @@ def _lag(ls: LeastSquares, period: float, name: str, delayed: bool = False) -> t
 
     A lag the data do not determine (relative standard error over
     REL_STD_MAX) while they do determine the axis's gain k (so the axis is
-    excited), and whose time constant theta / k is under the period, is
-    unresolved too ("undetermined"): the base reaches more than 63 % of any
-    command within a period and the data cannot tell its lag from none.
-    With a measurement delay taken out (``delayed``) it is enough that the
-    time constant may be under the period (theta - 2 std below k T): the
-    delay and the lag trade, and what is left of the lag is what the delay
-    did not take. Any other lag stays resolved, and
-    :func:`~.fit.identify` refuses it with its cause.
+    excited), and whose time constant may be under the period (theta - 2 std
+    below k T), is unresolved too ("undetermined"): the data cannot tell it
+    from a base that reaches more than 63 % of any command within a period.
+    What is left of a fast servo's lag after its measurement delay is taken
+    out (the delay and the lag trade) is typically this, and so is a fast
+    servo behind a short rolling mean at this period. A lag surely a period
+    or more stays resolved, and :func:`~.fit.identify` refuses it with its
+    cause when the data do not determine it. (``delayed``: a delay was taken
+    out, which the notes say.)
     """
     c, _, k = ls.coef
     std_c = math.sqrt(max(ls.cov[0, 0], 0.0))
@@ -283,7 +284,7 @@ def _lag(ls: LeastSquares, period: float, name: str, delayed: bool = False) -> t
                                   "(topics, remaps, signs)") from None
     var = jc**2 * ls.cov[0, 0] + 2.0 * jc * jk * ls.cov[0, 2] + jk**2 * ls.cov[2, 2]
     std = math.sqrt(max(var, 0.0))
-    reach = theta - 2.0 * std if delayed else theta
+    reach = theta - 2.0 * std  # the shortest lag the data do not exclude
     if std > REL_STD_MAX * theta and reach / k < period and std_k <= REL_STD_MAX * k:
         return k * period / UNRESOLVED_LAG, math.nan, "undetermined"
     return theta, std, ""
