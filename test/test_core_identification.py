@@ -227,11 +227,20 @@ def test_recommendation_compares_the_time_constants_with_the_period(tau_u, tau_w
 @pytest.mark.parametrize("tau, delay, words", [
     (0.06, 0.045, "plus the measurement delay 45 ms are at least"),  # the lag the controllers see is over a period
     (0.01, 0.05, "its odometry is 50 ms late and that is taken out"),  # a fast servo: no late feedback left to harm it
+    (0.01, 0.04, "its odometry is 40 ms late and that is taken out"),  # lag and delay: half the period
 ])
 def test_with_a_delay_taken_out_the_compensator_is_fixed_and_predicts_over_it(tau, delay, words):
     rec = I.recommend(lagging(tau, tau), STD, PERIOD, delay)
     assert rec.mode == "fixed" and words in rec.reason
     assert rec.params()["measurement_delay"] == delay
+
+
+def test_a_fast_base_with_a_short_delay_taken_out_passes_the_command_through():
+    """Lag and delay under half the period: what the base shows is nearly on time, and compensating it
+    (the predictor covering only the delay given) made the family's tracking worse."""
+    rec = I.recommend(lagging(0.01, 0.01), STD, PERIOD, 0.01)
+    assert rec.mode == "off" and rec.measurement_delay == 0.0
+    assert "the 10 ms delay taken out leaves it under half the period" in rec.reason
 
 
 def test_projection_box_holds_theta_with_the_physical_signs():

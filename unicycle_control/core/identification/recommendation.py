@@ -12,6 +12,9 @@ from typing import Sequence
 BOUND_STDS = 4.0
 #: Smallest half-width of the box of theta1, theta2, theta4, theta6, as a share of the value.
 BOUND_REL = 0.5
+#: A base faster than the period is compensated (with its delay predicted) only when its slower axis's lag
+#: plus the delay taken out is at least this share of the period.
+LATE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -78,12 +81,20 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       estimate of the data; the gradient law on a base that is not exactly
       the model (wheel servos, odometry filtering) moves theta_hat to absorb
       what the model lacks, not toward theta.
-    * otherwise, with d > 0: ``fixed`` with the predictor too. The base
-      follows its command within a period, and what makes compensation push
-      such a base ahead of its command, feedback on a late velocity, is taken
-      away: the feedback acts on the velocity predicted over d, and the lead
-      terms are those of the short lag fitted without the delay.
-    * otherwise (d = 0): ``off`` (pass the desired velocity through). Within
+    * otherwise, with max(tau) + d >= LATE_SHARE T (the slower axis's lag and
+      the delay at least half a period): ``fixed`` with the
+      predictor too. The base follows its command within a period, and what
+      makes compensation push such a base ahead of its command, feedback on
+      a late velocity, is taken away: the feedback acts on the velocity
+      predicted over d, and the lead terms are those of the short lag
+      fitted without the delay.
+    * otherwise (d = 0, or either axis's lag and the delay under half a period):
+      ``off``. With a short delay taken out the velocity the base shows is
+      still nearly on time at this period, and what lag there is besides
+      (an odometry delay the owner did not know of, the servo's) is what the
+      predictor does not cover; on the family of physics bases
+      (bench/bench_family.py) compensating those made tracking worse.
+      In both cases the desired velocity is passed through: within
       one period the base reaches more than 1 - 1/e of any command (sampled
       pole exp(-T/tau) < 0.37): at this period it is a unit gain, which is
       what the kinematic controller assumes. The compensator's lead terms
@@ -108,10 +119,11 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
         return Recommendation(True, False, tau, period, lo, hi, reason, delay)
     fast = (f"time constant {1000 * tau_min:.0f} ms is less than the control period {1000 * period:.0f} ms: the base "
             "follows its command within a period")
-    if delay > 0.0:
+    if delay > 0.0 and max(tau) + delay >= LATE_SHARE * period:
         reason = (f"{fast}, but its odometry is {1000 * delay:.0f} ms late and that is taken out: with the feedback on "
                   f"the velocity predicted over the delay the compensator no longer pushes it ahead of its command; {held}")
         return Recommendation(True, False, tau, period, lo, hi, reason, delay)
-    reason = (f"{fast} (what the kinematic controller assumes), and the compensator's lead and velocity feedback would "
-              "only push it ahead of the command; pass the command through (compensate: false)")
+    short = (f", and the {1000 * delay:.0f} ms delay taken out leaves it under half the period" if delay > 0.0 else "")
+    reason = (f"{fast} (what the kinematic controller assumes){short}, and the compensator's lead and velocity feedback "
+              "would only push it ahead of the command; pass the command through (compensate: false)")
     return Recommendation(False, False, tau, period, lo, hi, reason, 0.0)
