@@ -64,7 +64,9 @@ def test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_anothe
         # wait_for_subscribers 2: the reference starts once the controller and this probe listen.
         wait_for(lambda: plan.get_subscription_count() > 0 and len(truth) > 0, 60.0, "the graph")
         plan.publish(path_msg(FIRST))
-        wait_for(lambda: refs.last() is not None and reference_from_msg(refs.last())[1].xd > 1.0, 60.0,
+        # As soon as the reference moves: the second path must arrive before the robot passes its corner
+        # at x = 3 (2.7 m, 4.5 s at 0.6 m/s), however late this process sees the reference under load.
+        wait_for(lambda: refs.last() is not None and reference_from_msg(refs.last())[1].xd > 0.3, 60.0,
                  "the reference moving along the first path")
         plan.publish(path_msg(SECOND))
         wait_for(lambda: math.dist(h_now(), SECOND[-1]) < 0.05, 90.0, "the robot at the end of the second path")
