@@ -159,6 +159,7 @@ SLOW = {
                         "test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages"},
     "test_tools_study": {"test_the_tuned_gains_of_the_doc_give_its_held_out_figures",
                          "test_some_cells_of_the_doc_are_what_the_code_computes"},
+    "test_tools_compare": {"test_the_page_holds_the_rows_the_code_computes_for_the_paper_model"},
     "test_tools_sweep": {"test_two_dask_workers_give_exactly_what_one_local_worker_gives",
                          "test_each_run_equals_unicycle_sim_with_the_same_options_and_seed"},
     "test_tools_tune": {"test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures"},
