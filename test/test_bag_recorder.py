@@ -217,7 +217,7 @@ def test_cdr_header_offsets_used_by_the_analysis_match_rclpy():
 def test_types_missing_from_the_rosbags_store_come_from_the_installed_msg_files():
     """nav_msgs/Goals is not in rosbags' Jazzy store: its schema is built from
     share/nav_msgs/msg/Goals.msg, with the hash rclpy computes."""
-    from unicycle_control.nodes.bag_recorder import TypeDefinitions
+    from unicycle_control.nodes.bag_types import TypeDefinitions
 
     types = TypeDefinitions()
     if "nav_msgs/msg/Goals" in types.store.fielddefs:

@@ -32,7 +32,7 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..analysis.bagfile import bag_path_problem, reindex_hint
-from .bag_recorder import message_class
+from .bag_types import message_class
 from .common import ConfigError, ParameterizedNode, _one_line, run
 
 PROG = "bag_player"

@@ -63,7 +63,7 @@ class Monitor:
     def __init__(self, case: int, topics: list[str]) -> None:
         import rclpy
 
-        from ..nodes.bag_recorder import message_class
+        from ..nodes.bag_types import message_class
         from ..nodes.common import RELIABLE_DEEP
 
         self.case = case
