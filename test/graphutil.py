@@ -85,3 +85,17 @@ def processes_mentioning(text: str) -> list[int]:
         if text in cmdline and int(entry.name) != os.getpid():
             pids.append(int(entry.name))
     return pids
+
+
+#: The indexes a graph run and its offline run must share.
+INDEX_KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
+
+
+def assert_same_indexes(graph: dict, offline: dict, rel: float = 1e-9, keys: tuple[str, ...] = INDEX_KEYS) -> None:
+    """A graph run's indexes (its --json) equal its offline run's to ``rel``, theta_hat_final too."""
+    import pytest
+
+    for key in keys:
+        assert graph[key] == pytest.approx(offline[key], rel=rel, abs=1e-12), key
+    assert graph["theta_hat_final"] == pytest.approx(offline["theta_hat_final"], rel=rel, abs=1e-12)
+

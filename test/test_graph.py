@@ -9,26 +9,19 @@ import os
 
 import pytest
 
-from graphutil import ROOT, processes_mentioning, run_tool, run_tools, start_node, stop
+from graphutil import ROOT, assert_same_indexes, processes_mentioning, run_tool, run_tools, start_node, stop
 from helpers.live import context_node
 from helpers.procs import wait_for
 
 rclpy = pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
 NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim")
-KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
 
 
 @pytest.fixture
 def ros_node():
     with context_node("test_graph_probe") as node:
         yield node
-
-
-def assert_same_indexes(graph: dict, offline: dict, rel: float = 1e-9) -> None:
-    for key in KEYS:
-        assert graph[key] == pytest.approx(offline[key], rel=rel, abs=1e-12), key
-    assert graph["theta_hat_final"] == pytest.approx(offline["theta_hat_final"], rel=rel, abs=1e-12)
 
 
 def test_graph_has_the_topics_and_types_of_the_interface(ros_node, tmp_path):

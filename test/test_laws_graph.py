@@ -6,11 +6,10 @@ import json
 
 import pytest
 
-from graphutil import run_tools
+from graphutil import assert_same_indexes, run_tools
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
-KEYS = ("iae", "ise", "itae", "itse", "energy", "iae_before_adaptation", "iae_after_adaptation")
 LAWS = ("kanayama", "pure_pursuit")
 
 
@@ -32,9 +31,7 @@ def test_lockstep_run_of_each_law_equals_its_offline_run(each_law, law):
     assert offline.returncode == 0, offline.stderr
     g, o = json.loads(graph.stdout), json.loads(offline.stdout)
     assert g["steps"] == o["steps"] == 300
-    for key in KEYS:
-        assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
-    assert g["theta_hat_final"] == pytest.approx(o["theta_hat_final"], rel=1e-9, abs=1e-12)
+    assert_same_indexes(g, o)
 
 
 def test_each_law_drives_the_simulated_base_in_real_time():

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from graphutil import run_tool, run_tools
+from graphutil import assert_same_indexes, run_tool, run_tools
 
 pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
 
@@ -48,9 +48,7 @@ def test_lockstep_graph_on_the_physics_plant_equals_the_offline_run(tmp_path):
     assert graph.returncode == 0, graph.stderr
     g, o = json.loads(graph.stdout), json.loads(offline.stdout)
     assert g["steps"] == o["steps"] == 100
-    for key in KEYS:
-        assert g[key] == pytest.approx(o[key], rel=1e-9, abs=1e-12), key
-    assert g["theta_hat_final"] == pytest.approx(o["theta_hat_final"], rel=1e-9, abs=1e-12)
+    assert_same_indexes(g, o, keys=KEYS)
     assert o["theta_hat_final"] != P.defaults("dynamic_compensator")["theta_hat0"]  # it compensated and adapted
     rec = read_record(bag)
     want = I.record_from_simulation(simulate(Experiment.from_params(3, P.load_params_file(bag / "params.yaml"))))
