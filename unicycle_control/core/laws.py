@@ -283,3 +283,23 @@ def reference_path_points(sample, start: float, span: float, period: float, max_
     (what reference_trajectory publishes on ``reference_path``)."""
     count = min(max_points, max(2, int(span / period) + 1))
     return np.array([sample(start + span * i / (count - 1))[:2] for i in range(count)], dtype=float)
+
+
+#: The tracker class of each law but point_h (eq. 7 is stateless: core/kinematic.py).
+TRACKERS = {"kanayama": KanayamaTracker, "pure_pursuit": PurePursuitTracker}
+
+
+def law_gains(law: str, p):
+    """The gains of ``law`` from kinematic_controller's parameters ``p``
+    (None for point_h, whose gains are kinematic.KinematicGains)."""
+    gains = {"kanayama": KanayamaGains, "pure_pursuit": PurePursuitGains}.get(law)
+    return None if gains is None else gains.from_params(p)
+
+
+def make_tracker(law: str, gains, path=None):
+    """The tracker of ``law`` with ``gains`` (pure pursuit: on ``path``, or
+    on none until one is set); None for point_h."""
+    if law not in TRACKERS:
+        return None
+    return TRACKERS[law](gains, path) if law == "pure_pursuit" else TRACKERS[law](gains)
+

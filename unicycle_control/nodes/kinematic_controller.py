@@ -49,7 +49,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.geometry import ns_to_seconds, period_ns
 from ..core.kinematic import KinematicGains, kinematic_control_from_base
-from ..core.laws import KanayamaGains, KanayamaTracker, PurePursuitGains, PurePursuitTracker
+from ..core.laws import (KanayamaGains, KanayamaTracker, PurePursuitGains, PurePursuitTracker, law_gains,
+                         make_tracker)
 from ..core.timing import RateGate
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, OdomState, reference_from_msg
@@ -59,14 +60,6 @@ from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
 
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
-
-def make_tracker(p):
-    """The tracker of ``p["law"]`` (core/laws.py); None for point_h (stateless, eq. 7)."""
-    if p["law"] == "kanayama":
-        return KanayamaTracker(KanayamaGains.from_params(p))
-    if p["law"] == "pure_pursuit":
-        return PurePursuitTracker(PurePursuitGains.from_params(p))
-    return None
 
 
 def law(gains: KinematicGains, odom: OdomState, ref, tracker=None, stamp: int = 0) -> tuple[float, float]:
@@ -91,7 +84,7 @@ class KinematicController(ParameterizedNode):
         """``kwargs`` go to rclpy's Node (e.g. ``context``, ``parameter_overrides``)."""
         super().__init__(**kwargs)
         self.gains = KinematicGains.from_params(self.p)
-        self.tracker = make_tracker(self.p)
+        self.tracker = make_tracker(self.p["law"], law_gains(self.p["law"], self.p))
         if self.p["law"] == "pure_pursuit":
             self.create_subscription(Path, "reference_path", self._take_path, LATCHED)
         self.mode = LockstepTracking(self) if self.p["lockstep"] else RealtimeTracking(self)
@@ -109,10 +102,8 @@ class KinematicController(ParameterizedNode):
 
     def on_parameters(self, changed) -> None:
         self.gains = KinematicGains.from_params(self.p)
-        if self.p["law"] == "kanayama":
-            self.tracker.gains = KanayamaGains.from_params(self.p)
-        elif self.p["law"] == "pure_pursuit":
-            self.tracker.gains = PurePursuitGains.from_params(self.p)
+        if self.tracker is not None:
+            self.tracker.gains = law_gains(self.p["law"], self.p)
         self.mode.apply(self.p, changed)
 
     def _take_path(self, msg: Path) -> None:
