@@ -74,6 +74,49 @@ def test_kinematic_controller_joins_by_stamp_resends_and_never_answers_nan(probe
     assert "fault" not in node.text()
 
 
+def test_pure_pursuit_holds_a_step_until_its_path_arrives(probe, tmp_path):
+    """The plant waits for each step's command, so a step that comes before
+    the latched reference_path is answered when the path comes, with the
+    path's command (never a zero the offline run does not have)."""
+    from nav_msgs.msg import Path
+    from geometry_msgs.msg import PoseStamped
+
+    from unicycle_control.core.laws import PurePursuitGains, PurePursuitTracker
+    from unicycle_control.nodes.common import LATCHED
+
+    odom_pub = probe.node.create_publisher(Odometry, "odom", RELIABLE)
+    ref_pub = probe.node.create_publisher(MultiDOFJointTrajectory, "reference", RELIABLE)
+    cmd = probe.record(TwistStamped, "cmd_vel", RELIABLE)
+    node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log",
+                       {"lockstep": True, "use_sim_time": True, "law": "pure_pursuit"})
+    points = [(0.1 * i, 0.02 * i * i) for i in range(20)]
+    try:
+        wait_for(lambda: odom_pub.get_subscription_count() >= 1 and ref_pub.get_subscription_count() >= 1
+                 and probe.node.count_publishers("cmd_vel") >= 1, WAIT, "the controller to connect")
+        odom_pub.publish(odom_to_msg(STEP, "odom", "base_link", 0.0, 0.0, 0.0, 0.0, 0.0))
+        ref_pub.publish(reference_to_msg(STEP, "odom", 0.0, REF))
+        wait_for(lambda: "held until reference_path" in node.text(), WAIT, "the step to be held")
+        assert cmd.since(0.0) == []
+        path = Path()
+        path.header.frame_id = "odom"
+        for x, y in points:
+            pose = PoseStamped()
+            pose.header.frame_id = "odom"
+            pose.pose.position.x, pose.pose.position.y = x, y
+            path.poses.append(pose)
+        path_pub = probe.node.create_publisher(Path, "reference_path", LATCHED)
+        path_pub.publish(path)
+        wait_for(lambda: len(cmd.since(0.0)) == 1, WAIT, "the held step's answer")
+        m = cmd.since(0.0)[0]
+        expected = PurePursuitTracker(PurePursuitGains(), points).command(
+            STEP / 1e9, REF.xd, REF.yd, REF.vxd, REF.vyd, 0.0, 0.0, 0.0, 0.0)
+        assert stamp_ns(m.header.stamp) == STEP
+        assert (m.twist.linear.x, m.twist.angular.z) == pytest.approx(expected, abs=1e-15)
+        assert expected[0] > 0.0
+    finally:
+        assert node.stop() == 0, node.text()
+
+
 def test_compensator_answers_a_nan_desired_velocity_with_one_zero_then_nothing(probe, tmp_path):
     desired_pub = probe.node.create_publisher(TwistStamped, "cmd_vel_desired", RELIABLE)
     odom_pub = probe.node.create_publisher(Odometry, "odom", RELIABLE)

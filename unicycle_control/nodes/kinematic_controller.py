@@ -5,7 +5,8 @@
 unicycle whose point h follows the reference); or ``pure_pursuit`` (Nav2's
 Regulated Pure Pursuit along the path the reference traces, which it takes
 from ``reference_path``, nav_msgs/Path, latched, as reference_trajectory
-publishes it). Everything below applies to every law alike.
+publishes it; in lockstep a step that comes before the path waits for it).
+Everything below applies to every law alike.
 
 Subscribes ``reference`` (trajectory_msgs/MultiDOFJointTrajectory) and
 ``odom`` (nav_msgs/Odometry: pose of the base frame in ``header.frame_id``,
@@ -113,6 +114,8 @@ class KinematicController(ParameterizedNode):
             self.tracker.set_path(None)
             return
         self.tracker.set_path([(pose.pose.position.x, pose.pose.position.y) for pose in msg.poses])
+        if isinstance(self.mode, LockstepTracking):
+            self.mode.release_held()
 
     def on_shutdown(self) -> None:
         self.mode.shutdown()
@@ -126,6 +129,7 @@ class LockstepTracking(LockstepMode):
         output = LockstepOutput(node, node.create_publisher(msg_type, "cmd_vel", RELIABLE_DEEP),
                                 stamped=node.p["enable_stamped_cmd_vel"])
         super().__init__(node, output, [(output.cmd.publisher, node.p["wait_for_subscribers"])], odom_input=0)
+        self._held = None  # (stamp, odom, ref) of a pure pursuit step waiting for its path
         node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP)
         self.announce(f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
                       "stamped with the same simulated step (from robot_sim and reference_trajectory)")
@@ -138,10 +142,22 @@ class LockstepTracking(LockstepMode):
             return
         self.join.offer(1, stamp, ref)
 
+    def release_held(self) -> None:
+        """Answer the step held for want of a path, now that one has come."""
+        if self._held is not None:
+            self._step(*self._held)
+
     def _step(self, stamp: int, odom: OdomState, ref) -> None:
         node = self._node
         if node.p["law"] == "pure_pursuit" and node.tracker.path is None:
-            node.get_logger().warning("pure pursuit: no reference_path yet, commanding zero", throttle_duration_sec=1.0)
+            # The plant waits for this step's command, so the step waits for
+            # the (latched) path: the run is the offline one whatever the
+            # order in which the path and the first step arrive.
+            if self._held is None:
+                node.get_logger().info("pure pursuit: step held until reference_path arrives")
+            self._held = (stamp, odom, ref)
+            return
+        self._held = None
         ud, wd = law(node.gains, odom, ref, node.tracker, stamp)
         self.output.answer(stamp, self._node.p["base_frame_id"] or self.odom.child_frame, ud, wd,
                            inputs=lambda: inputs_text(odom, ref))
