@@ -32,17 +32,21 @@ def test_training_thetas_are_seeded_and_within_the_spread():
 
 
 def test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures(capsys, tmp_path):
+    """Another law than eq. 7 (its own gains), Case III's default search (each gamma_i too)."""
     out = tmp_path / "tuned.yaml"
-    common = ["--case", "3", "--noise", "--duration", "20"]
+    common = ["--case", "3", "--noise", "--duration", "20", "--law", "kanayama"]
     assert tune.main([*common, "--trials", "6", "--seeds", "0:2", "--holdout", "50:53", "--workers", "1",
                       "--out", str(out), "--json"]) == 0
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
-    assert set(summary["best"]) == {"kx", "ky", "lx", "ly", "ku", "kw", "lu", "lw"}
+    assert set(summary["best"]) == {"kanayama_kx", "kanayama_ky", "kanayama_ktheta", "ku", "kw", "lu", "lw",
+                                    *(f"gamma_{i}" for i in range(1, 7))}
     assert "trial 6/6" in captured.err
     loaded = P.load_params_file(out)  # the file the nodes and unicycle-sim load
-    assert loaded["kinematic_controller"]["kx"] == pytest.approx(summary["best"]["kx"])
+    assert loaded["kinematic_controller"]["law"] == "kanayama"
+    assert loaded["kinematic_controller"]["kanayama_ky"] == pytest.approx(summary["best"]["kanayama_ky"])
     assert loaded["dynamic_compensator"]["lw"] == pytest.approx(summary["best"]["lw"])
+    assert loaded["dynamic_compensator"]["gamma"][4] == pytest.approx(summary["best"]["gamma_5"])
     for params, key in ((["--params", str(out)], "iae_tuned"), ([], "iae_published")):
         iae = []
         for seed in (50, 51, 52):
@@ -59,7 +63,7 @@ def test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures(ca
     (["--holdout", "0:5"], "--holdout"),
     (["--case", "2", "--tune-gamma"], "--tune-gamma"),
     (["--spread", "1.5"], "--spread"),
-    (["--law", "kanayama"], "law point_h"),
+    (["--case", "2", "--tune-gamma", "each"], "--tune-gamma"),
 ])
 def test_bad_tune_options_give_one_line(capsys, tmp_path, args, needle):
     with pytest.raises(SystemExit) as exc:
@@ -104,3 +108,26 @@ def test_bad_gamma_clip_and_popsize_options_give_one_line(capsys, tmp_path, args
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+@pytest.mark.parametrize("law", ["point_h", "kanayama", "pure_pursuit"])
+def test_each_law_searches_its_own_gains_around_its_defaults(law):
+    base = P.all_defaults()
+    base["kinematic_controller"]["law"] = law
+    space = tune.search_space(2, None, base)
+    assert list(space) == list(tune.LAW_GAINS[law])
+    for name, (low, high) in space.items():
+        value = base["kinematic_controller"][name]
+        assert low == pytest.approx(value / tune.SPAN) and high <= value * tune.SPAN, name
+    assert set(tune.search_space(3, None, base)) == {*tune.LAW_GAINS[law], "ku", "kw", "lu", "lw"}
+    assert tune.apply_gains(base, tune.published_gains(base, space)) == base
+
+
+def test_a_searched_longest_lookahead_below_the_shortest_is_the_shortest():
+    base = P.all_defaults()
+    base["kinematic_controller"]["law"] = "pure_pursuit"
+    out = tune.apply_gains(base, {"pp_min_lookahead": 0.5, "pp_max_lookahead": 0.2})["kinematic_controller"]
+    assert out["pp_min_lookahead"] == out["pp_max_lookahead"] == 0.5
+    from unicycle_control.core.laws import PurePursuitGains
+
+    PurePursuitGains.from_params(out)  # valid

@@ -3,18 +3,20 @@
     unicycle-tune --case 3 --trials 300 --seeds 0:20 --out tuned.yaml
     unicycle-tune --case 2 --objective iae+0.05*energy --trials 200 --seeds 0:10 --out tuned.yaml --json
     unicycle-tune --case 3 --params my_robot.yaml --tune-gamma ...   # theta of your robot (identified) in robot_sim.theta
-    unicycle-tune --case 3 --tune-gamma each --spread 0 --trials 1200 --seeds 0:10 --out tuned.yaml  # docs/sweeps.md's Case III figure
+    unicycle-tune --case 3 --law kanayama --trials 300 --seeds 0:10 --out kanayama.yaml
 
 Search (Optuna ask-and-tell): each generation's candidates are asked at
 once, evaluated together as batches on Dask (every candidate on every
 training run: the noise seeds of ``--seeds``, each with the robot's theta
 times an independent factor in [1 - spread, 1 + spread] per element, drawn
 from the seed), then told. The gains (log scale, each within a factor 20 of
-the base value, the published gains unless ``--params`` says otherwise):
-kx, ky, lx, ly of eq. 7; in Case III also ku, kw, lu, lw of T() and, with
-``--tune-gamma`` (``scale``), one factor on the adaptation gains gamma, or
-with ``--tune-gamma each`` the six gamma_i of eq. 13 on their own (this is
-what finds better gains within the limits: docs/tuning.md). The objective is the mean over the
+the base value, the defaults of params.py unless ``--params`` says otherwise): the gains of
+the law kinematic_controller runs (``--law``; :data:`LAW_GAINS`: kx, ky,
+lx, ly of eq. 7, Kanayama's K_x, K_y, K_theta, or pure pursuit's lookahead
+and curvature regulation); in Case III also ku, kw, lu, lw of T() and the
+six gamma_i of eq. 13 on their own (``--tune-gamma each``, the default:
+this is what finds better gains within the limits, docs/tuning.md), or one
+factor on gamma (``scale``), or not gamma (``none``). The objective is the mean over the
 training runs of an index or a weighted sum (``iae``, ``0.5*iae+0.5*itae``).
 Constraint: the clipped steps (per step, the number of the plant's limits
 |u|, |w|, |u'|, |w'| that bind, summed over the limits: ``--clip-rule
@@ -57,11 +59,17 @@ LIMITS_KEY = "limited_"  # per-run outputs 'limited_<limit>': share of steps the
 
 
 GAMMA_MODES = ("scale", "each")
+#: ``unicycle-tune``'s gamma in Case III: each gamma_i searched. A smaller
+#: gamma_1 removes the drift the velocity noise gives theta_hat1, which
+#: drives the clipped steps after the adaptation; without it the search
+#: finds no gains clearly better than the published ones within the
+#: published gains' clipping (docs/tuning.md).
+DEFAULT_GAMMA_MODE = "each"
 
 
 def gamma_mode(tune_gamma) -> str | None:
     """``tune_gamma`` as None (gamma not searched), "scale" or "each" (True means "scale")."""
-    if tune_gamma in (None, False):
+    if tune_gamma in (None, False, "none"):
         return None
     mode = "scale" if tune_gamma is True else tune_gamma
     if mode not in GAMMA_MODES:
@@ -69,15 +77,33 @@ def gamma_mode(tune_gamma) -> str | None:
     return mode
 
 
+#: The gains of each law (kinematic_controller's parameters) that the search
+#: varies: eq. 7's four; Kanayama's three; pure pursuit's lookahead (time and
+#: bounds) and its curvature regulation (the approach and goal parameters act
+#: only at a path's end, the search distance only on crossing paths).
+LAW_GAINS = {
+    "point_h": ("kx", "ky", "lx", "ly"),
+    "kanayama": ("kanayama_kx", "kanayama_ky", "kanayama_ktheta"),
+    "pure_pursuit": ("pp_lookahead_time", "pp_min_lookahead", "pp_max_lookahead", "pp_min_radius", "pp_min_speed"),
+}
+COMPENSATOR_GAINS = tuple(k for k in GAINS if GAINS[k][0] == "dynamic_compensator")  # ku, kw, lu, lw of T()
+
+
+def gain_param(name: str) -> tuple[str, str]:
+    """(node, parameter) of a searched gain other than gamma."""
+    return GAINS.get(name, ("kinematic_controller", name))
+
+
 def search_space(case: int, tune_gamma, base: Params) -> dict[str, tuple[float, float]]:
-    """Name -> (low, high) of the searched values for ``case``, centred (log
-    scale) on the base gains; ``gamma_scale`` multiplies every gamma,
-    ``gamma_1`` .. ``gamma_6`` are the elements of gamma (``tune_gamma``:
-    see :func:`gamma_mode`)."""
-    names = [k for k in GAINS if case == 3 or GAINS[k][0] == "kinematic_controller"]
+    """Name -> (low, high) of the searched values for ``case`` and the base's
+    law (:data:`LAW_GAINS`; Case III adds T()'s gains), centred (log scale)
+    on the base gains; ``gamma_scale`` multiplies every gamma, ``gamma_1``
+    .. ``gamma_6`` are the elements of gamma (``tune_gamma``: see
+    :func:`gamma_mode`)."""
+    names = list(LAW_GAINS[base["kinematic_controller"]["law"]]) + (list(COMPENSATOR_GAINS) if case == 3 else [])
     space = {}
     for name in names:
-        node, param = GAINS[name]
+        node, param = gain_param(name)
         spec, g = P.spec(node, param), float(base[node][param])
         low, high = g / SPAN, g * SPAN
         if spec.max is not None:
@@ -118,8 +144,11 @@ def apply_gains(base: Params, gains: dict[str, float]) -> Params:
         if name.startswith("gamma_"):
             gamma[int(name[len("gamma_"):]) - 1] = float(value)
             continue
-        node, param = GAINS[name]
+        node, param = gain_param(name)
         out[node][param] = float(value)
+    kin = out["kinematic_controller"]
+    if "pp_min_lookahead" in gains or "pp_max_lookahead" in gains:  # a longest lookahead below the shortest is the shortest
+        kin["pp_max_lookahead"] = max(kin["pp_max_lookahead"], kin["pp_min_lookahead"])
     return out
 
 
@@ -130,7 +159,8 @@ def published_gains(base: Params, space: Sequence[str]) -> dict[str, float]:
             return 1.0
         if k.startswith("gamma_"):
             return float(base["dynamic_compensator"]["gamma"][int(k[len("gamma_"):]) - 1])
-        return float(base[GAINS[k][0]][GAINS[k][1]])
+        node, param = gain_param(k)
+        return float(base[node][param])
 
     return {k: value(k) for k in space}
 
@@ -367,9 +397,9 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler (default 0)")
     parser.add_argument("--clip-rule", choices=CLIP_RULES, default="total",
                         help="constraint: total clipped steps (summed over the limits, default) or each limit's share <= the published gains', or none")
-    parser.add_argument("--tune-gamma", nargs="?", const="scale", default=None, choices=GAMMA_MODES,
-                        help="Case III: also search gamma, one factor on all six (scale, the default of the bare "
-                             "option) or each gamma_i on its own (each)")
+    parser.add_argument("--tune-gamma", nargs="?", const="scale", default=None, choices=("none",) + GAMMA_MODES,
+                        help="Case III: also search gamma: each gamma_i on its own (each, the default in Case III), "
+                             "one factor on all six (scale, the bare option) or not at all (none)")
     parser.add_argument("--clip-factor", type=float, default=1.0,
                         help="the bound on the clipped steps: this times the published gains' (default 1)")
     parser.add_argument("--popsize", type=int, default=None,
@@ -403,11 +433,12 @@ def main(argv: list[str] | None = None) -> int:
             raise P.ParamError(f"--popsize must be >= 2, got {args.popsize}")
         if not (args.clip_factor > 0.0 and math.isfinite(args.clip_factor)):
             raise P.ParamError(f"--clip-factor must be a positive number, got {args.clip_factor}")
-        if args.tune_gamma and args.case != 3:
+        if args.tune_gamma not in (None, "none") and args.case != 3:
             raise P.ParamError("--tune-gamma needs --case 3 (the adaptive compensator)")
-        if base["kinematic_controller"]["law"] != "point_h":
-            raise P.ParamError(f"unicycle-tune searches eq. 7's gains (law point_h), not those of law "
-                               f"{base['kinematic_controller']['law']} (sweep them with unicycle-sweep --set)")
+        if args.tune_gamma is None:  # the adaptation gains are where Case III's gain is (docs/tuning.md)
+            args.tune_gamma = DEFAULT_GAMMA_MODE if args.case == 3 else "none"
+        if args.tune_gamma == "none":
+            args.tune_gamma = None
         from ..core.simulation import Experiment
 
         Experiment.from_params(args.case, base)
