@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 CONTROL_PERIOD = 0.1  # [s]
+LEVEL_PITCH = 5.0  # [deg] core.physics_family.LEVEL_PITCH
 EXCITATION = {"trajectory": "excitation", "offset": [2.0, 0.0], "excitation_size": [4.0, 2.0],
               "excitation_speed": [0.1, 0.4], "duration": 180.0}
 FIGURE_EIGHTS = ((0.5, 0.2), (1.0, 0.25))  # (r [m], W [rad/s])
@@ -70,12 +71,12 @@ def run_base(seed: int) -> dict:
     """The owner's flow on base ``seed`` (module docstring); a JSON-ready dict."""
     from unicycle_control.core import identification as I
     from unicycle_control.core.model import Limits
-    from unicycle_control.core.physics_family import sample
+    from unicycle_control.core.physics_family import largest_pitch, sample
     from unicycle_control.core.simulation import simulate
 
     start = time.perf_counter()
     physics, design = sample(seed)
-    out: dict = {"seed": seed, "design": design}
+    out: dict = {"seed": seed, "design": design, "pitch": largest_pitch(physics)}
     exp, params = _experiment(2, physics, seed, EXCITATION["duration"], EXCITATION)
     rec = I.record_from_simulation(simulate(exp))
     sim = params["robot_sim"]
@@ -134,6 +135,9 @@ def summary(results: list[dict]) -> None:
     n = len(results)
     refused = [r for r in results if "refused" in r["fits"]["delay"]]
     print(f"\n{n} bases; refused {len(refused)}")
+    pitch = max(results, key=lambda r: r.get("pitch", 0.0))
+    print(f"largest chassis pitch (core.physics_family.largest_pitch): {pitch.get('pitch', math.nan):.2f} deg "
+          f"(base {pitch['seed']}; a base over {LEVEL_PITCH:g} deg does not stand on its caster)")
     causes: dict[str, list[int]] = {}
     for r in refused:
         causes.setdefault(cause(r["fits"]["delay"]["refused"]), []).append(r["seed"])

@@ -1,6 +1,8 @@
 """The family of physics bases (core.physics_family): seeded, within the envelope, written and read back
-as a file; and the physics odometry's extra measurement delay (core.physics.WheelOdometry), no MuJoCo needed."""
+as a file, standing on its caster; and the physics odometry's extra measurement delay (core.physics.WheelOdometry)."""
 from __future__ import annotations
+
+from dataclasses import replace
 
 import pytest
 
@@ -51,3 +53,11 @@ def test_a_negative_or_fractional_odometry_delay_is_refused():
     for bad in (-1, 1.5):
         with pytest.raises(ValueError, match="odom_delay"):
             PhysicsParams(odom_delay=bad)
+
+
+def test_a_base_of_the_family_stays_on_its_caster_and_one_with_its_centre_of_mass_ahead_of_the_axle_tips():
+    pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
+    p, _ = F.sample(0)
+    assert F.largest_pitch(p, hold=1.0) < F.LEVEL_PITCH
+    # the same base with its centre of mass ahead of the axle (outside the envelope) falls onto its nose
+    assert F.largest_pitch(replace(p, chassis_com_x=0.02), hold=1.0) > 45.0

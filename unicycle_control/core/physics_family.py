@@ -11,7 +11,7 @@ it spans a factor):
 
     chassis_mass          4 - 40 kg (log)
     chassis inertia       the box's size scaled 0.8 - 1.4 (inertia ~ size^2)
-    chassis_com_x         -0.10 - +0.05 m (centre of mass behind / ahead of the axle)
+    chassis_com_x         -0.10 - -0.02 m (centre of mass behind the axle, over the caster)
     wheel_radius          0.05 - 0.15 m
     wheel_separation      0.25 - 0.55 m
     torque_max            what accelerates the base at 0.6 - 4 m/s^2 (log):
@@ -29,6 +29,11 @@ it spans a factor):
 
 Where the envelope ends is a choice: a base outside it (a servo slower than
 0.3 s, less than 0.6 m/s^2 of torque, odometry below 20 Hz) is not claimed.
+The centre of mass stays at least 0.02 m behind the axle because the
+physics base stands on its wheels and one caster behind them: with its
+centre of mass over or ahead of the axle it pitches onto its nose (the
+chassis box has no contact, so it swings under the axle) and is no
+diff-drive base at all. :func:`largest_pitch` checks a base stays level.
 """
 from __future__ import annotations
 
@@ -56,7 +61,7 @@ class Range:
 ENVELOPE: dict[str, Range] = {
     "chassis_mass": Range(4.0, 40.0, log=True),
     "size_scale": Range(0.8, 1.4),
-    "chassis_com_x": Range(-0.10, 0.05),
+    "chassis_com_x": Range(-0.10, -0.02),
     "wheel_radius": Range(0.05, 0.15),
     "wheel_separation": Range(0.25, 0.55),
     "acceleration": Range(0.6, 4.0, log=True),
@@ -99,6 +104,29 @@ def sample(seed: int) -> tuple[PhysicsParams, dict[str, float]]:
     design = dict(d, odom_rate=rate, odom_window=window, odom_delay_s=p.odom_delay / rate,
                   rolling_mean_delay=window / (2.0 * rate))
     return p, design
+
+
+#: A base whose chassis pitches more than this [deg] in :func:`largest_pitch` does not stand on its caster.
+LEVEL_PITCH = 5.0
+
+
+def largest_pitch(p: PhysicsParams, speed: float = 0.5, turn: float = 1.0, hold: float = 3.0) -> float:
+    """The largest pitch of the chassis [deg] while the base drives ``speed`` [m/s] forward, stops,
+    turns at ``turn`` [rad/s] on the spot, backs up and stops, each for ``hold`` [s] (each command a
+    step: the servos brake at their torque limit). Under :data:`LEVEL_PITCH` for a base that stays on
+    its wheels and caster (needs MuJoCo)."""
+    from .model import PlantState, RobotParams
+    from .physics import PhysicsPlant
+
+    plant = PhysicsPlant(RobotParams(), PlantState(0.0, 0.0, 0.0), p)
+    q = plant.data.qpos
+    worst = 0.0
+    for u, w in ((speed, 0.0), (0.0, 0.0), (0.0, turn), (-speed, 0.0), (0.0, 0.0)):
+        for _ in range(int(round(hold / 0.1))):
+            plant.step(u, w, 0.1)
+            qw, qx, qy, qz = q[3:7]
+            worst = max(worst, abs(math.degrees(math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx)))))))
+    return worst
 
 
 def to_yaml(p: PhysicsParams, comment: str = "") -> str:
