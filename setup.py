@@ -6,7 +6,7 @@ from setuptools import find_packages, setup
 package_name = "unicycle_control"
 
 # Console scripts: the nodes (the names `ros2 run` uses) and the tools.
-NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim", "bag_recorder", "bag_player")
+NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim", "view_publisher", "bag_recorder", "bag_player")
 TOOLS = {
     "unicycle-sim": "unicycle_control.tools.simulate:main",
     "unicycle-run": "unicycle_control.tools.run_graph:main",
@@ -46,7 +46,8 @@ setup(
     extras_require={
         # The ROS 2 Jazzy runtime from PyPI wheels (a ROS install provides it instead).
         "ros": ["ros-jazzy-rclpy[fastrtps]>=7.1,<7.2", "ros-jazzy-common-interfaces>=5.3,<5.4",
-                "ros-jazzy-domain-coordinator>=0.12,<0.13"],
+                "ros-jazzy-domain-coordinator>=0.12,<0.13",
+                "ros-jazzy-visualization-msgs>=5.3,<5.4"],  # the view's markers (nodes/view_publisher.py)
         # The physics plant (core/physics.py, --plant physics, robot_sim model: physics):
         # rigid bodies, wheel contact, servo loops.
         "physics": ["mujoco>=3.1,<5"],

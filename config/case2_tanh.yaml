@@ -145,6 +145,25 @@ robot_sim:
     run_nodes: ''
     resend_period: 0.5
     use_sim_time: true
+view_publisher:
+  ros__parameters:
+    lockstep: true
+    view_period: 0.1
+    a: 0.2
+    frame_id: odom
+    base_frame_id: base_link
+    footprint_length: 0.455
+    footprint_width: 0.381
+    footprint_offset: 0.0
+    trail_length: 500
+    trail_spacing: 0.02
+    ahead_length: 100
+    u_max: 0.75
+    w_max: 1.745
+    publish_tf: true
+    wait_for_subscribers: 0
+    run_nodes: ''
+    use_sim_time: true
 bag_recorder:
   ros__parameters:
     bag: ''

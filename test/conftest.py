@@ -114,7 +114,7 @@ ROS_MODULES = frozenset({
     "test_nodes_lockstep", "test_nodes_output", "test_nodes_parameters", "test_nodes_shutdown", "test_path_topic",
     "test_laws_graph", "test_physics_graph", "test_real_robot_compensator", "test_real_robot_kinematic", "test_real_robot_reference",
     "test_real_robot_robots", "test_real_robot_two_hosts", "test_reference_paths_in_process", "test_run_graph",
-    "test_start_gate",
+    "test_start_gate", "test_view_graph",
 })
 #: Fixtures that make DDS participants in the test process.
 ROS_FIXTURES = frozenset({"rclpy_context", "make_node", "probe", "ros_node"})

@@ -59,6 +59,18 @@ PUBLISHES = {
 }
 
 
+#: The topics of the view (nodes/view_publisher.py), named as it names them -> message type.
+VIEW_TOPICS = {
+    "view/markers": "visualization_msgs/msg/MarkerArray",
+    "view/reference_ahead": "nav_msgs/msg/Path",
+    "view/trail_truth": "nav_msgs/msg/Path",
+    "view/trail_odom": "nav_msgs/msg/Path",
+    "view/error": "geometry_msgs/msg/Vector3Stamped",
+    "view/limits": "geometry_msgs/msg/TwistStamped",
+}
+VIEW_NODE = "view_publisher"
+
+
 def topic_publishers(case: int) -> dict[str, str]:
     """The node publishing each topic of a run of ``case`` (the names after
     the remappings of :func:`graph_nodes`), in the order of :data:`TOPIC_TYPES`."""
@@ -95,13 +107,14 @@ def gated_node(*, realtime: bool) -> str:
     return "reference_trajectory" if realtime else "robot_sim"
 
 
-def start_order(case: int, *, realtime: bool, recorder: bool) -> list[NodeSpec]:
+def start_order(case: int, *, realtime: bool, recorder: bool, view: bool = False) -> list[NodeSpec]:
     """Every node of the run in start order: the recorder first (last down),
-    the node of :func:`gated_node` last."""
+    then the view (an observer, down before the recorder), the node of
+    :func:`gated_node` last."""
     nodes = graph_nodes(case)
     last = gated_node(realtime=realtime)
     nodes = [n for n in nodes if n.executable != last] + [n for n in nodes if n.executable == last]
-    return ([NodeSpec("bag_recorder")] if recorder else []) + nodes
+    return ([NodeSpec("bag_recorder")] if recorder else []) + ([NodeSpec(VIEW_NODE)] if view else []) + nodes
 
 
 _T = TypeVar("_T")
@@ -121,9 +134,10 @@ def stop_order(started: Sequence[_T]) -> list[_T]:
 MONITOR_NODE = "unicycle_run_monitor"
 
 
-def run_node_names(case: int, *, recorder: bool, monitor: bool) -> str:
+def run_node_names(case: int, *, recorder: bool, monitor: bool, view: bool = False) -> str:
     """``run_nodes`` of a run: every node that may subscribe its topics."""
-    names = [n.name for n in graph_nodes(case)] + ["bag_recorder"] * recorder + [MONITOR_NODE] * monitor
+    names = ([n.name for n in graph_nodes(case)] + ["bag_recorder"] * recorder + [MONITOR_NODE] * monitor
+             + [VIEW_NODE] * view)
     return " ".join(names)
 
 
@@ -136,7 +150,7 @@ def clock_subscribers(params: dict[str, dict[str, Any]], case: int, *, recorder:
 
 
 def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bool, recorder: bool,
-                   monitor: Collection[str]) -> dict[str, dict[str, Any]]:
+                   monitor: Collection[str], view: bool = False) -> dict[str, dict[str, Any]]:
     """Set, in place, what a run of the graph needs on top of the user's
     parameters: the time mode of every node, and the start gates of its
     publishers (nodes/gate.py): how many subscribers each must have matched
@@ -147,20 +161,28 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
     the run is sent before everyone listens and no launcher needs a gate of
     its own. ``monitor``: the topics (names without '/') a launcher's own
     node subscribes (unicycle-run's, :data:`MONITOR_NODE`; none: no such
-    node); the recorder subscribes them all."""
+    node); the recorder subscribes them all. ``view``: the view publisher
+    (:data:`VIEW_NODE`) runs too, a subscriber of ``ground_truth``, ``odom``
+    and ``reference`` whose views wait for the recorder (it records them)."""
     P.set_lockstep(params, not realtime)
 
     def observers(topic: str) -> int:
         """The subscribers of ``topic`` beyond the graph's own: the recorder, the monitor."""
-        return recorder + (topic in monitor)
+        return recorder + (topic in monitor) + (view and topic in ("odom", "ground_truth", "reference"))
 
     sim = params["robot_sim"]
     sim["wait_for_subscribers"] = odom_subscribers(case) + observers("odom")
     sim["wait_for_truth_subscribers"] = observers("ground_truth")
     params["reference_trajectory"]["wait_for_subscribers"] = 1 + observers("reference")
-    names = run_node_names(case, recorder=recorder, monitor=bool(monitor))
-    for node in [n.name for n in graph_nodes(case)]:
+    names = run_node_names(case, recorder=recorder, monitor=bool(monitor), view=view)
+    for node in [n.name for n in graph_nodes(case)] + [VIEW_NODE] * view:
         params[node]["run_nodes"] = names
+    if view:
+        v = params[VIEW_NODE]
+        v["wait_for_subscribers"] = int(recorder)
+        v["a"] = sim["a"]
+        v["frame_id"], v["base_frame_id"] = sim["odom_frame_id"], sim["base_frame_id"]
+        v["u_max"], v["w_max"] = sim["u_max"], sim["w_max"]
     if recorder:
         # Lockstep: log each message at its step time (receive times on sim
         # time lag a few steps behind).

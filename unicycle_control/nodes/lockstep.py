@@ -21,21 +21,21 @@ from .gate import SubscriberGate
 
 
 class StampJoin:
-    """Pairs input ``0`` and input ``1`` by stamp [ns].
+    """Joins ``inputs`` input streams (default two: ``0`` and ``1``) by stamp [ns].
 
-    ``step(stamp, first, second)`` runs once per stamp, when both inputs of
-    that stamp have come; ``resend()`` runs when an input of the stamp last
+    ``step(stamp, first, second, ...)`` runs once per stamp, when every input
+    of that stamp has come; ``resend()`` runs when an input of the stamp last
     answered comes again.
     """
 
-    def __init__(self, step: Callable[[int, Any, Any], None], resend: Callable[[], None]) -> None:
+    def __init__(self, step: Callable[..., None], resend: Callable[[], None], inputs: int = 2) -> None:
         self._step = step
         self._resend = resend
-        self._pending: tuple[dict[int, Any], dict[int, Any]] = ({}, {})  # per input: stamp -> value
+        self._pending: tuple[dict[int, Any], ...] = tuple({} for _ in range(inputs))  # per input: stamp -> value
         self.last_stamp = -1  # the stamp answered last [ns]
 
     def offer(self, which: int, stamp: int, value: Any) -> None:
-        """Input ``which`` (0 or 1) of the step stamped ``stamp`` [ns]."""
+        """Input ``which`` (0, 1, ...) of the step stamped ``stamp`` [ns]."""
         if stamp == self.last_stamp:
             self._resend()
             return
@@ -43,12 +43,12 @@ class StampJoin:
             return
         self._pending[which][stamp] = value
         if all(stamp in buf for buf in self._pending):
-            first, second = (buf.pop(stamp) for buf in self._pending)
+            values = [buf.pop(stamp) for buf in self._pending]
             for buf in self._pending:
                 for old in [s for s in buf if s < stamp]:
                     del buf[old]
             self.last_stamp = stamp
-            self._step(stamp, first, second)
+            self._step(stamp, *values)
 
 
 class OdomInput:

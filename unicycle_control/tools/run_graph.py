@@ -43,7 +43,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import params as P
-from ..graph import NodeSpec, clock_subscribers, run_parameters, run_topics, start_order, stop_order
+from ..graph import (VIEW_NODE, VIEW_TOPICS, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
+                     stop_order)
 from ..nodes.middleware import FOREIGN_SETTLE, foreign_possible
 from .isolation import check_domain_id, reserved_domain, ros_environment
 from .monitor import Monitor, monitor_topics
@@ -61,7 +62,7 @@ class RunError(Exception):
 
 
 #: Nodes that read no clock in lockstep: unicycle-run runs them without use_sim_time (setup).
-CLOCKLESS_IN_LOCKSTEP = ("robot_sim", "kinematic_controller", "dynamic_compensator")
+CLOCKLESS_IN_LOCKSTEP = ("robot_sim", "kinematic_controller", "dynamic_compensator", VIEW_NODE)
 #: The node environment variables this process's monitor takes over too (rclpy reads them at init).
 MONITOR_ENV = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
@@ -106,16 +107,17 @@ class Run:
 
 
 def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
-          bag: Path | None, signals: StopSignals, progress: bool = False) -> Run:
+          bag: Path | None, signals: StopSignals, progress: bool = False, view: bool = False) -> Run:
     """The run's parameters (mode, the plant's start gates, the recorder),
-    written to ``run_dir/params.yaml``, and the nodes in start order."""
+    written to ``run_dir/params.yaml``, and the nodes in start order.
+    ``view``: the view publisher runs too (its topics recorded)."""
     params = {node: dict(values) for node, values in params.items()}
     record = bag is not None
     # The start gates of the publishers count this run's subscribers: the
     # graph's, this monitor's and the recorder's; the same function sets
     # tracking.launch.py's (which has no monitor).
     run_parameters(params, case, realtime=realtime, recorder=record,
-                   monitor=monitor_topics(case, realtime=realtime, record=record))
+                   monitor=monitor_topics(case, realtime=realtime, record=record), view=view)
     if not realtime:
         # The plant and the controllers read no clock in lockstep (their
         # stamps are the steps'): without use_sim_time, /clock goes only to
@@ -126,9 +128,11 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
         params["robot_sim"]["wait_for_clock_subscribers"] = clock_subscribers(params, case, recorder=record)
     if record:
         params["bag_recorder"]["bag"] = str(bag)
+        if view:
+            params["bag_recorder"]["topics"] += "".join(f" {name}:{kind}" for name, kind in VIEW_TOPICS.items())
     # The recorder first, last down; lockstep: the plant last (it starts the
     # clock); real time: the reference last, its t = 0 the robot's start.
-    nodes = start_order(case, realtime=realtime, recorder=record)
+    nodes = start_order(case, realtime=realtime, recorder=record, view=view)
     params_file = run_dir / "params.yaml"
     write_file(params_file, P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
                                                  header="Parameters of this run, written by unicycle-run."))
@@ -413,6 +417,9 @@ def build_parser() -> ArgumentParser:
     rec = parser.add_mutually_exclusive_group()
     rec.add_argument("--no-record", action="store_true", help="do not record a bag")
     rec.add_argument("--bag", metavar="PATH", default=None, help="bag directory (default bags/<timestamp>)")
+    parser.add_argument("--view", action="store_true",
+                        help="also run view_publisher: the robot's footprint, h, the path ahead and the trails on "
+                             "view/* in the odom frame (recorded in the bag), for Foxglove or RViz")
     parser.add_argument("--log-dir", metavar="DIR", default=None, help="where the nodes' logs and params go (default: a new temporary directory)")
     return parser
 
@@ -461,7 +468,7 @@ def run_command(argv: list[str] | None = None) -> int:
     with reserved_domain(env):
         try:
             run = setup(args.case, params, run_dir, env, realtime=args.realtime, bag=bag, signals=signals,
-                        progress=sys.stderr.isatty() and not args.json)
+                        progress=sys.stderr.isatty() and not args.json, view=args.view)
         except RunError as exc:
             fail(parser.prog, str(exc), status=1)
         status, monitor = run_graph(run)

@@ -1,0 +1,71 @@
+"""The view's math (core/view.py): the outline, the trails, the stretch of
+the path ahead and the error; and the Path bytes the view writes itself
+(nodes/view_cdr.py) against rclpy's own deserialization."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from unicycle_control.core.view import Footprint, PathAhead, Trail, heading_along, point_h, tracking_error
+
+
+def test_the_outline_is_closed_and_its_nose_points_ahead():
+    outline = Footprint(0.4, 0.3, 0.05).outline()
+    assert np.array_equal(outline[0], outline[-1])
+    assert outline[:, 0].max() == pytest.approx(0.05 + 0.2 + 0.25 * 0.15)
+    assert outline[:, 1].min() == pytest.approx(-0.15) and outline[:, 1].max() == pytest.approx(0.15)
+
+
+def test_a_trail_keeps_a_spaced_bounded_window_oldest_first():
+    trail = Trail(length=5, spacing=0.099)
+    assert trail.add(0, 0.0, 0.0, 0.0)
+    assert not trail.add(1, 0.05, 0.0, 0.0)  # too close to the last one kept
+    for k in range(2, 40):
+        trail.add(k, 0.1 * k, 0.0, 0.0)
+    assert len(trail) == 5
+    assert trail.poses[:, 0] == pytest.approx([3.5, 3.6, 3.7, 3.8, 3.9])
+    assert list(trail.stamps) == [35, 36, 37, 38, 39]
+
+
+def test_the_path_ahead_follows_a_figure_eight_through_its_crossing():
+    t = np.linspace(0.0, 2 * math.pi, 400, endpoint=False)
+    points = np.column_stack([np.sin(t), np.sin(t) * np.cos(t)])  # crosses itself at the origin
+    ahead = PathAhead(length=30, search=20)
+    ahead.set_path(points)
+    seen = []
+    for k in range(0, 400, 5):
+        ahead.update(*points[k])
+        seen.append(ahead.index)
+    assert seen == sorted(seen) and seen[-1] == 395  # never jumps back at the crossing
+    assert len(ahead.window()) == 5
+    ahead.set_path(points[:10])
+    assert ahead.index == 0
+
+
+def test_error_heading_and_point_h():
+    assert tracking_error(1.0, 1.0, 4.0, 5.0) == (3.0, 4.0, 5.0)
+    assert heading_along(np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 1.0]])) == pytest.approx([math.pi / 2, 0.0, 0.0])
+    assert point_h(1.0, 2.0, math.pi / 2, 0.2) == pytest.approx((1.0, 2.2))
+
+
+@pytest.mark.parametrize("frame", ["odom", "map", "w", "world_frame"])
+@pytest.mark.parametrize("count", [0, 1, 2, 7])
+def test_path_bytes_deserialize_as_the_path(frame, count):
+    from nav_msgs.msg import Path
+    from rclpy.serialization import deserialize_message
+
+    from unicycle_control.nodes.view_cdr import PathEncoder
+
+    rng = np.random.default_rng(count)
+    poses, stamps = rng.normal(size=(count, 3)), rng.integers(0, 10**12, count)
+    msg = deserialize_message(PathEncoder(frame).encode(12_345_678_901, poses, stamps), Path)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (12, 345_678_901, frame)
+    assert len(msg.poses) == count
+    for ps, (x, y, psi), stamp in zip(msg.poses, poses, stamps):
+        q = ps.pose.orientation
+        assert ps.header.frame_id == frame
+        assert ps.header.stamp.sec * 10**9 + ps.header.stamp.nanosec == stamp
+        assert (ps.pose.position.x, ps.pose.position.y, ps.pose.position.z) == (x, y, 0.0)
+        assert (q.x, q.y) == (0.0, 0.0) and math.atan2(q.z, q.w) * 2 == pytest.approx(math.atan2(math.sin(psi), math.cos(psi)))

@@ -1,0 +1,228 @@
+"""``view_publisher``: what a viewer (Foxglove, RViz) draws of a run, on topics.
+
+Subscribes ``ground_truth``, ``odom``, ``reference`` and ``reference_path``
+(latched); publishes, all in ``frame_id`` (the odom frame):
+
+* ``view/markers`` (visualization_msgs/MarkerArray): the footprint of the
+  base at the true pose (``robot/0``) and at the odometry's (``robot/1``),
+  point h (``robot/2``) and its reference (``robot/3``);
+* ``view/reference_ahead`` (nav_msgs/Path): ``ahead_length`` points of
+  ``reference_path`` from the one nearest the present reference on;
+* ``view/trail_truth``, ``view/trail_odom`` (nav_msgs/Path): the last
+  ``trail_length`` positions of h, true and measured;
+* ``view/error`` (geometry_msgs/Vector3Stamped): x, y = h_d - h, z = the
+  distance |h_d - h|;
+* ``view/limits`` (geometry_msgs/TwistStamped): ``u_max``, ``w_max`` each
+  step, so that a plot draws them beside u and w;
+* ``/tf`` (tf2_msgs/TFMessage, odom -> base_link from ``odom``) when
+  tf2_msgs is installed (a ROS install; no PyPI wheel has it) and
+  ``publish_tf`` is on.
+
+Lockstep: one view per step, when the step's three stamped inputs have
+come (and, from the first step on, reference_path), stamped with the step;
+until each view topic has ``wait_for_subscribers`` matched, the views are
+queued, so a recorder gets every one. Real time: every ``view_period`` of
+wall time, from the latest inputs. The node is an observer: nothing of the
+control loop waits for it, and a run without it computes the same.
+
+The math (outline, trails, the stretch ahead, the error) is core/view.py's;
+the paths go out as CDR bytes written from arrays (nodes/view_cdr.py).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry, Path
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.geometry import yaw_to_quaternion
+from ..core.view import Footprint, PathAhead, Trail, heading_along, point_h, tracking_error
+from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
+from .conversions import InvalidMessage, odom_from_msg, reference_from_msg
+from .gate import SubscriberGate, when_open
+from .lockstep import StampJoin
+from .view_cdr import PathEncoder
+
+try:  # a ROS install has it; the PyPI message wheels do not
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the install
+    TFMessage = None
+
+#: (r, g, b, a) of the markers: true footprint, measured footprint, h, reference
+COLOURS = ((0.1, 0.4, 0.9, 1.0), (0.9, 0.5, 0.1, 0.8), (0.1, 0.4, 0.9, 1.0), (0.9, 0.1, 0.1, 1.0))
+
+
+class ViewPublisher(ParameterizedNode):
+    TABLE = "view_publisher"
+    READ_ONLY = frozenset({"lockstep", "frame_id", "base_frame_id", "trail_length", "ahead_length", "publish_tf"})
+
+    def __init__(self) -> None:
+        super().__init__()
+        p = self.p
+        self._paths = PathEncoder(p["frame_id"])
+        self._trails = (Trail(p["trail_length"], p["trail_spacing"]), Trail(p["trail_length"], p["trail_spacing"]))
+        self._ahead = PathAhead(p["ahead_length"])
+        self._have_path = False
+        self._markers = self._make_markers()
+        self._error, self._limits = Vector3Stamped(), TwistStamped()
+        self._error.header.frame_id = self._limits.header.frame_id = p["frame_id"]
+        self.pub_markers = self.create_publisher(MarkerArray, "view/markers", RELIABLE_DEEP)
+        self.pub_ahead = self.create_publisher(Path, "view/reference_ahead", RELIABLE_DEEP)
+        self.pub_trail_truth = self.create_publisher(Path, "view/trail_truth", RELIABLE_DEEP)
+        self.pub_trail_odom = self.create_publisher(Path, "view/trail_odom", RELIABLE_DEEP)
+        self.pub_error = self.create_publisher(Vector3Stamped, "view/error", RELIABLE_DEEP)
+        self.pub_limits = self.create_publisher(TwistStamped, "view/limits", RELIABLE_DEEP)
+        pubs = [self.pub_markers, self.pub_ahead, self.pub_trail_truth, self.pub_trail_odom, self.pub_error,
+                self.pub_limits]
+        self.pub_tf = None
+        if TFMessage is not None and p["publish_tf"]:
+            self.pub_tf = self.create_publisher(TFMessage, "/tf", RELIABLE_DEEP)
+        self._gate = SubscriberGate(self, [(pub, p["wait_for_subscribers"]) for pub in pubs], p["run_nodes"])
+        self._queue: list[tuple[Any, Any]] = []  # lockstep: (publisher, message) held until the gate opens
+        self._waiting: list[tuple[int, Any, Any, Any]] = []  # lockstep: steps before reference_path came
+        self._latest: list[Any] = [None, None, None]  # real time: ground truth, odometry, reference
+        self.create_subscription(Path, "reference_path", self._on_path, LATCHED)
+        if p["lockstep"]:
+            self._join = StampJoin(self._on_step, lambda: None, inputs=3)
+            self.create_subscription(Odometry, "ground_truth", lambda m: self._offer(0, m), RELIABLE_DEEP)
+            self.create_subscription(Odometry, "odom", lambda m: self._offer(1, m), RELIABLE_DEEP)
+            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._offer(2, m), RELIABLE_DEEP)
+            when_open(self, self._gate, self._flush)
+            self.get_logger().info(f"lockstep: one view per step; held until {self._gate.describe()} (matched)")
+        else:
+            self.create_subscription(Odometry, "ground_truth", lambda m: self._keep(0, m), RELIABLE_DEEP)
+            self.create_subscription(Odometry, "odom", lambda m: self._keep(1, m), RELIABLE_DEEP)
+            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._keep(2, m), RELIABLE_DEEP)
+            self.create_timer(p["view_period"], self._on_timer)
+            self.get_logger().info(f"real time: a view every {p['view_period']:g} s")
+
+    # -- inputs -------------------------------------------------------------------------
+    @staticmethod
+    def _decode(which: int, msg: Any):
+        return reference_from_msg(msg) if which == 2 else odom_from_msg(msg)
+
+    def _offer(self, which: int, msg: Any) -> None:
+        try:
+            value = self._decode(which, msg)
+        except InvalidMessage as exc:
+            self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        stamp = value[0] if which == 2 else value.stamp_ns
+        self._join.offer(which, stamp, value)
+
+    def _keep(self, which: int, msg: Any) -> None:
+        try:
+            self._latest[which] = self._decode(which, msg)
+        except InvalidMessage as exc:
+            self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=1.0)
+
+    def _on_path(self, msg: Path) -> None:
+        points = [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]
+        self._ahead.set_path(points)
+        self._have_path = True
+        waiting, self._waiting = self._waiting, []
+        for step in waiting:
+            self._view(*step)
+
+    def _on_step(self, stamp: int, truth, odom, reference) -> None:
+        if self.p["lockstep"] and not self._have_path:
+            self._waiting.append((stamp, truth, odom, reference))  # the first steps wait for reference_path
+            return
+        self._view(stamp, truth, odom, reference)
+
+    def _on_timer(self) -> None:
+        truth, odom, reference = self._latest
+        if truth is None or odom is None or reference is None:
+            return
+        self._view(self.get_clock().now().nanoseconds, truth, odom, reference)
+
+    # -- the view of one step ---------------------------------------------------------
+    def _view(self, stamp: int, truth, odom, reference) -> None:
+        p = self.p
+        a = p["a"]
+        xh, yh = point_h(truth.xb, truth.yb, truth.psi, a)
+        xo, yo = point_h(odom.xb, odom.yb, odom.psi, a)
+        ref = reference[1]
+        self._trails[0].add(stamp, xh, yh, truth.psi)
+        self._trails[1].add(stamp, xo, yo, odom.psi)
+        self._ahead.update(ref.xd, ref.yd)
+        sec, nsec = divmod(stamp, 1_000_000_000)
+        poses = ((truth.xb, truth.yb, truth.psi), (odom.xb, odom.yb, odom.psi), (xh, yh, truth.psi),
+                 (ref.xd, ref.yd, 0.0))
+        for marker, (x, y, psi) in zip(self._markers.markers, poses):
+            marker.header.stamp.sec, marker.header.stamp.nanosec = sec, nsec
+            marker.pose.position.x, marker.pose.position.y = x, y
+            o = marker.pose.orientation
+            o.x, o.y, o.z, o.w = yaw_to_quaternion(psi)
+        ex, ey, dist = tracking_error(xh, yh, ref.xd, ref.yd)
+        for msg in (self._error, self._limits):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+        self._error.vector.x, self._error.vector.y, self._error.vector.z = ex, ey, dist
+        self._limits.twist.linear.x, self._limits.twist.angular.z = p["u_max"], p["w_max"]
+        ahead = self._ahead.window()
+        out = [(self.pub_markers, self._markers),
+               (self.pub_ahead, self._paths.encode(stamp, _with_heading(ahead))),
+               (self.pub_trail_truth, self._paths.encode(stamp, self._trails[0].poses, self._trails[0].stamps)),
+               (self.pub_trail_odom, self._paths.encode(stamp, self._trails[1].poses, self._trails[1].stamps)),
+               (self.pub_error, self._error), (self.pub_limits, self._limits)]
+        if self.pub_tf is not None:
+            out.append((self.pub_tf, self._transform(stamp, odom)))
+        if self._gate.is_open:
+            for pub, msg in out:
+                pub.publish(msg)
+        else:  # lockstep, before the gate opens: copies (the messages are reused each step)
+            from rclpy.serialization import serialize_message
+
+            self._queue.extend((pub, msg if isinstance(msg, bytes) else serialize_message(msg)) for pub, msg in out)
+
+    def _flush(self) -> None:
+        queue, self._queue = self._queue, []
+        for pub, data in queue:
+            pub.publish(data)
+
+    def _transform(self, stamp: int, odom):
+        from geometry_msgs.msg import TransformStamped
+
+        tf = TransformStamped()
+        tf.header.stamp.sec, tf.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        tf.header.frame_id, tf.child_frame_id = self.p["frame_id"], self.p["base_frame_id"]
+        tf.transform.translation.x, tf.transform.translation.y = odom.xb, odom.yb
+        r = tf.transform.rotation
+        r.x, r.y, r.z, r.w = yaw_to_quaternion(odom.psi)
+        return TFMessage(transforms=[tf])
+
+    def _make_markers(self) -> MarkerArray:
+        p = self.p
+        outline = Footprint(p["footprint_length"], p["footprint_width"], p["footprint_offset"]).outline()
+        markers = []
+        for i, colour in enumerate(COLOURS):
+            m = Marker()
+            m.header.frame_id = p["frame_id"]
+            m.ns, m.id, m.action = "robot", i, Marker.ADD
+            m.color.r, m.color.g, m.color.b, m.color.a = colour
+            m.pose.orientation.w = 1.0
+            if i < 2:  # the footprints: the outline in base_link, placed at the pose of B
+                m.type = Marker.LINE_STRIP
+                m.scale.x = 0.02
+                m.points = [Point(x=float(x), y=float(y)) for x, y in outline]
+            else:  # h and its reference
+                m.type = Marker.SPHERE
+                m.scale.x = m.scale.y = m.scale.z = 0.06
+            markers.append(m)
+        return MarkerArray(markers=markers)
+
+
+def _with_heading(points) -> Any:
+    import numpy as np
+
+    return np.column_stack([points, heading_along(points)]) if len(points) else np.zeros((0, 3))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(ViewPublisher, args, prog="view_publisher")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
