@@ -6,7 +6,8 @@ from setuptools import find_packages, setup
 package_name = "unicycle_control"
 
 # Console scripts: the nodes (the names `ros2 run` uses) and the tools.
-NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim", "view_publisher", "bag_recorder", "bag_player")
+NODES = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim", "view_publisher",
+         "foxglove_server", "bag_recorder", "bag_player")
 TOOLS = {
     "unicycle-sim": "unicycle_control.tools.simulate:main",
     "unicycle-run": "unicycle_control.tools.run_graph:main",
@@ -15,6 +16,7 @@ TOOLS = {
     "unicycle-sweep": "unicycle_control.tools.sweep:main",
     "unicycle-tune": "unicycle_control.tools.tune:main",
     "unicycle-identify": "unicycle_control.tools.identify:main",
+    "unicycle-view": "unicycle_control.tools.view:main",
 }
 
 setup(
@@ -55,7 +57,9 @@ setup(
         "analysis": ["matplotlib>=3.7,<4"],
         # unicycle-sweep / unicycle-tune / the saturation study: search, distribution, its figures.
         "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1", "matplotlib>=3.7,<4"],
-        "test": ["pytest>=8", "hypothesis>=6", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
+        # The live view: unicycle-view, unicycle-run --foxglove (nodes/foxglove_server.py).
+        "view": ["foxglove-sdk>=0.30,<0.31"],
+        "test": ["pytest>=8", "websockets>=12", "hypothesis>=6", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
     },
     zip_safe=True,
     maintainer="unicycle_control maintainers",

@@ -15,7 +15,7 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 LOCK=$ROOT/requirements/lock.txt
-EXTRAS=ros,test,tune,physics,analysis  # every extra of setup.py: the scripts set up everything
+EXTRAS=ros,test,tune,physics,analysis,view  # every extra of setup.py: the scripts set up everything
 UNLOCKED=${UNICYCLE_UNLOCKED:-0}
 if [ "$UNLOCKED" = 1 ]; then VENV=${UNICYCLE_VENV:-$ROOT/.venv-latest}; else VENV=${UNICYCLE_VENV:-$ROOT/.venv}; fi
 if [ -z "${PYTHON:-}" ]; then

@@ -1,15 +1,25 @@
-"""The view of a run (nodes/view_publisher.py) in the graph: one lockstep
-run with the view on, recorded, shared by the tests of this module; its bag
-holds every view topic, one message per step in step order, and the run
-computes what it computes without the view (the offline loop's indexes)."""
+"""The view of a run in the graph (nodes/view_publisher.py, served live by
+nodes/foxglove_server.py): one lockstep run with the view and the Foxglove
+server on, recorded, shared by the tests of this module. A WebSocket client
+speaking the Foxglove protocol gets every step's markers, paths and
+odometry while the run runs, in step order; the bag holds every view topic,
+one message per step in step order; and the run computes what it computes
+without the view (the offline loop's indexes)."""
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from graphutil import assert_same_indexes, run_tools
+from graphutil import assert_same_indexes
+from helpers.foxglove_client import collect
+from helpers.procs import ROOT
 from unicycle_control.graph import VIEW_TOPICS
 
 DURATION = 4.0
@@ -18,14 +28,72 @@ STEPS = int(round(DURATION / PERIOD))
 ARGS = ("--case", "3", "--duration", str(DURATION), "--json")
 
 
+LIVE = ("/view/markers", "/view/trail_truth", "/view/trail_odom", "/view/reference_ahead", "/odom", "/ground_truth")
+
+
+def _tool(*args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", *map(str, args)], cwd=ROOT, env=os.environ.copy(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _server_url(log: Path, proc: subprocess.Popen, timeout: float = 60.0) -> str:
+    """The URL the run's Foxglove server says it serves at (port 0: a free one)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        found = log.is_file() and re.search(r" at (ws://[^\s;]+)", log.read_text())
+        if found:
+            return found.group(1)
+        assert proc.poll() is None, proc.communicate()[1]
+        assert time.monotonic() < deadline, f"no URL in {log}"
+        time.sleep(0.02)
+
+
 @pytest.fixture(scope="module")
 def view_run(tmp_path_factory):
-    """(the run's --json, the offline run's --json, the bag's path)."""
-    bag = tmp_path_factory.mktemp("view") / "bag"
-    graph, offline = run_tools(("tools.run_graph", *ARGS, "--view", "--bag", bag), ("tools.simulate", *ARGS))
-    assert graph.returncode == 0, graph.stderr
-    assert offline.returncode == 0, offline.stderr
-    return json.loads(graph.stdout), json.loads(offline.stdout), bag
+    """(the run's --json, the offline run's --json, the bag's path, what the
+    Foxglove client received: [(topic, log time, CDR)], the channels advertised by topic)."""
+    tmp = tmp_path_factory.mktemp("view")
+    bag, logs = tmp / "bag", tmp / "logs"
+    offline = _tool("unicycle_control.tools.simulate", *ARGS)
+    graph = _tool("unicycle_control.tools.run_graph", *ARGS, "--view", "--foxglove", "127.0.0.1:0",
+                  "--foxglove-wait", "--bag", bag, "--log-dir", logs)
+    try:
+        url = _server_url(logs / "foxglove_server.log", graph)
+        # The run waits for this client (--foxglove-wait): every step reaches it, the last one included.
+        channels, received = collect(url, lambda got: all(
+            sum(t == topic for t, _, _ in got) > STEPS for topic in LIVE), timeout=90.0)
+        out, err = graph.communicate(timeout=90)
+        assert graph.returncode == 0, err
+        off_out, off_err = offline.communicate(timeout=90)
+        assert offline.returncode == 0, off_err
+    finally:
+        for proc in (graph, offline):
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return json.loads(out), json.loads(off_out), bag, received, channels
+
+
+def test_a_foxglove_client_gets_markers_paths_and_odometry_of_every_step_in_order(view_run):
+    from rclpy.serialization import deserialize_message
+
+    from unicycle_control.nodes.bag_types import message_class
+
+    *_, received, channels = view_run
+    assert channels["/view/markers"]["encoding"] == "cdr"
+    assert channels["/odom"]["schemaEncoding"] == "ros2msg"
+    for topic in LIVE:
+        kind = message_class(channels[topic]["schemaName"])
+        stamps = []
+        for t, log_time, data in received:
+            if t != topic:
+                continue
+            msg = deserialize_message(data, kind)
+            header = msg.markers[0].header if topic == "/view/markers" else msg.header
+            stamps.append(header.stamp.sec * 10**9 + header.stamp.nanosec)
+            if topic != "/view/markers":  # a MarkerArray has no header: it goes at the last stamp seen
+                assert log_time == stamps[-1], topic
+        assert stamps[:STEPS + 1] == [round(k * PERIOD * 1e9) for k in range(STEPS + 1)], topic
 
 
 def bag_messages(bag: Path, topics) -> dict[str, list]:
@@ -39,12 +107,12 @@ def bag_messages(bag: Path, topics) -> dict[str, list]:
 
 
 def test_the_view_changes_nothing_of_the_run(view_run):
-    graph, offline, _ = view_run
+    graph, offline, *_ = view_run
     assert_same_indexes(graph, offline)
 
 
 def test_the_bag_holds_every_view_topic_once_a_step_in_step_order(view_run):
-    _, _, bag = view_run
+    _, _, bag, *_ = view_run
     topics = [f"/{name}" for name in VIEW_TOPICS]
     messages = bag_messages(bag, topics)
     for topic in topics:

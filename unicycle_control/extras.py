@@ -26,6 +26,7 @@ EXTRAS = {
     "cmaes": ("tune", "the CMA-ES sampler"),
     "distributed": ("tune", "the Dask cluster"),
     "dask": ("tune", "the Dask cluster"),
+    "foxglove": ("view", "the live view (Foxglove WebSocket server)"),
 }
 
 

@@ -69,6 +69,10 @@ VIEW_TOPICS = {
     "view/limits": "geometry_msgs/msg/TwistStamped",
 }
 VIEW_NODE = "view_publisher"
+#: The node that serves a run over the Foxglove WebSocket protocol (nodes/foxglove_server.py).
+LIVE_NODE = "foxglove_server"
+#: The run's topics it subscribes by default (besides the view's and the latched reference_path).
+LIVE_TOPICS = ("odom", "ground_truth", "reference", "cmd_vel_desired", "cmd_vel", "theta_hat")
 
 
 def topic_publishers(case: int) -> dict[str, str]:
@@ -107,14 +111,16 @@ def gated_node(*, realtime: bool) -> str:
     return "reference_trajectory" if realtime else "robot_sim"
 
 
-def start_order(case: int, *, realtime: bool, recorder: bool, view: bool = False) -> list[NodeSpec]:
+def start_order(case: int, *, realtime: bool, recorder: bool, view: bool = False,
+                live: bool = False) -> list[NodeSpec]:
     """Every node of the run in start order: the recorder first (last down),
-    then the view (an observer, down before the recorder), the node of
+    then the observers (the Foxglove server, the view), the node of
     :func:`gated_node` last."""
     nodes = graph_nodes(case)
     last = gated_node(realtime=realtime)
     nodes = [n for n in nodes if n.executable != last] + [n for n in nodes if n.executable == last]
-    return ([NodeSpec("bag_recorder")] if recorder else []) + ([NodeSpec(VIEW_NODE)] if view else []) + nodes
+    observers = [NodeSpec(LIVE_NODE)] * live + [NodeSpec(VIEW_NODE)] * view
+    return ([NodeSpec("bag_recorder")] if recorder else []) + observers + nodes
 
 
 _T = TypeVar("_T")
@@ -134,10 +140,10 @@ def stop_order(started: Sequence[_T]) -> list[_T]:
 MONITOR_NODE = "unicycle_run_monitor"
 
 
-def run_node_names(case: int, *, recorder: bool, monitor: bool, view: bool = False) -> str:
+def run_node_names(case: int, *, recorder: bool, monitor: bool, view: bool = False, live: bool = False) -> str:
     """``run_nodes`` of a run: every node that may subscribe its topics."""
     names = ([n.name for n in graph_nodes(case)] + ["bag_recorder"] * recorder + [MONITOR_NODE] * monitor
-             + [VIEW_NODE] * view)
+             + [VIEW_NODE] * view + [LIVE_NODE] * live)
     return " ".join(names)
 
 
@@ -150,7 +156,7 @@ def clock_subscribers(params: dict[str, dict[str, Any]], case: int, *, recorder:
 
 
 def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bool, recorder: bool,
-                   monitor: Collection[str], view: bool = False) -> dict[str, dict[str, Any]]:
+                   monitor: Collection[str], view: bool = False, live: bool = False) -> dict[str, dict[str, Any]]:
     """Set, in place, what a run of the graph needs on top of the user's
     parameters: the time mode of every node, and the start gates of its
     publishers (nodes/gate.py): how many subscribers each must have matched
@@ -163,23 +169,27 @@ def run_parameters(params: dict[str, dict[str, Any]], case: int, *, realtime: bo
     node subscribes (unicycle-run's, :data:`MONITOR_NODE`; none: no such
     node); the recorder subscribes them all. ``view``: the view publisher
     (:data:`VIEW_NODE`) runs too, a subscriber of ``ground_truth``, ``odom``
-    and ``reference`` whose views wait for the recorder (it records them)."""
+    and ``reference`` whose views wait for the recorder (it records them).
+    ``live``: the Foxglove server (:data:`LIVE_NODE`) runs too, a subscriber
+    of :data:`LIVE_TOPICS` and of the view's topics, counted like the
+    recorder (with its ``wait_for_client`` the run waits for a client)."""
     P.set_lockstep(params, not realtime)
 
     def observers(topic: str) -> int:
         """The subscribers of ``topic`` beyond the graph's own: the recorder, the monitor."""
-        return recorder + (topic in monitor) + (view and topic in ("odom", "ground_truth", "reference"))
+        return (recorder + (topic in monitor) + (view and topic in ("odom", "ground_truth", "reference"))
+                + (live and topic in LIVE_TOPICS))
 
     sim = params["robot_sim"]
     sim["wait_for_subscribers"] = odom_subscribers(case) + observers("odom")
     sim["wait_for_truth_subscribers"] = observers("ground_truth")
     params["reference_trajectory"]["wait_for_subscribers"] = 1 + observers("reference")
-    names = run_node_names(case, recorder=recorder, monitor=bool(monitor), view=view)
+    names = run_node_names(case, recorder=recorder, monitor=bool(monitor), view=view, live=live)
     for node in [n.name for n in graph_nodes(case)] + [VIEW_NODE] * view:
         params[node]["run_nodes"] = names
     if view:
         v = params[VIEW_NODE]
-        v["wait_for_subscribers"] = int(recorder)
+        v["wait_for_subscribers"] = int(recorder) + int(live)
         v["a"] = sim["a"]
         v["frame_id"], v["base_frame_id"] = sim["odom_frame_id"], sim["base_frame_id"]
         v["u_max"], v["w_max"] = sim["u_max"], sim["w_max"]

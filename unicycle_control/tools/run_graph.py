@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import params as P
-from ..graph import (VIEW_NODE, VIEW_TOPICS, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
+from ..graph import (LIVE_NODE, VIEW_NODE, VIEW_TOPICS, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
                      stop_order)
 from ..nodes.middleware import FOREIGN_SETTLE, foreign_possible
 from .isolation import check_domain_id, reserved_domain, ros_environment
@@ -107,17 +107,22 @@ class Run:
 
 
 def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict[str, str], *, realtime: bool,
-          bag: Path | None, signals: StopSignals, progress: bool = False, view: bool = False) -> Run:
+          bag: Path | None, signals: StopSignals, progress: bool = False, view: bool = False,
+          live: dict[str, Any] | None = None) -> Run:
     """The run's parameters (mode, the plant's start gates, the recorder),
     written to ``run_dir/params.yaml``, and the nodes in start order.
-    ``view``: the view publisher runs too (its topics recorded)."""
+    ``view``: the view publisher runs too (its topics recorded); ``live``:
+    the Foxglove server too, with these of its parameters (host, port,
+    wait_for_client)."""
     params = {node: dict(values) for node, values in params.items()}
     record = bag is not None
     # The start gates of the publishers count this run's subscribers: the
     # graph's, this monitor's and the recorder's; the same function sets
     # tracking.launch.py's (which has no monitor).
     run_parameters(params, case, realtime=realtime, recorder=record,
-                   monitor=monitor_topics(case, realtime=realtime, record=record), view=view)
+                   monitor=monitor_topics(case, realtime=realtime, record=record), view=view, live=live is not None)
+    if live is not None:
+        params[LIVE_NODE].update(live)
     if not realtime:
         # The plant and the controllers read no clock in lockstep (their
         # stamps are the steps'): without use_sim_time, /clock goes only to
@@ -132,7 +137,7 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
             params["bag_recorder"]["topics"] += "".join(f" {name}:{kind}" for name, kind in VIEW_TOPICS.items())
     # The recorder first, last down; lockstep: the plant last (it starts the
     # clock); real time: the reference last, its t = 0 the robot's start.
-    nodes = start_order(case, realtime=realtime, recorder=record, view=view)
+    nodes = start_order(case, realtime=realtime, recorder=record, view=view, live=live is not None)
     params_file = run_dir / "params.yaml"
     write_file(params_file, P.render_params_yaml({n: params[n] for n in P.NODES if n in params},
                                                  header="Parameters of this run, written by unicycle-run."))
@@ -420,6 +425,11 @@ def build_parser() -> ArgumentParser:
     parser.add_argument("--view", action="store_true",
                         help="also run view_publisher: the robot's footprint, h, the path ahead and the trails on "
                              "view/* in the odom frame (recorded in the bag), for Foxglove or RViz")
+    parser.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT", default=None,
+                        help="serve the run live over the Foxglove WebSocket protocol (the [view] extra; implies --view), "
+                             "default 127.0.0.1:8765; open ws://HOST:PORT in the Foxglove app")
+    parser.add_argument("--foxglove-wait", action="store_true",
+                        help="with --foxglove: start the run once a client has subscribed every topic served")
     parser.add_argument("--log-dir", metavar="DIR", default=None, help="where the nodes' logs and params go (default: a new temporary directory)")
     return parser
 
@@ -444,6 +454,17 @@ def run_command(argv: list[str] | None = None) -> int:
     params, _ = load_experiment(parser, args)  # the same validation as unicycle-sim
     if args.realtime and params["robot_sim"]["duration"] <= 0:
         fail(parser.prog, "--realtime needs a positive --duration")
+    live = None
+    if args.foxglove is not None:
+        host, sep, port = args.foxglove.rpartition(":")
+        if not sep or not port.isdigit() or int(port) > 65535:
+            fail(parser.prog, f"--foxglove {args.foxglove}: give HOST:PORT, e.g. 127.0.0.1:8765")
+        live = {"host": host or "127.0.0.1", "port": int(port), "wait_for_client": args.foxglove_wait}
+        from ..extras import require
+
+        require("foxglove")  # one line naming the extra, before anything starts
+    elif args.foxglove_wait:
+        fail(parser.prog, "--foxglove-wait needs --foxglove")
     env = ros_environment()
     try:
         if "ROS_DOMAIN_ID" in env:
@@ -468,7 +489,8 @@ def run_command(argv: list[str] | None = None) -> int:
     with reserved_domain(env):
         try:
             run = setup(args.case, params, run_dir, env, realtime=args.realtime, bag=bag, signals=signals,
-                        progress=sys.stderr.isatty() and not args.json, view=args.view)
+                        progress=sys.stderr.isatty() and not args.json, view=args.view or live is not None,
+                        live=live)
         except RunError as exc:
             fail(parser.prog, str(exc), status=1)
         status, monitor = run_graph(run)
