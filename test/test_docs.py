@@ -277,3 +277,11 @@ def test_every_launch_argument_in_the_docs_is_declared():
             if ":=" in arg and arg.split(":=", 1)[0] not in declared:
                 bad.append(f"{where}: {file} declares no argument {arg.split(':=', 1)[0]!r}")
     assert not bad, "\n".join(bad)
+
+
+def test_the_workspace_guide_lists_every_tracking_launch_argument():
+    """ros2 launch --show-args prints the declared arguments; the guide's list of them must be the same."""
+    text = (ROOT / "docs" / "workspace.md").read_text()
+    listed = re.search(r"Arguments: (`[^.]*`)\.", text)
+    assert listed, "docs/workspace.md: no 'Arguments: `...`.' list for tracking.launch.py"
+    assert re.findall(r"`(\w+)`", listed.group(1)) == [a.name for a in launch_plan.ARGUMENTS]
