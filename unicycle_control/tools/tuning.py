@@ -31,6 +31,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -285,8 +286,70 @@ def render(settings: Settings, data: dict[str, Any]) -> str:
         "",
         *answer(at_one, pub_iae, pub_clip),
         "",
+        *default_lines(data),
     ]
     return "\n".join(lines)
+
+
+#: ``unicycle-tune`` as a user runs it, with its defaults, and the same without gamma searched.
+DEFAULT_COMMAND = ("--case", "3", "--trials", "300", "--seeds", "0:10")
+DEFAULT_RUNS = {"defaults": (), "gamma not searched": ("--tune-gamma", "none")}
+
+
+def default_runs(log) -> dict[str, Any]:
+    """``unicycle-tune`` with :data:`DEFAULT_COMMAND` and each of
+    :data:`DEFAULT_RUNS`' extra flags, as a separate process (its own local
+    cluster): held-out IAE and clipped steps of the tuned and published
+    gains, wall time, and the date, machine and load it ran at."""
+    import datetime
+    import os
+    import platform
+    import subprocess
+    import tempfile
+
+    out: dict[str, Any] = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+                           "machine": f"{platform.machine()}, {os.cpu_count()} cores", "runs": {}}
+    for name, extra in DEFAULT_RUNS.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            load = os.getloadavg()[0]
+            start = time.perf_counter()
+            done = subprocess.run([sys.executable, "-m", "unicycle_control.tools.tune", *DEFAULT_COMMAND, *extra,
+                                   "--out", str(Path(tmp, "tuned.yaml")), "--json"],
+                                  check=True, capture_output=True, text=True)
+            wall = time.perf_counter() - start
+        summary = json.loads(done.stdout)
+        clip = {key: sum(v for k, v in summary[key].items() if k.startswith(LIMITS_KEY))
+                for key in ("tuned", "published_indexes")}
+        out["runs"][name] = {"flags": list(extra), "iae_tuned": summary["iae_tuned"],
+                             "iae_published": summary["iae_published"], "clipped_tuned": clip["tuned"],
+                             "clipped_published": clip["published_indexes"], "best": summary["best"],
+                             "wall_s": wall, "load": [load, os.getloadavg()[0]]}
+        log(f"unicycle-tune {' '.join(DEFAULT_COMMAND + extra)}: held-out IAE {summary['iae_tuned']:.3f}, {wall:.0f} s")
+    return out
+
+
+def default_lines(data: dict[str, Any]) -> list[str]:
+    """What ``unicycle-tune``'s defaults find (``data["defaults"]``, :func:`default_runs`)."""
+    if "defaults" not in data:
+        return []
+    d = data["defaults"]
+    lines = ["## What `unicycle-tune`'s defaults find", "",
+             f"`unicycle-tune {' '.join(DEFAULT_COMMAND)} --out tuned.yaml` (default flags otherwise: CMA-ES, theta x "
+             "U(0.7, 1.3) on the training runs, in Case III each gamma_i searched), held-out seeds 10000..10019, the "
+             f"nominal robot; measured {d['date']} on this project's machine ({d['machine']}, shared with other jobs):", "",
+             "| flags | IAE tuned | IAE published | change | clipped steps tuned (published) | wall time | load average (1 min, before / after) |",
+             "|---|---|---|---|---|---|---|"]
+    for name, r in d["runs"].items():
+        flags = " ".join(r["flags"]) or "(defaults)"
+        lines.append(f"| `{flags}` | {figure(r['iae_tuned'], '.3f')} | {figure(r['iae_published'], '.3f')} | "
+                     f"{figure(change(r['iae_tuned'], r['iae_published']) * 100, '+.1f')} % | "
+                     f"{figure(r['clipped_tuned'], '.4f')} ({figure(r['clipped_published'], '.4f')}) | "
+                     f"{r['wall_s']:.0f} s | {r['load'][0]:.1f} / {r['load'][1]:.1f} |")
+    lines += ["", "Without gamma in the search (`--tune-gamma none`) CMA-ES has only the 8 gains of eq. 7 and T(), "
+              "whose gain within the published clipping is small (the front above: 'none' at F = 1); the clipped steps "
+              "after 100 s come from theta_hat1's noise drift, which only gamma_1 removes. This is why in Case III "
+              "the defaults search each gamma_i.", ""]
+    return lines
 
 
 def tuned_phase_lines(data: dict[str, Any], at_one: dict[str, Point]) -> list[str]:
@@ -358,17 +421,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
     parser.add_argument("--scheduler", default=None, help="Dask scheduler address; default: a local cluster")
     parser.add_argument("--render-only", action="store_true", help="re-render from OUT/figures/tuning/tuning_data.json")
+    parser.add_argument("--defaults-only", action="store_true",
+                        help="only rerun unicycle-tune with its defaults (the page's last section), into the saved numbers")
     args = parser.parse_args(argv)
     out = Path(args.out)
     figures = out / "figures" / "tuning"
     figures.mkdir(parents=True, exist_ok=True)
     path = figures / "tuning_data.json"
     settings = Settings()
-    if args.render_only:
+    log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    if args.render_only or args.defaults_only:
         data = json.loads(path.read_text())
+        if args.defaults_only:
+            data["defaults"] = default_runs(log)
+            path.write_text(json.dumps(data))
     else:
         with open_client(args.scheduler, workers=args.workers) as client:
-            data = compute(client, settings, lambda text: print(text, file=sys.stderr, flush=True))
+            data = compute(client, settings, log)
+        data["defaults"] = default_runs(log)
         path.write_text(json.dumps(data))
     pub_iae, pub_clip = float(np.mean(data["published"]["iae"])), float(np.mean(data["published"]["clipped"]))
     plot_front([Point(**p) for p in data["points"]], pub_iae, pub_clip, figures / "front.png")
