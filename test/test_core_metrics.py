@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unicycle_control.core.metrics import INDEX_KEYS, performance_indexes
+from unicycle_control.core.metrics import INDEX_KEYS, performance_indexes, path_distance, path_lag
 
 T = [0.0, 1.0, 2.0, 3.0]
 D = [1.0, -2.0, 3.0, 0.0]  # the sign is dropped: |d|
@@ -51,3 +51,31 @@ def test_empty_series_give_zeros():
 def test_series_of_different_lengths_are_refused():
     with pytest.raises(ValueError, match="same length"):
         performance_indexes(T, D[:3], U, W, 1.0, 2.0)
+
+
+def test_path_distance_is_the_distance_to_the_polyline_not_to_its_vertices():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    d = path_distance(np.array([0.5, 2.0, 1.2, -1.0]), np.array([0.3, 0.5, 0.5, 0.0]), path)
+    assert d == pytest.approx([0.3, 1.0, 0.2, 1.0])
+
+
+def _eight(tau, r=1.0, w=0.25):
+    """The default figure eight (core.trajectory): it crosses itself at the origin every half period."""
+    return np.column_stack([r * np.sin(2 * w * tau), r * (np.cos(w * tau) - 1.0)])
+
+
+@pytest.mark.parametrize("delay", [0.0, 1.5, -0.7])
+def test_path_lag_is_the_delay_of_a_robot_on_the_path_through_the_crossings(delay):
+    tau = np.arange(-5.0, 105.0, 0.01)
+    t = np.arange(0.0, 100.0, 0.1)
+    h = _eight(np.maximum(t - delay, -5.0))
+    lag = path_lag(t, h[:, 0], h[:, 1], tau, _eight(tau))
+    assert lag[t >= 5.0] == pytest.approx(delay, abs=0.011)  # the path's resolution
+
+
+def test_path_lag_follows_a_robot_that_cuts_the_lobes_instead_of_the_nearer_incoming_branch():
+    tau = np.arange(0.0, 60.0, 0.01)
+    t = np.arange(0.0, 50.0, 0.1)
+    h = _eight(t) * 0.8 + np.array([0.0, -0.2])  # inside the lobes, on time
+    lag = path_lag(t, h[:, 0], h[:, 1], tau, _eight(tau))
+    assert np.abs(lag).max() < 2.0
