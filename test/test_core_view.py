@@ -69,3 +69,32 @@ def test_path_bytes_deserialize_as_the_path(frame, count):
         assert ps.header.stamp.sec * 10**9 + ps.header.stamp.nanosec == stamp
         assert (ps.pose.position.x, ps.pose.position.y, ps.pose.position.z) == (x, y, 0.0)
         assert (q.x, q.y) == (0.0, 0.0) and math.atan2(q.z, q.w) * 2 == pytest.approx(math.atan2(math.sin(psi), math.cos(psi)))
+
+
+def test_a_template_writes_the_numbers_where_rclpy_reads_them():
+    from geometry_msgs.msg import Point
+    from rclpy.serialization import deserialize_message
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from unicycle_control.nodes.view_cdr import Template
+
+    msg = MarkerArray(markers=[Marker(ns="robot", id=i, points=[Point(x=1.0)] * i) for i in range(3)])
+    fields = [f"markers[{i}].{f}" for i in range(3) for f in ("header.stamp.sec", "header.stamp.nanosec",
+                                                              "pose.position.x", "pose.orientation.w")]
+    template = Template(msg, fields)
+    values = [v for i in range(3) for v in (10 + i, 20 + i, 0.5 * i, -1.0 - i)]
+    back = deserialize_message(template.bytes(*values), MarkerArray)
+    for i, m in enumerate(back.markers):
+        assert (m.header.stamp.sec, m.header.stamp.nanosec, m.pose.position.x, m.pose.orientation.w) == tuple(values[4 * i:4 * i + 4])
+        assert (m.ns, m.id, len(m.points)) == ("robot", i, i)
+
+
+def test_a_record_ring_keeps_the_last_records_oldest_first():
+    from unicycle_control.nodes.view_cdr import PathEncoder, RecordRing
+
+    enc = PathEncoder("odom")
+    ring = RecordRing(enc.dtype, 4)
+    for k in range(11):
+        ring.append(enc.records(np.array([[float(k), 0.0, 0.0]]), k))
+    assert list(ring.window()["pose"][:, 0]) == [7.0, 8.0, 9.0, 10.0]
+    assert list(ring.window()["nsec"]) == [7, 8, 9, 10]

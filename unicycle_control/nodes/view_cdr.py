@@ -1,17 +1,27 @@
-"""nav_msgs/Path as serialized CDR, written from numpy arrays.
+"""The view's messages as serialized CDR, written from arrays and templates.
 
 A Path of a few hundred poses costs about 1 ms to convert and publish as a
 Python message here (every pose a PoseStamped object), against a few
 microseconds as bytes (``Publisher.publish`` takes serialized messages as
-they are). The view publishes its trails every step, so it writes the bytes
-itself: the layout is plain XCDR1 little endian, as rmw_fastrtps writes it
-(a 4-byte encapsulation header, then each field aligned to its size counted
-from after the header); a test holds the bytes equal to rclpy's
-serialization.
+they are); a MarkerArray of four markers about 0.2 ms. The view sends them
+every step, so it writes the bytes itself:
+
+* :class:`PathEncoder`: a nav_msgs/Path from records (one PoseStamped each,
+  numpy) kept from step to step: a trail adds one record a step
+  (:class:`RecordRing`), the stretch ahead is a slice of the path's records;
+* :class:`Template`: any message serialized once by rclpy, then only the
+  numbers that change (stamps, poses) written into a copy of its bytes at
+  the offsets found for them.
+
+The layout is plain XCDR1 little endian, as rmw_fastrtps writes it (a 4-byte
+encapsulation header, then each field aligned to its size counted from
+after the header); tests hold the bytes to rclpy's deserialization.
 """
 from __future__ import annotations
 
+import math
 import struct
+from typing import Any
 
 import numpy as np
 
@@ -22,52 +32,121 @@ def _align(offset: int, n: int) -> int:
     return (offset + n - 1) // n * n
 
 
-def _string(out: bytearray, text: bytes) -> None:
-    out += b"\0" * (_align(len(out), 4) - len(out))
-    out += struct.pack("<I", len(text) + 1) + text + b"\0"
-
-
 class PathEncoder:
-    """Serializes nav_msgs/Path messages whose poses are all in ``frame_id``
-    and planar (z = 0, orientation a yaw): ``encode(stamp, poses, stamps)``."""
+    """nav_msgs/Path messages whose poses are all in ``frame_id`` and planar
+    (z = 0, orientation a yaw)."""
 
     def __init__(self, frame_id: str) -> None:
         self.frame = frame_id.encode()
         n = len(self.frame) + 1
         doubles = _align(12 + n, 8)
         #: one PoseStamped starting at an offset that is a multiple of 8 (every one after the first)
-        self._dtype = np.dtype({"names": ["sec", "nsec", "len", "frame", "pose"],
-                                "formats": ["<i4", "<u4", "<u4", f"S{n}", ("<f8", 7)],
-                                "offsets": [0, 4, 8, 12, doubles], "itemsize": doubles + 56})
+        self.dtype = np.dtype({"names": ["sec", "nsec", "len", "frame", "pose"],
+                               "formats": ["<i4", "<u4", "<u4", f"S{n}", ("<f8", 7)],
+                               "offsets": [0, 4, 8, 12, doubles], "itemsize": doubles + 56})
+        head = bytearray(8)
+        head += struct.pack("<I", n) + self.frame + b"\0"
+        head += b"\0" * (_align(len(head), 4) - len(head))
+        self._head = bytes(head)  # header stamp (patched), frame_id, up to the pose count
+        first = len(head) + 4
+        self._first_aligned = first % 8 == 0
+        self._first_doubles = _align(first + 12 + n, 8) - first  # record 0's pose offset when it is not aligned
+
+    def records(self, poses: np.ndarray, stamps: np.ndarray | int) -> np.ndarray:
+        """The records of ``poses`` (N, 3: x, y, heading) stamped ``stamps`` [ns] (one or N)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        out = np.zeros(len(poses), dtype=self.dtype)
+        sec, nsec = np.divmod(np.broadcast_to(np.asarray(stamps, dtype=np.int64), (len(poses),)), 1_000_000_000)
+        out["sec"], out["nsec"], out["len"], out["frame"] = sec, nsec, len(self.frame) + 1, self.frame
+        half = 0.5 * poses[:, 2]
+        pose = out["pose"]
+        pose[:, 0], pose[:, 1], pose[:, 5], pose[:, 6] = poses[:, 0], poses[:, 1], np.sin(half), np.cos(half)
+        return out
+
+    def message(self, stamp: int, records: np.ndarray) -> bytes:
+        """The CDR of a Path stamped ``stamp`` [ns] holding ``records`` (of :meth:`records`)."""
+        head = bytearray(self._head)
+        struct.pack_into("<iI", head, 0, *divmod(stamp, 1_000_000_000))
+        parts = [_ENCAPSULATION, head, struct.pack("<I", len(records))]
+        if len(records) and not self._first_aligned:  # record 0 padded to the offset it lands on
+            r = records[0]
+            n = len(self.frame) + 1
+            first = bytearray(struct.pack("<iII", int(r["sec"]), int(r["nsec"]), n) + self.frame + b"\0")
+            first += b"\0" * (self._first_doubles - len(first))
+            parts += [bytes(first), r["pose"].astype("<f8").tobytes()]
+            records = records[1:]
+        parts.append(records.tobytes())
+        return b"".join(parts)
 
     def encode(self, stamp: int, poses: np.ndarray, stamps: np.ndarray | None = None) -> bytes:
-        """The CDR of a Path stamped ``stamp`` [ns] with ``poses`` (N, 3) x,
-        y, heading, each stamped ``stamps`` [ns] (default: ``stamp``)."""
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        count = len(poses)
-        stamps = np.full(count, stamp, dtype=np.int64) if stamps is None else np.asarray(stamps, dtype=np.int64)
-        out = bytearray()
-        out += struct.pack("<iI", *divmod(stamp, 1_000_000_000))
-        _string(out, self.frame)
-        out += b"\0" * (_align(len(out), 4) - len(out))
-        out += struct.pack("<I", count)
-        if not count:
-            return _ENCAPSULATION + bytes(out)
-        half = 0.5 * poses[:, 2]
-        values = np.zeros((count, 7))
-        values[:, 0], values[:, 1] = poses[:, 0], poses[:, 1]
-        values[:, 5], values[:, 6] = np.sin(half), np.cos(half)
-        sec, nsec = np.divmod(stamps, 1_000_000_000)
-        # The first pose: wherever the header left it (a multiple of 4).
-        out += struct.pack("<iI", int(sec[0]), int(nsec[0]))
-        _string(out, self.frame)
-        out += b"\0" * (_align(len(out), 8) - len(out))
-        out += values[0].astype("<f8").tobytes()
-        if count > 1:  # the rest: each starts at a multiple of 8, one record layout
-            rest = np.zeros(count - 1, dtype=self._dtype)
-            rest["sec"], rest["nsec"] = sec[1:], nsec[1:]
-            rest["len"] = len(self.frame) + 1
-            rest["frame"] = self.frame
-            rest["pose"] = values[1:]
-            out += rest.tobytes()
-        return _ENCAPSULATION + bytes(out)
+        """The CDR of a Path stamped ``stamp`` with ``poses`` (N, 3), each stamped ``stamps`` (default ``stamp``)."""
+        return self.message(stamp, self.records(poses, stamp if stamps is None else stamps))
+
+
+class RecordRing:
+    """The last ``length`` records appended, oldest first, as one contiguous
+    array (a window of a buffer twice as long, moved back when it reaches the end)."""
+
+    def __init__(self, dtype: np.dtype, length: int) -> None:
+        self.length = int(length)
+        self._buf = np.zeros(2 * self.length, dtype=dtype)
+        self._start = self._count = 0
+
+    def append(self, records: np.ndarray) -> None:
+        for record in records:
+            if self._start + self._count == len(self._buf):
+                keep = min(self._count, self.length - 1)
+                self._buf[:keep] = self._buf[self._start + self._count - keep:self._start + self._count]
+                self._start, self._count = 0, keep
+            elif self._count == self.length:
+                self._start += 1
+                self._count -= 1
+            self._buf[self._start + self._count] = record
+            self._count += 1
+
+    def window(self) -> np.ndarray:
+        return self._buf[self._start:self._start + self._count]
+
+
+class Template:
+    """A message serialized once, whose numbers (``fields``: attribute paths
+    such as ``"markers[2].pose.position.x"``) are written into a copy of its
+    bytes for each message: :meth:`bytes` with one value per field, in order.
+    Each field's offset is found by serializing the message with a distinct
+    marker value in it; integer fields (``sec``, ``nanosec``) are 4 bytes,
+    the rest 8-byte doubles."""
+
+    def __init__(self, msg: Any, fields: list[str]) -> None:
+        from rclpy.serialization import serialize_message
+
+        self.fields = list(fields)
+        kinds = ["<i" if f.endswith(".sec") else "<I" if f.endswith(".nanosec") else "<d" for f in fields]
+        for i, field in enumerate(fields):  # distinct markers, so that each field's offset is unique
+            _set(msg, field, 1_000_003 + 7919 * i if kinds[i] != "<d" else math.pi * 1e6 + i)
+        data = serialize_message(msg)
+        self.offsets = []
+        for i, (field, kind) in enumerate(zip(fields, kinds)):
+            marker = struct.pack(kind, 1_000_003 + 7919 * i if kind != "<d" else math.pi * 1e6 + i)
+            at = data.find(marker)
+            if at < 0 or data.find(marker, at + 1) >= 0:
+                raise ValueError(f"cannot locate {field} in the serialized message")
+            self.offsets.append(at)
+        self._data = bytearray(data)
+        self._format = struct.Struct("<" + "".join(k[1] for k in kinds))
+        self._plan = list(zip(self.offsets, kinds))
+
+    def bytes(self, *values) -> bytes:
+        data = self._data
+        for (offset, kind), value in zip(self._plan, values):
+            struct.pack_into(kind, data, offset, value)
+        return bytes(data)
+
+
+def _set(msg: Any, path: str, value: Any) -> None:
+    *parents, leaf = path.split(".")
+    for part in parents:
+        name, _, index = part.partition("[")
+        msg = getattr(msg, name)
+        if index:
+            msg = msg[int(index.rstrip("]"))]
+    setattr(msg, leaf, value)

@@ -30,8 +30,11 @@ the paths go out as CDR bytes written from arrays (nodes/view_cdr.py).
 """
 from __future__ import annotations
 
+import time
 from typing import Any
 
+import numpy as np
+import rclpy
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -43,7 +46,7 @@ from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, odom_from_msg, reference_from_msg
 from .gate import SubscriberGate, when_open
 from .lockstep import StampJoin
-from .view_cdr import PathEncoder
+from .view_cdr import PathEncoder, RecordRing, Template
 
 try:  # a ROS install has it; the PyPI message wheels do not
     from tf2_msgs.msg import TFMessage
@@ -65,9 +68,19 @@ class ViewPublisher(ParameterizedNode):
         self._trails = (Trail(p["trail_length"], p["trail_spacing"]), Trail(p["trail_length"], p["trail_spacing"]))
         self._ahead = PathAhead(p["ahead_length"])
         self._have_path = False
-        self._markers = self._make_markers()
-        self._error, self._limits = Vector3Stamped(), TwistStamped()
-        self._error.header.frame_id = self._limits.header.frame_id = p["frame_id"]
+        self.last_input = time.monotonic()  # [s] monotonic time of the last input (lockstep)
+        self._rings = tuple(RecordRing(self._paths.dtype, p["trail_length"]) for _ in range(2))
+        self._ahead_records = self._paths.records(np.zeros((0, 3)), 0)
+        self._marker_bytes = Template(self._make_markers(), [
+            f"markers[{i}].{field}" for i in range(len(COLOURS)) for field in (
+                "header.stamp.sec", "header.stamp.nanosec", "pose.position.x", "pose.position.y",
+                "pose.orientation.z", "pose.orientation.w")])
+        error, limits = Vector3Stamped(), TwistStamped()
+        error.header.frame_id = limits.header.frame_id = p["frame_id"]
+        self._error_bytes = Template(error, ["header.stamp.sec", "header.stamp.nanosec", "vector.x", "vector.y",
+                                             "vector.z"])
+        self._limit_bytes = Template(limits, ["header.stamp.sec", "header.stamp.nanosec", "twist.linear.x",
+                                              "twist.angular.z"])
         self.pub_markers = self.create_publisher(MarkerArray, "view/markers", RELIABLE_DEEP)
         self.pub_ahead = self.create_publisher(Path, "view/reference_ahead", RELIABLE_DEEP)
         self.pub_trail_truth = self.create_publisher(Path, "view/trail_truth", RELIABLE_DEEP)
@@ -80,7 +93,7 @@ class ViewPublisher(ParameterizedNode):
         if TFMessage is not None and p["publish_tf"]:
             self.pub_tf = self.create_publisher(TFMessage, "/tf", RELIABLE_DEEP)
         self._gate = SubscriberGate(self, [(pub, p["wait_for_subscribers"]) for pub in pubs], p["run_nodes"])
-        self._queue: list[tuple[Any, Any]] = []  # lockstep: (publisher, message) held until the gate opens
+        self._queue: list[tuple[Any, bytes]] = []  # lockstep: (publisher, CDR) held until the gate opens
         self._waiting: list[tuple[int, Any, Any, Any]] = []  # lockstep: steps before reference_path came
         self._latest: list[Any] = [None, None, None]  # real time: ground truth, odometry, reference
         self.create_subscription(Path, "reference_path", self._on_path, LATCHED)
@@ -104,6 +117,7 @@ class ViewPublisher(ParameterizedNode):
         return reference_from_msg(msg) if which == 2 else odom_from_msg(msg)
 
     def _offer(self, which: int, msg: Any) -> None:
+        self.last_input = time.monotonic()
         try:
             value = self._decode(which, msg)
         except InvalidMessage as exc:
@@ -119,8 +133,10 @@ class ViewPublisher(ParameterizedNode):
             self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=1.0)
 
     def _on_path(self, msg: Path) -> None:
-        points = [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]
+        points = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2)
         self._ahead.set_path(points)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._ahead_records = self._paths.records(np.column_stack([points, heading_along(points)]), stamp)
         self._have_path = True
         waiting, self._waiting = self._waiting, []
         for step in waiting:
@@ -145,37 +161,33 @@ class ViewPublisher(ParameterizedNode):
         xh, yh = point_h(truth.xb, truth.yb, truth.psi, a)
         xo, yo = point_h(odom.xb, odom.yb, odom.psi, a)
         ref = reference[1]
-        self._trails[0].add(stamp, xh, yh, truth.psi)
-        self._trails[1].add(stamp, xo, yo, odom.psi)
+        for trail, ring, (x, y, psi) in zip(self._trails, self._rings, ((xh, yh, truth.psi), (xo, yo, odom.psi))):
+            if trail.add(stamp, x, y, psi):
+                ring.append(self._paths.records(np.array([(x, y, psi)]), stamp))
         self._ahead.update(ref.xd, ref.yd)
         sec, nsec = divmod(stamp, 1_000_000_000)
-        poses = ((truth.xb, truth.yb, truth.psi), (odom.xb, odom.yb, odom.psi), (xh, yh, truth.psi),
-                 (ref.xd, ref.yd, 0.0))
-        for marker, (x, y, psi) in zip(self._markers.markers, poses):
-            marker.header.stamp.sec, marker.header.stamp.nanosec = sec, nsec
-            marker.pose.position.x, marker.pose.position.y = x, y
-            o = marker.pose.orientation
-            o.x, o.y, o.z, o.w = yaw_to_quaternion(psi)
+        values = []
+        for x, y, psi in ((truth.xb, truth.yb, truth.psi), (odom.xb, odom.yb, odom.psi), (xh, yh, truth.psi),
+                          (ref.xd, ref.yd, 0.0)):
+            _, _, qz, qw = yaw_to_quaternion(psi)
+            values += (sec, nsec, x, y, qz, qw)
         ex, ey, dist = tracking_error(xh, yh, ref.xd, ref.yd)
-        for msg in (self._error, self._limits):
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-        self._error.vector.x, self._error.vector.y, self._error.vector.z = ex, ey, dist
-        self._limits.twist.linear.x, self._limits.twist.angular.z = p["u_max"], p["w_max"]
-        ahead = self._ahead.window()
-        out = [(self.pub_markers, self._markers),
-               (self.pub_ahead, self._paths.encode(stamp, _with_heading(ahead))),
-               (self.pub_trail_truth, self._paths.encode(stamp, self._trails[0].poses, self._trails[0].stamps)),
-               (self.pub_trail_odom, self._paths.encode(stamp, self._trails[1].poses, self._trails[1].stamps)),
-               (self.pub_error, self._error), (self.pub_limits, self._limits)]
+        start = self._ahead.index
+        out = [(self.pub_markers, self._marker_bytes.bytes(*values)),
+               (self.pub_ahead, self._paths.message(stamp, self._ahead_records[start:start + p["ahead_length"]])),
+               (self.pub_trail_truth, self._paths.message(stamp, self._rings[0].window())),
+               (self.pub_trail_odom, self._paths.message(stamp, self._rings[1].window())),
+               (self.pub_error, self._error_bytes.bytes(sec, nsec, ex, ey, dist)),
+               (self.pub_limits, self._limit_bytes.bytes(sec, nsec, p["u_max"], p["w_max"]))]
         if self.pub_tf is not None:
-            out.append((self.pub_tf, self._transform(stamp, odom)))
-        if self._gate.is_open:
-            for pub, msg in out:
-                pub.publish(msg)
-        else:  # lockstep, before the gate opens: copies (the messages are reused each step)
             from rclpy.serialization import serialize_message
 
-            self._queue.extend((pub, msg if isinstance(msg, bytes) else serialize_message(msg)) for pub, msg in out)
+            out.append((self.pub_tf, serialize_message(self._transform(stamp, odom))))
+        if self._gate.is_open:
+            for pub, data in out:
+                pub.publish(data)
+        else:  # lockstep, before the gate opens
+            self._queue.extend(out)
 
     def _flush(self) -> None:
         queue, self._queue = self._queue, []
@@ -214,14 +226,31 @@ class ViewPublisher(ParameterizedNode):
         return MarkerArray(markers=markers)
 
 
-def _with_heading(points) -> Any:
-    import numpy as np
+DRAIN_QUIET = 0.2  # [s] on stop: the inputs still queued are taken until none came for this long
+DRAIN_LIMIT = 5.0  # [s] on stop: at most this long
 
-    return np.column_stack([points, heading_along(points)]) if len(points) else np.zeros((0, 3))
+
+def spin_then_drain(node: ViewPublisher, stopping) -> int:
+    """Spin until stopped, then take what is still queued: in lockstep the
+    view may be some steps behind the plant when the run ends, and the nodes
+    upstream stop first (graph.stop_order), so everything it is missing is
+    already in its readers' queues."""
+    import time
+
+    from .common import SIGNAL_POLL, make_executor
+
+    executor = make_executor()
+    executor.add_node(node)
+    while rclpy.ok() and not stopping():
+        executor.spin_once(timeout_sec=SIGNAL_POLL)
+    end = time.monotonic() + DRAIN_LIMIT
+    while rclpy.ok() and time.monotonic() < end and time.monotonic() - node.last_input < DRAIN_QUIET:
+        executor.spin_once(timeout_sec=0.01)
+    return 0
 
 
 def main(args: list[str] | None = None) -> int:
-    return run(ViewPublisher, args, prog="view_publisher")
+    return run(ViewPublisher, args, prog="view_publisher", body=spin_then_drain)
 
 
 if __name__ == "__main__":
