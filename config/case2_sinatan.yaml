@@ -168,7 +168,7 @@ foxglove_server:
   ros__parameters:
     host: '127.0.0.1'
     port: 8765
-    topics: 'view/markers:visualization_msgs/msg/MarkerArray view/reference_ahead:nav_msgs/msg/Path view/trail_truth:nav_msgs/msg/Path view/trail_odom:nav_msgs/msg/Path view/error:geometry_msgs/msg/Vector3Stamped view/limits:geometry_msgs/msg/TwistStamped reference_path:nav_msgs/msg/Path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry reference:trajectory_msgs/msg/MultiDOFJointTrajectory cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray'
+    topics: 'view/markers:visualization_msgs/msg/MarkerArray view/reference_ahead:nav_msgs/msg/Path view/trail_truth:nav_msgs/msg/Path view/trail_odom:nav_msgs/msg/Path view/error:geometry_msgs/msg/Vector3Stamped view/limits:geometry_msgs/msg/TwistStamped reference_path:nav_msgs/msg/Path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray'
     wait_for_client: false
     use_sim_time: true
 bag_recorder:

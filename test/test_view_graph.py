@@ -130,3 +130,61 @@ def test_the_bag_holds_every_view_topic_once_a_step_in_step_order(view_run):
     assert 1 <= len(ahead) <= 100
     error = messages["/view/error"][-1][1].vector
     assert error.z == pytest.approx((error.x ** 2 + error.y ** 2) ** 0.5)
+
+
+def _layout_names(node, topics: set, paths: list) -> None:
+    """The topics (3D panel settings) and message paths (plot series) a Foxglove layout names."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key == "topics" and isinstance(value, dict):
+                topics.update(value)
+            elif key == "value" and isinstance(value, str) and "timestampMethod" in node:
+                paths.append(value)
+            else:
+                _layout_names(value, topics, paths)
+    elif isinstance(node, list):
+        for value in node:
+            _layout_names(value, topics, paths)
+
+
+def _resolve(msg, fields: str):
+    """The value at ``fields`` (``a.b[2].c``; Foxglove's ``.@modifier`` suffixes left out) of a message."""
+    value = msg
+    for part in fields.split("."):
+        if part.startswith("@"):
+            continue
+        name, _, index = part.partition("[")
+        value = getattr(value, name)
+        if index:
+            value = value[int(index.rstrip("]"))]
+    return value
+
+
+def test_the_layout_is_the_generated_one_and_serves_what_the_server_serves():
+    from unicycle_control import params as P
+    from unicycle_control.nodes.bag_types import parse_topics
+    from unicycle_control.tools.foxglove_layout import LAYOUT, render
+
+    assert LAYOUT.read_text() == render(), "regenerate: python -m unicycle_control.tools.foxglove_layout"
+    topics, paths = set(), []
+    _layout_names(json.loads(LAYOUT.read_text()), topics, paths)
+    named = topics | {p.split(".", 1)[0] for p in paths}
+    served = {f"/{name}" for name, _ in parse_topics(P.defaults("foxglove_server")["topics"])}
+    assert named == served  # so that the app with this layout subscribes every channel (--foxglove-wait)
+
+
+def test_every_topic_and_message_path_of_the_layout_is_in_the_recorded_bag(view_run):
+    from unicycle_control.tools.foxglove_layout import LAYOUT
+
+    _, _, bag, *_ = view_run
+    topics, paths = set(), []
+    _layout_names(json.loads(LAYOUT.read_text()), topics, paths)
+    assert paths and topics
+    wanted = topics | {p.split(".", 1)[0] for p in paths}
+    messages = bag_messages(bag, wanted)
+    for topic in sorted(wanted):
+        assert messages[topic], f"{topic} is not in the bag"
+    for path in paths:
+        topic, fields = path.split(".", 1)
+        value = _resolve(messages[topic][-1][1], fields)
+        assert isinstance(value, float), path

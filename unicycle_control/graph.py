@@ -72,7 +72,7 @@ VIEW_NODE = "view_publisher"
 #: The node that serves a run over the Foxglove WebSocket protocol (nodes/foxglove_server.py).
 LIVE_NODE = "foxglove_server"
 #: The run's topics it subscribes by default (besides the view's and the latched reference_path).
-LIVE_TOPICS = ("odom", "ground_truth", "reference", "cmd_vel_desired", "cmd_vel", "theta_hat")
+LIVE_TOPICS = ("odom", "ground_truth", "cmd_vel_desired", "cmd_vel", "theta_hat")
 
 
 def topic_publishers(case: int) -> dict[str, str]:

@@ -305,8 +305,8 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
     "foxglove_server": (
         _p("host", "127.0.0.1", "Address the Foxglove WebSocket server listens on (0.0.0.0: every interface; the data is not encrypted)."),
         _p("port", 8765, "Its port (0: a free one, said in the log).", "", min=0, max=65535),
-        _p("topics", "view/markers:visualization_msgs/msg/MarkerArray view/reference_ahead:nav_msgs/msg/Path view/trail_truth:nav_msgs/msg/Path view/trail_odom:nav_msgs/msg/Path view/error:geometry_msgs/msg/Vector3Stamped view/limits:geometry_msgs/msg/TwistStamped reference_path:nav_msgs/msg/Path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry reference:trajectory_msgs/msg/MultiDOFJointTrajectory cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray",
-           "Topics served, each name:type, separated by spaces or commas (relative names follow the namespace and remappings)."),
+        _p("topics", "view/markers:visualization_msgs/msg/MarkerArray view/reference_ahead:nav_msgs/msg/Path view/trail_truth:nav_msgs/msg/Path view/trail_odom:nav_msgs/msg/Path view/error:geometry_msgs/msg/Vector3Stamped view/limits:geometry_msgs/msg/TwistStamped reference_path:nav_msgs/msg/Path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray",
+           "Topics served, each name:type, separated by spaces or commas (relative names follow the namespace and remappings); the default: what the repo's Foxglove layout shows."),
         _p("wait_for_client", False, "Subscribe the topics only once a client has subscribed every channel (a run whose gates count this node waits for it)."),
     ),
     "bag_recorder": (
