@@ -15,8 +15,8 @@ docstring), offline in lockstep, on a Dask LocalCluster (one base per task):
 3. The recommendation (adaptive | fixed | off) at the 0.1 s control period.
 4. The figure eights of bench_physics (r 0.5 m W 0.2 rad/s, r 1 m W 0.25
    rad/s, 60 s, noise), mean distance error after 20 s: the kinematic
-   controller alone, and the compensator started from the identified theta
-   as recommended (an ``off`` recommendation is the command passed
+   controller alone, and the compensator as recommended, from the
+   recommended theta_hat0 (an ``off`` recommendation is the command passed
    through: run too, its ratio is what the owner gets).
 
 Prints a line per base as it finishes, then the distribution: refusals and
@@ -101,8 +101,8 @@ def run_base(seed: int) -> dict:
         for r, w in FIGURE_EIGHTS:
             traj = {"radius": r, "omega": w}
             kin = _error(simulate(_experiment(2, physics, seed, RUN, traj)[0]))
-            comp_exp = _experiment(3, physics, seed, RUN, traj, chosen["theta"])[0]
             a = chosen["params"]
+            comp_exp = _experiment(3, physics, seed, RUN, traj, a["theta_hat0"])[0]
             comp_exp = replace(comp_exp, compensate=a["compensate"], adapt=a["adapt"],
                                measurement_delay=a["measurement_delay"])
             comp = _error(simulate(comp_exp))

@@ -243,6 +243,29 @@ def test_a_fast_base_with_a_short_delay_taken_out_passes_the_command_through():
     assert "the 10 ms delay taken out leaves it under half the period" in rec.reason
 
 
+def test_a_fast_base_whose_lags_the_data_do_not_resolve_is_compensated_for_its_steady_terms():
+    """Both lags unresolved (std NaN, held at T/10) and a short delay: no lead to push the base ahead of
+    its command, so the compensator runs (fixed) with the gains the data determine."""
+    theta = lagging(0.01, 0.01)
+    std = (math.nan, math.nan) + STD[2:]
+    rec = I.recommend(theta, std, PERIOD, 0.01)
+    assert rec.mode == "fixed" and rec.measurement_delay == 0.01
+    assert "linear and angular lag is below what the data resolve" in rec.reason
+    # one determined lag under half the period is still passed through
+    assert I.recommend(theta, (math.nan,) + STD[1:], PERIOD, 0.01).mode == "off"
+
+
+@pytest.mark.parametrize("tau, delay, mode", [(0.25, 0.0, "fixed"), (0.25, 0.05, "fixed"), (0.05, 0.0, "off")])
+def test_the_compensator_starts_from_the_identified_theta_with_the_couplings_at_zero(tau, delay, mode):
+    theta = lagging(tau, tau)
+    rec = I.recommend(theta, STD, PERIOD, delay)
+    start = rec.params()["theta_hat0"]
+    assert rec.mode == mode and start == [0.0 if i in (2, 4) else v for i, v in enumerate(theta)]
+    assert all(a <= v <= b for a, v, b in zip(rec.theta_min, start, rec.theta_max))  # a start the compensator accepts
+    if rec.compensate:
+        assert "theta3, theta5 at zero" in rec.reason
+
+
 def test_projection_box_holds_theta_with_the_physical_signs():
     theta = lagging(0.2, 0.2)
     lo, hi = I.projection_box(theta, STD)
@@ -339,11 +362,12 @@ def test_a_delay_taken_out_that_leaves_no_resolvable_lag_is_an_unresolved_lag():
 
 def test_a_lag_the_data_cannot_tell_from_one_within_a_period_is_unresolved_not_refused():
     """A 300 ms lag under heavy noise, 30 s: theta1 - 2 std reaches below the period; the gains are
-    determined, so the lag is noted as unresolved (the recommendation then passes the command through)."""
+    determined, so the lag is noted as unresolved (held at T/10: the recommendation compensates the
+    rest of the model, with no lead on that axis)."""
     got = I.identify([lag_record(0.6, duration=30.0, noise=0.1)], limits=NO_ACCEL)
     assert math.isnan(got.theta_std[0]) and got.theta[0] == pytest.approx(got.theta[3] * 0.1 / I.UNRESOLVED_LAG)
     assert any(n.startswith("theta1: the base's lag may be shorter than one period") for n in got.notes), got.notes
-    assert I.recommend(got.theta, got.theta_std, 0.1).mode == "off"
+    assert I.recommend(got.theta, got.theta_std, 0.1).mode == "fixed"
 
 
 def test_too_little_data_for_a_lag_is_too_short_with_how_long_to_record():

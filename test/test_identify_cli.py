@@ -74,7 +74,10 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     # the parameters file: standard ROS 2 YAML that the nodes' table accepts
     loaded = P.load_params_file(out)
     assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
-    assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(summary["theta"], rel=1e-12)
+    # the compensator starts from it with the couplings theta3, theta5 at zero (core.identification.recommendation)
+    start = [0.0 if i in (2, 4) else v for i, v in enumerate(summary["theta"])]
+    assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(start, rel=1e-12)
+    assert summary["recommendation"]["theta_hat0"] == pytest.approx(start, rel=1e-12)
     assert loaded["dynamic_compensator"]["theta_source"] == "identified"  # the compensator runs from it
     # the Pioneer lags ~0.25 s, more than the 0.1 s period: compensate, estimate held, box around theta
     rec = summary["recommendation"]

@@ -1,5 +1,22 @@
 """The compensation policy: whether dynamic_compensator helps an identified
 base, and how to run it (:func:`recommend`, :func:`projection_box`).
+
+Judged on the family of physics bases (core.physics_family,
+bench/bench_family.py): the compensator starts from the identified theta
+with the coupling terms theta3 and theta5 held at zero
+(:data:`HELD_AT_ZERO`, :attr:`Recommendation.theta_hat0`; robot_sim's twin
+keeps them). Their terms (-theta3 wd w in u_ref; theta3 (ud w - u wd) +
+theta5 u wd in w_ref) are a few per cent of the command, but the kinematic
+controller's gentle position loop turns a steady velocity bias of that
+size into centimetres of error; and an excitation run does not determine
+them well enough for that: theta5's standard error is typically half its
+value or more, and theta3's estimate comes out of either sign at 2-3
+standard errors. Started from them as identified, the compensator tracked
+some of the family's bases up to 1.4 times worse than the kinematic
+controller alone (and as badly with theta3 alone at zero); with both at
+zero it tracked none of them more than about 5 % worse, at the price of
+part of the gain where the identified couplings were right
+(docs/identify.md has the figures).
 """
 from __future__ import annotations
 
@@ -15,6 +32,8 @@ BOUND_REL = 0.5
 #: A base faster than the period is compensated (with its delay predicted) only when its slower axis's lag
 #: plus the delay taken out is at least this share of the period.
 LATE_SHARE = 0.5
+#: theta entries (0-based) the compensator starts at zero instead of their identified value (module docstring).
+HELD_AT_ZERO = (2, 4)
 
 
 @dataclass(frozen=True)
@@ -29,6 +48,7 @@ class Recommendation:
     theta_max: tuple[float, ...]
     reason: str  # one sentence: the rule and its physical reason
     measurement_delay: float = 0.0  # [s] dynamic_compensator.measurement_delay (the delay taken out, when compensating)
+    theta_hat0: tuple[float, ...] = ()  # dynamic_compensator.theta_hat0: theta with HELD_AT_ZERO at zero
 
     @property
     def mode(self) -> str:
@@ -37,8 +57,9 @@ class Recommendation:
 
     def params(self) -> dict:
         """dynamic_compensator's parameters for this recommendation."""
-        return {"compensate": self.compensate, "adapt": self.adapt, "measurement_delay": self.measurement_delay,
-                "theta_min": list(self.theta_min), "theta_max": list(self.theta_max)}
+        return {"theta_hat0": list(self.theta_hat0), "compensate": self.compensate, "adapt": self.adapt,
+                "measurement_delay": self.measurement_delay, "theta_min": list(self.theta_min),
+                "theta_max": list(self.theta_max)}
 
 
 def projection_box(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -88,42 +109,54 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       a late velocity, is taken away: the feedback acts on the velocity
       predicted over d, and the lead terms are those of the short lag
       fitted without the delay.
-    * otherwise (d = 0, or either axis's lag and the delay under half a period):
-      ``off``. With a short delay taken out the velocity the base shows is
-      still nearly on time at this period, and what lag there is besides
-      (an odometry delay the owner did not know of, the servo's) is what the
-      predictor does not cover; on the family of physics bases
-      (bench/bench_family.py) compensating those made tracking worse.
-      In both cases the desired velocity is passed through: within
-      one period the base reaches more than 1 - 1/e of any command (sampled
-      pole exp(-T/tau) < 0.37): at this period it is a unit gain, which is
-      what the kinematic controller assumes. The compensator's lead terms
+    * otherwise, when every axis under the period has a lag the data do
+      not resolve (standard error NaN: the fit holds it at T/10,
+      core.identification.regression): ``fixed`` as well (with the
+      predictor over d > 0). The lead on such an axis is a tenth of a
+      period's, no push ahead of the command; what the compensator does
+      there is the steady part of the model (the gains theta4, theta6),
+      which on the family of physics bases (bench/bench_family.py) made
+      the tracking of such bases better, not worse (docs/identify.md).
+    * otherwise (a lag the data determine under the period, with the
+      delay): ``off``, the desired velocity passed through. Within one
+      period the base reaches more than 1 - 1/e of any command (sampled pole
+      exp(-T/tau) < 0.37): at this period it is a unit gain, which is what
+      the kinematic controller assumes, and the compensator's lead terms
       theta1 ud', theta2 wd' (a backward difference over the period) and its
-      feedback on the (lagged) odometry then push the velocity ahead of the
-      command: nothing is left to compensate that a period can resolve.
+      feedback on the (lagged) odometry push the velocity ahead of the
+      command.
 
-    The rule uses no tracking figure (docs/physics.md has those that support
-    each branch). The box (for switching adaptation on, e.g. for a payload) is
-    :func:`projection_box`.
+    Whenever it compensates, the estimate starts at the identified theta
+    with :data:`HELD_AT_ZERO` at zero (module docstring). The rule uses no
+    tracking figure of the base it is given. The box (for switching
+    adaptation on, e.g. for a payload) is :func:`projection_box`.
     """
     tau = (theta[0] / theta[3], theta[1] / theta[5])
     lo, hi = projection_box(theta, theta_std)
+    start = tuple(0.0 if i in HELD_AT_ZERO else float(v) for i, v in enumerate(theta))
     tau_min = min(tau)
-    held = ("compensate with the identified theta held (adapt: false)" +
+    held = ("compensate with the identified theta held (adapt: false; theta3, theta5 at zero)" +
             (", the velocities predicted over the delay (measurement_delay)" if delay > 0.0 else ""))
     if tau_min + delay >= period:
         seen = (f"time constants {1000 * tau[0]:.0f} ms (linear) and {1000 * tau[1]:.0f} ms (angular)" +
                 (f" plus the measurement delay {1000 * delay:.0f} ms" if delay > 0.0 else ""))
         reason = (f"{seen} are at least the control period {1000 * period:.0f} ms: the base lags over a period or "
                   f"more, which eq. 10/11 can take out at this rate; {held}")
-        return Recommendation(True, False, tau, period, lo, hi, reason, delay)
+        return Recommendation(True, False, tau, period, lo, hi, reason, delay, start)
     fast = (f"time constant {1000 * tau_min:.0f} ms is less than the control period {1000 * period:.0f} ms: the base "
             "follows its command within a period")
     if delay > 0.0 and max(tau) + delay >= LATE_SHARE * period:
         reason = (f"{fast}, but its odometry is {1000 * delay:.0f} ms late and that is taken out: with the feedback on "
                   f"the velocity predicted over the delay the compensator no longer pushes it ahead of its command; {held}")
-        return Recommendation(True, False, tau, period, lo, hi, reason, delay)
-    short = (f", and the {1000 * delay:.0f} ms delay taken out leaves it under half the period" if delay > 0.0 else "")
-    reason = (f"{fast} (what the kinematic controller assumes){short}, and the compensator's lead and velocity feedback "
-              "would only push it ahead of the command; pass the command through (compensate: false)")
-    return Recommendation(False, False, tau, period, lo, hi, reason, 0.0)
+        return Recommendation(True, False, tau, period, lo, hi, reason, delay, start)
+    short = [i for i in (0, 1) if tau[i] + delay < period]
+    if all(not math.isfinite(theta_std[i]) for i in short):
+        axes = " and ".join(("linear", "angular")[i] for i in short)
+        reason = (f"{fast}, and its {axes} lag is below what the data resolve (held at T/10: no lead that would "
+                  f"push it ahead of its command): the compensator adds the model's steady terms (gains, coupling) "
+                  f"to the command; {held}")
+        return Recommendation(True, False, tau, period, lo, hi, reason, delay, start)
+    short_text = (f", and the {1000 * delay:.0f} ms delay taken out leaves it under half the period" if delay > 0.0 else "")
+    reason = (f"{fast} (what the kinematic controller assumes){short_text}, and the compensator's lead and velocity "
+              "feedback would only push it ahead of the command; pass the command through (compensate: false)")
+    return Recommendation(False, False, tau, period, lo, hi, reason, 0.0, start)
