@@ -1,6 +1,7 @@
 """The owner's identify-then-compensate flow on a family of physics bases (not a test: it prints, it never fails).
 
     .venv/bin/python bench/bench_family.py [--bases N] [--first S] [--workers 2] [--out results.jsonl]
+    .venv/bin/python bench/bench_family.py --write-base SEED base.yaml   # one base, for robot_sim physics_file
 
 Per base of core.physics_family (seed S, S+1, ...; the envelope is in its
 docstring), offline in lockstep, on a Dask LocalCluster (one base per task):
@@ -177,7 +178,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="Dask LocalCluster worker processes (default 2)")
     parser.add_argument("--out", metavar="FILE.jsonl", default=None, help="append one JSON object per base here")
     parser.add_argument("--summary", metavar="FILE.jsonl", default=None, help="only summarise a file --out wrote")
+    parser.add_argument("--write-base", nargs=2, metavar=("SEED", "FILE.yaml"), default=None,
+                        help="only write base SEED as a physics file (robot_sim physics_file) and stop")
     args = parser.parse_args(argv)
+    if args.write_base:
+        from unicycle_control.core.physics_family import sample, to_yaml
+
+        seed = int(args.write_base[0])
+        physics, design = sample(seed)
+        about = ", ".join(f"{k} {v:.4g}" for k, v in design.items())
+        Path(args.write_base[1]).write_text(to_yaml(physics, f"base {seed} of core.physics_family: {about}"))
+        return 0
     if args.summary:
         summary([json.loads(x) for x in Path(args.summary).read_text().splitlines() if x.strip()])
         return 0

@@ -122,6 +122,7 @@ robot_sim:
     lockstep: true
     model: dynamic
     physics_preset: light
+    physics_file: ''
     theta: [0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768]
     a: 0.2
     u_max: 0.75

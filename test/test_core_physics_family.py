@@ -7,7 +7,7 @@ from dataclasses import replace
 import pytest
 
 from unicycle_control.core import physics_family as F
-from unicycle_control.core.physics import PhysicsParams, WheelOdometry
+from unicycle_control.core.physics import PRESETS, PhysicsParams, WheelOdometry
 
 
 def test_a_base_is_the_same_for_the_same_seed_and_differs_between_seeds():
@@ -61,3 +61,23 @@ def test_a_base_of_the_family_stays_on_its_caster_and_one_with_its_centre_of_mas
     assert F.largest_pitch(p, hold=1.0) < F.LEVEL_PITCH
     # the same base with its centre of mass ahead of the axle (outside the envelope) falls onto its nose
     assert F.largest_pitch(replace(p, chassis_com_x=0.02), hold=1.0) > 45.0
+
+
+def test_robot_sim_runs_a_base_of_the_family_from_its_file(tmp_path):
+    """robot_sim's physics_file: the base as to_yaml wrote it, instead of a preset (core.simulation.physics_params,
+    what the node and Experiment.from_params build the plant from)."""
+    from unicycle_control import params as P
+    from unicycle_control.core.simulation import physics_params
+
+    p, _ = F.sample(17)
+    path = tmp_path / "base17.yaml"
+    path.write_text(F.to_yaml(p, "base 17"))
+    sim = dict(P.all_defaults()["robot_sim"], model="physics", physics_file=str(path))
+    assert physics_params(sim) == p
+    assert physics_params(dict(sim, physics_file="")) == PRESETS["light"]
+    assert physics_params(dict(sim, model="dynamic")) is None
+    with pytest.raises(ValueError, match="^physics_file .*nothing.yaml: "):
+        physics_params(dict(sim, physics_file=str(tmp_path / "nothing.yaml")))
+    path.write_text("physics:\n  mass: 3\n")
+    with pytest.raises(ValueError, match="unknown physics parameter 'mass'"):
+        physics_params(sim)

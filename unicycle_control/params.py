@@ -264,6 +264,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _PERIOD, _DURATION, _LOCKSTEP,
         _p("model", "dynamic", "Plant: 'dynamic' (kinematics + dynamics, Cases II/III), 'kinematic' (Case I) or 'physics' (a MuJoCo differential-drive base with wheel servos and wheel odometry, physics_preset; theta, du_max and dw_max do not apply).", choices=("dynamic", "kinematic", "physics")),
         _p("physics_preset", "light", "Physics base (model: physics): 'light' (Pioneer-like, wheel servo ~0.05 s), 'heavy' (2x chassis mass, quarter torque) or 'slow_servo' (~0.22 s, like the Pioneer's).", choices=PHYSICS_PRESETS),
+        _p("physics_file", "", "Physics base from a file instead of physics_preset (model: physics): 'physics: {field: value}' with the fields of core.physics.PhysicsParams, as core.physics_family.to_yaml writes a base of the family (bench/bench_family.py --write-base); empty: physics_preset."),
         _p("theta", list(PIONEER_3DX_THETA), "True dynamic parameters theta1..theta6 of the simulated robot (default: Pioneer 3-DX).", "[s, s, s m/rad^2, -, s/m, -]", length=6),
         _A,
         *_limits("Plant"),

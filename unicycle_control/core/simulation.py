@@ -125,9 +125,21 @@ class Experiment:
 
 
 def physics_params(sim: Mapping[str, Any]):
-    """The PhysicsParams of robot_sim's parameters when its model is "physics", else None."""
+    """The PhysicsParams of robot_sim's parameters when its model is "physics", else None: the base of
+    ``physics_file`` when one is given (core.physics_family.from_yaml; ValueError naming the file when it
+    cannot be read or holds an unknown field), else ``physics_preset``."""
     if sim["model"] != "physics":
         return None
+    path = sim.get("physics_file", "")
+    if path:
+        from pathlib import Path
+
+        from .physics_family import from_yaml
+
+        try:
+            return from_yaml(Path(path).read_text())
+        except (OSError, ValueError, TypeError) as exc:
+            raise ValueError(f"physics_file {path}: {exc}") from None
     from .physics import preset
 
     return preset(sim["physics_preset"])

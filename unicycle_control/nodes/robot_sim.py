@@ -41,7 +41,7 @@ COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
 
 class RobotSim(ParameterizedNode):
     TABLE = "robot_sim"
-    READ_ONLY = frozenset({"lockstep", "period", "model", "physics_preset", "noise", "noise_seed", "x0", "y0", "psi0", "enable_stamped_cmd_vel"})
+    READ_ONLY = frozenset({"lockstep", "period", "model", "physics_preset", "physics_file", "noise", "noise_seed", "x0", "y0", "psi0", "enable_stamped_cmd_vel"})
 
     def __init__(self) -> None:
         super().__init__()
