@@ -60,7 +60,9 @@ setup(
         "tune": ["optuna>=4,<6", "cmaes>=0.10", "dask>=2024.1", "distributed>=2024.1", "matplotlib>=3.7,<4"],
         # The live view: unicycle-view, unicycle-run --foxglove (nodes/foxglove_server.py).
         "view": ["foxglove-sdk>=0.30,<0.31"],
-        "test": ["pytest>=8", "websockets>=12", "hypothesis>=6", "mcap-ros2-support>=0.5,<1", "colcon-common-extensions>=0.3", "setuptools<80"],
+        # pytest-xdist: scripts/run-tests runs the suite in two processes.
+        "test": ["pytest>=8", "pytest-xdist>=3.8", "websockets>=12", "hypothesis>=6", "mcap-ros2-support>=0.5,<1",
+                 "colcon-common-extensions>=0.3", "setuptools<80"],
     },
     zip_safe=True,
     maintainer="unicycle_control maintainers",

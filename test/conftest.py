@@ -5,17 +5,19 @@ and an rclpy Context of its own (``rclpy_context``) with nodes made in it
 
 Each test session reserves its own ROS_DOMAIN_ID (unless the user set one)
 with domain_coordinator, as unicycle-run does, and holds it until the
-session ends; discovery stays on localhost. So concurrent test sessions and
-runs on one machine never share a domain. The nodes run with unicycle-run's
-middleware settings (nodes/middleware.py, middleware_environment): the package's Fast
-DDS profile, UDPv4 only, unless the user chose transports, a discovery range
-or a profile of their own. Without the shared-memory transport a node that
-a test kills leaves no files in /dev/shm; the session checks that
-(``_no_middleware_leftovers``).
+session ends; so does each pytest-xdist worker process of a session
+(scripts/run-tests runs two). Discovery stays on localhost. So concurrent
+test sessions, their workers and runs on one machine never share a domain.
+The nodes run with unicycle-run's middleware settings (nodes/middleware.py,
+middleware_environment): the package's Fast DDS profile, UDPv4 only,
+unless the user chose transports, a discovery range or a profile of their
+own. Without the shared-memory transport a node that a test kills leaves no
+files in /dev/shm; the session checks that (``_no_middleware_leftovers``).
 
 What the tools make with ``tempfile`` (unicycle-run's log directories
 without ``--log-dir``, the launch file's run directories, dask's scratch
-space) goes to pytest's temporary directory of the session, not /tmp:
+space) goes to pytest's temporary directory of the session (of the worker
+process under pytest-xdist), not /tmp:
 TMPDIR for the children, ``tempfile.tempdir`` for this process; so do the
 ROS log files of every node (ROS_LOG_DIR, not ~/.ros/log)."""
 from __future__ import annotations
@@ -28,7 +30,14 @@ import pytest
 
 from unicycle_control.nodes.middleware import middleware_environment
 
+#: The domain id a test process reserved for itself. A process that inherits
+#: it with ROS_DOMAIN_ID unchanged (a pytest-xdist worker, started by the
+#: session's controller process) reserves one of its own: the workers run
+#: tests at once, and each test's graph must be alone on its domain.
+OWN_DOMAIN = "UNICYCLE_TEST_OWN_DOMAIN"
 _reservation = None
+if OWN_DOMAIN in os.environ and os.environ.get("ROS_DOMAIN_ID") == os.environ[OWN_DOMAIN]:
+    del os.environ["ROS_DOMAIN_ID"]
 if "ROS_DOMAIN_ID" not in os.environ:
     if importlib.util.find_spec("domain_coordinator") is None:  # a ROS install without it: unchecked
         import random
@@ -39,6 +48,7 @@ if "ROS_DOMAIN_ID" not in os.environ:
 
         _reservation = reserved_domain(os.environ)
         _reservation.__enter__()  # released when the session's process ends
+    os.environ[OWN_DOMAIN] = os.environ["ROS_DOMAIN_ID"]
 middleware_environment(os.environ)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -169,6 +179,11 @@ SLOW = {
 
 
 def pytest_collection_modifyitems(items):
+    # The modules with slow tests first, each module's tests in their order:
+    # pytest-xdist hands the modules to its processes in this order, one at
+    # a time to whichever is free, so the quick ones at the end fill in the
+    # gaps and neither process is left with a long one after the other ends.
+    items.sort(key=lambda item: item.path.stem not in SLOW)
     for item in items:
         module = item.path.stem
         if module in ROS_MODULES or ROS_FIXTURES & set(item.fixturenames):
@@ -178,7 +193,15 @@ def pytest_collection_modifyitems(items):
 
 
 # -- middleware leftovers -----------------------------------------------------------
-_shm_counts: dict[str, int] = {}
+_shm_before: set[str] = set()
+
+
+def pytest_sessionstart(session):
+    """The Fast DDS files in /dev/shm before the session's first test (in the
+    pytest-xdist controller: before it starts its workers), for the summary."""
+    from helpers.shm import fastdds_shm_files
+
+    _shm_before.update(fastdds_shm_files())
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -189,23 +212,26 @@ def _no_middleware_leftovers():
     and that no live process holds is a leftover; the session fails if one
     is of its own domain (its port files; other sessions on this machine
     make files too, and those of a participant's own segment do not say
-    whose it was). The counts go to the terminal summary."""
+    whose it was). Each pytest-xdist worker checks its own domain so."""
     from helpers.shm import SHM_DIR, domain_port_files, fastdds_shm_files, held_shm_files
 
     before = fastdds_shm_files()
-    _shm_counts["start"] = len(before)
     yield
-    after = fastdds_shm_files()
-    _shm_counts["end"] = len(after)
-    new = after - before
+    new = fastdds_shm_files() - before
     left = new - held_shm_files() if new else set()
-    _shm_counts["left"] = len(left)
     ours = domain_port_files(left, int(os.environ["ROS_DOMAIN_ID"]))
     assert not ours, f"Fast DDS shared-memory files of this session's domain left in {SHM_DIR}: {sorted(ours)}"
 
 
 def pytest_terminal_summary(terminalreporter):
-    if "end" in _shm_counts:
-        terminalreporter.write_line(
-            f"Fast DDS files in /dev/shm: {_shm_counts['start']} at the start, {_shm_counts['end']} at the end; "
-            f"{_shm_counts['left']} new that no live process holds")
+    """The counts of Fast DDS files in /dev/shm at the start and the end of
+    the whole session (all its workers), and how many new ones no live
+    process holds (of any session on the machine)."""
+    from helpers.shm import fastdds_shm_files, held_shm_files
+
+    after = fastdds_shm_files()
+    new = after - _shm_before
+    left = new - held_shm_files() if new else set()
+    terminalreporter.write_line(
+        f"Fast DDS files in /dev/shm: {len(_shm_before)} at the start, {len(after)} at the end; "
+        f"{len(left)} new that no live process holds")

@@ -22,7 +22,7 @@ EXECUTABLES = tuple(sorted(ep.name for ep in importlib.metadata.distribution(PKG
                            if ep.group == "console_scripts"))
 # Not part of the package source: environments, build products, caches, recordings.
 IGNORE = shutil.ignore_patterns(".venv", ".venv-*", "venv", "build", "install", "log", ".git", "__pycache__", "*.egg-info",
-                                ".pytest_cache", "out", "*.mcap", "*.db3", "figures")
+                                ".pytest_cache", ".hypothesis", "out", "*.mcap", "*.db3", "figures")
 
 
 def colcon_command() -> list[str] | None:
