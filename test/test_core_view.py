@@ -98,3 +98,26 @@ def test_a_record_ring_keeps_the_last_records_oldest_first():
         ring.append(enc.records(np.array([[float(k), 0.0, 0.0]]), k))
     assert list(ring.window()["pose"][:, 0]) == [7.0, 8.0, 9.0, 10.0]
     assert list(ring.window()["nsec"]) == [7, 8, 9, 10]
+
+
+@pytest.mark.parametrize("frames", [("odom", "base_link"), ("o", "b"), ("map_frame", "base_footprint_x")])
+def test_the_inputs_read_from_their_bytes_are_rclpys(frames):
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    from unicycle_control.core.trajectory import RefSample
+    from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg
+    from unicycle_control.nodes.view_cdr import odom_numbers, reference_numbers
+
+    odom = odom_to_msg(12_000_000_345, *frames, 1.5, -2.25, 0.7, 0.31, -0.12, msg=Odometry())
+    odom.pose.covariance[0] = odom.twist.covariance[35] = 9.0  # the covariances lie between pose and twist
+    stamp, pose, u, w = odom_numbers(serialize_message(odom))
+    o = odom.pose.pose
+    assert (stamp, u, w) == (12_000_000_345, 0.31, -0.12)
+    assert pose == (o.position.x, o.position.y, 0.0, o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w)
+    ref = reference_to_msg(7, frames[0], 0.5, RefSample(3.0, -4.0, 1.0, 2.0, 0.0, 0.0))
+    ref.joint_names = ["h", frames[1]]
+    assert reference_numbers(serialize_message(ref)) == (7, 3.0, -4.0)
+    ref.points = []
+    with pytest.raises(ValueError):
+        reference_numbers(serialize_message(ref))

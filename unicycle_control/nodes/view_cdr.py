@@ -150,3 +150,58 @@ def _set(msg: Any, path: str, value: Any) -> None:
         if index:
             msg = msg[int(index.rstrip("]"))]
     setattr(msg, leaf, value)
+
+
+# -- reading the inputs ---------------------------------------------------------------
+# Deserializing an Odometry into a Python message costs about 0.15 ms here;
+# the view reads four numbers of it, so it reads them from the bytes. A
+# payload that is not little-endian CDR gets None (the caller deserializes).
+_STAMP = struct.Struct("<iI")
+_U32 = struct.Struct("<I")
+_POSE = struct.Struct("<7d")
+_D = struct.Struct("<d")
+
+
+def _skip_string(data: bytes, o: int) -> int:
+    """The offset after the CDR string at ``o`` (aligned to 4 first)."""
+    o = _align(o, 4)
+    return o + 4 + _U32.unpack_from(data, o)[0]
+
+
+def odom_numbers(data: bytes) -> tuple[int, tuple[float, ...], float, float] | None:
+    """(stamp [ns], position x y z and orientation x y z w, u, w) of a
+    serialized nav_msgs/Odometry, or None if it is not little-endian CDR."""
+    if data[:2] != b"\x00\x01":
+        return None
+    body = memoryview(data)[4:]
+    sec, nsec = _STAMP.unpack_from(body, 0)
+    o = _skip_string(body, 8)  # header.frame_id
+    o = _align(_skip_string(body, o), 8)  # child_frame_id, then pose.pose
+    pose = _POSE.unpack_from(body, o)
+    twist = o + 56 + 36 * 8  # after the pose's covariance
+    return sec * 1_000_000_000 + nsec, pose, _D.unpack_from(body, twist)[0], _D.unpack_from(body, twist + 40)[0]
+
+
+def reference_numbers(data: bytes) -> tuple[int, float, float] | None:
+    """(stamp [ns], x, y of points[0].transforms[0].translation) of a
+    serialized trajectory_msgs/MultiDOFJointTrajectory; None if it is not
+    little-endian CDR; ValueError if it has no point with a transform."""
+    if data[:2] != b"\x00\x01":
+        return None
+    body = memoryview(data)[4:]
+    sec, nsec = _STAMP.unpack_from(body, 0)
+    o = _skip_string(body, 8)  # header.frame_id
+    o = _align(o, 4)
+    names = _U32.unpack_from(body, o)[0]
+    o += 4
+    for _ in range(names):
+        o = _skip_string(body, o)
+    o = _align(o, 4)
+    points = _U32.unpack_from(body, o)[0]
+    o = _align(o + 4, 4)
+    transforms = _U32.unpack_from(body, o)[0] if points else 0
+    if not transforms:
+        raise ValueError("reference has no point with a transform")
+    o = _align(o + 4, 8)
+    x, y = struct.unpack_from("<2d", body, o)
+    return sec * 1_000_000_000 + nsec, x, y

@@ -30,23 +30,27 @@ the paths go out as CDR bytes written from arrays (nodes/view_cdr.py).
 """
 from __future__ import annotations
 
+import math
+import struct
 import time
 from typing import Any
 
 import numpy as np
 import rclpy
+from rclpy.serialization import deserialize_message
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..core.geometry import yaw_to_quaternion
+from ..core.geometry import quaternion_is_unit, quaternion_to_yaw, yaw_to_quaternion
+from ..core.trajectory import RefSample
 from ..core.view import Footprint, PathAhead, Trail, heading_along, point_h, tracking_error
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
-from .conversions import InvalidMessage, odom_from_msg, reference_from_msg
+from .conversions import InvalidMessage, OdomState, odom_from_msg, reference_from_msg
 from .gate import SubscriberGate, when_open
 from .lockstep import StampJoin
-from .view_cdr import PathEncoder, RecordRing, Template
+from .view_cdr import PathEncoder, RecordRing, Template, odom_numbers, reference_numbers
 
 try:  # a ROS install has it; the PyPI message wheels do not
     from tf2_msgs.msg import TFMessage
@@ -99,22 +103,49 @@ class ViewPublisher(ParameterizedNode):
         self.create_subscription(Path, "reference_path", self._on_path, LATCHED)
         if p["lockstep"]:
             self._join = StampJoin(self._on_step, lambda: None, inputs=3)
-            self.create_subscription(Odometry, "ground_truth", lambda m: self._offer(0, m), RELIABLE_DEEP)
-            self.create_subscription(Odometry, "odom", lambda m: self._offer(1, m), RELIABLE_DEEP)
-            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._offer(2, m), RELIABLE_DEEP)
+            self.create_subscription(Odometry, "ground_truth", lambda m: self._offer(0, m), RELIABLE_DEEP, raw=True)
+            self.create_subscription(Odometry, "odom", lambda m: self._offer(1, m), RELIABLE_DEEP, raw=True)
+            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._offer(2, m), RELIABLE_DEEP,
+                                     raw=True)
             when_open(self, self._gate, self._flush)
             self.get_logger().info(f"lockstep: one view per step; held until {self._gate.describe()} (matched)")
         else:
-            self.create_subscription(Odometry, "ground_truth", lambda m: self._keep(0, m), RELIABLE_DEEP)
-            self.create_subscription(Odometry, "odom", lambda m: self._keep(1, m), RELIABLE_DEEP)
-            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._keep(2, m), RELIABLE_DEEP)
+            self.create_subscription(Odometry, "ground_truth", lambda m: self._keep(0, m), RELIABLE_DEEP, raw=True)
+            self.create_subscription(Odometry, "odom", lambda m: self._keep(1, m), RELIABLE_DEEP, raw=True)
+            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._keep(2, m), RELIABLE_DEEP,
+                                     raw=True)
             self.create_timer(p["view_period"], self._on_timer)
             self.get_logger().info(f"real time: a view every {p['view_period']:g} s")
 
     # -- inputs -------------------------------------------------------------------------
     @staticmethod
-    def _decode(which: int, msg: Any):
-        return reference_from_msg(msg) if which == 2 else odom_from_msg(msg)
+    def _decode(which: int, data: bytes):
+        """(stamp, RefSample) of a reference or the OdomState of an odometry,
+        from its CDR (raw subscriptions: read in place, view_cdr); InvalidMessage
+        for non-finite numbers or a quaternion that is not unit."""
+        if which == 2:
+            try:
+                numbers = reference_numbers(data)
+            except (ValueError, struct.error) as exc:
+                raise InvalidMessage(str(exc)) from None
+            if numbers is None:
+                return reference_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
+            stamp, x, y = numbers
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise InvalidMessage("reference holds NaN or inf")
+            return stamp, RefSample(x, y, 0.0, 0.0, 0.0, 0.0)
+        try:
+            numbers = odom_numbers(data)
+        except struct.error as exc:
+            raise InvalidMessage(f"odometry does not decode: {exc}") from None
+        if numbers is None:
+            return odom_from_msg(deserialize_message(data, Odometry))
+        stamp, (x, y, _, qx, qy, qz, qw), u, w = numbers
+        if not all(math.isfinite(v) for v in (x, y, u, w)):
+            raise InvalidMessage("odometry holds NaN or inf")
+        if not quaternion_is_unit(qx, qy, qz, qw):
+            raise InvalidMessage(f"odometry orientation is not a unit quaternion ({qx}, {qy}, {qz}, {qw})")
+        return OdomState(stamp, x, y, quaternion_to_yaw(qx, qy, qz, qw), u, w)
 
     def _offer(self, which: int, msg: Any) -> None:
         self.last_input = time.monotonic()
