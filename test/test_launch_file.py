@@ -53,7 +53,7 @@ def test_arguments_convert_and_empty_means_the_parameters_files(tmp_path):
                                 "realtime": "false", "record": "FALSE", "bag": str(tmp_path / "new"), "json": "true"})
     assert values == {"case": 1, "saturation": "tanh", "noise": True, "seed": 7, "duration": 12.5, "realtime": False,
                       "record": False, "bag": str(tmp_path / "new"), "params_file": None, "json": True,
-                      "plant": None, "physics_preset": None, "trajectory": None, "waypoints": None}
+                      "plant": None, "physics_preset": None, "trajectory": None, "waypoints": None, "view": False}
     assert L.parse_arguments({})["saturation"] is None and L.parse_arguments({})["case"] == 3
 
 
@@ -136,6 +136,18 @@ def test_lockstep_plan_starts_every_node_at_once_behind_the_nodes_own_gates(case
     assert all(values["use_sim_time"] for values in run.params.values())
     assert run.params["bag_recorder"]["log_time"] == "header"
     assert not run.keep_bag and run.bag == tmp_path.resolve() / "bag"
+
+
+def test_view_true_adds_the_view_node_and_records_its_topics(tmp_path):
+    from unicycle_control.graph import VIEW_TOPICS
+
+    run = L.plan({"case": "3", "view": "true", "record": "false"}, ROOT, tmp_path)
+    names = [n.name for n in run.nodes]
+    assert names[:2] == ["bag_recorder", "view_publisher"]
+    assert all(f"{name}:{kind}" in run.params["bag_recorder"]["topics"] for name, kind in VIEW_TOPICS.items())
+    assert run.params["view_publisher"]["wait_for_subscribers"] == 1
+    assert "view_publisher" in run.params["robot_sim"]["run_nodes"].split()
+    assert "view_publisher" not in [n.name for n in L.plan({"case": "3", "record": "false"}, ROOT, tmp_path).nodes]
 
 
 def test_realtime_plan_starts_the_reference_last_and_ends_with_it(tmp_path):

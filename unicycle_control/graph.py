@@ -69,6 +69,12 @@ VIEW_TOPICS = {
     "view/limits": "geometry_msgs/msg/TwistStamped",
 }
 VIEW_NODE = "view_publisher"
+
+
+def view_recorder_topics() -> str:
+    """The view's topics as the recorder's ``topics`` entries (name:type), to add to its list."""
+    return "".join(f" {name}:{kind}" for name, kind in VIEW_TOPICS.items())
+
 #: The node that serves a run over the Foxglove WebSocket protocol (nodes/foxglove_server.py).
 LIVE_NODE = "foxglove_server"
 #: The run's topics it subscribes by default (besides the view's and the latched reference_path).

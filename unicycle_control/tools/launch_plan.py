@@ -130,6 +130,8 @@ ARGUMENTS: tuple[Argument, ...] = (
              "summary and removed)", "true or false", _bool),
     Argument("bag", "", "bag directory to create (default bags/<date-time>); never overwritten",
              "a path that does not exist yet", _bag),
+    Argument("view", "false", "also run view_publisher: the footprint, h, the path ahead and the trails on view/* "
+             "in the odom frame, recorded, for RViz or Foxglove (docs/view.md)", "true or false", _bool),
     Argument("params_file", "", "ROS 2 parameters YAML (default: config/case<case>_<saturation>.yaml of the "
              "package); the arguments above override it", "an existing parameters file", _params_file),
     Argument("json", "false", "print the summary as one JSON object (as unicycle-analyze --json) instead of "
@@ -218,9 +220,12 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
             raise LaunchArgumentError(f"bag:={bag} is not valid: bag takes a path that does not exist yet")
     else:
         bag = Path(run_dir).resolve() / "bag"
-    G.run_parameters(params, case, realtime=realtime, recorder=True, monitor=())
+    view = bool(args["view"])
+    G.run_parameters(params, case, realtime=realtime, recorder=True, monitor=(), view=view)
     params["bag_recorder"]["bag"] = str(bag)
-    nodes = G.start_order(case, realtime=realtime, recorder=True)
+    if view:
+        params["bag_recorder"]["topics"] += G.view_recorder_topics()
+    nodes = G.start_order(case, realtime=realtime, recorder=True, view=view)
     return Plan(case=case, realtime=realtime, params=params, nodes=nodes, gated=nodes[-1] if realtime else None,
                 end_node="reference_trajectory" if realtime else "robot_sim",
                 end_line=G.TRAJECTORY_ENDED if realtime else G.PLANT_FINISHED,
@@ -254,6 +259,8 @@ def _namespace(text: str) -> str:
 
 
 ROBOT_ARGUMENTS: tuple[Argument, ...] = (
+    Argument("view", "false", "also run view_publisher: the footprint, h, the path ahead and the trails on view/* "
+             "in the odom frame, recorded, for RViz or Foxglove (docs/view.md)", "true or false", _bool),
     Argument("params_file", "", "your parameters YAML (gains, limits, reference; docs/real_robot.md); "
              "empty: the nodes' defaults", "an existing parameters file", _params_file),
     Argument("compensator", "false", "put the adaptive dynamic compensator between the kinematic controller and "

@@ -43,8 +43,8 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import params as P
-from ..graph import (LIVE_NODE, VIEW_NODE, VIEW_TOPICS, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
-                     stop_order)
+from ..graph import (LIVE_NODE, VIEW_NODE, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
+                     stop_order, view_recorder_topics)
 from ..nodes.middleware import FOREIGN_SETTLE, foreign_possible
 from .isolation import check_domain_id, reserved_domain, ros_environment
 from .monitor import Monitor, monitor_topics
@@ -134,7 +134,7 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     if record:
         params["bag_recorder"]["bag"] = str(bag)
         if view:
-            params["bag_recorder"]["topics"] += "".join(f" {name}:{kind}" for name, kind in VIEW_TOPICS.items())
+            params["bag_recorder"]["topics"] += view_recorder_topics()
     # The recorder first, last down; lockstep: the plant last (it starts the
     # clock); real time: the reference last, its t = 0 the robot's start.
     nodes = start_order(case, realtime=realtime, recorder=record, view=view, live=live is not None)
