@@ -156,9 +156,10 @@ view_publisher:
     footprint_length: 0.455
     footprint_width: 0.381
     footprint_offset: 0.0
-    trail_length: 500
-    trail_spacing: 0.02
-    ahead_length: 100
+    path_period: 1.0
+    trail_length: 200
+    trail_spacing: 0.05
+    ahead_length: 50
     u_max: 0.75
     w_max: 1.745
     publish_tf: true

@@ -28,6 +28,16 @@ STEPS = int(round(DURATION / PERIOD))
 ARGS = ("--case", "3", "--duration", str(DURATION), "--json")
 
 
+PATH_PERIOD = 1.0  # view_publisher's default path_period
+PATHS = ("/view/reference_ahead", "/view/trail_truth", "/view/trail_odom")
+
+
+def expected_stamps(topic: str) -> list[int]:
+    """The stamps [ns] of a view topic's messages in a run: every step, the paths every PATH_PERIOD."""
+    every = round(PATH_PERIOD / PERIOD) if topic in PATHS else 1
+    return [round(k * PERIOD * 1e9) for k in range(0, STEPS + 1, every)]
+
+
 LIVE = ("/view/markers", "/view/trail_truth", "/view/trail_odom", "/view/reference_ahead", "/odom", "/ground_truth")
 
 
@@ -61,7 +71,7 @@ def view_run(tmp_path_factory):
         url = _server_url(logs / "foxglove_server.log", graph)
         # The run waits for this client (--foxglove-wait): every step reaches it, the last one included.
         channels, received = collect(url, lambda got: all(
-            sum(t == topic for t, _, _ in got) > STEPS for topic in LIVE), timeout=90.0)
+            sum(t == topic for t, _, _ in got) >= len(expected_stamps(topic)) for topic in LIVE), timeout=90.0)
         out, err = graph.communicate(timeout=90)
         assert graph.returncode == 0, err
         off_out, off_err = offline.communicate(timeout=90)
@@ -93,7 +103,7 @@ def test_a_foxglove_client_gets_markers_paths_and_odometry_of_every_step_in_orde
             stamps.append(header.stamp.sec * 10**9 + header.stamp.nanosec)
             if topic != "/view/markers":  # a MarkerArray has no header: it goes at the last stamp seen
                 assert log_time == stamps[-1], topic
-        assert stamps[:STEPS + 1] == [round(k * PERIOD * 1e9) for k in range(STEPS + 1)], topic
+        assert stamps[:len(expected_stamps(topic))] == expected_stamps(topic), topic
 
 
 def bag_messages(bag: Path, topics) -> dict[str, list]:
@@ -111,7 +121,7 @@ def test_the_view_changes_nothing_of_the_run(view_run):
     assert_same_indexes(graph, offline)
 
 
-def test_the_bag_holds_every_view_topic_once_a_step_in_step_order(view_run):
+def test_the_bag_holds_every_view_topic_in_step_order_the_paths_every_path_period(view_run):
     _, _, bag, *_ = view_run
     topics = [f"/{name}" for name in VIEW_TOPICS]
     messages = bag_messages(bag, topics)
@@ -121,13 +131,13 @@ def test_the_bag_holds_every_view_topic_once_a_step_in_step_order(view_run):
             header = msg.markers[0].header if topic == "/view/markers" else msg.header
             assert header.frame_id == "odom", topic
             stamps.append(header.stamp.sec * 10**9 + header.stamp.nanosec)
-        assert stamps == [round(k * PERIOD * 1e9) for k in range(STEPS + 1)], topic
+        assert stamps == expected_stamps(topic), topic
     markers = messages["/view/markers"][-1][1].markers
     assert [(m.ns, m.id) for m in markers] == [("robot", i) for i in range(4)]
     trail = messages["/view/trail_truth"][-1][1].poses
-    assert 2 <= len(trail) <= 500
+    assert 2 <= len(trail) <= 200
     ahead = messages["/view/reference_ahead"][-1][1].poses
-    assert 1 <= len(ahead) <= 100
+    assert 1 <= len(ahead) <= 50
     error = messages["/view/error"][-1][1].vector
     assert error.z == pytest.approx((error.x ** 2 + error.y ** 2) ** 0.5)
 
@@ -188,3 +198,4 @@ def test_every_topic_and_message_path_of_the_layout_is_in_the_recorded_bag(view_
         topic, fields = path.split(".", 1)
         value = _resolve(messages[topic][-1][1], fields)
         assert isinstance(value, float), path
+

@@ -10,6 +10,9 @@ Subscribes ``ground_truth``, ``odom``, ``reference`` and ``reference_path``
   ``reference_path`` from the one nearest the present reference on;
 * ``view/trail_truth``, ``view/trail_odom`` (nav_msgs/Path): the last
   ``trail_length`` positions of h, true and measured;
+  the three paths every ``path_period`` (by the stamps), the rest with every
+  view: a path is hundreds of poses, and sent with every step it made a
+  200 s bag thirty times its size;
 * ``view/error`` (geometry_msgs/Vector3Stamped): x, y = h_d - h, z = the
   distance |h_d - h|;
 * ``view/limits`` (geometry_msgs/TwistStamped): ``u_max``, ``w_max`` each
@@ -72,6 +75,7 @@ class ViewPublisher(ParameterizedNode):
         self._trails = (Trail(p["trail_length"], p["trail_spacing"]), Trail(p["trail_length"], p["trail_spacing"]))
         self._ahead = PathAhead(p["ahead_length"])
         self._have_path = False
+        self._last_paths: int | None = None  # [ns] stamp of the last paths sent
         self.last_input = time.monotonic()  # [s] monotonic time of the last input (lockstep)
         self._rings = tuple(RecordRing(self._paths.dtype, p["trail_length"]) for _ in range(2))
         self._ahead_records = self._paths.records(np.zeros((0, 3)), 0)
@@ -203,13 +207,15 @@ class ViewPublisher(ParameterizedNode):
             _, _, qz, qw = yaw_to_quaternion(psi)
             values += (sec, nsec, x, y, qz, qw)
         ex, ey, dist = tracking_error(xh, yh, ref.xd, ref.yd)
-        start = self._ahead.index
         out = [(self.pub_markers, self._marker_bytes.bytes(*values)),
-               (self.pub_ahead, self._paths.message(stamp, self._ahead_records[start:start + p["ahead_length"]])),
-               (self.pub_trail_truth, self._paths.message(stamp, self._rings[0].window())),
-               (self.pub_trail_odom, self._paths.message(stamp, self._rings[1].window())),
                (self.pub_error, self._error_bytes.bytes(sec, nsec, ex, ey, dist)),
                (self.pub_limits, self._limit_bytes.bytes(sec, nsec, p["u_max"], p["w_max"]))]
+        if self._last_paths is None or stamp - self._last_paths >= round(p["path_period"] * 1e9):
+            self._last_paths = stamp
+            start = self._ahead.index
+            out += [(self.pub_ahead, self._paths.message(stamp, self._ahead_records[start:start + p["ahead_length"]])),
+                    (self.pub_trail_truth, self._paths.message(stamp, self._rings[0].window())),
+                    (self.pub_trail_odom, self._paths.message(stamp, self._rings[1].window()))]
         if self.pub_tf is not None:
             from rclpy.serialization import serialize_message
 
