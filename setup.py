@@ -30,6 +30,7 @@ setup(
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
         ("share/" + package_name + "/config/paths", sorted(glob("config/paths/*"))),
         ("share/" + package_name + "/config/foxglove", sorted(glob("config/foxglove/*.json"))),
+        ("share/" + package_name + "/config/rviz", sorted(glob("config/rviz/*.rviz"))),
         ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
     ],
     python_requires=">=3.10",

@@ -199,3 +199,15 @@ def test_every_topic_and_message_path_of_the_layout_is_in_the_recorded_bag(view_
         value = _resolve(messages[topic][-1][1], fields)
         assert isinstance(value, float), path
 
+
+def test_every_topic_of_the_rviz_config_is_in_the_recorded_bag(view_run):
+    import yaml
+
+    _, _, bag, *_ = view_run
+    config = yaml.safe_load((ROOT / "config" / "rviz" / "unicycle_view.rviz").read_text())
+    manager = config["Visualization Manager"]
+    assert manager["Global Options"]["Fixed Frame"] == "odom"
+    topics = {d["Topic"]["Value"] for d in manager["Displays"] if "Topic" in d}
+    assert {"/view/markers", "/view/trail_truth", "/view/reference_ahead"} <= topics
+    messages = bag_messages(bag, topics)
+    assert all(messages[t] for t in topics), {t for t in topics if not messages[t]}
