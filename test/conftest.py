@@ -173,7 +173,7 @@ SLOW = {
     "test_tools_sweep": {"test_two_dask_workers_give_exactly_what_one_local_worker_gives",
                          "test_each_run_equals_unicycle_sim_with_the_same_options_and_seed"},
     "test_tools_tune": {"test_tune_smoke_writes_a_params_file_that_reproduces_its_held_out_figures"},
-    "test_view_graph": {"test_a_foxglove_client_gets_markers_paths_and_odometry_of_every_step_in_order"},  # the module's run
+    "test_view_graph": {"test_a_foxglove_client_gets_markers_paths_and_odometry_of_every_step_in_order"},  # the module's runs
     "test_tools_tuning": {"test_the_phases_of_the_published_and_the_best_gains_are_what_the_code_computes",
                           "test_the_gains_at_the_published_share_give_the_doc_held_out_figures"},
 }

@@ -41,8 +41,13 @@ def expected_stamps(topic: str) -> list[int]:
 LIVE = ("/view/markers", "/view/trail_truth", "/view/trail_odom", "/view/reference_ahead", "/odom", "/ground_truth")
 
 
-def _tool(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", *map(str, args)], cwd=ROOT, env=os.environ.copy(),
+def _tool(*args, own_domain: bool = False) -> subprocess.Popen:
+    """``python -m`` a tool; ``own_domain``: it reserves a ROS domain of its own (a second graph beside the
+    module's lockstep run, which would refuse its publishers)."""
+    env = os.environ.copy()
+    if own_domain:
+        env.pop("ROS_DOMAIN_ID", None)
+    return subprocess.Popen([sys.executable, "-m", *map(str, args)], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -61,9 +66,13 @@ def _server_url(log: Path, proc: subprocess.Popen, timeout: float = 60.0) -> str
 @pytest.fixture(scope="module")
 def view_run(tmp_path_factory):
     """(the run's --json, the offline run's --json, the bag's path, what the
-    Foxglove client received: [(topic, log time, CDR)], the channels advertised by topic)."""
+    Foxglove client received: [(topic, log time, CDR)], the channels advertised
+    by topic, the bag of a real-time run with the view, made meanwhile)."""
     tmp = tmp_path_factory.mktemp("view")
-    bag, logs = tmp / "bag", tmp / "logs"
+    bag, logs, realtime_bag = tmp / "bag", tmp / "logs", tmp / "realtime_bag"
+    # A real-time run goes at the wall clock's pace: beside the others it costs little.
+    realtime = _tool("unicycle_control.tools.run_graph", "--case", "1", "--realtime", "--duration", "2", "--view",
+                     "--bag", realtime_bag, "--json", own_domain=True)
     offline = _tool("unicycle_control.tools.simulate", *ARGS)
     graph = _tool("unicycle_control.tools.run_graph", *ARGS, "--view", "--foxglove", "127.0.0.1:0",
                   "--foxglove-wait", "--bag", bag, "--log-dir", logs)
@@ -76,12 +85,14 @@ def view_run(tmp_path_factory):
         assert graph.returncode == 0, err
         off_out, off_err = offline.communicate(timeout=90)
         assert offline.returncode == 0, off_err
+        _, rt_err = realtime.communicate(timeout=90)
+        assert realtime.returncode == 0, rt_err
     finally:
-        for proc in (graph, offline):
+        for proc in (graph, offline, realtime):
             if proc.poll() is None:
                 proc.kill()
                 proc.communicate()
-    return json.loads(out), json.loads(off_out), bag, received, channels
+    return json.loads(out), json.loads(off_out), bag, received, channels, realtime_bag
 
 
 def test_a_foxglove_client_gets_markers_paths_and_odometry_of_every_step_in_order(view_run):
@@ -89,7 +100,7 @@ def test_a_foxglove_client_gets_markers_paths_and_odometry_of_every_step_in_orde
 
     from unicycle_control.nodes.bag_types import message_class
 
-    *_, received, channels = view_run
+    *_, received, channels, _ = view_run
     assert channels["/view/markers"]["encoding"] == "cdr"
     assert channels["/odom"]["schemaEncoding"] == "ros2msg"
     for topic in LIVE:
@@ -211,3 +222,14 @@ def test_every_topic_of_the_rviz_config_is_in_the_recorded_bag(view_run):
     assert {"/view/markers", "/view/trail_truth", "/view/reference_ahead"} <= topics
     messages = bag_messages(bag, topics)
     assert all(messages[t] for t in topics), {t for t in topics if not messages[t]}
+
+
+def test_a_real_time_run_records_the_view_at_its_rate(view_run):
+    bag = view_run[-1]
+    messages = bag_messages(bag, [f"/{name}" for name in VIEW_TOPICS])
+    for topic in ("/view/markers", "/view/error", "/view/limits", "/view/trail_truth"):
+        assert messages[topic], topic
+        stamps = [(m.markers[0] if topic == "/view/markers" else m).header.stamp for _, m in messages[topic]]
+        stamps = [s.sec * 10**9 + s.nanosec for s in stamps]
+        assert stamps == sorted(set(stamps)), topic  # one view per tick of view_period, in order
+    assert len(messages["/view/markers"]) >= 2

@@ -25,7 +25,8 @@ Lockstep: one view per step, when the step's three stamped inputs have
 come (and, from the first step on, reference_path), stamped with the step;
 until each view topic has ``wait_for_subscribers`` matched, the views are
 queued, so a recorder gets every one. Real time: every ``view_period`` of
-wall time, from the latest inputs. The node is an observer: nothing of the
+wall time, from the latest inputs, from the first tick at which those
+subscribers are matched. The node is an observer: nothing of the
 control loop waits for it, and a run without it computes the same.
 
 The math (outline, trails, the stretch ahead, the error) is core/view.py's;
@@ -220,11 +221,12 @@ class ViewPublisher(ParameterizedNode):
             from rclpy.serialization import serialize_message
 
             out.append((self.pub_tf, serialize_message(self._transform(stamp, odom))))
-        if self._gate.is_open:
+        if self._gate.is_open or (not p["lockstep"] and self._gate.check()):
             for pub, data in out:
                 pub.publish(data)
-        else:  # lockstep, before the gate opens
+        elif p["lockstep"]:  # before the gate opens: held, sent when it opens
             self._queue.extend(out)
+        # (real time, before the gate opens: not sent, as the controllers' commands)
 
     def _flush(self) -> None:
         queue, self._queue = self._queue, []
