@@ -17,6 +17,7 @@ TOOLS = {
     "unicycle-tune": "unicycle_control.tools.tune:main",
     "unicycle-identify": "unicycle_control.tools.identify:main",
     "unicycle-view": "unicycle_control.tools.view:main",
+    "unicycle-compare": "unicycle_control.tools.compare:main",
 }
 
 setup(

@@ -1,32 +1,72 @@
-"""docs/comparison.md (python -m unicycle_control.tools.compare): its
-cross-track distance is the distance to the curve, and a row of the page
-is what the code computes, to the digits it prints."""
+"""unicycle-compare and docs/comparison.md: the page is what its numbers
+render to, some of those numbers are recomputed (one run each, the
+figures to 1e-9: far below the digits the page prints), and the command
+prints one JSON object per cell."""
 from __future__ import annotations
 
-import re
+import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from unicycle_control.tools.compare import LAWS, PLANTS, compare, path_distance, render
+from unicycle_control.core.simulation import Experiment
+from unicycle_control.tools import compare
+from unicycle_control.tools.compare_page import load, render
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "comparison.md"
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "comparison.md"
+DATA = ROOT / "docs" / "figures" / "comparison.json"
+REGENERATE = "regenerate docs/comparison.md: unicycle-compare --out docs (the command on the page)"
+#: Cells whose first seed is recomputed: each law, the model and a physics base, both gains, both compensators.
+RECOMPUTED = ("point_h/model/figure_eight/default/on", "kanayama/model/hairpin/tuned/off",
+              "pure_pursuit/model/hairpin/tuned/on", "point_h/light/hairpin/tuned/on")
 
 
-def test_path_distance_is_the_distance_to_the_polyline_not_to_its_vertices():
-    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
-    d = path_distance(np.array([0.5, 2.0, 1.2, -1.0]), np.array([0.3, 0.5, 0.5, 0.0]), path)
-    assert d == pytest.approx([0.3, 1.0, 0.2, 1.0])
+@pytest.fixture(scope="module")
+def data() -> dict:
+    return load(DATA)
 
 
-def test_the_page_holds_the_rows_the_code_computes_for_the_paper_model(monkeypatch):
-    text = DOC.read_text()
-    seeds = re.search(r"--seeds (\d+):(\d+)", text)
-    seeds = range(int(seeds[1]), int(seeds[2]))
-    monkeypatch.setattr("unicycle_control.tools.compare.PLANTS", PLANTS[:1])
-    page = render(compare(seeds, 200.0, 20.0, jobs=1), seeds, 200.0, 20.0)
-    section = page.split("## ")[1]
-    for law in LAWS:
-        row = next(line for line in section.splitlines() if line.startswith(f"| {law} |"))
-        assert row in text, f"regenerate docs/comparison.md (python -m unicycle_control.tools.compare --out docs): {row}"
+def test_the_page_is_what_its_numbers_render_to(data):
+    assert DOC.read_text() == render(data), REGENERATE
+
+
+@pytest.mark.parametrize("key", RECOMPUTED)
+def test_the_pages_numbers_are_what_the_code_computes(data, key):
+    if key not in data["cells"]:
+        pytest.fail(f"{key} is not on the page: {REGENERATE}")
+    cell = compare.Cell(*key.split("/"))
+    if cell.plant != "model":
+        pytest.importorskip("mujoco")
+    params = compare.cell_params(cell, data["seeds"][0], data["tuned"], data["identified"])
+    figures = compare.run_figures(Experiment.from_params(3, params), data["settle"])
+    for name, value in figures.items():
+        assert value == pytest.approx(data["cells"][key][name][0], rel=1e-9, abs=1e-12), f"{key} {name}: {REGENERATE}"
+
+
+def test_json_is_one_object_per_cell_and_no_progress_off_a_terminal(capsys):
+    assert compare.main(["--laws", "kanayama,pure_pursuit", "--plants", "model", "--references", "hairpin",
+                         "--compensator", "off", "--seeds", "0:1", "--workers", "1", "--json"]) == 0
+    captured = capsys.readouterr()
+    cells = [json.loads(line) for line in captured.out.splitlines()]
+    assert [(c["law"], c["reference"], c["gains"], c["compensator"]) for c in cells] == [
+        ("kanayama", "hairpin", "default", "off"), ("pure_pursuit", "hairpin", "default", "off")]
+    assert set(compare.FIGURES) <= set(cells[0]) and cells[0]["seeds"] == [0]
+    assert "batches" not in captured.err
+    pursuit = cells[1]
+    assert pursuit["cross_track"] < pursuit["mean_d"] and pursuit["lag"] > 0.0  # a path follower, behind the clock
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--laws", "stanley"], "--laws"),
+    (["--plants", "model,moon"], "--plants"),
+    (["--gains", "tuned"], "--tuned point_h=FILE"),
+    (["--tuned", "point_h"], "--tuned must be LAW=FILE"),
+    (["--settle", "1.5"], "--settle"),
+])
+def test_bad_options_give_one_line(capsys, args, needle):
+    with pytest.raises(SystemExit) as exc:
+        compare.main(["--laws", "point_h,kanayama", *args] if args[0] != "--laws" else args)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

@@ -1,212 +1,382 @@
-"""The three tracking laws side by side: ``docs/comparison.md``.
+"""``unicycle-compare``: the tracking laws side by side on plants they were not built from.
 
-    python -m unicycle_control.tools.compare --out docs            # the page (about 30 min on one core)
-    python -m unicycle_control.tools.compare --seeds 2 --jobs 2    # a quick look, printed
-    python -m unicycle_control.tools.compare --out docs --seeds 0:5 --render-only  # the page from its data
+    unicycle-compare --seeds 0:10                              # every cell, a table per plant
+    unicycle-compare --laws point_h,kanayama --plants model --references figure_eight --seeds 0:3 --json
+    unicycle-compare --tuned point_h=tuned.yaml --tuned kanayama=kanayama.yaml ...   # gains of unicycle-tune
+    unicycle-compare --out docs --seeds 0:10 ...               # docs/comparison.md and its numbers
 
-Each law (core/laws.py) at its default gains, on the paper's model (Case
-III: the compensator adapting from the paper's start) and on the physics
-presets light, heavy and slow_servo (Case III parameters, no theta of the
-base: the compensator passes the command through), the default figure eight
-for 200 s with measurement noise, the same noise seeds for every law.
-Figures, after the start-up (t >= ``--settle``):
+Cells: law (core/laws.py) x plant x reference x gains x compensator, each
+over the same noise seeds, run as batches on Dask (:mod:`.cluster`, as
+``unicycle-sweep``):
 
-    mean / max d      distance of h to the timed reference hd(t)
-    cross-track       distance of h to the reference's path (the curve, no time)
-    energy            sum (u^2 + w^2) T of the robot's true velocities, the whole run
-    on a limit        share of steps whose command to the base is at a
-                      velocity limit or changes faster than an acceleration limit
+plant
+    ``model``: the paper's dynamic model (Case III's parameters);
+    ``light``, ``heavy``, ``slow_servo``: the MuJoCo presets (extra
+    ``[physics]``), none of which is any law's model.
+reference
+    ``figure_eight`` (the default, r = 1 m, W = 0.25 rad/s, 200 s),
+    ``small_eight`` (r = 0.5 m, W = 0.35 rad/s, 200 s: tighter and faster
+    turning), and the waypoint examples of config/paths (timed within the
+    limits; the run lasts the path's duration + 5 s).
+gains
+    ``default`` (params.py) or ``tuned``: the law's gains from the
+    parameters file ``unicycle-tune --law LAW`` wrote (``--tuned
+    LAW=FILE``: the law's own gains, T()'s and gamma), the same objective
+    and limits for every law.
+compensator
+    ``on``: on the model the adaptive compensator from the paper's start
+    (Case III); on a physics base the compensator from the theta identified
+    offline from an excitation run of that base (180 s, noise;
+    core.identification), adapting and predicting over the delay as
+    ``unicycle-identify`` recommends; ``off``: the law's command passed
+    through (compensate: false).
+
+Figures of a run, after the start-up (t >= ``--settle`` x the run's duration):
+
+    mean_d / max_d    distance of h to the timed reference hd(t) [m]
+    cross_track       mean distance of h to the reference's path (the curve, no time) [m]
+    lag               mean time lag of h along the path behind hd(t) [s] (core.metrics.path_lag),
+                      while the reference moves
+    energy            sum (u^2 + w^2) T of the base's true velocities over the whole run [m^2/s]
+    on_limit          share of steps whose command to the base is at a velocity
+                      limit or changes faster than an acceleration limit
+
+``--json``: one JSON object per cell and line (its keys, the seeds, the
+figures' means and per-seed values). A progress line goes to stderr on a
+terminal (not with ``--json``).
 """
 from __future__ import annotations
 
-import argparse
+import itertools
 import json
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
 
 from .. import params as P
-from ..core.laws import LAWS
+from ..core.laws import LAWS, reference_path_window
+from ..core.metrics import path_distance, path_lag
 from ..core.simulation import Experiment, simulate
-from .options import apply_case
+from .options import ArgumentParser, apply_case, fail
+from .plan import Params, parse_seeds
 
-PLANTS = (("model", None), ("physics", "light"), ("physics", "heavy"), ("physics", "slow_servo"))
-PLANT_NAMES = {None: "paper's model (Case III, adapting)"}
-FIGURES = ("mean_d", "max_d", "cross_track", "energy", "on_limit")
-
-
-def experiment(law: str, plant: str, preset: str | None, seed: int, duration: float) -> Experiment:
-    params = apply_case(P.all_defaults(), 3, noise=True, seed=seed, duration=duration, plant=plant,
-                        physics_preset=preset, law=law)
-    return Experiment.from_params(3, params)
-
-
-def path_distance(x: np.ndarray, y: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """Distance of each point (x, y) to the polyline ``path`` (M, 2) [m]."""
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    length2 = np.maximum((ab * ab).sum(axis=1), 1e-300)
-    out = np.empty(len(x))
-    for start in range(0, len(x), 200):
-        px, py = x[start:start + 200, None], y[start:start + 200, None]
-        f = np.clip(((px - a[:, 0]) * ab[:, 0] + (py - a[:, 1]) * ab[:, 1]) / length2, 0.0, 1.0)
-        dx, dy = a[:, 0] + f * ab[:, 0] - px, a[:, 1] + f * ab[:, 1] - py
-        out[start:start + 200] = np.sqrt(dx * dx + dy * dy).min(axis=1)
-    return out
+PLANTS = ("model", "light", "heavy", "slow_servo")
+PATHS = ("hairpin.csv", "hairpin_sharp.csv", "lawn_mower.yaml", "warehouse_loop.csv")
+#: reference name -> reference_trajectory's parameters (figure eights) or a file of config/paths
+REFERENCES: dict[str, dict[str, Any] | str] = {
+    "figure_eight": {},
+    "small_eight": {"radius": 0.5, "omega": 0.35},
+    **{Path(name).stem: name for name in PATHS},
+}
+GAINS_SETS = ("default", "tuned")
+COMPENSATOR = ("on", "off")
+FIGURES = ("mean_d", "max_d", "cross_track", "lag", "energy", "on_limit")
+EIGHT_DURATION = 200.0  # [s]
+PATH_TAIL = 5.0  # [s] a waypoints run lasts the path's duration and this
+#: T()'s and eq. 13's parameters a tuned file gives besides the law's own gains
+COMPENSATOR_PARAMS = ("ku", "kw", "lu", "lw", "gamma")
 
 
-def run_cell(job: tuple[str, str, str | None, int, float, float]) -> dict[str, float]:
-    """The figures of one run (module docstring)."""
-    law, plant, preset, seed, duration, settle = job
-    exp = experiment(law, plant, preset, seed, duration)
+def paths_dir() -> Path:
+    """config/paths of the source tree, else of the installed package's share directory."""
+    here = Path(__file__).resolve().parents[2] / "config" / "paths"
+    if here.is_dir():
+        return here
+    return Path(sys.prefix) / "share" / "unicycle_control" / "config" / "paths"
+
+
+@dataclass(frozen=True)
+class Cell:
+    law: str
+    plant: str
+    reference: str
+    gains: str
+    compensator: str
+
+    @property
+    def key(self) -> str:
+        return "/".join(asdict(self).values())
+
+
+def tuned_gains(law: str, params_file: Params) -> dict[str, dict[str, Any]]:
+    """{node: {parameter: value}} of a parameters file that ``unicycle-tune
+    --law LAW`` wrote: the law's gains and the compensator's."""
+    from .tune import LAW_GAINS
+
+    kin, comp = params_file.get("kinematic_controller", {}), params_file.get("dynamic_compensator", {})
+    if kin.get("law", law) != law:
+        raise P.ParamError(f"--tuned {law}=...: the file's gains are those of law {kin['law']}")
+    return {"kinematic_controller": {k: kin[k] for k in LAW_GAINS[law] if k in kin},
+            "dynamic_compensator": {k: comp[k] for k in COMPENSATOR_PARAMS if k in comp}}
+
+
+def cell_params(cell: Cell, seed: int, tuned: dict[str, dict], identified: dict[str, dict]) -> Params:
+    """The parameters of one run of ``cell`` (module docstring)."""
+    preset = None if cell.plant == "model" else cell.plant
+    params = apply_case(P.all_defaults(), 3, noise=True, seed=seed, plant="model" if preset is None else "physics",
+                        physics_preset=preset, law=cell.law)
+    ref = params["reference_trajectory"]
+    spec = REFERENCES[cell.reference]
+    if isinstance(spec, str):
+        ref["trajectory"], ref["waypoints"] = "waypoints", str(paths_dir() / spec)
+    else:
+        ref.update(spec)
+    if cell.gains == "tuned":
+        for node, values in tuned[cell.law].items():
+            params[node].update(values)
+    comp = params["dynamic_compensator"]
+    if cell.compensator == "off":
+        comp["compensate"] = False
+    elif preset is not None:
+        comp.update(identified[preset])  # the theta is the base's own: adapting (if at all) from the start
+        comp["theta_source"], comp["compensate"], comp["adapt_start"] = "identified", True, 0.0
+    duration = EIGHT_DURATION
+    if isinstance(spec, str):
+        duration = Experiment.from_params(3, params).trajectory.path.duration + PATH_TAIL
+    params["robot_sim"]["duration"] = params["reference_trajectory"]["duration"] = float(duration)
+    return params
+
+
+def run_figures(exp: Experiment, settle: float) -> dict[str, float]:
+    """The figures of one run (module docstring); ``settle``: share of the run left out."""
     s = simulate(exp).series
-    after = s["t"] >= settle
+    after = s["t"] >= settle * exp.duration
     traj = exp.trajectory
-    loop = 2.0 * math.pi / abs(traj.omega)  # the figure eight repeats after one period of W
-    path = np.array([traj.sample(traj.start_time + tau)[:2] for tau in np.linspace(0.0, loop, 20001)])
-    cross = path_distance(s["x"][after], s["y"][after], path)
+    hx, hy = s["x"], s["y"]  # point h
+    if traj.kind == "waypoints":
+        start, span, loop = traj.start_time, traj.path.duration, traj.path.duration
+    else:
+        start, span = reference_path_window(traj.kind, traj.start_time, exp.duration, traj.omega)
+        loop = 2.0 * math.pi / abs(traj.omega)  # the figure eight repeats after one period of W
+    tau = np.linspace(start, start + span, max(2, int(round(span / (0.1 * exp.period)))) + 1)  # the lag's path
+    path = np.array([traj.sample(v)[:2] for v in tau])
+    lag = path_lag(s["t"], hx, hy, tau, path)
+    moving = after & (s["t"] <= start + span)  # once a path's reference holds its end, no lag is defined
+    if traj.kind != "waypoints":  # a closed curve: the lag modulo its period, within half a period
+        lag = (lag + 0.5 * loop) % loop - 0.5 * loop
+    curve = np.array([traj.sample(v)[:2] for v in np.linspace(start, start + min(loop, span), 4001)])  # cross-track's
     lim, T = exp.robot.limits, exp.period
     u, w = s["u_ref"], s["w_ref"]
     du, dw = np.diff(u, prepend=0.0), np.diff(w, prepend=0.0)
     on = ((np.abs(u) >= lim.u_max) | (np.abs(w) >= lim.w_max)
           | (np.abs(du) > lim.du_max * T * (1 + 1e-9)) | (np.abs(dw) > lim.dw_max * T * (1 + 1e-9)))
     d = s["d"][after]
-    return {"mean_d": float(d.mean()), "max_d": float(d.max()), "cross_track": float(cross.mean()),
+    return {"mean_d": float(d.mean()), "max_d": float(d.max()),
+            "cross_track": float(path_distance(hx[after], hy[after], curve).mean()), "lag": float(lag[moving].mean()),
             "energy": float(np.sum(s["u"] ** 2 + s["w"] ** 2) * T), "on_limit": float(on[after].mean())}
 
 
-def compare(seeds: range, duration: float, settle: float, jobs: int) -> dict:
-    """{(plant, preset): {law: {figure: array over seeds}}}."""
-    cells = [(law, plant, preset, seed, duration, settle) for plant, preset in PLANTS for law in LAWS for seed in seeds]
-    if jobs > 1:
-        with ProcessPoolExecutor(jobs) as pool:
-            results = list(pool.map(run_cell, cells))
-    else:
-        results = [run_cell(c) for c in cells]
-    out: dict = {}
-    for cell, figures in zip(cells, results):
-        law, plant, preset = cell[:3]
-        per = out.setdefault((plant, preset), {}).setdefault(law, {k: [] for k in FIGURES})
-        for k in FIGURES:
-            per[k].append(figures[k])
-    return {plant: {law: {k: np.array(v) for k, v in per.items()} for law, per in laws.items()}
-            for plant, laws in out.items()}
+@dataclass(frozen=True)
+class CompareTask:
+    """The runs of one cell over some seeds (a Dask task)."""
+
+    cell: Cell
+    params: tuple  # one Params per seed
+    settle: float
+
+    @property
+    def count(self) -> int:
+        return len(self.params)
 
 
-def paired_text(a: np.ndarray, b: np.ndarray, unit: str = "m") -> str:
-    diff = a - b
-    se = diff.std(ddof=1) / math.sqrt(len(diff)) if len(diff) > 1 else float("nan")
-    return f"{diff.mean():+.4f} +- {se:.4f} {unit}"
+def run_compare_task(task: CompareTask) -> dict[str, np.ndarray]:
+    """The figures of the task's runs (on a Dask worker)."""
+    rows = [run_figures(Experiment.from_params(3, p), task.settle) for p in task.params]
+    return {k: np.array([r[k] for r in rows]) for k in FIGURES}
 
 
-def verdict(laws: dict, figure: str) -> str:
-    """The law with the lowest mean ``figure``, and whether the runner-up is
-    within 2 standard errors of the paired difference (then a tie)."""
-    ranked = sorted(LAWS, key=lambda law: laws[law][figure].mean())
-    best, second = ranked[0], ranked[1]
-    diff = laws[second][figure] - laws[best][figure]
-    se = diff.std(ddof=1) / math.sqrt(len(diff)) if len(diff) > 1 else float("inf")
-    if diff.mean() <= 2.0 * se:
-        return f"**{best}**, tied with {second} (paired difference {diff.mean():.4f} +- {se:.4f} m, within 2 standard errors)"
-    return f"**{best}**"
+def identify_base(preset: str, seed: int = 0) -> dict[str, Any]:
+    """dynamic_compensator's parameters for a physics preset: theta identified
+    from a 180 s excitation run with noise (the kinematic controller alone,
+    as ``unicycle-run --case 2 --trajectory excitation`` records it), and
+    what :func:`~unicycle_control.core.identification.recommendation.recommend`
+    gives: the estimate to start from, adapting or not, the delay."""
+    from ..core.identification.fit import identify
+    from ..core.identification.recommendation import recommend
+    from ..core.identification.record import record_from_simulation
 
-
-def load(path: Path) -> dict:
-    """The results :func:`main` wrote to figures/comparison.json, as :func:`compare` returns them."""
-    data = json.loads(path.read_text())
-    out = {}
-    for key, laws in data.items():
-        plant, preset = key.split(":")
-        out[plant, None if preset == "None" else preset] = {
-            law: {k: np.array(v) for k, v in figures.items()} for law, figures in laws.items()}
+    params = apply_case(P.all_defaults(), 2, noise=True, seed=seed, duration=180.0, physics_preset=preset)
+    params["reference_trajectory"]["trajectory"] = "excitation"
+    exp = Experiment.from_params(2, params)
+    fit = identify([record_from_simulation(simulate(exp))], limits=exp.robot.limits)
+    rec = recommend(fit.theta, fit.theta_std, exp.period, fit.delay)
+    out = {k: v for k, v in rec.params().items() if k != "compensate"}  # theta_hat0 as unicycle-identify --out writes it
+    out["theta_hat0"] = [float(v) for v in out["theta_hat0"]]
     return out
 
 
-def render(results: dict, seeds: range, duration: float, settle: float) -> str:
-    lines = [
-        "# The three tracking laws compared",
-        "",
-        f"Generated by `python -m unicycle_control.tools.compare --out docs --seeds {seeds.start}:{seeds.stop}` "
-        "(module docstring: the setup and the figures; the per-seed figures in figures/comparison.json; "
-        "a test recomputes the paper's model's rows).",
-        "",
-        f"Each law at its **default gains** (params.py; no law tuned), the default figure eight "
-        f"for {duration:g} s with measurement noise, noise seeds {seeds.start}..{seeds.stop - 1} "
-        f"(the same for every law), figures after t = {settle:g} s. Plants: the paper's model in Case III "
-        "(the compensator adapting from the paper's start), and the physics presets with Case III's "
-        "parameters but no theta of the base (the compensator passes the command through). "
-        "point_h and kanayama track the timed reference; pure_pursuit follows the path at the speed the "
-        "reference asks for, slowed by its regulation, and never catches up on the time index: its "
-        "time-indexed error grows with every slowed curve. Its natural figure is the cross-track distance.",
-        "",
-        "The default gains are not equally aggressive, and no law was tuned here: point_h has the paper's "
-        "published gains (kx = ky = 0.1 1/s, corrections at most lx = ly = 0.1 m/s); kanayama's defaults "
-        "were set before any run, critically damped (K_theta = 4 1/m, K_y = K_theta^2 / 4 = 4 1/m^2: a "
-        "lateral natural frequency of 1 rad/s at 0.5 m/s; K_x = 1 1/s); pure_pursuit has Nav2's defaults. "
-        "The stiffer kanayama reacts more to the measurement noise, which shows in the share of commands "
-        "on a limit (mostly the acceleration limit du_max). The figure eight's lobe tips have a radius of "
-        "0.125 m, below pure pursuit's shortest lookahead (0.3 m): it cuts them.",
-        "",
-        "Values: mean +- standard deviation over the seeds; differences are paired (same seed) "
-        "with their standard error.",
-        "",
-    ]
-    for (plant, preset), laws in results.items():
-        name = PLANT_NAMES.get(preset, f"physics preset {preset}")
-        lines += [f"## {name}", "",
-                  "| law | mean d [m] | max d [m] | cross-track [m] | energy [m^2/s] | on a limit |",
-                  "|---|---|---|---|---|---|"]
-        for law in LAWS:
-            f = laws[law]
-            lines.append(f"| {law} | {f['mean_d'].mean():.4f} +- {f['mean_d'].std():.4f} | "
-                         f"{f['max_d'].mean():.3f} +- {f['max_d'].std():.3f} | "
-                         f"{f['cross_track'].mean():.4f} +- {f['cross_track'].std():.4f} | "
-                         f"{f['energy'].mean():.2f} | {100 * f['on_limit'].mean():.1f} % |")
-        lines += ["", f"Lowest mean time-indexed error: {verdict(laws, 'mean_d')}; "
-                      f"lowest cross-track error: {verdict(laws, 'cross_track')}.",
-                  "Paired differences against point_h (other minus point_h): "
-                  + "; ".join(f"{law}: mean d {paired_text(laws[law]['mean_d'], laws['point_h']['mean_d'])}, "
-                              f"cross-track {paired_text(laws[law]['cross_track'], laws['point_h']['cross_track'])}"
-                              for law in LAWS if law != "point_h") + ".", ""]
-    return "\n".join(lines)
+def cells(laws, plants, references, gains, compensator, physics_references=None) -> list[Cell]:
+    """Every combination, the physics plants on ``physics_references`` (None: ``references``)."""
+    out = []
+    for law, plant, reference, g, c in itertools.product(laws, plants, references, gains, compensator):
+        if plant == "model" or physics_references is None or reference in physics_references:
+            out.append(Cell(law, plant, reference, g, c))
+    return out
 
 
-def seed_range(text: str) -> range:
-    lo, _, hi = text.partition(":")
-    return range(int(lo), int(hi)) if hi else range(int(lo))
+def compare(grid: Sequence[Cell], seeds: Sequence[int], *, tuned: dict[str, dict] | None = None,
+            identified: dict[str, dict] | None = None, settle: float = 0.1, client=None, scheduler=None,
+            workers=None, progress: bool = False, seeds_per_task: int = 5) -> dict[str, dict[str, np.ndarray]]:
+    """{cell key: {figure: array over seeds}} of every cell of ``grid``."""
+    from .cluster import open_client, run_tasks
+
+    if client is None:
+        with open_client(scheduler, workers=workers) as own:
+            return compare(grid, seeds, tuned=tuned, identified=identified, settle=settle, client=own,
+                           progress=progress, seeds_per_task=seeds_per_task)
+    tasks = [CompareTask(cell, tuple(cell_params(cell, s, tuned or {}, identified or {})
+                                     for s in seeds[i:i + seeds_per_task]), settle)
+             for cell in grid for i in range(0, len(seeds), seeds_per_task)]
+    results = run_tasks(client, tasks, progress=progress, fn=run_compare_task)
+    out: dict[str, dict[str, list]] = {}
+    for task, r in zip(tasks, results):
+        per = out.setdefault(task.cell.key, {k: [] for k in FIGURES})
+        for k in FIGURES:
+            per[k].extend(r[k].tolist())
+    return {key: {k: np.array(v) for k, v in per.items()} for key, per in out.items()}
+
+
+def cell_object(key: str, figures: dict[str, np.ndarray], seeds: Sequence[int]) -> dict[str, Any]:
+    """The ``--json`` object of one cell."""
+    law, plant, reference, gains, compensator = key.split("/")
+    return {"law": law, "plant": plant, "reference": reference, "gains": gains, "compensator": compensator,
+            "seeds": list(seeds), **{k: float(v.mean()) for k, v in figures.items()},
+            "per_seed": {k: v.tolist() for k, v in figures.items()}}
+
+
+def choices(text: str, allowed: Sequence[str], option: str) -> list[str]:
+    values = [v for v in text.split(",") if v]
+    bad = [v for v in values if v not in allowed]
+    if bad or not values:
+        raise P.ParamError(f"{option} must be a comma-separated list of {', '.join(allowed)}, got {text!r}")
+    return values
+
+
+def added(old: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    """``new``'s cells added to (or replacing those of) ``old``, which must have the same seeds and settle."""
+    if old["seeds"] != new["seeds"] or old["settle"] != new["settle"]:
+        raise P.ParamError("--add: the saved cells have other seeds or another --settle")
+    out = dict(old)
+    out["cells"] = {**old["cells"], **new["cells"]}
+    for key in ("tuned", "tuned_from", "identified"):
+        out[key] = {**old.get(key, {}), **new.get(key, {})}
+    out["commands"] = old.get("commands", []) + new["commands"]
+    return out
+
+
+def command_line(args) -> str:
+    """The options that decide the cells, as the page names them."""
+    out = [f"--seeds {args.seeds}", f"--references {args.references}"]
+    if args.physics_references is not None:
+        out.append(f"--physics-references {args.physics_references}")
+    out += [f"--laws {args.laws}", f"--plants {args.plants}", f"--compensator {args.compensator}"]
+    if args.gains:
+        out.append(f"--gains {args.gains}")
+    out += [f"--tuned {text}" for text in args.tuned]
+    if args.settle != 0.1:
+        out.append(f"--settle {args.settle:g}")
+    return " ".join(out)
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(prog="unicycle-compare", description=__doc__.split("\n\n")[0].replace("``", ""))
+    parser.add_argument("--laws", default=",".join(LAWS), help=f"comma-separated (default {','.join(LAWS)})")
+    parser.add_argument("--plants", default=",".join(PLANTS), help=f"comma-separated (default {','.join(PLANTS)})")
+    parser.add_argument("--references", default=",".join(REFERENCES),
+                        help=f"comma-separated (default {','.join(REFERENCES)})")
+    parser.add_argument("--physics-references", default=None, metavar="LIST",
+                        help="the references on the physics plants (default: --references; a physics run costs "
+                             "about ten model runs)")
+    parser.add_argument("--gains", default=None,
+                        help="default, tuned or both (default: both when --tuned is given, else default)")
+    parser.add_argument("--compensator", default=",".join(COMPENSATOR), help="on, off or both (default on,off)")
+    parser.add_argument("--tuned", metavar="LAW=FILE", action="append", default=[],
+                        help="a law's parameters file from unicycle-tune --law LAW (repeat for each law)")
+    parser.add_argument("--seeds", metavar="A:B", default="0:10", help="noise seeds A..B-1 (default 0:10)")
+    parser.add_argument("--settle", type=float, default=0.1,
+                        help="start-up left out of the figures, share of each run's duration (default 0.1)")
+    parser.add_argument("--json", action="store_true", help="one JSON object per cell and line on stdout")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="write DIR/comparison.md and its numbers DIR/figures/comparison.json")
+    parser.add_argument("--add", action="store_true",
+                        help="with --out: add the cells to those of DIR/figures/comparison.json (the same seeds "
+                             "and --settle), then write the page")
+    parser.add_argument("--render-only", action="store_true", help="with --out: the page from its numbers, no runs")
+    parser.add_argument("--scheduler", metavar="ADDR", default=None, help="Dask scheduler address; default: a local cluster")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m unicycle_control.tools.compare", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=seed_range, default=range(10), help="noise seeds, N or A:B (default 10: 0:10)")
-    parser.add_argument("--duration", type=float, default=200.0, help="simulated seconds (default 200)")
-    parser.add_argument("--settle", type=float, default=20.0, help="start-up left out of the figures [s] (default 20)")
-    parser.add_argument("--jobs", type=int, default=1, help="processes (default 1)")
-    parser.add_argument("--out", metavar="DIR", default=None, help="write comparison.md here (default: print it)")
-    parser.add_argument("--render-only", action="store_true",
-                        help="render the page from DIR/figures/comparison.json (with --out; no runs)")
+    from .cluster import ClusterError
+    from .compare_page import load, plot, render, save
+    from ..extras import require
+
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if args.render_only and not args.out:
-        parser.error("--render-only needs --out")
     if args.render_only:
-        results = load(Path(args.out, "figures", "comparison.json"))
-    else:
-        results = compare(args.seeds, args.duration, args.settle, args.jobs)
-    text = render(results, args.seeds, args.duration, args.settle)
+        if not args.out:
+            fail(parser.prog, "--render-only needs --out")
+        data = load(Path(args.out, "figures", "comparison.json"))
+        Path(args.out, "comparison.md").write_text(render(data))
+        plot(data, Path(args.out))
+        return 0
+    try:
+        laws = choices(args.laws, LAWS, "--laws")
+        plants = choices(args.plants, PLANTS, "--plants")
+        references = choices(args.references, tuple(REFERENCES), "--references")
+        compensator = choices(args.compensator, COMPENSATOR, "--compensator")
+        physics_references = None if args.physics_references is None else \
+            choices(args.physics_references, tuple(REFERENCES), "--physics-references")
+        seeds = parse_seeds(args.seeds)
+        tuned, tuned_from = {}, {}
+        for text in args.tuned:
+            law, sep, file = text.partition("=")
+            if not sep or law not in LAWS:
+                raise P.ParamError(f"--tuned must be LAW=FILE with LAW one of {', '.join(LAWS)}, got {text!r}")
+            tuned[law] = tuned_gains(law, P.load_params_file(Path(file)))
+            tuned_from[law] = next((line.lstrip("# ").strip() for line in Path(file).read_text().splitlines()
+                                    if line.startswith("#")), file)
+        gains = choices(args.gains or ("default,tuned" if tuned else "default"), GAINS_SETS, "--gains")
+        missing = [law for law in laws if "tuned" in gains and law not in tuned]
+        if missing:
+            raise P.ParamError(f"--gains tuned needs --tuned {missing[0]}=FILE (unicycle-tune --law {missing[0]})")
+        if not 0.0 <= args.settle < 1.0:
+            raise P.ParamError(f"--settle must be in [0, 1), got {args.settle}")
+        if args.add and not (args.out and Path(args.out, "figures", "comparison.json").is_file()):
+            raise P.ParamError("--add needs --out DIR with DIR/figures/comparison.json")
+    except (P.ParamError, ValueError, OSError) as exc:
+        fail(parser.prog, str(exc))
+    require("distributed")
+    if any(p != "model" for p in plants):
+        require("mujoco")
+    grid = cells(laws, plants, references, gains, compensator, physics_references)
+    try:
+        identified = {p: identify_base(p) for p in plants if p != "model" and "on" in compensator}
+        results = compare(grid, seeds, tuned=tuned, identified=identified, settle=args.settle,
+                          scheduler=args.scheduler, workers=args.workers,
+                          progress=sys.stderr.isatty() and not args.json)
+    except ClusterError as exc:
+        fail(parser.prog, str(exc))
+    if args.json:
+        for key, figures in results.items():
+            print(json.dumps(cell_object(key, figures, seeds)))
+    data = {"seeds": list(seeds), "settle": args.settle, "tuned": tuned, "identified": identified,
+            "commands": [command_line(args)], "tuned_from": tuned_from,
+            "cells": {key: {k: v.tolist() for k, v in figures.items()} for key, figures in results.items()}}
+    if args.out and args.add:
+        data = added(load(Path(args.out, "figures", "comparison.json")), data)
     if args.out:
-        Path(args.out, "comparison.md").write_text(text)
-    if args.out and not args.render_only:
-        Path(args.out, "figures").mkdir(exist_ok=True)
-        Path(args.out, "figures", "comparison.json").write_text(json.dumps(
-            {f"{plant}:{preset}": {law: {k: v.tolist() for k, v in figures.items()} for law, figures in laws.items()}
-             for (plant, preset), laws in results.items()}, indent=1) + "\n")
-    if args.out:
+        save(data, Path(args.out, "figures", "comparison.json"))
+        Path(args.out, "comparison.md").write_text(render(data))
+        plot(data, Path(args.out))
         print(f"wrote {Path(args.out, 'comparison.md')}", file=sys.stderr)
-    else:
-        print(text)
+    elif not args.json:
+        print(render(data))
     return 0
 
 
