@@ -112,8 +112,8 @@ def render(data: dict[str, Any]) -> str:
         "Gains: `default` are params.py's (point_h the paper's published gains; kanayama critically damped, K_theta "
         "= 4 1/m, K_y = 4 1/m^2, K_x = 1 1/s; pure_pursuit Nav2's defaults); `tuned` are each law's from "
         "`unicycle-tune --law LAW --case 3` on the paper's model (objective IAE, no more clipped steps than the "
-        "defaults; the same search for every law, then used unchanged on the physics bases, which no law was tuned "
-        "on). Compensator `on`: the paper's adaptive compensator from its start on the model, the one identified "
+        "law's defaults: the same objective and limits for every law, the search budgets in the table below; then "
+        "used unchanged on the physics bases, which no law was tuned on). Compensator `on`: the paper's adaptive compensator from its start on the model, the one identified "
         "offline from an excitation run on a physics base; `off`: the law's command passed through.",
         "",
     ]
