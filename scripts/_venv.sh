@@ -38,6 +38,11 @@ _unicycle_locked() {
   grep -v '^#' "$LOCK" | grep -v '^$' | LC_ALL=C sort -f
 }
 
+# pip installs without writing bytecode: compiling every module of every
+# package is over half of a fresh venv's CPU time, and Python compiles a
+# module (once, into the venv's __pycache__) when it is first imported.
+_UNICYCLE_PIP=(-m pip install --quiet --no-compile)
+
 _unicycle_make_venv() {
   if [ ! -x "$VENV/bin/python" ]; then
     "$PYTHON" -m venv "$VENV" || { echo "cannot create a venv: install python3-venv (apt-get install python3-venv)" >&2; exit 2; }
@@ -48,10 +53,10 @@ if [ "$UNLOCKED" = 1 ]; then
   echo "setting up $VENV with the newest versions setup.py allows ..." >&2
   _unicycle_make_venv
   rm -f "$VENV/.unicycle-installed"  # not the lock's
-  "$VENV/bin/python" -m pip install --quiet --upgrade pip >&2
+  "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" --upgrade pip >&2
   # setuptools < 80: colcon-core needs it (the colcon route is tested).
-  "$VENV/bin/python" -m pip install --quiet --upgrade "setuptools<80" >&2
-  "$VENV/bin/python" -m pip install --quiet --upgrade --upgrade-strategy eager -e "$ROOT[$EXTRAS]" >&2
+  "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" --upgrade "setuptools<80" >&2
+  "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" --upgrade --upgrade-strategy eager -e "$ROOT[$EXTRAS]" >&2
   if [ -f "$LOCK" ] && [ -z "${UNICYCLE_QUIET_DRIFT:-}" ]; then
     drift=$(diff <(_unicycle_locked) <(_unicycle_freeze) || true)
     if [ -n "$drift" ]; then
@@ -74,8 +79,8 @@ else
     fresh=0; [ -x "$VENV/bin/python" ] || fresh=1
     _unicycle_make_venv
     # The lock pins pip and setuptools too (setuptools < 80: colcon-core needs it).
-    "$VENV/bin/python" -m pip install --quiet -c "$LOCK" pip setuptools >&2
-    "$VENV/bin/python" -m pip install --quiet -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
+    "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" pip setuptools >&2
+    "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
     drift=$(diff <(_unicycle_locked) <(_unicycle_freeze) || true)
     if [ -n "$drift" ]; then
       echo "$VENV does not hold exactly requirements/lock.txt (< lock, > installed):" >&2
