@@ -14,6 +14,7 @@ from typing import Any, Sequence
 
 from ..core.metrics import INDEX_KEYS
 from .options import ArgumentParser, fail, print_summary
+from .progress import each
 
 PROG = "unicycle-analyze"
 _ROMAN = {1: "I", 2: "II", 3: "III"}
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     from ..analysis.bag import BagError, analyze
 
     runs = []
-    for bag in args.bags:
+    for bag in each(args.bags, "analysing bag", prog=PROG, enabled=not args.json):
         try:
             run = analyze(bag, a=args.a, adapt_start=args.adapt_start,
                           window=tuple(args.window) if args.window else None)

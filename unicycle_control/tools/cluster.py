@@ -13,14 +13,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import sys
-import time
 from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 import numpy as np
 
 from ..extras import require
 from .batch import Task, run_task
+from .progress import Progress
 
 if TYPE_CHECKING:  # imported where the client is made (dask is slow to import)
     import distributed
@@ -51,32 +50,6 @@ def open_client(scheduler: str | None = None, *, workers: int | None = None) -> 
     with LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
-
-
-class Progress:
-    """``[#####     ] 12/40 batches  6000/20000 runs  3.1 s`` on stderr:
-    redrawn in place on a terminal, every 10 % otherwise, silent if disabled."""
-
-    def __init__(self, tasks: int, runs: int, *, enabled: bool = True, stream=None) -> None:
-        self.tasks, self.runs, self.enabled = tasks, runs, enabled
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.start = time.perf_counter()
-        self._tenth = -1
-
-    def update(self, tasks_done: int, runs_done: int) -> None:
-        if not self.enabled or self.tasks == 0:
-            return
-        tenth = (10 * tasks_done) // self.tasks
-        if not self.tty and tenth == self._tenth and tasks_done != self.tasks:
-            return
-        self._tenth = tenth
-        width = 30
-        bar = "#" * (width * tasks_done // self.tasks)
-        line = (f"[{bar:<{width}}] {tasks_done}/{self.tasks} batches  {runs_done}/{self.runs} runs  "
-                f"{time.perf_counter() - self.start:.1f} s")
-        end = "" if self.tty and tasks_done < self.tasks else "\n"
-        print(("\r" if self.tty else "") + line, end=end, file=self.stream, flush=True)
 
 
 def run_tasks(client, tasks: Sequence[Task], *, progress: bool = True,

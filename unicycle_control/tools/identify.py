@@ -32,6 +32,7 @@ from .. import params as P
 from ..extras import pyplot
 from ..analysis.bag import BagError, decode, first_by_stamp, load_run_params, read_topics
 from .options import ArgumentParser, fail
+from .progress import each
 from ..core.identification.delay import MAX_DELAY, delayed
 from ..core.identification.fit import THETA_NAMES, Identification, identify
 from ..core.identification.recommendation import Recommendation, recommend
@@ -294,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _check_args(parser, args)
     try:
-        records = [read_record(b, args.cmd_topic, args.odom_topic) for b in args.bags]
+        records = [read_record(b, args.cmd_topic, args.odom_topic)
+                   for b in each(args.bags, "reading bag", prog=PROG, enabled=not args.json)]
         given = [bag_limits(b) for b in args.bags]
         base = next((lim for lim in given if lim is not None), None) or _file_limits(args.params)
         limits = Limits(*(getattr(args, n) if getattr(args, n) is not None else getattr(base, n) for n in LIMIT_NAMES))
