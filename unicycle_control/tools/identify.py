@@ -14,9 +14,10 @@ whether dynamic compensation helps this base
 (:func:`~unicycle_control.core.identification.recommendation.recommend`:
 its time constants and the delay taken out against the control period);
 ``--out`` writes a parameters file for robot_sim (theta) and dynamic_compensator
-(theta_hat0 with ``theta_source: identified``, which lets the compensator
-run from it, and the recommended compensate, adapt, measurement_delay,
-theta_min, theta_max).
+(the recommendation's theta_hat0, the identified theta with the couplings
+theta3, theta5 at zero, with ``theta_source: identified``, which lets the
+compensator run from it, and the recommended compensate, adapt,
+measurement_delay, theta_min, theta_max).
 """
 from __future__ import annotations
 
