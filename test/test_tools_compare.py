@@ -18,7 +18,7 @@ DOC = ROOT / "docs" / "comparison.md"
 DATA = ROOT / "docs" / "figures" / "comparison.json"
 REGENERATE = "regenerate docs/comparison.md: unicycle-compare --out docs (the command on the page)"
 #: Cells whose first seed is recomputed: each law, the model and a physics base, both gains, both compensators.
-RECOMPUTED = ("point_h/model/figure_eight/default/on", "kanayama/model/hairpin/tuned/off",
+RECOMPUTED = ("point_h/model/figure_eight/default/on", "kanayama/model/lawn_mower/tuned/off",
               "pure_pursuit/model/hairpin/tuned/on", "point_h/light/hairpin/tuned/on")
 
 

@@ -135,9 +135,7 @@ def render(data: dict[str, Any]) -> str:
     lines += ["Cells on this page: " + "; ".join(
         f"{plant}: {', '.join(refs)}" for plant, refs in per_plant.items())
         + f" (each with the laws {', '.join(_axis(cells, 0))}, gains {', '.join(_axis(cells, 3))}, compensator "
-        f"{', '.join(_axis(cells, 4))}). The rest of the tool's cells (the other waypoint examples, the physics "
-        "bases on the figure eights) are one `unicycle-compare --out docs --add ...` away; a physics run costs "
-        "about ten model runs.", ""]
+        f"{', '.join(_axis(cells, 4))})." + _missing(per_plant), ""]
     lines += ["Values: mean +- standard deviation over the seeds; paired differences (same seed) with their "
               "standard error. Lag: seconds behind hd(t) of the path point h is at.", ""]
     for plant in plants:
@@ -161,6 +159,18 @@ def render(data: dict[str, Any]) -> str:
         lines += _plant_summary(cells, plant, references)
     lines += _answer(cells, plants, references)
     return "\n".join(lines)
+
+
+def _missing(per_plant: dict[str, list[str]]) -> str:
+    """The tool's references a plant of the page has no cells on, as a sentence ('' if none)."""
+    from .compare import REFERENCES
+
+    gaps = {plant: [r for r in REFERENCES if r not in refs] for plant, refs in per_plant.items()}
+    gaps = {plant: refs for plant, refs in gaps.items() if refs}
+    if not gaps:
+        return ""
+    return (" Not run here: " + "; ".join(f"{plant} on {', '.join(refs)}" for plant, refs in gaps.items())
+            + " (`unicycle-compare --out docs --add ...` adds them; a physics run costs about ten model runs).")
 
 
 def figure_name(plant: str) -> str:
