@@ -8,8 +8,10 @@ controller's output then goes to ``cmd_vel_desired``), in real time on the
 wall clock (``lockstep: false``, ``use_sim_time: false`` whatever the file
 says), with your parameters file and the base's odometry and command topics.
 The compensator compensates from the theta of ``theta_file`` (what
-``unicycle-identify --out`` writes); without one it passes the kinematic
-controller's command through and says so in one line at start-up.
+``unicycle-identify --out`` writes); without one (or where that file
+recommends no compensation) it would only pass the kinematic controller's
+command through, so it is not started and the launch says so in one line.
+``view:=true`` adds view_publisher (docs/view.md).
 Runs until Ctrl-C: each controller then sends one zero command and stops.
 A bad argument ends the launch at once with one line naming it and the
 values it takes. Guide: docs/real_robot.md.
@@ -17,7 +19,7 @@ values it takes. Guide: docs/real_robot.md.
 import os
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -30,9 +32,10 @@ def _controllers(context):
     values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in launch_plan.ROBOT_ARGUMENTS}
     run = launch_plan.robot_plan(values)
     parameters = run.parameters_files + [dict(launch_plan.REAL_TIME)]
-    return [Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
-                 parameters=parameters, remappings=list(spec.remappings), output="screen")
-            for spec in run.nodes]
+    return [LogInfo(msg=run.note)] * bool(run.note) + [
+        Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
+             parameters=parameters, remappings=list(spec.remappings), output="screen")
+        for spec in run.nodes]
 
 
 def generate_launch_description():

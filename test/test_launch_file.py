@@ -320,7 +320,8 @@ def test_robot_launch_starts_the_controllers_on_the_bases_topics_in_real_time(ro
     declared = _of(description.args[0], "DeclareLaunchArgument")
     assert [d.args[0] for d in declared] == [a.name for a in L.ROBOT_ARGUMENTS]
     user = tmp_path / "robot.yaml"
-    user.write_text("kinematic_controller:\n  ros__parameters:\n    u_max: 0.5\n")
+    user.write_text("kinematic_controller:\n  ros__parameters:\n    u_max: 0.5\n"  # the compensator from the paper's theta
+                    "dynamic_compensator:\n  ros__parameters:\n    theta_source: paper\n")
     nodes = description.args[0][-1].kwargs["function"]({
         "params_file": str(user), "compensator": compensator, "odom": "/diff_drive_controller/odom",
         "cmd_vel": "/diff_drive_controller/cmd_vel", "namespace": "robot1"})
@@ -340,20 +341,33 @@ def test_robot_launch_starts_the_controllers_on_the_bases_topics_in_real_time(ro
         assert node.kwargs["namespace"] == "robot1"
 
 
-def test_robot_launch_without_a_theta_file_passes_the_command_through(robot_module, tmp_path):
-    """compensator:=true and the user's file alone: the compensator has no
-    theta of the robot (theta_source none), so it passes the kinematic
-    command through (and its start-up line says so, test_nodes_parameters)."""
-    from unicycle_control.core.compensator import compensates
-
-    user = tmp_path / "robot.yaml"
+def test_robot_launch_without_a_theta_does_not_start_the_compensator_and_says_so(robot_module, tmp_path):
+    """compensator:=true with no theta of the robot (theta_source none), or
+    with an identified file that recommends off: the compensator would only
+    pass the command through, so the kinematic controller drives the base
+    directly (one process fewer in the loop) and the launch says why in one line."""
+    user, off = tmp_path / "robot.yaml", tmp_path / "robot_theta.yaml"
     user.write_text("dynamic_compensator:\n  ros__parameters:\n    u_max: 0.5\n")
-    nodes = robot_module.generate_launch_description().args[0][-1].kwargs["function"](
-        {"params_file": str(user), "compensator": "true"})
-    (comp,) = [n for n in nodes if n.kwargs["executable"] == "dynamic_compensator"]
-    assert comp.kwargs["parameters"] == [str(user), {"lockstep": False, "use_sim_time": False}]
-    values = P.load_params_file(user)["dynamic_compensator"]
-    assert values["theta_source"] == "none" and not compensates(values["compensate"], values["theta_source"])
+    off.write_text(P.render_params_yaml({"dynamic_compensator": {"theta_hat0": [0.2, 0.2, 0.0, 1.0, 0.0, 1.0],
+                                                                 "theta_source": "identified", "compensate": False}}))
+    function = robot_module.generate_launch_description().args[0][-1].kwargs["function"]
+    for values, cause in (({"params_file": str(user)}, "no theta of this base was given"),
+                          ({"params_file": str(user), "theta_file": str(off)}, "recommends no compensation")):
+        actions = function({**values, "compensator": "true", "cmd_vel": "/base/cmd_vel"})
+        (log,) = _of(actions, "LogInfo")
+        assert cause in log.kwargs["msg"] and "not started" in log.kwargs["msg"] and "\n" not in log.kwargs["msg"]
+        remaps = {n.kwargs["executable"]: dict(n.kwargs["remappings"]) for n in _of(actions, "Node")}
+        assert list(remaps) == ["reference_trajectory", "kinematic_controller"]
+        assert remaps["kinematic_controller"]["cmd_vel"] == "/base/cmd_vel"
+    assert not _of(function({"params_file": str(user), "compensator": "false"}), "LogInfo")
+
+
+def test_robot_launch_view_adds_the_view_publisher_on_the_bases_odometry(robot_module):
+    function = robot_module.generate_launch_description().args[0][-1].kwargs["function"]
+    nodes = _of(function({"view": "true", "odom": "/base/odom"}), "Node")
+    assert [n.kwargs["executable"] for n in nodes] == ["reference_trajectory", "kinematic_controller", "view_publisher"]
+    assert dict(nodes[-1].kwargs["remappings"]) == {"odom": "/base/odom"}
+    assert "view_publisher" not in [n.kwargs["executable"] for n in _of(function({}), "Node")]
 
 
 def test_robot_launch_gives_the_identified_theta_after_the_users_file(robot_module, tmp_path):

@@ -23,6 +23,7 @@ from typing import Any, Callable, Collection, Mapping
 
 from .. import graph as G
 from .. import params as P
+from ..core.compensator import compensates
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASES
 from ..core.trajectory import TRAJECTORIES
@@ -264,7 +265,8 @@ ROBOT_ARGUMENTS: tuple[Argument, ...] = (
     Argument("params_file", "", "your parameters YAML (gains, limits, reference; docs/real_robot.md); "
              "empty: the nodes' defaults", "an existing parameters file", _params_file),
     Argument("compensator", "false", "put the adaptive dynamic compensator between the kinematic controller and "
-             "the base (without theta_file it passes the command through and says so)", "true or false", _bool),
+             "the base (without a theta_file to compensate from it is not started, and the launch says so)",
+             "true or false", _bool),
     Argument("theta_file", "", "the parameters file unicycle-identify --out wrote for this base (its theta and "
              "the recommended compensation; docs/identify.md); needs compensator:=true",
              "an existing parameters file", _params_file),
@@ -285,6 +287,8 @@ class RobotPlan:
     params_file: str | None
     namespace: str
     theta_file: str | None = None
+    #: What the launch says at start-up about the nodes it chose (one line), or "".
+    note: str = ""
 
     @property
     def parameters_files(self) -> list[str]:
@@ -292,28 +296,59 @@ class RobotPlan:
         return [f for f in (self.params_file, self.theta_file) if f]
 
 
+def _load(argument: str, path: str, nodes: tuple[str, ...] = P.NODES) -> dict[str, dict[str, Any]]:
+    try:
+        return P.load_params_file(path, nodes)
+    except P.ParamError as exc:
+        raise LaunchArgumentError(f"{argument}:={path}: {exc}") from None
+
+
+def compensator_values(files: list[dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """dynamic_compensator's parameters from the loaded ``files`` in order,
+    each setting what it gives over the ones before (a value equal to the
+    default counts as not given)."""
+    default = P.defaults("dynamic_compensator")
+    merged = dict(default)
+    for values in files:
+        merged.update({k: v for k, v in values["dynamic_compensator"].items() if v != default[k]})
+    return merged
+
+
 def robot_plan(values: Mapping[str, str]) -> RobotPlan:
     """The nodes ``robot.launch.py`` starts for the arguments ``values``;
-    LaunchArgumentError (one line) for a bad value or parameters file."""
+    LaunchArgumentError (one line) for a bad value or parameters file.
+
+    With ``compensator:=true`` but no theta to compensate from (the files
+    leave ``theta_source: none``, or the identified file recommends off),
+    the compensator would only pass the command through, one more process
+    in the loop: it is not started, the kinematic controller drives the base
+    directly, and :attr:`RobotPlan.note` says so and what to do."""
     args = parse_arguments(values, ROBOT_ARGUMENTS)
+    loaded = []
     if args["params_file"]:
-        nodes = tuple(n.executable for n in G.robot_nodes(compensator=True))
-        try:
-            P.load_params_file(args["params_file"], nodes)
-        except P.ParamError as exc:
-            raise LaunchArgumentError(f"params_file:={args['params_file']}: {exc}") from None
+        nodes = tuple(n.executable for n in G.robot_nodes(compensator=True)) + (G.VIEW_NODE,)
+        loaded.append(_load("params_file", args["params_file"], nodes))
     if args["theta_file"]:
         if not args["compensator"]:
             raise LaunchArgumentError(f"theta_file:={args['theta_file']} is not valid with compensator:=false: "
                                       "theta_file takes a file only with the compensator")
-        try:  # unicycle-identify's file also holds robot_sim's theta (a simulated twin), which no node here reads
-            P.load_params_file(args["theta_file"])
-        except P.ParamError as exc:
-            raise LaunchArgumentError(f"theta_file:={args['theta_file']}: {exc}") from None
-    return RobotPlan(nodes=G.robot_nodes(compensator=bool(args["compensator"]), odom=args["odom"],
-                                         cmd_vel=args["cmd_vel"]),
-                     params_file=args["params_file"], namespace=args["namespace"] or "",
-                     theta_file=args["theta_file"])
+        # unicycle-identify's file also holds robot_sim's theta (a simulated twin), which no node here reads.
+        loaded.append(_load("theta_file", args["theta_file"]))
+    compensator, note = bool(args["compensator"]), ""
+    if compensator:
+        comp = compensator_values(loaded)
+        if not compensates(comp["compensate"], comp["theta_source"]):
+            compensator = False
+            note = ("compensator:=true, but " + (
+                f"{args['theta_file']} recommends no compensation" if comp["theta_source"] != "none" else
+                "no theta of this base was given (theta_file:=, from unicycle-identify --out; docs/identify.md)")
+                + ": the compensator would pass the command through, so it is not started and the kinematic "
+                "controller drives the base directly")
+    nodes = G.robot_nodes(compensator=compensator, odom=args["odom"], cmd_vel=args["cmd_vel"])
+    if args["view"]:
+        nodes.append(G.NodeSpec(G.VIEW_NODE, (("odom", args["odom"]),) if args["odom"] != "odom" else ()))
+    return RobotPlan(nodes=nodes, params_file=args["params_file"], namespace=args["namespace"] or "",
+                     theta_file=args["theta_file"], note=note)
 
 
 def middleware_variables(env: Mapping[str, str], *, local: bool) -> dict[str, str]:
