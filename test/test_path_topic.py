@@ -21,8 +21,8 @@ from unicycle_control.core.geometry import h_from_base  # noqa: E402
 from unicycle_control.nodes.conversions import odom_from_msg, reference_from_msg  # noqa: E402
 
 PERIOD = 0.1  # [s]
-FIRST = [(0.2, 0.0), (4.2, 0.0)]
-SECOND = [(2.0, 0.0), (3.0, 0.0), (3.0, 1.5)]  # turns left while the robot is moving along FIRST
+FIRST = [(0.2, 0.0), (6.2, 0.0)]
+SECOND = [(2.0, 0.0), (5.0, 0.0), (5.0, 1.5)]  # turns left while the robot is moving along FIRST
 QUIET_WINDOW = 0.8  # [s] observation window after the bad path
 
 
@@ -65,14 +65,14 @@ def test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_anothe
         wait_for(lambda: plan.get_subscription_count() > 0 and len(truth) > 0, 60.0, "the graph")
         plan.publish(path_msg(FIRST))
         # As soon as the reference moves: the second path must arrive before the robot passes its corner
-        # at x = 3 (2.7 m, 4.5 s at 0.6 m/s), however late this process sees the reference under load.
+        # at x = 5 (4.7 m, 7.8 s at 0.6 m/s), however late this process sees the reference under load.
         wait_for(lambda: refs.last() is not None and reference_from_msg(refs.last())[1].xd > 0.3, 60.0,
                  "the reference moving along the first path")
         plan.publish(path_msg(SECOND))
         wait_for(lambda: math.dist(h_now(), SECOND[-1]) < 0.05, 90.0, "the robot at the end of the second path")
         shown_end = shown.last().poses[-1].pose.position
         assert math.dist((shown_end.x, shown_end.y), SECOND[-1]) < 1e-6, "reference_path shows the new path"
-        plan.publish(path_msg([(3.0, 1.5), (4.0, 1.5)], frame="map"))
+        plan.publish(path_msg([(5.0, 1.5), (6.0, 1.5)], frame="map"))
         wait_for(lambda: "path in frame 'map'" in nodes[0].text(), 30.0, "the refusal of the path in frame map")
         t_bad = time.monotonic()
         wait_for(lambda: "stopped" in nodes[1].text(), 30.0, "the controller stopping")
@@ -98,7 +98,7 @@ def test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_anothe
     # a jump onto the new path would move the velocity by ~0.6 m/s in one step.
     assert (step <= 0.75 * dt * 1.05 + 1e-3).all(), step.max()
     assert (dv <= 0.95 * dt * 1.5 + 1e-3).all(), dv.max()
-    assert ref[:, 1].max() > 1.4 and ref[:, 0].max() < 3.3, "the reference turned onto the new path"
+    assert ref[:, 1].max() > 1.4 and ref[:, 0].max() < 5.3, "the reference turned onto the new path"
 
 
 def test_a_bad_waypoints_file_ends_the_node_with_one_line_and_status_2(tmp_path):
