@@ -18,7 +18,7 @@ WATCHED = {name: msgtype for name, msgtype in TOPIC_TYPES.items() if name != "cl
 
 
 #: What a recorded lockstep run's monitor subscribes: what the end of the run is judged by
-#: (_lockstep_complete); its summary comes from the bag (:func:`summarize`).
+#: (_lockstep_complete); its summary comes from the bag (:func:`.run_end.summarize`).
 END_WATCHED = ("reference", "ground_truth", "theta_hat")
 
 

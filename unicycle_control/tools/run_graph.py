@@ -16,10 +16,11 @@ One run goes through four phases (:func:`run_graph`): :func:`setup` (the
 parameters of the run, its parameters file), :func:`start_graph` (the
 processes, in order, each behind the gates that make the run complete;
 lockstep: all at once, forked from this one), :func:`wait_for_end` and
-:func:`stop_graph` (SIGINT to the nodes one at a time in
+:func:`~.run_end.stop_graph` (SIGINT to the nodes one at a time in
 ``graph.stop_order``, then SIGKILL after a timeout). The processes are
 :mod:`.processes`', this process's own node :mod:`.monitor`'s, the run's
-domain and environment :mod:`.isolation`'s.
+domain and environment :mod:`.isolation`'s, what follows the last step
+:mod:`.run_end`'s.
 
 Signals: SIGINT, SIGTERM and SIGHUP stop the run the same way at any
 moment (exit status 128 + the signal: 130, 143, 129), also when SIGINT came
@@ -36,7 +37,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,13 +44,14 @@ from typing import Any, NoReturn
 
 from .. import params as P
 from ..graph import (LIVE_NODE, VIEW_NODE, NodeSpec, clock_subscribers, run_parameters, run_topics, start_order,
-                     stop_order, view_recorder_topics)
-from ..nodes.middleware import FOREIGN_SETTLE, foreign_possible
+                     view_recorder_topics)
+from ..nodes.middleware import foreign_possible
 from .isolation import check_domain_id, reserved_domain, ros_environment
 from .monitor import Monitor, monitor_topics
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
-from .processes import (STOP_TIMEOUT, Child, Interrupted, StopSignals, die_with_parent, fork_node, load_type_supports,
-                        log_tail, node_command, stop_child)
+from .processes import (Child, Interrupted, StopSignals, die_with_parent, fork_node, load_type_supports, log_tail,
+                        node_command)
+from .run_end import last_foreign_check, stop_graph, stop_while_summarizing, summarize
 
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
@@ -309,14 +310,6 @@ def wait_for_end(run: Run, monitor: Monitor) -> None:
         monitor.spin(0.01)
 
 
-def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
-    """Stop every node one at a time, in :func:`~unicycle_control.graph.stop_order`
-    (the reverse of the start: the recorder last): SIGINT, then wait until it
-    has gone (:func:`stop_child`). Returns the exit statuses in start order."""
-    codes = {id(c): stop_child(c, timeout) for c in stop_order(run.children)}
-    return [codes[id(c)] for c in run.children]
-
-
 def run_graph(run: Run) -> tuple[int, Monitor | None]:
     """Start, wait for the end, stop: the exit status (0, 1 for a failure,
     128 + signal when stopped by one) and the monitor with what it received
@@ -350,69 +343,6 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
     if status != 0 and monitor is not None:
         monitor.close(run_topics(run.case))
     return status, monitor
-
-
-def stop_while_summarizing(run: Run, monitor: Monitor) -> list[int | None]:
-    """:func:`stop_graph` on a thread of its own while this one computes the
-    indexes into ``run.summary`` (:func:`summarize`): in a run without a bag
-    the monitor holds all they need once the run is over, and the stop is
-    mostly waiting, so the two overlap. The exit statuses, as stop_graph's."""
-    from ..analysis.bag import BagError
-
-    codes: list[int | None] = []
-    stopper = threading.Thread(target=lambda: codes.extend(stop_graph(run)), name="stop", daemon=True)
-    stopper.start()
-    try:
-        run.summary = summarize(monitor, run)
-    except BagError as exc:
-        run.summary = exc
-    finally:
-        stopper.join()
-    return codes
-
-
-def last_foreign_check(run: Run, monitor: Monitor) -> str | None:
-    """Lockstep, after the nodes have stopped: a publisher on the run's
-    topics now is foreign (its description, else None); then the monitor is
-    closed. The run's own endpoints are waited out first (Monitor.wait_departed's
-    wait). Where a foreign participant could have been on the domain before
-    the run (``run.foreign_before``, middleware item 6), the search waits
-    until the monitor has been up FOREIGN_SETTLE, so that it is found also
-    when a short run is over before; done after the stop, so that this wait
-    overlaps the stop and the summary. A stop signal cuts the wait short (no
-    verdict)."""
-    try:
-        if run.realtime:
-            return None
-        monitor.wait_departed(run_topics(run.case))
-        settle = FOREIGN_SETTLE if run.foreign_before else 0.0
-        while time.monotonic() - monitor.t_created < settle and run.signals.signum is None:
-            monitor.spin(0.01)
-        if run.signals.signum is not None:
-            return None
-        foreign = monitor.foreign_publisher(set(), final=True)  # none of the run's nodes is left: any publisher is foreign
-        return None if foreign is None else (
-            f"a publisher not of this run is on its topics: {foreign} "
-            f"(another graph on ROS_DOMAIN_ID {run.env['ROS_DOMAIN_ID']}?); a lockstep run would mix with it")
-    finally:
-        monitor.close()
-
-
-def summarize(monitor: Monitor, run: Run) -> dict[str, Any]:
-    """The indexes of the run, computed as ``unicycle-analyze`` computes
-    them from the run's bag (one function:
-    :func:`~unicycle_control.analysis.bag.analyze_topics`): of the bag itself
-    in a recorded lockstep run (:func:`monitor_topics`), else of what this
-    process received."""
-    from ..analysis.bag import analyze, analyze_topics
-
-    if run.bag is not None and not run.realtime:
-        result = analyze(run.bag)
-    else:
-        result = analyze_topics(monitor.topics, run.params, path=Path("unicycle-run"))
-    out = {k: v for k, v in result.summary.items() if k not in ("bag", "source", "period")}
-    out["mode"] = "realtime" if run.realtime else "lockstep"
-    return out
 
 
 def build_parser() -> ArgumentParser:
