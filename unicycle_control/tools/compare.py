@@ -61,7 +61,7 @@ from .. import params as P
 from ..core.laws import LAWS, reference_path_window
 from ..core.metrics import path_distance, path_lag
 from ..core.simulation import Experiment, simulate
-from .options import ArgumentParser, apply_case, fail
+from .options import ArgumentParser, add_cluster_args, apply_case, fail
 from .plan import Params, parse_seeds
 
 PLANTS = ("model", "light", "heavy", "slow_servo")
@@ -306,8 +306,7 @@ def build_parser() -> ArgumentParser:
                         help="with --out: add the cells to those of DIR/figures/comparison.json (the same seeds "
                              "and --settle), then write the page")
     parser.add_argument("--render-only", action="store_true", help="with --out: the page from its numbers, no runs")
-    parser.add_argument("--scheduler", metavar="ADDR", default=None, help="Dask scheduler address; default: a local cluster")
-    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    add_cluster_args(parser)
     return parser
 
 

@@ -41,6 +41,13 @@ def duration_seconds(text: str) -> float:
     return value
 
 
+def add_cluster_args(parser: argparse.ArgumentParser) -> None:
+    """--scheduler and --workers: where the batches run (tools/cluster.py's open_client)."""
+    parser.add_argument("--scheduler", metavar="ADDR", default=None,
+                        help="address of a Dask scheduler (tcp://HOST:8786); default: a local cluster of processes")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+
+
 def add_experiment_args(parser: argparse.ArgumentParser) -> None:
     """The options ``unicycle-sim`` and ``unicycle-run`` share."""
     parser.add_argument("--case", type=int, choices=CASES, default=3,

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..extras import pyplot
 from .batch import RESULT_KEYS
+from .options import add_cluster_args
 from .cluster import open_client
 from .pages import PERTURBATION, SENSITIVE, Checksummed, base_params, change, figure, mean_std, paired, perturbed_gains
 from .plan import Params, Run
@@ -431,8 +432,7 @@ def load(path: Path) -> tuple[list[Grid], list[Tuned]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m unicycle_control.tools.study", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="docs", help="directory of saturation_study.md (figures under figures/study/)")
-    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
-    parser.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a local cluster)")
+    add_cluster_args(parser)
     parser.add_argument("--render-only", action="store_true",
                         help="re-render the page and heat maps from OUT/figures/study/study_data.json (no runs)")
     parser.add_argument("--keep-tuned", action="store_true",

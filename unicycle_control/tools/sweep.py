@@ -19,7 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import params as P
-from .options import ArgumentParser, add_experiment_args, check_durations, experiment_params, fail
+from .options import ArgumentParser, add_cluster_args, add_experiment_args, check_durations, experiment_params, fail
 from .batch import RESULT_KEYS, make_tasks, summaries
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Axis, Params, Run, describe, expand, parse_seeds, parse_set
@@ -73,9 +73,7 @@ def build_parser() -> ArgumentParser:
                              "NODE.PARAM*=SPEC multiplies; NODE '*' = every node with PARAM; PARAM[i] = one element")
     parser.add_argument("--samples", type=int, default=1, help="random draws of the uniform/loguniform --set (default 1)")
     parser.add_argument("--sample-seed", type=int, default=0, help="seed of those draws (default 0)")
-    parser.add_argument("--scheduler", metavar="ADDR", default=None,
-                        help="address of a Dask scheduler (tcp://HOST:8786); default: a local cluster of processes")
-    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    add_cluster_args(parser)
     parser.add_argument("--batch-size", type=int, default=DEFAULT_BATCH,
                         help=f"runs per Dask task (default {DEFAULT_BATCH}; the results do not depend on the workers)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -47,7 +47,7 @@ import numpy as np
 
 from .. import params as P
 from ..extras import pyplot, require
-from .options import ArgumentParser, add_experiment_args, check_durations, experiment_params, fail
+from .options import ArgumentParser, add_cluster_args, add_experiment_args, check_durations, experiment_params, fail
 from .batch import GAINS, RESULT_KEYS, make_tasks  # GAINS: the searched gains, name -> (node, parameter)
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Params, Run, parse_seeds
@@ -404,8 +404,7 @@ def build_parser() -> ArgumentParser:
                         help="the bound on the clipped steps: this times the published gains' (default 1)")
     parser.add_argument("--popsize", type=int, default=None,
                         help="candidates per generation (default CMA-ES: 4 + 3 ln(dimensions); TPE: 8 per worker)")
-    parser.add_argument("--scheduler", metavar="ADDR", default=None, help="Dask scheduler address; default: a local cluster")
-    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
+    add_cluster_args(parser)
     return parser
 
 

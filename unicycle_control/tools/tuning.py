@@ -46,6 +46,7 @@ from ..core.path.feasibility import exact_tracking
 from ..core.simulation import Experiment
 from ..extras import pyplot
 from .batch import make_tasks, run_task
+from .options import add_cluster_args
 from .cluster import concat, open_client
 from .pages import Checksummed, base_params, change, figure, mean_std
 from .plan import Params, Run
@@ -418,8 +419,7 @@ def add_tuned_phases(data: dict[str, Any], settings: Settings) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("``", ""))
     parser.add_argument("--out", default="docs", help="docs directory (default docs)")
-    parser.add_argument("--workers", type=int, default=None, help="local cluster: worker processes (default: one per core)")
-    parser.add_argument("--scheduler", default=None, help="Dask scheduler address; default: a local cluster")
+    add_cluster_args(parser)
     parser.add_argument("--render-only", action="store_true", help="re-render from OUT/figures/tuning/tuning_data.json")
     parser.add_argument("--defaults-only", action="store_true",
                         help="only rerun unicycle-tune with its defaults (the page's last section), into the saved numbers")
