@@ -79,25 +79,19 @@ def test_a_template_writes_the_numbers_where_rclpy_reads_them():
     from unicycle_control.nodes.view_cdr import Template
 
     msg = MarkerArray(markers=[Marker(ns="robot", id=i, points=[Point(x=1.0)] * i) for i in range(3)])
+    # sec and nanosec, x and y lie side by side (each pair written at once), w apart
     fields = [f"markers[{i}].{f}" for i in range(3) for f in ("header.stamp.sec", "header.stamp.nanosec",
-                                                              "pose.position.x", "pose.orientation.w")]
+                                                              "pose.position.x", "pose.position.y",
+                                                              "pose.orientation.w")]
     template = Template(msg, fields)
-    values = [v for i in range(3) for v in (10 + i, 20 + i, 0.5 * i, -1.0 - i)]
-    back = deserialize_message(template.bytes(*values), MarkerArray)
-    for i, m in enumerate(back.markers):
-        assert (m.header.stamp.sec, m.header.stamp.nanosec, m.pose.position.x, m.pose.orientation.w) == tuple(values[4 * i:4 * i + 4])
-        assert (m.ns, m.id, len(m.points)) == ("robot", i, i)
-
-
-def test_a_record_ring_keeps_the_last_records_oldest_first():
-    from unicycle_control.nodes.view_cdr import PathEncoder, RecordRing
-
-    enc = PathEncoder("odom")
-    ring = RecordRing(enc.dtype, 4)
-    for k in range(11):
-        ring.append(enc.records(np.array([[float(k), 0.0, 0.0]]), k))
-    assert list(ring.window()["pose"][:, 0]) == [7.0, 8.0, 9.0, 10.0]
-    assert list(ring.window()["nsec"]) == [7, 8, 9, 10]
+    values = [v for i in range(3) for v in (10 + i, 20 + i, 0.5 * i, 7.0 + i, -1.0 - i)]
+    for _ in range(2):  # the second message over the first one's bytes
+        back = deserialize_message(template.bytes(*values), MarkerArray)
+        for i, m in enumerate(back.markers):
+            assert (m.header.stamp.sec, m.header.stamp.nanosec, m.pose.position.x, m.pose.position.y,
+                    m.pose.orientation.w) == tuple(values[5 * i:5 * i + 5])
+            assert (m.ns, m.id, len(m.points)) == ("robot", i, i)
+        values = [v + 1 for v in values]
 
 
 @pytest.mark.parametrize("frames", [("odom", "base_link"), ("o", "b"), ("map_frame", "base_footprint_x")])
@@ -121,3 +115,33 @@ def test_the_inputs_read_from_their_bytes_are_rclpys(frames):
     ref.points = []
     with pytest.raises(ValueError):
         reference_numbers(serialize_message(ref))
+
+
+def test_the_inputs_read_from_their_bytes_pass_the_checks_of_every_nodes_conversions():
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    from unicycle_control.core.trajectory import RefSample
+    from unicycle_control.nodes.conversions import InvalidMessage, odom_from_msg, odom_to_msg, reference_to_msg
+    from unicycle_control.nodes.view_cdr import odom_from_cdr, reference_from_cdr
+
+    odom = odom_to_msg(5, "odom", "base_link", 1.0, 2.0, 0.3, 0.4, -0.5, msg=Odometry())
+    assert odom_from_cdr(serialize_message(odom)) == odom_from_msg(odom)
+    assert reference_from_cdr(serialize_message(reference_to_msg(7, "odom", 0.0, RefSample(3.0, 4.0, 1, 1, 1, 1)))) \
+        == (7, RefSample(3.0, 4.0, 0.0, 0.0, 0.0, 0.0))  # the view reads where h_d is, nothing more
+    bad = []
+    for field, value in (("x", math.nan), ("u", math.inf), ("qw", 0.5)):
+        msg = odom_to_msg(5, "odom", "base_link", 1.0, 2.0, 0.3, 0.4, -0.5, msg=Odometry())
+        if field == "x":
+            msg.pose.pose.position.x = value
+        elif field == "u":
+            msg.twist.twist.linear.x = value
+        else:
+            msg.pose.pose.orientation.w = value
+        bad.append(msg)
+    for msg in bad:
+        for read in (lambda: odom_from_msg(msg), lambda: odom_from_cdr(serialize_message(msg))):
+            with pytest.raises(InvalidMessage):
+                read()
+    with pytest.raises(InvalidMessage):
+        reference_from_cdr(serialize_message(reference_to_msg(7, "odom", 0.0, RefSample(math.nan, 4.0, 0, 0, 0, 0))))

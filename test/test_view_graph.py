@@ -29,11 +29,11 @@ ARGS = ("--case", "3", "--duration", str(DURATION), "--json")
 
 
 PATH_PERIOD = 1.0  # view_publisher's default path_period
-PATHS = ("/view/reference_ahead", "/view/trail_truth", "/view/trail_odom")
+PATHS = ("/view/reference_ahead", "/view/trail_truth", "/view/trail_odom", "/view/limits")  # sent every path_period
 
 
 def expected_stamps(topic: str) -> list[int]:
-    """The stamps [ns] of a view topic's messages in a run: every step, the paths every PATH_PERIOD."""
+    """The stamps [ns] of a view topic's messages in a run: every step, the paths and limits every PATH_PERIOD."""
     every = round(PATH_PERIOD / PERIOD) if topic in PATHS else 1
     return [round(k * PERIOD * 1e9) for k in range(0, STEPS + 1, every)]
 
@@ -132,7 +132,7 @@ def test_the_view_changes_nothing_of_the_run(view_run):
     assert_same_indexes(graph, offline)
 
 
-def test_the_bag_holds_every_view_topic_in_step_order_the_paths_every_path_period(view_run):
+def test_the_bag_holds_every_view_topic_in_step_order_the_paths_and_limits_every_path_period(view_run):
     _, _, bag, *_ = view_run
     topics = [f"/{name}" for name in VIEW_TOPICS]
     messages = bag_messages(bag, topics)

@@ -294,7 +294,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("footprint_length", 0.455, "Length of the base's outline (Pioneer 3-DX).", "m", min=0.0, min_exclusive=True, max=100.0),
         _p("footprint_width", 0.381, "Width of the base's outline.", "m", min=0.0, min_exclusive=True, max=100.0),
         _p("footprint_offset", 0.0, "Centre of the outline ahead of point B (base_link).", "m", min=-100.0, max=100.0),
-        _p("path_period", 1.0, "Publish the paths (view/reference_ahead, view/trail_*: hundreds of poses each) this often, by the stamps (lockstep: simulated time); 0 = with every view. The markers, the error and the limits go with every view.", "s", min=0.0, max=3600.0),
+        _p("path_period", 1.0, "Publish the paths (view/reference_ahead, view/trail_*: hundreds of poses each) and the limits (view/limits: constants) this often, by the stamps (lockstep: simulated time); 0 = with every view. The markers and the error go with every view.", "s", min=0.0, max=3600.0),
         _p("trail_length", 200, "Most positions of h in each trail (ground truth, odometry); the oldest go first.", "", min=1, max=100000),
         _p("trail_spacing", 0.05, "A trail keeps a position of h once h has moved this far from the last one kept.", "m", min=0.0, max=100.0),
         _p("ahead_length", 50, "Most points of reference_path shown ahead of the present reference (view/reference_ahead).", "", min=1, max=100000),

@@ -38,16 +38,24 @@ class InvalidMessage(ValueError):
     """A message with NaN/inf or an invalid quaternion."""
 
 
+def odom_state(stamp: int, x: float, y: float, qx: float, qy: float, qz: float, qw: float, u: float,
+               w: float) -> OdomState:
+    """The OdomState of an odometry's numbers (stamp [ns], pose position x y,
+    orientation, twist linear.x and angular.z), however they were read
+    (:func:`odom_from_msg`, or from the CDR bytes, nodes/view_cdr.py); raise
+    InvalidMessage for non-finite values or a quaternion that is not unit."""
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(u) and math.isfinite(w)):
+        raise InvalidMessage("odometry holds NaN or inf")
+    if not quaternion_is_unit(qx, qy, qz, qw):
+        raise InvalidMessage(f"odometry orientation is not a unit quaternion ({qx}, {qy}, {qz}, {qw})")
+    return OdomState(stamp, x, y, quaternion_to_yaw(qx, qy, qz, qw), u, w)
+
+
 def odom_from_msg(msg: Odometry) -> OdomState:
     """Decode odometry; raise InvalidMessage for non-finite values or a
-    quaternion that is not unit."""
+    quaternion that is not unit (:func:`odom_state`)."""
     p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
-    values = (p.x, p.y, tw.linear.x, tw.angular.z)
-    if not all(math.isfinite(v) for v in values):
-        raise InvalidMessage("odometry holds NaN or inf")
-    if not quaternion_is_unit(q.x, q.y, q.z, q.w):
-        raise InvalidMessage(f"odometry orientation is not a unit quaternion ({q.x}, {q.y}, {q.z}, {q.w})")
-    return OdomState(stamp_ns(msg.header.stamp), p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w), tw.linear.x, tw.angular.z)
+    return odom_state(stamp_ns(msg.header.stamp), p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.angular.z)
 
 
 def odom_to_msg(stamp: int, frame_id: str, child_frame_id: str, xb: float, yb: float, psi: float, u: float, w: float,
@@ -89,8 +97,17 @@ def reference_to_msg(stamp: int, frame_id: str, tau: float, ref: RefSample) -> M
     return msg
 
 
+def reference_sample(stamp: int, ref: RefSample) -> tuple[int, RefSample]:
+    """(stamp [ns], ref) of a reference's numbers, however they were read
+    (:func:`reference_from_msg`, or from the CDR bytes, nodes/view_cdr.py);
+    InvalidMessage if any is NaN or inf."""
+    if not all(math.isfinite(v) for v in ref):
+        raise InvalidMessage("reference holds NaN or inf")
+    return stamp, ref
+
+
 def reference_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, RefSample]:
-    """(stamp [ns], reference sample); InvalidMessage if it has no usable point."""
+    """(stamp [ns], reference sample); InvalidMessage if it has no usable point (:func:`reference_sample`)."""
     if not msg.points or not msg.points[0].transforms:
         raise InvalidMessage("reference has no point with a transform")
     point = msg.points[0]
@@ -98,9 +115,7 @@ def reference_from_msg(msg: MultiDOFJointTrajectory) -> tuple[int, RefSample]:
     vel = point.velocities[0].linear if point.velocities else None
     acc = point.accelerations[0].linear if point.accelerations else None
     ref = RefSample(tr.x, tr.y, vel.x if vel else 0.0, vel.y if vel else 0.0, acc.x if acc else 0.0, acc.y if acc else 0.0)
-    if not all(math.isfinite(v) for v in ref):
-        raise InvalidMessage("reference holds NaN or inf")
-    return stamp_ns(msg.header.stamp), ref
+    return reference_sample(stamp_ns(msg.header.stamp), ref)
 
 
 def twist_stamped(stamp: int, frame_id: str, u: float, w: float) -> TwistStamped:

@@ -7,11 +7,15 @@ they are); a MarkerArray of four markers about 0.2 ms. The view sends them
 every step, so it writes the bytes itself:
 
 * :class:`PathEncoder`: a nav_msgs/Path from records (one PoseStamped each,
-  numpy) kept from step to step: a trail adds one record a step
-  (:class:`RecordRing`), the stretch ahead is a slice of the path's records;
+  numpy): a trail's records are made from its arrays when it is sent, the
+  stretch ahead is a slice of the path's records, made once per path;
 * :class:`Template`: any message serialized once by rclpy, then only the
   numbers that change (stamps, poses) written into a copy of its bytes at
   the offsets found for them.
+
+It reads its inputs from their bytes too (:func:`odom_from_cdr`,
+:func:`reference_from_cdr`), checked by the same rules as every node's
+(nodes/conversions.py).
 
 The layout is plain XCDR1 little endian, as rmw_fastrtps writes it (a 4-byte
 encapsulation header, then each field aligned to its size counted from
@@ -24,6 +28,12 @@ import struct
 from typing import Any
 
 import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ..core.trajectory import RefSample
+from .conversions import InvalidMessage, OdomState, odom_from_msg, odom_state, reference_from_msg, reference_sample
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian
 
@@ -83,31 +93,6 @@ class PathEncoder:
         return self.message(stamp, self.records(poses, stamp if stamps is None else stamps))
 
 
-class RecordRing:
-    """The last ``length`` records appended, oldest first, as one contiguous
-    array (a window of a buffer twice as long, moved back when it reaches the end)."""
-
-    def __init__(self, dtype: np.dtype, length: int) -> None:
-        self.length = int(length)
-        self._buf = np.zeros(2 * self.length, dtype=dtype)
-        self._start = self._count = 0
-
-    def append(self, records: np.ndarray) -> None:
-        for record in records:
-            if self._start + self._count == len(self._buf):
-                keep = min(self._count, self.length - 1)
-                self._buf[:keep] = self._buf[self._start + self._count - keep:self._start + self._count]
-                self._start, self._count = 0, keep
-            elif self._count == self.length:
-                self._start += 1
-                self._count -= 1
-            self._buf[self._start + self._count] = record
-            self._count += 1
-
-    def window(self) -> np.ndarray:
-        return self._buf[self._start:self._start + self._count]
-
-
 class Template:
     """A message serialized once, whose numbers (``fields``: attribute paths
     such as ``"markers[2].pose.position.x"``) are written into a copy of its
@@ -132,13 +117,22 @@ class Template:
                 raise ValueError(f"cannot locate {field} in the serialized message")
             self.offsets.append(at)
         self._data = bytearray(data)
-        self._format = struct.Struct("<" + "".join(k[1] for k in kinds))
-        self._plan = list(zip(self.offsets, kinds))
+        # Fields given one after the other that lie one after the other in the
+        # bytes (a stamp's sec and nanosec, a position's x and y) are written by
+        # one Struct: (Struct, offset, first value, after the last value).
+        self._plan: list[tuple[struct.Struct, int, int, int]] = []
+        for i, (offset, kind) in enumerate(zip(self.offsets, kinds)):
+            if self._plan:
+                packer, at, first, _ = self._plan[-1]
+                if at + packer.size == offset:
+                    self._plan[-1] = (struct.Struct(packer.format + kind[1]), at, first, i + 1)
+                    continue
+            self._plan.append((struct.Struct(kind), offset, i, i + 1))
 
     def bytes(self, *values) -> bytes:
         data = self._data
-        for (offset, kind), value in zip(self._plan, values):
-            struct.pack_into(kind, data, offset, value)
+        for packer, offset, first, end in self._plan:
+            packer.pack_into(data, offset, *values[first:end])
         return bytes(data)
 
 
@@ -205,3 +199,33 @@ def reference_numbers(data: bytes) -> tuple[int, float, float] | None:
     o = _align(o + 4, 8)
     x, y = struct.unpack_from("<2d", body, o)
     return sec * 1_000_000_000 + nsec, x, y
+
+
+def odom_from_cdr(data: bytes) -> OdomState:
+    """The OdomState of a serialized nav_msgs/Odometry (read from its bytes,
+    deserialized when it is not little-endian CDR), checked as every node
+    checks odometry (conversions.odom_state): InvalidMessage if it fails."""
+    try:
+        numbers = odom_numbers(data)
+    except struct.error as exc:
+        raise InvalidMessage(f"odometry does not decode: {exc}") from None
+    if numbers is None:
+        return odom_from_msg(deserialize_message(data, Odometry))
+    stamp, (x, y, _, qx, qy, qz, qw), u, w = numbers
+    return odom_state(stamp, x, y, qx, qy, qz, qw, u, w)
+
+
+def reference_from_cdr(data: bytes) -> tuple[int, RefSample]:
+    """(stamp [ns], RefSample) of a serialized trajectory_msgs/MultiDOFJointTrajectory:
+    its position read from the bytes (the velocities and accelerations 0:
+    the view draws only where h_d is), deserialized when it is not
+    little-endian CDR, checked as every node checks a reference
+    (conversions.reference_sample): InvalidMessage if it fails."""
+    try:
+        numbers = reference_numbers(data)
+    except (ValueError, struct.error) as exc:
+        raise InvalidMessage(str(exc)) from None
+    if numbers is None:
+        return reference_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
+    stamp, x, y = numbers
+    return reference_sample(stamp, RefSample(x, y, 0.0, 0.0, 0.0, 0.0))

@@ -10,16 +10,19 @@ Subscribes ``ground_truth``, ``odom``, ``reference`` and ``reference_path``
   ``reference_path`` from the one nearest the present reference on;
 * ``view/trail_truth``, ``view/trail_odom`` (nav_msgs/Path): the last
   ``trail_length`` positions of h, true and measured;
-  the three paths every ``path_period`` (by the stamps), the rest with every
-  view: a path is hundreds of poses, and sent with every step it made a
-  200 s bag thirty times its size;
 * ``view/error`` (geometry_msgs/Vector3Stamped): x, y = h_d - h, z = the
   distance |h_d - h|;
-* ``view/limits`` (geometry_msgs/TwistStamped): ``u_max``, ``w_max`` each
-  step, so that a plot draws them beside u and w;
+* ``view/limits`` (geometry_msgs/TwistStamped): ``u_max``, ``w_max``, so
+  that a plot draws them beside u and w;
 * ``/tf`` (tf2_msgs/TFMessage, odom -> base_link from ``odom``) when
   tf2_msgs is installed (a ROS install; no PyPI wheel has it) and
   ``publish_tf`` is on.
+
+The markers, the error and /tf go with every view; the three paths and the
+limits every ``path_period`` (by the stamps): a path is hundreds of poses
+(sent with every step they made a 200 s bag thirty times its size), the
+limits are constants, and every message of a view costs CPU in this node
+and in each reader (the recorder), beside the control loop's processes.
 
 Lockstep: one view per step, when the step's three stamped inputs have
 come (and, from the first step on, reference_path), stamped with the step;
@@ -30,31 +33,28 @@ subscribers are matched. The node is an observer: nothing of the
 control loop waits for it, and a run without it computes the same.
 
 The math (outline, trails, the stretch ahead, the error) is core/view.py's;
-the paths go out as CDR bytes written from arrays (nodes/view_cdr.py).
+the inputs are read from their CDR bytes and the messages go out as CDR
+bytes written from arrays and templates (nodes/view_cdr.py).
 """
 from __future__ import annotations
 
-import math
-import struct
 import time
 from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy.serialization import deserialize_message
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..core.geometry import quaternion_is_unit, quaternion_to_yaw, yaw_to_quaternion
-from ..core.trajectory import RefSample
+from ..core.geometry import yaw_to_quaternion
 from ..core.view import Footprint, PathAhead, Trail, heading_along, point_h, tracking_error
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
-from .conversions import InvalidMessage, OdomState, odom_from_msg, reference_from_msg
+from .conversions import InvalidMessage
 from .gate import SubscriberGate, when_open
 from .lockstep import StampJoin
-from .view_cdr import PathEncoder, RecordRing, Template, odom_numbers, reference_numbers
+from .view_cdr import PathEncoder, Template, odom_from_cdr, reference_from_cdr
 
 try:  # a ROS install has it; the PyPI message wheels do not
     from tf2_msgs.msg import TFMessage
@@ -78,12 +78,12 @@ class ViewPublisher(ParameterizedNode):
         self._have_path = False
         self._last_paths: int | None = None  # [ns] stamp of the last paths sent
         self.last_input = time.monotonic()  # [s] monotonic time of the last input (lockstep)
-        self._rings = tuple(RecordRing(self._paths.dtype, p["trail_length"]) for _ in range(2))
         self._ahead_records = self._paths.records(np.zeros((0, 3)), 0)
+        # each marker's stamp and position, and the heading of the footprints and h (h_d has none: w = 1)
         self._marker_bytes = Template(self._make_markers(), [
             f"markers[{i}].{field}" for i in range(len(COLOURS)) for field in (
                 "header.stamp.sec", "header.stamp.nanosec", "pose.position.x", "pose.position.y",
-                "pose.orientation.z", "pose.orientation.w")])
+                "pose.orientation.z", "pose.orientation.w")[:4 if i == 3 else 6]])
         error, limits = Vector3Stamped(), TwistStamped()
         error.header.frame_id = limits.header.frame_id = p["frame_id"]
         self._error_bytes = Template(error, ["header.stamp.sec", "header.stamp.nanosec", "vector.x", "vector.y",
@@ -126,31 +126,9 @@ class ViewPublisher(ParameterizedNode):
     @staticmethod
     def _decode(which: int, data: bytes):
         """(stamp, RefSample) of a reference or the OdomState of an odometry,
-        from its CDR (raw subscriptions: read in place, view_cdr); InvalidMessage
-        for non-finite numbers or a quaternion that is not unit."""
-        if which == 2:
-            try:
-                numbers = reference_numbers(data)
-            except (ValueError, struct.error) as exc:
-                raise InvalidMessage(str(exc)) from None
-            if numbers is None:
-                return reference_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
-            stamp, x, y = numbers
-            if not (math.isfinite(x) and math.isfinite(y)):
-                raise InvalidMessage("reference holds NaN or inf")
-            return stamp, RefSample(x, y, 0.0, 0.0, 0.0, 0.0)
-        try:
-            numbers = odom_numbers(data)
-        except struct.error as exc:
-            raise InvalidMessage(f"odometry does not decode: {exc}") from None
-        if numbers is None:
-            return odom_from_msg(deserialize_message(data, Odometry))
-        stamp, (x, y, _, qx, qy, qz, qw), u, w = numbers
-        if not all(math.isfinite(v) for v in (x, y, u, w)):
-            raise InvalidMessage("odometry holds NaN or inf")
-        if not quaternion_is_unit(qx, qy, qz, qw):
-            raise InvalidMessage(f"odometry orientation is not a unit quaternion ({qx}, {qy}, {qz}, {qw})")
-        return OdomState(stamp, x, y, quaternion_to_yaw(qx, qy, qz, qw), u, w)
+        from its CDR (raw subscriptions); InvalidMessage for what every node's
+        conversions reject (non-finite numbers, a quaternion that is not unit)."""
+        return reference_from_cdr(data) if which == 2 else odom_from_cdr(data)
 
     def _offer(self, which: int, msg: Any) -> None:
         self.last_input = time.monotonic()
@@ -194,29 +172,29 @@ class ViewPublisher(ParameterizedNode):
     def _view(self, stamp: int, truth, odom, reference) -> None:
         p = self.p
         a = p["a"]
+        ref = reference[1]
         xh, yh = point_h(truth.xb, truth.yb, truth.psi, a)
         xo, yo = point_h(odom.xb, odom.yb, odom.psi, a)
-        ref = reference[1]
-        for trail, ring, (x, y, psi) in zip(self._trails, self._rings, ((xh, yh, truth.psi), (xo, yo, odom.psi))):
-            if trail.add(stamp, x, y, psi):
-                ring.append(self._paths.records(np.array([(x, y, psi)]), stamp))
+        self._trails[0].add(stamp, xh, yh, truth.psi)
+        self._trails[1].add(stamp, xo, yo, odom.psi)
         self._ahead.update(ref.xd, ref.yd)
         sec, nsec = divmod(stamp, 1_000_000_000)
-        values = []
-        for x, y, psi in ((truth.xb, truth.yb, truth.psi), (odom.xb, odom.yb, odom.psi), (xh, yh, truth.psi),
-                          (ref.xd, ref.yd, 0.0)):
-            _, _, qz, qw = yaw_to_quaternion(psi)
-            values += (sec, nsec, x, y, qz, qw)
+        _, _, tz, tw = yaw_to_quaternion(truth.psi)
+        _, _, oz, ow = yaw_to_quaternion(odom.psi)
         ex, ey, dist = tracking_error(xh, yh, ref.xd, ref.yd)
-        out = [(self.pub_markers, self._marker_bytes.bytes(*values)),
-               (self.pub_error, self._error_bytes.bytes(sec, nsec, ex, ey, dist)),
-               (self.pub_limits, self._limit_bytes.bytes(sec, nsec, p["u_max"], p["w_max"]))]
+        out = [(self.pub_markers, self._marker_bytes.bytes(sec, nsec, truth.xb, truth.yb, tz, tw,
+                                                           sec, nsec, odom.xb, odom.yb, oz, ow,
+                                                           sec, nsec, xh, yh, tz, tw,
+                                                           sec, nsec, ref.xd, ref.yd)),
+               (self.pub_error, self._error_bytes.bytes(sec, nsec, ex, ey, dist))]
         if self._last_paths is None or stamp - self._last_paths >= round(p["path_period"] * 1e9):
             self._last_paths = stamp
             start = self._ahead.index
-            out += [(self.pub_ahead, self._paths.message(stamp, self._ahead_records[start:start + p["ahead_length"]])),
-                    (self.pub_trail_truth, self._paths.message(stamp, self._rings[0].window())),
-                    (self.pub_trail_odom, self._paths.message(stamp, self._rings[1].window()))]
+            paths = self._paths
+            out += [(self.pub_limits, self._limit_bytes.bytes(sec, nsec, p["u_max"], p["w_max"])),
+                    (self.pub_ahead, paths.message(stamp, self._ahead_records[start:start + p["ahead_length"]]))]
+            out += [(pub, paths.message(stamp, paths.records(trail.poses, trail.stamps)))
+                    for pub, trail in zip((self.pub_trail_truth, self.pub_trail_odom), self._trails)]
         if self.pub_tf is not None:
             from rclpy.serialization import serialize_message
 
@@ -274,8 +252,6 @@ def spin_then_drain(node: ViewPublisher, stopping) -> int:
     view may be some steps behind the plant when the run ends, and the nodes
     upstream stop first (graph.stop_order), so everything it is missing is
     already in its readers' queues."""
-    import time
-
     from .common import SIGNAL_POLL, make_executor
 
     executor = make_executor()
