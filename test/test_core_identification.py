@@ -266,6 +266,21 @@ def test_the_compensator_starts_from_the_identified_theta_with_the_couplings_at_
         assert "theta3, theta5 at zero" in rec.reason
 
 
+def test_gains_the_data_do_not_tell_from_one_start_at_one():
+    """theta4, theta6 within GAIN_STDS standard errors of 1 start at 1 (the unit gain the kinematic controller
+    assumes); beyond, or without a standard error, as identified; the twin's theta is not changed."""
+    theta = (0.02, 0.02, 0.01, 0.997, 0.1, 0.985)
+    std = (math.nan, math.nan, 0.006, 0.002, 0.09, 0.01)
+    assert I.compensator_start(theta, std) == (0.02, 0.02, 0.0, 1.0, 0.0, 1.0)
+    rec = I.recommend(theta, std, PERIOD, 0.05)
+    assert rec.mode == "fixed" and rec.params()["theta_hat0"] == [0.02, 0.02, 0.0, 1.0, 0.0, 1.0]
+    assert "theta4 at 1, theta6 at 1" in rec.reason
+    assert all(a <= v <= b for a, v, b in zip(rec.theta_min, rec.theta_hat0, rec.theta_max))
+    beyond = (0.02, 0.02, 0.01, 0.99, 0.1, 0.97)  # 5 and 3 standard errors below 1
+    assert I.compensator_start(beyond, std) == (0.02, 0.02, 0.0, 0.99, 0.0, 0.97)
+    assert I.compensator_start(theta, std[:3] + (math.nan,) + std[4:])[3] == 0.997
+
+
 def test_projection_box_holds_theta_with_the_physical_signs():
     theta = lagging(0.2, 0.2)
     lo, hi = I.projection_box(theta, STD)

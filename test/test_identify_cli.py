@@ -4,6 +4,7 @@ plots, and one-line errors (exit 2) for bags that cannot identify."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -74,8 +75,11 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     # the parameters file: standard ROS 2 YAML that the nodes' table accepts
     loaded = P.load_params_file(out)
     assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
-    # the compensator starts from it with the couplings theta3, theta5 at zero (core.identification.recommendation)
-    start = [0.0 if i in (2, 4) else v for i, v in enumerate(summary["theta"])]
+    # the compensator starts from it with the couplings theta3, theta5 at zero and the gains the data do not
+    # tell from 1 at 1 (core.identification.recommendation)
+    std = [math.nan if v is None else v for v in summary["theta_std"]]
+    start = list(I.compensator_start(summary["theta"], std))
+    assert start[2] == start[4] == 0.0 and start[0] == summary["theta"][0]
     assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(start, rel=1e-12)
     assert summary["recommendation"]["theta_hat0"] == pytest.approx(start, rel=1e-12)
     assert loaded["dynamic_compensator"]["theta_source"] == "identified"  # the compensator runs from it

@@ -17,6 +17,17 @@ controller alone (and as badly with theta3 alone at zero); with both at
 zero it tracked none of them more than about 5 % worse, at the price of
 part of the gain where the identified couplings were right
 (docs/identify.md has the figures).
+
+The steady gains theta4 and theta6 start at 1 where the data do not tell
+them from 1 (within :data:`GAIN_STDS` standard errors): 1 is the unit gain
+the kinematic controller assumes, and what every base with a speed loop of
+integral action has in steady state. On a base whose lags the data do not
+resolve, the fit (its lag held at T/10) puts theta6 typically 1-2 % below
+1, one or two standard errors; started from that, the compensator commands
+1-2 % less turn rate than the kinematic controller asked for, which its
+position loop turns into a few per cent more error (on the family, up to
+5 % worse than the kinematic controller alone; with the undetermined gains
+at 1, at most 2 %).
 """
 from __future__ import annotations
 
@@ -34,6 +45,10 @@ BOUND_REL = 0.5
 LATE_SHARE = 0.5
 #: theta entries (0-based) the compensator starts at zero instead of their identified value (module docstring).
 HELD_AT_ZERO = (2, 4)
+#: theta entries (0-based) of the steady gains, which start at 1 when within GAIN_STDS standard errors of it.
+GAINS = (3, 5)
+#: A gain within this many standard errors of 1 is not told from 1 by the data (module docstring).
+GAIN_STDS = 2.0
 
 
 @dataclass(frozen=True)
@@ -48,7 +63,7 @@ class Recommendation:
     theta_max: tuple[float, ...]
     reason: str  # one sentence: the rule and its physical reason
     measurement_delay: float = 0.0  # [s] dynamic_compensator.measurement_delay (the delay taken out, when compensating)
-    theta_hat0: tuple[float, ...] = ()  # dynamic_compensator.theta_hat0: theta with HELD_AT_ZERO at zero
+    theta_hat0: tuple[float, ...] = ()  # dynamic_compensator.theta_hat0: :func:`compensator_start`
 
     @property
     def mode(self) -> str:
@@ -82,6 +97,25 @@ def projection_box(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[
         lo.append(max(v - half, 0.0) if signed else v - half)
         hi.append(v + half)
     return tuple(lo), tuple(hi)
+
+
+def compensator_start(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[float, ...]:
+    """Where the compensator's estimate starts (dynamic_compensator theta_hat0) from an identified theta.
+
+    The identified theta, with the couplings :data:`HELD_AT_ZERO` at zero and
+    each steady gain (:data:`GAINS`) at 1 when it is within
+    :data:`GAIN_STDS` standard errors of 1 (module docstring). A gain
+    without a standard error is kept as identified.
+    """
+    start = []
+    for i, (v, s) in enumerate(zip(theta, theta_std)):
+        if i in HELD_AT_ZERO:
+            start.append(0.0)
+        elif i in GAINS and math.isfinite(s) and abs(v - 1.0) <= GAIN_STDS * s:
+            start.append(1.0)
+        else:
+            start.append(float(v))
+    return tuple(start)
 
 
 def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float, delay: float = 0.0) -> Recommendation:
@@ -127,15 +161,17 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       command.
 
     Whenever it compensates, the estimate starts at the identified theta
-    with :data:`HELD_AT_ZERO` at zero (module docstring). The rule uses no
+    with :data:`HELD_AT_ZERO` at zero and the gains the data do not tell
+    from 1 at 1 (:func:`compensator_start`, module docstring). The rule uses no
     tracking figure of the base it is given. The box (for switching
     adaptation on, e.g. for a payload) is :func:`projection_box`.
     """
     tau = (theta[0] / theta[3], theta[1] / theta[5])
     lo, hi = projection_box(theta, theta_std)
-    start = tuple(0.0 if i in HELD_AT_ZERO else float(v) for i, v in enumerate(theta))
+    start = compensator_start(theta, theta_std)
     tau_min = min(tau)
-    held = ("compensate with the identified theta held (adapt: false; theta3, theta5 at zero)" +
+    held = ("compensate with the identified theta held (adapt: false; theta3, theta5 at zero" +
+            "".join(f", theta{i + 1} at 1" for i in GAINS if start[i] == 1.0 and theta[i] != 1.0) + ")" +
             (", the velocities predicted over the delay (measurement_delay)" if delay > 0.0 else ""))
     if tau_min + delay >= period:
         seen = (f"time constants {1000 * tau[0]:.0f} ms (linear) and {1000 * tau[1]:.0f} ms (angular)" +
