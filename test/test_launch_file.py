@@ -360,6 +360,13 @@ def test_robot_launch_without_a_theta_does_not_start_the_compensator_and_says_so
         assert list(remaps) == ["reference_trajectory", "kinematic_controller"]
         assert remaps["kinematic_controller"]["cmd_vel"] == "/base/cmd_vel"
     assert not _of(function({"params_file": str(user), "compensator": "false"}), "LogInfo")
+    # without a theta the launch is compensator:=false's, node for node (what a real-time pair then differs by is
+    # the machine, docs/identify.md)
+    def started(values):
+        return [(n.kwargs["executable"], n.kwargs["name"], n.kwargs["namespace"], n.kwargs["parameters"],
+                 list(n.kwargs["remappings"])) for n in _of(function(values), "Node")]
+    assert started({"params_file": str(user), "compensator": "true"}) == started({"params_file": str(user),
+                                                                                   "compensator": "false"})
 
 
 def test_robot_launch_view_adds_the_view_publisher_on_the_bases_odometry(robot_module):
