@@ -38,10 +38,18 @@ _unicycle_locked() {
   grep -v '^#' "$LOCK" | grep -v '^$' | LC_ALL=C sort -f
 }
 
-# pip installs without writing bytecode: compiling every module of every
-# package is over half of a fresh venv's CPU time, and Python compiles a
-# module (once, into the venv's __pycache__) when it is first imported.
+# pip installs without compiling; _unicycle_compile compiles the venv
+# afterwards on every core at once (pip compiles one file at a time), and
+# also what an install that skipped an already present package left out.
+# The bytecode has to be there before the first import: where
+# PYTHONDONTWRITEBYTECODE is set (as on many CI machines), Python never
+# writes it, and every process would compile numpy, rclpy and the package
+# again (about 0.7 s of CPU a process).
 _UNICYCLE_PIP=(-m pip install --quiet --no-compile)
+_unicycle_compile() {
+  "$VENV/bin/python" -m compileall -q -j 0 "$@" >/dev/null \
+    || echo "note: some modules of $* did not compile (see python -m compileall)" >&2
+}
 
 _unicycle_make_venv() {
   if [ ! -x "$VENV/bin/python" ]; then
@@ -66,6 +74,7 @@ if [ "$UNLOCKED" = 1 ]; then
       echo "$VENV holds exactly requirements/lock.txt" >&2
     fi
   fi
+  _unicycle_compile "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 else
   if [ ! -f "$LOCK" ]; then
     echo "no lock file $LOCK: make it with scripts/lock" >&2
@@ -91,7 +100,11 @@ else
       fi
       echo "note: left from before; remove $VENV to set up exactly the lock" >&2
     fi
+    _unicycle_compile "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
     echo "$want" > "$stamp"
   fi
 fi
+# The package itself (an editable install: its modules are the checkout's),
+# at every use: only what changed since is compiled again.
+_unicycle_compile "$ROOT/unicycle_control"
 export VENV ROOT
