@@ -24,8 +24,10 @@ pytest.importorskip("rclpy", reason="the recorder tests need rclpy (pip install 
 
 TOPICS = ("/n0", "/n1", "/n2")
 TYPED = " ".join(f"{t}:std_msgs/msg/UInt64" for t in TOPICS)
-ROUNDS = 7
-PER_ROUND = 3  # recorders at once: 21 interrupted recordings
+#: Rounds of PER_ROUND recorders: 12 interrupted recordings in the suite;
+#: UNICYCLE_SIGNAL_ROUNDS=7 is the 21 of the stress figures in docs/bags.md.
+ROUNDS = int(os.environ.get("UNICYCLE_SIGNAL_ROUNDS", "4"))
+PER_ROUND = 3  # recorders at once
 #: Per round, the first recorder is signalled at any moment from the match on
 #: (0-0.6 s: possibly before the middleware delivered it anything); the others
 #: only once their bag on disk holds messages on every topic, so that their

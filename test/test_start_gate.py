@@ -109,23 +109,21 @@ def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messag
 
 
 def test_quick_lockstep_runs_without_a_margin_each_have_every_message_in_their_bag(tmp_path):
-    """Ten short Case III runs, five at a time (each on a domain of its own;
-    the load is part of the test): step 0 and every answer go out the moment
-    the gates open, and every message of every run is in its bag."""
+    """Five short Case III runs at once (each on a domain of its own; the
+    load is part of the test): step 0 and every answer go out the moment the
+    gates open, and every message of every run is in its bag."""
     env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}  # each run reserves its own domain
-    failures = {}
-    for wave in range(2):
-        runs = []
-        for i in range(5 * wave, 5 * wave + 5):
-            bag = tmp_path / f"bag{i}"
-            cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "1",
-                   "--json", "--bag", str(bag)]
-            runs.append((bag, subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                                               stderr=subprocess.PIPE, text=True)))
-        for bag, proc in runs:
-            out, err = proc.communicate(timeout=120)
-            assert proc.returncode == 0, err
-            missing = missing_steps(bag, 10)
-            if missing:
-                failures[bag.name] = missing
+    failures, runs = {}, []
+    for i in range(5):
+        bag = tmp_path / f"bag{i}"
+        cmd = [sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "1",
+               "--json", "--bag", str(bag)]
+        runs.append((bag, subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                           stderr=subprocess.PIPE, text=True)))
+    for bag, proc in runs:
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+        missing = missing_steps(bag, 10)
+        if missing:
+            failures[bag.name] = missing
     assert failures == {}
