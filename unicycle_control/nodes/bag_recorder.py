@@ -44,8 +44,14 @@ numbers then run without a gap).
 
 Speed: the Python executor dispatches about 2,600 callbacks/s here, so each
 callback takes every message waiting on its subscription (up to ``depth``)
-before it returns; the recorder then costs about 30 us of CPU per message
-and records 20,000 Odometry messages/s without loss (bench/bench_bag.py).
+before it returns, and the recorder pauses TAKE_PERIOD after each callback,
+so that what arrives meanwhile waits in the queues and is taken in one
+callback a topic: a lockstep run sends its messages one at a time, a few
+thousand a second, and a wake-up per message cost the recorder about 1.5 ms
+of CPU a step (the most of any process of the run, on two cores the run
+fills), the batches about 0.5 ms. The recorder then costs about 30 us of CPU
+per message and records 20,000 Odometry messages/s without loss
+(bench/bench_bag.py).
 
 Each change in the number of publishers matched on a recorded topic (the
 subscription's ``matched`` event) is logged (``matched N publisher(s) on
@@ -88,6 +94,7 @@ DRAIN_LIMIT = 4.0  # [s] on stop: at most this long without a message written, f
 #                    sent after the stop (more than Fast DDS's 3 s heartbeat period, which paces the
 #                    repair of lost samples)
 FLUSH_PERIOD = 1.0  # [s] the open MCAP chunk is closed and flushed this often: what a crash can lose
+TAKE_PERIOD = 0.005  # [s] the pause after each callback while recording: what arrives meanwhile is taken at once
 
 #: QoS of ``~/matched``: latched, so a launcher that subscribes late gets the last counts.
 MATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -459,11 +466,15 @@ class BagRecorder(ParameterizedNode):
 
 def _record(recorder: BagRecorder, stopping) -> int:
     """Spin the recorder until SIGINT/SIGTERM or a write error, then take
-    what had arrived before the signal (the bag is closed in on_shutdown)."""
+    what had arrived before the signal (the bag is closed in on_shutdown).
+    After each callback it pauses TAKE_PERIOD (see the module docstring):
+    the middleware keeps every sample meanwhile (keep all), and the drain
+    after the signal spins without a pause."""
     executor = SingleThreadedExecutor()
     executor.add_node(recorder)
     while not stopping() and recorder.error is None and rclpy.ok():
         executor.spin_once(timeout_sec=SIGNAL_POLL)
+        time.sleep(TAKE_PERIOD)
     recorder.drain(executor)
     return 1 if recorder.error else 0
 
