@@ -17,19 +17,12 @@ TAKE_PERIOD = 0.005  # [s] how often the monitor takes what arrived while the ru
 WATCHED = {name: msgtype for name, msgtype in TOPIC_TYPES.items() if name != "clock"}
 
 
-#: What a recorded lockstep run's monitor subscribes: what the end of the run is judged by
-#: (_lockstep_complete); its summary comes from the bag (:func:`.run_end.summarize`).
-END_WATCHED = ("reference", "ground_truth", "theta_hat")
-
-
-def monitor_topics(case: int, *, realtime: bool, record: bool) -> list[str]:
+def monitor_topics(case: int) -> list[str]:
     """The topics the monitor subscribes: what the analysis reads
-    (:data:`WATCHED`; Case I and II have no compensator's), or in a recorded
-    lockstep run only :data:`END_WATCHED` (the recorder has the rest: two
-    deliveries fewer a step on the controllers' path, and this process's
-    share of the CPU less)."""
-    names = [n for n in run_topics(case) if n in WATCHED]
-    return [n for n in names if n in END_WATCHED] if record and not realtime else names
+    (:data:`WATCHED`; Case I and II have no compensator's), with or without
+    a recorder: the run's summary is computed from them while the nodes
+    stop (:func:`.run_end.stop_while_summarizing`)."""
+    return [n for n in run_topics(case) if n in WATCHED]
 
 
 def _never_called(_raw: bytes) -> None:

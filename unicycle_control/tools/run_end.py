@@ -1,7 +1,8 @@
 """What ``unicycle-run`` does after the last step (:mod:`.run_graph`):
 stop the nodes one at a time (middleware item 1), overlapped with the
-indexes where the run has no bag, compute the indexes as unicycle-analyze
-does, and search the domain once more for a publisher not of the run."""
+indexes, computed from what the monitor received as unicycle-analyze
+computes them from the bag, and search the domain once more for a publisher
+not of the run."""
 from __future__ import annotations
 
 import threading
@@ -26,11 +27,29 @@ def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
     return [codes[id(c)] for c in run.children]
 
 
+def prepare_summary() -> threading.Thread:
+    """Import what :func:`summarize` needs and load the message types it
+    decodes with (about 0.5 s of CPU), on a thread of its own while the run
+    goes, once every node process has started (no fork or exec follows): in
+    lockstep the run's chain of nodes keeps about one core busy, and this
+    work is then not left for after the last step. Returns the thread
+    (a daemon: nothing waits for it; a summary that comes first takes the
+    import lock after it)."""
+    def load() -> None:
+        from ..analysis.bag import _typestore
+
+        _typestore()
+
+    thread = threading.Thread(target=load, name="prepare-summary", daemon=True)
+    thread.start()
+    return thread
+
+
 def stop_while_summarizing(run: Run, monitor: Monitor) -> list[int | None]:
     """:func:`stop_graph` on a thread of its own while this one computes the
-    indexes into ``run.summary`` (:func:`summarize`): in a run without a bag
-    the monitor holds all they need once the run is over, and the stop is
-    mostly waiting, so the two overlap. The exit statuses, as stop_graph's."""
+    indexes into ``run.summary`` (:func:`summarize`): the monitor holds all
+    they need once the run is over, and the stop is mostly waiting, so the
+    two overlap. The exit statuses, as stop_graph's."""
     from ..analysis.bag import BagError
 
     codes: list[int | None] = []
@@ -73,17 +92,14 @@ def last_foreign_check(run: Run, monitor: Monitor) -> str | None:
 
 
 def summarize(monitor: Monitor, run: Run) -> dict[str, Any]:
-    """The indexes of the run, computed as ``unicycle-analyze`` computes
-    them from the run's bag (one function:
-    :func:`~unicycle_control.analysis.bag.analyze_topics`): of the bag itself
-    in a recorded lockstep run (:func:`monitor_topics`), else of what this
-    process received."""
-    from ..analysis.bag import analyze, analyze_topics
+    """The indexes of the run, computed from what this process received as
+    ``unicycle-analyze`` computes them from the run's bag (one function:
+    :func:`~unicycle_control.analysis.bag.analyze_topics`; the monitor
+    subscribes every topic it reads, reliable and deep, as the recorder
+    does)."""
+    from ..analysis.bag import analyze_topics
 
-    if run.bag is not None and not run.realtime:
-        result = analyze(run.bag)
-    else:
-        result = analyze_topics(monitor.topics, run.params, path=Path("unicycle-run"))
+    result = analyze_topics(monitor.topics, run.params, path=Path("unicycle-run"))
     out = {k: v for k, v in result.summary.items() if k not in ("bag", "source", "period")}
     out["mode"] = "realtime" if run.realtime else "lockstep"
     return out

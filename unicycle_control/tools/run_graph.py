@@ -51,7 +51,7 @@ from .monitor import Monitor, monitor_topics
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 from .processes import (Child, Interrupted, StopSignals, die_with_parent, fork_node, load_type_supports, log_tail,
                         node_command)
-from .run_end import last_foreign_check, stop_graph, stop_while_summarizing, summarize
+from .run_end import last_foreign_check, prepare_summary, stop_graph, stop_while_summarizing, summarize
 
 STALL_TIMEOUT = 60.0  # [s] lockstep: no step for this long is a failure
 START_TIMEOUT = 60.0  # [s] for the graph to connect
@@ -121,7 +121,7 @@ def setup(case: int, params: dict[str, dict[str, Any]], run_dir: Path, env: dict
     # graph's, this monitor's and the recorder's; the same function sets
     # tracking.launch.py's (which has no monitor).
     run_parameters(params, case, realtime=realtime, recorder=record,
-                   monitor=monitor_topics(case, realtime=realtime, record=record), view=view, live=live is not None)
+                   monitor=monitor_topics(case), view=view, live=live is not None)
     if live is not None:
         params[LIVE_NODE].update(live)
     if not realtime:
@@ -322,8 +322,9 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
         if not run.realtime:
             run.foreign_before = foreign_possible(run.env)
             start_lockstep_nodes(run)
-        monitor = Monitor(run.case, monitor_topics(run.case, realtime=run.realtime, record=run.bag is not None))
+        monitor = Monitor(run.case, monitor_topics(run.case))
         start_graph(run, monitor)
+        prepare_summary()
         wait_for_end(run, monitor)
     except RunError as exc:
         print(f"\nunicycle-run: error: {exc}", file=sys.stderr)
@@ -332,7 +333,7 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
         print(f"\nunicycle-run: interrupted ({exc}), stopping the nodes", file=sys.stderr)
         status = 128 + exc.signum
     finally:
-        if status == 0 and run.bag is None and monitor is not None:
+        if status == 0 and monitor is not None:
             codes = stop_while_summarizing(run, monitor)
         else:
             codes = stop_graph(run)
