@@ -164,6 +164,7 @@ view_publisher:
     w_max: 1.745
     publish_tf: true
     wait_for_subscribers: 0
+    nice: 10
     run_nodes: ''
     use_sim_time: true
 foxglove_server:

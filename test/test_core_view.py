@@ -1,9 +1,11 @@
 """The view's math (core/view.py): the outline, the trails, the stretch of
-the path ahead and the error; and the Path bytes the view writes itself
-(nodes/view_cdr.py) against rclpy's own deserialization."""
+the path ahead and the error; the Path bytes the view writes itself and
+the inputs it reads from their bytes (nodes/view_cdr.py) against rclpy's
+own serialization and the conversions' checks; its lowered priority."""
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -145,3 +147,25 @@ def test_the_inputs_read_from_their_bytes_pass_the_checks_of_every_nodes_convers
                 read()
     with pytest.raises(InvalidMessage):
         reference_from_cdr(serialize_message(reference_to_msg(7, "odom", 0.0, RefSample(math.nan, 4.0, 0, 0, 0, 0))))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="niceness per thread is Linux's")
+def test_lowering_the_priority_reaches_every_thread_and_never_raises_it():
+    import subprocess
+
+    # in a process of its own: niceness cannot be lowered back
+    code = """if True:
+        import os, threading
+        from unicycle_control.nodes.view_publisher import lower_priority
+        started, stop = threading.Event(), threading.Event()
+        def other():
+            started.set(); stop.wait()
+        t = threading.Thread(target=other); t.start(); started.wait()
+        lower_priority(5)
+        os.setpriority(os.PRIO_PROCESS, t.native_id, 12)
+        lower_priority(7)  # 12 stays 12, 5 becomes 7
+        print(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()), os.getpriority(os.PRIO_PROCESS, t.native_id))
+        stop.set(); t.join()
+    """
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True).stdout
+    assert out.split() == ["7", "12"]

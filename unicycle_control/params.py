@@ -302,6 +302,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("w_max", 1.745, "The robot's angular velocity limit, drawn beside w (view/limits).", "rad/s", min=0.0, min_exclusive=True, max=100.0),
         _p("publish_tf", True, "Also publish odom -> base_link (from odom) on /tf when tf2_msgs is installed (a ROS install; the PyPI wheels lack it)."),
         _p("wait_for_subscribers", 0, "Lockstep: hold the view (queued, none lost) until each view topic has this many subscribers matched (the launcher sets it).", "", min=0, max=1000),
+        _p("nice", 10, "Run the node's threads at least this nice (Linux scheduling priority, 19 = lowest): an observer, it then gets the CPU the control loop's processes leave, and a busy machine delays the loop less; 0 = as started.", "", min=0, max=19),
         _RUN_NODES,
     ),
     "foxglove_server": (

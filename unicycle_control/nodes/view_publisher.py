@@ -38,6 +38,7 @@ bytes written from arrays and templates (nodes/view_cdr.py).
 """
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
@@ -67,7 +68,8 @@ COLOURS = ((0.1, 0.4, 0.9, 1.0), (0.9, 0.5, 0.1, 0.8), (0.1, 0.4, 0.9, 1.0), (0.
 
 class ViewPublisher(ParameterizedNode):
     TABLE = "view_publisher"
-    READ_ONLY = frozenset({"lockstep", "frame_id", "base_frame_id", "trail_length", "ahead_length", "publish_tf"})
+    READ_ONLY = frozenset({"lockstep", "frame_id", "base_frame_id", "trail_length", "ahead_length", "publish_tf",
+                           "nice"})
 
     def __init__(self) -> None:
         super().__init__()
@@ -121,6 +123,8 @@ class ViewPublisher(ParameterizedNode):
                                      raw=True)
             self.create_timer(p["view_period"], self._on_timer)
             self.get_logger().info(f"real time: a view every {p['view_period']:g} s")
+        self.views = 0  # views made so far
+        lower_priority(p["nice"])  # every thread there is now; the ones started later inherit it
 
     # -- inputs -------------------------------------------------------------------------
     @staticmethod
@@ -171,6 +175,7 @@ class ViewPublisher(ParameterizedNode):
     # -- the view of one step ---------------------------------------------------------
     def _view(self, stamp: int, truth, odom, reference) -> None:
         p = self.p
+        self.views += 1
         a = p["a"]
         ref = reference[1]
         xh, yh = point_h(truth.xb, truth.yb, truth.psi, a)
@@ -243,6 +248,24 @@ class ViewPublisher(ParameterizedNode):
         return MarkerArray(markers=markers)
 
 
+def lower_priority(nice: int) -> None:
+    """Make every thread of this process at least ``nice`` (Linux: niceness
+    is per thread, and a thread starts with its creator's; elsewhere the
+    process's); a niceness already higher stays."""
+    if nice <= 0:
+        return
+    try:
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:  # not Linux
+        threads = [0]
+    for tid in threads:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError:  # a thread that has ended, or not permitted
+            pass
+
+
 DRAIN_QUIET = 0.2  # [s] on stop: the inputs still queued are taken until none came for this long
 DRAIN_LIMIT = 5.0  # [s] on stop: at most this long
 
@@ -258,9 +281,12 @@ def spin_then_drain(node: ViewPublisher, stopping) -> int:
     executor.add_node(node)
     while rclpy.ok() and not stopping():
         executor.spin_once(timeout_sec=SIGNAL_POLL)
+    before = node.views
     end = time.monotonic() + DRAIN_LIMIT
     while rclpy.ok() and time.monotonic() < end and time.monotonic() - node.last_input < DRAIN_QUIET:
         executor.spin_once(timeout_sec=0.01)
+    # how far behind the view was when the run stopped (0 or a few: it kept up)
+    node.get_logger().info(f"stop: {node.views} views made, {node.views - before} of them after the stop request")
     return 0
 
 
