@@ -52,6 +52,7 @@ class Trail:
         self._stamps = np.zeros(2 * self.length, dtype=np.int64)
         self._start = 0
         self._count = 0
+        self._last = (math.inf, math.inf)  # the last position kept (floats: read each step, cheaper than the array)
 
     def __len__(self) -> int:
         return self._count
@@ -59,10 +60,8 @@ class Trail:
     def add(self, stamp: int, x: float, y: float, heading: float) -> bool:
         """Keep (x, y) if it is ``spacing`` from the last position kept (or the
         first); True when the trail changed."""
-        if self._count:
-            lx, ly, _ = self._buf[self._start + self._count - 1]
-            if math.hypot(x - lx, y - ly) < self.spacing:
-                return False
+        if self._count and math.hypot(x - self._last[0], y - self._last[1]) < self.spacing:
+            return False
         if self._start + self._count == len(self._buf):  # full window at the end: move the newest half back
             keep = min(self._count, self.length - 1)
             src = self._start + self._count - keep
@@ -76,6 +75,7 @@ class Trail:
         self._buf[i] = (x, y, heading)
         self._stamps[i] = stamp
         self._count += 1
+        self._last = (x, y)
         return True
 
     @property
