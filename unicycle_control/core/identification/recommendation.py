@@ -148,9 +148,10 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       core.identification.regression): ``fixed`` as well (with the
       predictor over d > 0). The lead on such an axis is a tenth of a
       period's, no push ahead of the command; what the compensator does
-      there is the steady part of the model (the gains theta4, theta6),
-      which on the family of physics bases (bench/bench_family.py) made
-      the tracking of such bases better, not worse (docs/identify.md).
+      there is that lead, its feedback on the (predicted) velocity and the
+      steady gains the data tell from 1, which on the family of physics
+      bases (bench/bench_family.py) made the tracking of such bases
+      better, not worse (docs/identify.md).
     * otherwise (a lag the data determine under the period, with the
       delay): ``off``, the desired velocity passed through. Within one
       period the base reaches more than 1 - 1/e of any command (sampled pole
