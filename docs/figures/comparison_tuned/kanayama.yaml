@@ -1,5 +1,5 @@
-# Gains tuned by unicycle-tune for Case 3 (iae, 60 trials, training seeds 0:5).
-# Held-out IAE (seeds 10000..10009, nominal robot): tuned 6.9196 m s, published 11.2890 m s.
+# Gains tuned by unicycle-tune for Case 3 (iae, 300 trials, training seeds 0:10).
+# Held-out IAE (seeds 10000..10019, nominal robot): tuned 5.6458 m s, published 11.2682 m s.
 # Use with: unicycle-sim --case 3 --params kanayama.yaml
 reference_trajectory:
   ros__parameters:
@@ -42,9 +42,9 @@ kinematic_controller:
     lx: 0.1
     ly: 0.1
     law: kanayama
-    kanayama_kx: 1.2044306621516907
-    kanayama_ky: 1.5493174547641357
-    kanayama_ktheta: 23.16648641209294
+    kanayama_kx: 1.0854747490497387
+    kanayama_ky: 1.1088935677526768
+    kanayama_ktheta: 22.177209354859023
     pp_lookahead_time: 1.5
     pp_min_lookahead: 0.3
     pp_max_lookahead: 0.9
@@ -77,10 +77,10 @@ dynamic_compensator:
     period: 0.1
     lockstep: false
     saturation: sinatan
-    ku: 9.90345704092016
-    kw: 2.717758239306286
-    lu: 4.683061272504428
-    lw: 0.9730023651854817
+    ku: 15.231641677624747
+    kw: 0.6428614228121369
+    lu: 3.791629051365551
+    lw: 0.4394027994733935
     theta_hat0: [0.1736, 0.16726666666666667, -0.00033266666666666666, 0.6643333333333333, 0.0017533333333333333, 0.7178666666666667]
     theta_source: paper
     theta_min: [-1.0e+100, -1.0e+100, -1.0e+100, -1.0e+100, -1.0e+100, -1.0e+100]
@@ -89,7 +89,7 @@ dynamic_compensator:
     adapt: true
     adapt_start: 100.0
     measurement_delay: 0.0
-    gamma: [1.7557070005115483, 0.226906936001996, 0.05641647379126175, 4.949346422703522, 0.004694514379447405, 1.0079092092939512]
+    gamma: [0.3754990544662704, 2.3468869570176856, 1.659625729470366, 1.4616057882758804, 0.007171969217642991, 1.4772694784920652]
     gamma_sigma: [0.0005, 0.001, 0.001, 6.0e-05, 0.001, 0.001]
     enable_stamped_cmd_vel: true
     base_frame_id: ''
@@ -117,6 +117,7 @@ robot_sim:
     lockstep: false
     model: dynamic
     physics_preset: light
+    physics_file: ''
     theta: [0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768]
     a: 0.2
     u_max: 0.75
@@ -139,6 +140,31 @@ robot_sim:
     wait_for_truth_subscribers: 0
     run_nodes: ''
     resend_period: 0.5
+view_publisher:
+  ros__parameters:
+    lockstep: false
+    view_period: 0.1
+    a: 0.2
+    frame_id: odom
+    base_frame_id: base_link
+    footprint_length: 0.455
+    footprint_width: 0.381
+    footprint_offset: 0.0
+    path_period: 1.0
+    trail_length: 200
+    trail_spacing: 0.05
+    ahead_length: 50
+    u_max: 0.75
+    w_max: 1.745
+    publish_tf: true
+    wait_for_subscribers: 0
+    run_nodes: ''
+foxglove_server:
+  ros__parameters:
+    host: '127.0.0.1'
+    port: 8765
+    topics: 'view/markers:visualization_msgs/msg/MarkerArray view/reference_ahead:nav_msgs/msg/Path view/trail_truth:nav_msgs/msg/Path view/trail_odom:nav_msgs/msg/Path view/error:geometry_msgs/msg/Vector3Stamped view/limits:geometry_msgs/msg/TwistStamped reference_path:nav_msgs/msg/Path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray'
+    wait_for_client: false
 bag_recorder:
   ros__parameters:
     bag: ''

@@ -1,5 +1,5 @@
-# Gains tuned by unicycle-tune for Case 3 (iae, 24 trials, training seeds 0:3).
-# Held-out IAE (seeds 10000..10004, nominal robot): tuned 179.2423 m s, published 253.0525 m s.
+# Gains tuned by unicycle-tune for Case 3 (iae, 300 trials, training seeds 0:10).
+# Held-out IAE (seeds 10000..10019, nominal robot): tuned 191.1589 m s, published 251.9158 m s.
 # Use with: unicycle-sim --case 3 --params pure_pursuit.yaml
 reference_trajectory:
   ros__parameters:
@@ -45,11 +45,11 @@ kinematic_controller:
     kanayama_kx: 1.0
     kanayama_ky: 4.0
     kanayama_ktheta: 4.0
-    pp_lookahead_time: 1.5549940930289086
-    pp_min_lookahead: 0.8769117494602469
-    pp_max_lookahead: 1.4114674577094604
-    pp_min_radius: 0.39817692963938595
-    pp_min_speed: 0.1690453451713384
+    pp_lookahead_time: 1.7816243496347746
+    pp_min_lookahead: 0.8566434651498904
+    pp_max_lookahead: 1.278551842068078
+    pp_min_radius: 0.10658353652541627
+    pp_min_speed: 0.11847114279125948
     pp_approach_distance: 0.6
     pp_min_approach_speed: 0.05
     pp_goal_tolerance: 0.25
@@ -77,10 +77,10 @@ dynamic_compensator:
     period: 0.1
     lockstep: false
     saturation: sinatan
-    ku: 1.3987695496131498
-    kw: 14.211045116573299
-    lu: 7.3366702203974805
-    lw: 0.7593573614789856
+    ku: 7.0481004700398735
+    kw: 2.836215589688028
+    lu: 8.3367550140241
+    lw: 3.594970412718993
     theta_hat0: [0.1736, 0.16726666666666667, -0.00033266666666666666, 0.6643333333333333, 0.0017533333333333333, 0.7178666666666667]
     theta_source: paper
     theta_min: [-1.0e+100, -1.0e+100, -1.0e+100, -1.0e+100, -1.0e+100, -1.0e+100]
@@ -89,7 +89,7 @@ dynamic_compensator:
     adapt: true
     adapt_start: 100.0
     measurement_delay: 0.0
-    gamma: [0.8874677162940684, 1.5035493265585254, 0.13419771841950043, 0.12206000122691806, 0.04478586055687686, 0.36123031237665787]
+    gamma: [0.6284467504645754, 3.5265740984610834, 0.149810418999486, 0.11505864014695126, 0.003591662279676193, 0.3609535729745187]
     gamma_sigma: [0.0005, 0.001, 0.001, 6.0e-05, 0.001, 0.001]
     enable_stamped_cmd_vel: true
     base_frame_id: ''
@@ -117,6 +117,7 @@ robot_sim:
     lockstep: false
     model: dynamic
     physics_preset: light
+    physics_file: ''
     theta: [0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768]
     a: 0.2
     u_max: 0.75
@@ -139,6 +140,31 @@ robot_sim:
     wait_for_truth_subscribers: 0
     run_nodes: ''
     resend_period: 0.5
+view_publisher:
+  ros__parameters:
+    lockstep: false
+    view_period: 0.1
+    a: 0.2
+    frame_id: odom
+    base_frame_id: base_link
+    footprint_length: 0.455
+    footprint_width: 0.381
+    footprint_offset: 0.0
+    path_period: 1.0
+    trail_length: 200
+    trail_spacing: 0.05
+    ahead_length: 50
+    u_max: 0.75
+    w_max: 1.745
+    publish_tf: true
+    wait_for_subscribers: 0
+    run_nodes: ''
+foxglove_server:
+  ros__parameters:
+    host: '127.0.0.1'
+    port: 8765
+    topics: 'view/markers:visualization_msgs/msg/MarkerArray view/reference_ahead:nav_msgs/msg/Path view/trail_truth:nav_msgs/msg/Path view/trail_odom:nav_msgs/msg/Path view/error:geometry_msgs/msg/Vector3Stamped view/limits:geometry_msgs/msg/TwistStamped reference_path:nav_msgs/msg/Path odom:nav_msgs/msg/Odometry ground_truth:nav_msgs/msg/Odometry cmd_vel_desired:geometry_msgs/msg/TwistStamped cmd_vel:geometry_msgs/msg/TwistStamped theta_hat:std_msgs/msg/Float64MultiArray'
+    wait_for_client: false
 bag_recorder:
   ros__parameters:
     bag: ''
