@@ -236,6 +236,9 @@ def test_a_recorder_starved_of_cpu_then_signalled_loses_nothing(procs, tmp_path)
         wait_for(lambda: all(max((n for _, n in echo_log(log)[t]), default=-1) >= stopped_at[t] + backlog
                              for t in TOPICS), 60.0, f"{backlog} more messages per topic at the independent "
                  "subscriber", interval=0.1)
+        # What the wait saw was received before now; SLACK later it is all
+        # "received more than SLACK before the signal", the set checked below.
+        time.sleep(SLACK + 0.01)
         t_signal = time.time()
         rec.signal(signal.SIGINT)
     finally:
