@@ -65,13 +65,11 @@ def best_config(cells, law: str, plant: str, reference: str, figure: str) -> tup
     return min(options, key=lambda gc: cells[(law, plant, reference, *gc)][figure].mean())
 
 
-def verdict(cells, plant: str, reference: str, figure: str, unit: str) -> str:
-    """The law of the lowest ``figure`` (each in its best configuration), the
-    paired differences of the others to it, and ties."""
-    laws = [law for law in LAWS if best_config(cells, law, plant, reference, figure)]
-    values = {law: cells[(law, plant, reference, *best_config(cells, law, plant, reference, figure))][figure]
-              for law in laws}
-    ranked = sorted(laws, key=lambda law: values[law].mean())
+def _ranked(values: dict[str, np.ndarray], unit: str) -> tuple[str, list[str], list[str]]:
+    """The law of the lowest mean of ``values`` (per seed, by law), each
+    other's paired difference to it as text, and the others within two
+    standard errors of it (ties)."""
+    ranked = sorted(values, key=lambda law: values[law].mean())
     best = ranked[0]
     parts, ties = [], []
     for other in ranked[1:]:
@@ -79,6 +77,16 @@ def verdict(cells, plant: str, reference: str, figure: str, unit: str) -> str:
         parts.append(f"{other} {mean:+.4f} +- {se:.4f} {unit}")
         if mean <= 2.0 * se:
             ties.append(other)
+    return best, parts, ties
+
+
+def verdict(cells, plant: str, reference: str, figure: str, unit: str) -> str:
+    """The law of the lowest ``figure`` (each in its best configuration), the
+    paired differences of the others to it, and ties."""
+    laws = [law for law in LAWS if best_config(cells, law, plant, reference, figure)]
+    values = {law: cells[(law, plant, reference, *best_config(cells, law, plant, reference, figure))][figure]
+              for law in laws}
+    best, parts, ties = _ranked(values, unit)
     config = "/".join(best_config(cells, best, plant, reference, figure))
     tie = f", tied with {' and '.join(ties)} (within 2 standard errors)" if ties else ""
     return f"**{best}** ({config}){tie}; the others, paired, minus {best}: " + "; ".join(parts)
@@ -255,14 +263,7 @@ def _plant_summary(cells, plant: str, references) -> list[str]:
         laws = [law for law in LAWS if all(best_config(cells, law, plant, r, figure) for r in refs)]
         per_seed = {law: np.mean([cells[(law, plant, r, *best_config(cells, law, plant, r, figure))][figure]
                                   for r in refs], axis=0) for law in laws}
-        ranked = sorted(laws, key=lambda law: per_seed[law].mean())
-        best = ranked[0]
-        parts, ties = [], []
-        for other in ranked[1:]:
-            mean, se = paired(per_seed[other], per_seed[best])
-            parts.append(f"{other} {mean:+.4f} +- {se:.4f} m")
-            if mean <= 2.0 * se:
-                ties.append(other)
+        best, parts, ties = _ranked(per_seed, "m")
         tie = f" (tied with {' and '.join(ties)}: within 2 standard errors)" if ties else ""
         out.append(f"**Lowest mean {name} on {plant}: {best}**{tie}, {per_seed[best].mean():.4f} m averaged over "
                    f"the {len(refs)} references; the others, paired, minus {best}: " + "; ".join(parts)
