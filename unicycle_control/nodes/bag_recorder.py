@@ -46,12 +46,10 @@ Speed: the Python executor dispatches about 2,600 callbacks/s here, so each
 callback takes every message waiting on its subscription (up to ``depth``)
 before it returns, and the recorder pauses TAKE_PERIOD after each callback,
 so that what arrives meanwhile waits in the queues and is taken in one
-callback a topic: a lockstep run sends its messages one at a time, a few
-thousand a second, and a wake-up per message cost the recorder about 1.5 ms
-of CPU a step (the most of any process of the run, on two cores the run
-fills), the batches about 0.5 ms. The recorder then costs about 30 us of CPU
-per message and records 20,000 Odometry messages/s without loss
-(bench/bench_bag.py).
+callback a topic: a lockstep run sends its messages one at a time, and a
+wake-up per message would make the recorder the busiest process of the run
+(its CPU a step, and how many messages a second it records without loss:
+docs/speed.md, bench/bench_bag.py).
 
 Each change in the number of publishers matched on a recorded topic (the
 subscription's ``matched`` event) is logged (``matched N publisher(s) on

@@ -29,7 +29,7 @@ def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
 
 def prepare_summary() -> threading.Thread:
     """Import what :func:`summarize` needs and load the message types it
-    decodes with (about 0.5 s of CPU), on a thread of its own while the run
+    decodes with, on a thread of its own while the run
     goes, once every node process has started (no fork or exec follows): in
     lockstep the run's chain of nodes keeps about one core busy, and this
     work is then not left for after the last step. Returns the thread

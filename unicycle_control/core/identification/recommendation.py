@@ -22,12 +22,11 @@ The steady gains theta4 and theta6 start at 1 where the data do not tell
 them from 1 (within :data:`GAIN_STDS` standard errors): 1 is the unit gain
 the kinematic controller assumes, and what every base with a speed loop of
 integral action has in steady state. On a base whose lags the data do not
-resolve, the fit (its lag held at T/10) puts theta6 typically 1-2 % below
-1, one or two standard errors; started from that, the compensator commands
-1-2 % less turn rate than the kinematic controller asked for, which its
-position loop turns into a few per cent more error (on the family, up to
-5 % worse than the kinematic controller alone; with the undetermined gains
-at 1, at most 2 %).
+resolve, the fit (its lag held at T/10) can put theta6 a little below 1,
+within one or two standard errors; started from that, the compensator
+commands less turn rate than the kinematic controller asked for, which its
+position loop turns into more error than the kinematic controller alone
+(the family's figures, with and without this rule: docs/identify.md).
 """
 from __future__ import annotations
 
