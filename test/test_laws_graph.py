@@ -34,12 +34,17 @@ def test_lockstep_run_of_each_law_equals_its_offline_run(each_law, law):
     assert_same_indexes(g, o)
 
 
-def test_each_law_drives_the_simulated_base_in_real_time():
-    runs = [("tools.run_graph", "--case", "1", "--law", law, "--realtime", "--duration", "6", "--json", "--no-record")
-            for law in LAWS]
-    for law, proc in zip(LAWS, run_tools(*runs, own_domains=True)):
-        assert proc.returncode == 0, (law, proc.stderr)
+PLANTS = (("model",), ("physics", "--plant", "physics"))
+
+
+def test_each_law_drives_the_simulated_and_the_physics_base_in_real_time():
+    pytest.importorskip("mujoco", reason="the physics base needs MuJoCo (pip install 'unicycle_control[physics]')")
+    cells = [(law, plant[0]) for law in LAWS for plant in PLANTS]
+    runs = [("tools.run_graph", "--case", "1", "--law", law, *plant[1:], "--realtime", "--duration", "6", "--json",
+             "--no-record") for law in LAWS for plant in PLANTS]
+    for cell, proc in zip(cells, run_tools(*runs, own_domains=True)):
+        assert proc.returncode == 0, (cell, proc.stderr)
         data = json.loads(proc.stdout)
-        assert data["mode"] == "realtime", law
-        assert 0 < data["steps"] <= 70, law  # at most 10 Hz for 6 s, give or take the start
-        assert data["iae"] / 6.0 < 1.0, law  # bounded (the reference may start before the plant)
+        assert data["mode"] == "realtime", cell
+        assert 0 < data["steps"] <= 70, cell  # at most 10 Hz for 6 s, give or take the start
+        assert data["iae"] / 6.0 < 1.0, cell  # bounded (the reference may start before the plant)
