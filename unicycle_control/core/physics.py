@@ -30,6 +30,8 @@ exactly along the arc (second-order Runge-Kutta when dpsi ~ 0) and the twist
 is the rolling mean over the last ``odom_window`` updates of ds/dt and
 dpsi/dt (so it lags the true velocity by about half the window), reported
 ``odom_delay`` updates late (an extra measurement delay: transport, filtering).
+With ``odometry_log`` set to a list, every update appends (t, u, w) of the
+twist as reported: the odometry at its own rate, as a bag of the base holds it.
 
 Ground truth comes from the physics: B is the chassis frame origin, psi its
 yaw (unwrapped), u the velocity of B along the heading, w the yaw rate.
@@ -266,6 +268,8 @@ class PhysicsPlant:
         mujoco.mj_forward(self.model, self.data)
         self.odometry = WheelOdometry(p.wheel_radius, p.wheel_separation, p.odom_window, (xb, yb, psi), p.odom_delay)
         self.odometry.update(self.data.qpos[self._jl], self.data.qpos[self._jr], 0.0)
+        #: None, or a list to which every odometry update appends (t [s], u, w) of the reported twist.
+        self.odometry_log: list[tuple[float, float, float]] | None = None
         self.state = self._truth()
 
     def _truth(self) -> PlantState:
@@ -310,7 +314,7 @@ class PhysicsPlant:
         vl, vr, jl, jr = self._vl, self._vr, self._jl, self._jr
         per_odom, odom_dt = p.steps_per_odom, p.steps_per_odom * p.timestep
         mj_step, update = self._mj.mj_step, self.odometry.update
-        steps = self._steps
+        steps, log, odometry = self._steps, self.odometry_log, self.odometry
         for _ in range(n):
             ctrl[0] = servo_l.torque(ref_l, qvel[vl])
             ctrl[1] = servo_r.torque(ref_r, qvel[vr])
@@ -318,6 +322,8 @@ class PhysicsPlant:
             steps += 1
             if steps % per_odom == 0:
                 update(qpos[jl], qpos[jr], odom_dt)
+                if log is not None:
+                    log.append((steps * p.timestep, *odometry.reported[1]))
         self._steps = steps
         self.time = steps * p.timestep
         self.state = self._truth()

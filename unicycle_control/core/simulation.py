@@ -155,6 +155,9 @@ class SimResult:
     indexes: dict[str, float]
     theta_hat_final: tuple[float, ...]
     limited: dict[str, float] = field(default_factory=dict)
+    #: With ``simulate(exp, odometry=True)`` on the physics plant: (t [s], u, w) of every
+    #: update of its wheel odometry, at the odometry's own rate, without noise; else None.
+    odometry: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
         """The JSON object of ``unicycle-sim --json``."""
@@ -275,10 +278,18 @@ def closed_loop(exp: Experiment, plant, kin: KinematicGains, comp: DynamicCompen
     return (on_u, on_w, on_du, on_dw) if limits_active is not None else None
 
 
-def simulate(exp: Experiment) -> SimResult:
+def simulate(exp: Experiment, odometry: bool = False) -> SimResult:
     """Run one experiment and compute its indexes; raises SimulationDiverged
-    when the run goes non-finite (never an index of NaN)."""
+    when the run goes non-finite (never an index of NaN).
+
+    ``odometry``: also keep the physics plant's wheel odometry at its own rate
+    (:attr:`SimResult.odometry`); ValueError on a plant without one."""
     plant = make_plant(exp.model, exp.robot, exp.initial, exp.substeps, exp.physics)
+    log: list | None = None
+    if odometry:
+        if not hasattr(plant, "odometry_log"):
+            raise ValueError(f"the {exp.model} plant has no odometry of its own rate (only the physics plant has)")
+        log = plant.odometry_log = []
     noise = MeasurementNoise(exp.noise_seed, exp.noise_std_xy, exp.noise_std_uw, enabled=exp.noise)
     comp = DynamicCompensator(exp.compensator, exp.theta_hat0, exp.adapt, exp.adapt_start, exp.compensate,
                               exp.measurement_delay) if exp.case == 3 else None
@@ -297,7 +308,8 @@ def simulate(exp: Experiment) -> SimResult:
     _check_finite(series, "the run")
     indexes = performance_indexes(series["t"], series["d"], series["u"], series["w"], exp.period, exp.adapt_start)
     final = tuple(comp.theta_hat) if comp is not None else tuple(exp.theta_hat0)
-    return SimResult(exp, series, indexes, final, _shares(on, n))
+    odom = np.array(log, dtype=float).reshape(-1, 3) if log is not None else None
+    return SimResult(exp, series, indexes, final, _shares(on, n), odom)
 
 
 def _shares(counts, steps: int) -> dict:

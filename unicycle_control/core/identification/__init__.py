@@ -16,6 +16,8 @@ Modules, each one step of that:
                        filter, the periods on a limit left out, the
                        unresolved lag of a fast base, the standard errors.
     delay           -- the velocities' measurement delay: taken out, or estimated.
+    lag             -- the lags fitted again at the odometry's own rate (output
+                       error, sample by sample within each held command).
     validation      -- the fitted model replayed on held-out data (VAF).
     fit             -- :func:`identify`: the checks, the delay, the fit and its
                        validation, in one :class:`Identification`.
@@ -24,7 +26,7 @@ Modules, each one step of that:
 
 The public names of the modules are importable from this package too.
 """
-from .record import IdentificationError, Record, hold_average, record_from_simulation, resample
+from .record import IdentificationError, Record, hold_average, record_at_odometry_rate, record_from_simulation, resample
 from .regression import (COND_MAX, LIMIT_MARGIN, MIN_PERIODS, REL_STD_MAX, UNRESOLVED_LAG, LeastSquares, from_tustin,
                          least_squares, regressors, smooth)
 from .delay import (DELAY_SIGNIFICANCE, DELAY_STEP, MAX_DELAY, DelayEstimate, delay_commands, delay_slope, delayed,
@@ -35,7 +37,7 @@ from .recommendation import (BOUND_REL, BOUND_STDS, GAIN_STDS, Recommendation, c
                              recommend)
 
 __all__ = [
-    "IdentificationError", "Record", "hold_average", "record_from_simulation", "resample",
+    "IdentificationError", "Record", "hold_average", "record_at_odometry_rate", "record_from_simulation", "resample",
     "COND_MAX", "LIMIT_MARGIN", "MIN_PERIODS", "REL_STD_MAX", "UNRESOLVED_LAG", "LeastSquares", "from_tustin",
     "least_squares", "regressors", "smooth",
     "DELAY_SIGNIFICANCE", "DELAY_STEP", "MAX_DELAY", "DelayEstimate", "delay_commands", "delay_slope", "delayed",

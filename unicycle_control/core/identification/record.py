@@ -2,7 +2,9 @@
 velocities it measured, on one uniform time grid (:class:`Record`).
 
 A record comes from time-stamped messages (:func:`resample`, e.g. a bag's
-cmd_vel and odom) or from an offline run (:func:`record_from_simulation`).
+cmd_vel and odom) or from an offline run: at the control period, as
+robot_sim publishes the odometry (:func:`record_from_simulation`), or at the
+physics plant's odometry rate (:func:`record_at_odometry_rate`).
 The command of each grid period is the mean of the held commands over it
 (:func:`hold_average`): the model integrates the command over the period.
 """
@@ -100,3 +102,28 @@ def record_from_simulation(result, label: str = "simulation") -> Record:
     exp, s = result.experiment, result.series
     return Record(exp.period, s["um"].copy(), s["wm"].copy(), s["u_ref"].copy(), s["w_ref"].copy(),
                   float(s["t"][0]) if len(s["t"]) else 0.0, label)
+
+
+def record_at_odometry_rate(result, label: str = "simulation") -> Record:
+    """The :class:`Record` of an offline run on the physics plant at its odometry's own rate.
+
+    ``result`` is ``simulate(exp, odometry=True)``'s: the grid is the
+    odometry's updates (period Ts = 1 / odom_rate), the velocities its
+    reported twist, and each command the mean of the held control commands
+    over the grid period (:func:`resample`), so within each held command the
+    record keeps every odometry sample instead of one per control period.
+    With ``exp.noise`` the twist gets white noise of the same power as the
+    control-rate noise (variance std_uw^2 T / Ts per sample: band-limited
+    noise of one power sampled faster), seeded from the run's noise seed.
+    """
+    exp, s, odom = result.experiment, result.series, result.odometry
+    if odom is None or len(odom) < 2:
+        raise ValueError("the run kept no odometry of its own rate (simulate(exp, odometry=True) on the physics plant)")
+    t, u, w = odom[:, 0], odom[:, 1].copy(), odom[:, 2].copy()
+    step = float(np.median(np.diff(t)))
+    if exp.noise and exp.noise_std_uw > 0.0:
+        std = exp.noise_std_uw * math.sqrt(exp.period / step)
+        noise = np.random.default_rng((int(exp.noise_seed), 1)).standard_normal((len(t), 2)) * std
+        u += noise[:, 0]
+        w += noise[:, 1]
+    return resample(t, u, w, s["t"], s["u_ref"], s["w_ref"], period=step, label=label)
