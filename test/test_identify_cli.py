@@ -127,10 +127,26 @@ def test_a_bag_without_excitation_is_refused(tmp_path, capsys):
     assert_one_line_error(capsys, [path], "no excitation")
 
 
+def test_rate_odometry_fits_the_lags_sample_by_sample(tmp_path, capsys):
+    params = excitation_params(180.0)
+    params["robot_sim"].update(du_max=100.0, dw_max=100.0)  # the output-error fit has no acceleration limit
+    path = str(sim_bag(tmp_path / "free", params)[0])
+    assert main([path, "--json"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert main([path, "--json", "--rate", "odometry"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    true = P.spec("robot_sim", "theta").default
+    for i in (0, 1):  # the model's lags (0.26 s, 0.25 s) by output error at this bag's 100 ms odometry
+        assert got["theta"][i] == pytest.approx(true[i], rel=0.1) and got["theta"][i] != plain["theta"][i]
+    assert got["theta"][2:] == plain["theta"][2:]
+    assert any("odometry's period (100 ms)" in n for n in got["notes"])
+
+
 def test_no_such_bag_and_bad_options(tmp_path, capsys):
     assert_one_line_error(capsys, [tmp_path / "missing"], "no such bag")
     assert_one_line_error(capsys, [tmp_path, "--holdout", "1.5"], "--holdout must be in [0, 1)")
     assert_one_line_error(capsys, [tmp_path, "--delay", "soon"], "--delay must be a number of seconds in [0, 1] or 'estimate'")
+    assert_one_line_error(capsys, [tmp_path, tmp_path, "--rate", "odometry"], "--rate odometry takes one bag, got 2")
 
 
 @pytest.mark.ros

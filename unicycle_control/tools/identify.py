@@ -36,6 +36,7 @@ from .options import ArgumentParser, fail
 from .progress import each
 from ..core.identification.delay import MAX_DELAY, delayed
 from ..core.identification.fit import THETA_NAMES, Identification, identify
+from ..core.identification.lag import refine_lags
 from ..core.identification.recommendation import Recommendation, recommend
 from ..core.identification.record import IdentificationError, Record, resample
 from ..core.identification.validation import replay
@@ -76,6 +77,10 @@ def build_parser() -> ArgumentParser:
                         help="the odometry's measurement delay [s] to take out of the fit and write as the "
                              "compensator's measurement_delay: known (a rolling mean of N samples at f Hz: "
                              "N / (2 f): each velocity is a difference over one update) or 'estimate' (default 0: none)")
+    parser.add_argument("--rate", choices=("period", "odometry"), default="period",
+                        help="odometry: then fit the lags theta1, theta2 sample by sample at the odometry's own rate "
+                             "(output error, the --delay taken as the odometry's rolling mean; one bag), where they "
+                             "are determined (default period: the regression's only)")
     parser.add_argument("--holdout", type=float, default=0.25, metavar="F",
                         help="share of each bag (its end) held out of the fit to score the model (default 0.25; 0 = none)")
     for name in LIMIT_NAMES:
@@ -100,6 +105,8 @@ def _check_args(parser: ArgumentParser, args: argparse.Namespace) -> None:
         if not (math.isfinite(value) and 0.0 <= value <= 1.0):
             parser.error(f"--delay must be a number of seconds in [0, 1] or 'estimate', got {args.delay!r}")
         args.delay = value
+    if args.rate == "odometry" and len(args.bags) != 1:
+        parser.error(f"--rate odometry takes one bag, got {len(args.bags)}")
     if not 0.0 <= args.holdout < 1.0:
         parser.error(f"--holdout must be in [0, 1), got {args.holdout:g}")
     for name in LIMIT_NAMES:
@@ -303,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
         limits = Limits(*(getattr(args, n) if getattr(args, n) is not None else getattr(base, n) for n in LIMIT_NAMES))
         result = identify(records, limits=limits, window=args.window, holdout=args.holdout, delay=args.delay,
                           max_delay=args.max_delay)
+        if args.rate == "odometry":
+            result = refine_lags(result, records, limits.u_max, limits.w_max)
         period, period_source = choose_period(args, args.bags, result.period)
     except (BagError, IdentificationError, P.ParamError) as exc:
         fail(PROG, str(exc))
