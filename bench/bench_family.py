@@ -13,6 +13,9 @@ docstring), offline in lockstep, on a Dask LocalCluster (one base per task):
    N / (2 f) taken out (``--delay``; the base's extra odometry delay, which
    the owner does not know, left in), the delay estimated and reported; and
    the same without ``--delay``, for the held-out VAF with and without it.
+   With ``--rate odometry`` the owner's fit then takes its lags from the
+   odometry's own rate (core.identification.lag.refine_lags: output error,
+   sample by sample within each held command) where they are determined.
 3. The recommendation (adaptive | fixed | off) at the 0.1 s control period.
 4. The figure eights of bench_physics (r 0.5 m W 0.2 rad/s, r 1 m W 0.25
    rad/s, 60 s, noise), mean distance error after 20 s: the kinematic
@@ -68,25 +71,40 @@ def _error(result) -> float:
     return float(np.mean(d[t >= SETTLE]))
 
 
-def run_base(seed: int) -> dict:
-    """The owner's flow on base ``seed`` (module docstring); a JSON-ready dict."""
+def _compensated(physics, seed: int, traj: dict, fit: dict) -> float:
+    """The mean error of the compensator as ``fit`` recommends it on one figure eight."""
+    from unicycle_control.core.simulation import simulate
+
+    a = fit["params"]
+    exp = _experiment(3, physics, seed, RUN, traj, a["theta_hat0"])[0]
+    exp = replace(exp, compensate=a["compensate"], adapt=a["adapt"], measurement_delay=a["measurement_delay"])
+    return _error(simulate(exp))
+
+
+def run_base(seed: int, rate: str = "period") -> dict:
+    """The owner's flow on base ``seed`` (module docstring; ``rate``: "period" or "odometry"); a JSON-ready dict."""
     from unicycle_control.core import identification as I
+    from unicycle_control.core.identification.lag import refine_lags
     from unicycle_control.core.model import Limits
     from unicycle_control.core.physics_family import largest_pitch, sample
     from unicycle_control.core.simulation import simulate
 
     start = time.perf_counter()
     physics, design = sample(seed)
-    out: dict = {"seed": seed, "design": design, "pitch": largest_pitch(physics)}
+    out: dict = {"seed": seed, "design": design, "pitch": largest_pitch(physics), "rate": rate}
     exp, params = _experiment(2, physics, seed, EXCITATION["duration"], EXCITATION)
-    rec = I.record_from_simulation(simulate(exp))
+    excitation = simulate(exp, odometry=rate == "odometry")
+    rec = I.record_from_simulation(excitation)
     sim = params["robot_sim"]
     limits = Limits(float(sim["u_max"]), float(sim["w_max"]), 1e9, 1e9)  # the physics plant: no acceleration limit
     delay = round(design["rolling_mean_delay"], 4)
     fits = {}
-    for label, d in (("delay", delay), ("plain", 0.0)):
+    labels = (("delay", delay), ("plain", 0.0)) + ((("period", delay),) if rate == "odometry" else ())
+    for label, d in labels:
         try:
             got = I.identify([rec], limits=limits, delay=d, max_delay=I.MAX_DELAY)
+            if rate == "odometry" and label == "delay":
+                got = refine_lags(got, [I.record_at_odometry_rate(excitation)], limits.u_max, limits.w_max)
         except I.IdentificationError as exc:
             fits[label] = {"refused": str(exc)}
             continue
@@ -102,13 +120,12 @@ def run_base(seed: int) -> dict:
         for r, w in FIGURE_EIGHTS:
             traj = {"radius": r, "omega": w}
             kin = _error(simulate(_experiment(2, physics, seed, RUN, traj)[0]))
-            a = chosen["params"]
-            comp_exp = _experiment(3, physics, seed, RUN, traj, a["theta_hat0"])[0]
-            comp_exp = replace(comp_exp, compensate=a["compensate"], adapt=a["adapt"],
-                               measurement_delay=a["measurement_delay"])
-            comp = _error(simulate(comp_exp))
-            runs.append({"r": r, "W": w, "alone": kin, "compensated": comp})
+            runs.append({"r": r, "W": w, "alone": kin, "compensated": _compensated(physics, seed, traj, chosen)})
+            if "params" in fits.get("period", {}):  # the same base with the lags of the period's fit, to compare
+                runs[-1]["compensated_period"] = _compensated(physics, seed, traj, fits["period"])
         out["runs"] = runs
+        if all("compensated_period" in x for x in runs):
+            out["worst_ratio_period"] = float(max(x["compensated_period"] / x["alone"] for x in runs))
         out["ratio"] = float(np.mean([x["compensated"] / x["alone"] for x in runs]))
         out["worst_ratio"] = float(max(x["compensated"] / x["alone"] for x in runs))
     out["seconds"] = time.perf_counter() - start
@@ -126,10 +143,11 @@ def line(res: dict) -> str:
     if "refused" in f:
         return f"{head}: REFUSED ({f['refused']})  [{res['seconds']:.0f} s]"
     plain = res["fits"]["plain"]
+    period = f"; the period's lags: {res['worst_ratio_period']:.2f}" if "worst_ratio_period" in res else ""
     pv = "refused" if "refused" in plain else f"VAF u {plain['vaf']['u']:.1f} w {plain['vaf']['w']:.1f}"
     return (f"{head}: tau {1000 * f['tau'][0]:.0f}/{1000 * f['tau'][1]:.0f} ms, VAF u {f['vaf']['u']:.1f} w "
             f"{f['vaf']['w']:.1f} (without --delay: {pv}), {f['mode']}, ratio {res['ratio']:.2f} "
-            f"(worst {res['worst_ratio']:.2f})  [{res['seconds']:.0f} s]")
+            f"(worst {res['worst_ratio']:.2f}{period})  [{res['seconds']:.0f} s]")
 
 
 def summary(results: list[dict]) -> None:
@@ -154,6 +172,14 @@ def summary(results: list[dict]) -> None:
         print("  worst bases: " + ", ".join(f"{r['seed']} ({r['worst_ratio']:.2f}x, {r['fits']['delay']['mode']})"
                                              for r in worst[:5]))
         print(f"  above 1.05x: {int(np.sum(ratios > 1.05))} of {len(ok)}")
+        paired = [r for r in ok if "worst_ratio_period" in r]
+        if paired:
+            before = np.array([r["worst_ratio_period"] for r in paired])
+            after = np.array([r["worst_ratio"] for r in paired])
+            print(f"  the same bases with the lags of the period's fit: median {np.median(before):.3f}x, worst "
+                  f"{before.max():.3f}x; lags at the odometry's rate: median {np.median(after):.3f}x, worst "
+                  f"{after.max():.3f}x; better on {int(np.sum(after < before - 0.005))}, worse on "
+                  f"{int(np.sum(after > before + 0.005))} of {len(paired)}")
         for mode in ("fixed", "off", "adaptive"):
             sel = [r["worst_ratio"] for r in ok if r["fits"]["delay"]["mode"] == mode]
             if sel:
@@ -176,6 +202,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bases", type=int, default=100, help="how many bases (default 100)")
     parser.add_argument("--first", type=int, default=0, help="seed of the first base (default 0)")
     parser.add_argument("--workers", type=int, default=2, help="Dask LocalCluster worker processes (default 2)")
+    parser.add_argument("--rate", choices=("period", "odometry"), default="period",
+                        help="odometry: the owner's fit takes its lags from the odometry's own rate (default period)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
+                        help="only these bases (instead of --first, --bases)")
     parser.add_argument("--out", metavar="FILE.jsonl", default=None, help="append one JSON object per base here")
     parser.add_argument("--summary", metavar="FILE.jsonl", default=None, help="only summarise a file --out wrote")
     parser.add_argument("--write-base", nargs=2, metavar=("SEED", "FILE.yaml"), default=None,
@@ -196,16 +226,17 @@ def main(argv: list[str] | None = None) -> int:
 
     from unicycle_control.tools.cluster import open_client
 
+    seeds = args.seeds if args.seeds else list(range(args.first, args.first + args.bases))
     print(f"python {platform.python_version()}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}; "
-          f"{args.bases} bases from seed {args.first} on {args.workers} workers", flush=True)
+          f"{len(seeds)} bases (seeds {seeds[0]}-{seeds[-1]}) on {args.workers} workers, rate {args.rate}", flush=True)
     start = time.perf_counter()
     results = []
     with open_client(None, workers=args.workers) as client:
-        futures = [client.submit(run_base, s, pure=False) for s in range(args.first, args.first + args.bases)]
+        futures = [client.submit(run_base, s, args.rate, pure=False) for s in seeds]
         for i, fut in enumerate(as_completed(futures), 1):
             res = fut.result()
             results.append(res)
-            print(f"[{i}/{args.bases} {time.perf_counter() - start:.0f} s] {line(res)}", flush=True)
+            print(f"[{i}/{len(seeds)} {time.perf_counter() - start:.0f} s] {line(res)}", flush=True)
             if args.out:
                 with open(args.out, "a") as fh:
                     fh.write(json.dumps(res) + "\n")
