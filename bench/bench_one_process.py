@@ -1,14 +1,13 @@
 """The lockstep nodes in one process against one process per node, side by side.
 
-``unicycle-run --case 3 --no-record`` as it runs (the nodes forked from the
-launcher, one process and one executor per node), next to a prototype that
-runs the same four nodes (each its own rclpy node, on its own topics, with
-the same parameters file and remappings) in one process, on one rclpy
-context and one executor (``--executor events``: rclpy's EventsExecutor,
-what every node spins; ``single``: the SingleThreadedExecutor). Everything
-else is unicycle-run's own: the monitor, the gates, the end of the run, the
-stop and the summary. The prototype process is a fresh interpreter (its
-imports count in its start-up; the forked nodes share the launcher's).
+``unicycle-run --case 3 --no-record`` as it runs (the four nodes of the step
+chain, each its own rclpy node on its own topics, in one process forked from
+the launcher, on one context and one executor: tools/one_process.py), next
+to the same run with a process per node (each node forked from the launcher
+on its own, as unicycle-run ran them before, and as real time runs them
+exec'd). Everything else is unicycle-run's own: the monitor, the gates, the
+end of the run, the stop and the summary. ``--executor single`` runs every
+node on rclpy's SingleThreadedExecutor instead of the EventsExecutor.
 
 Per run: the lockstep's wall time and real-time factor (as unicycle-run
 prints them), the start-up, the whole run, the CPU time of all the run's
@@ -34,58 +33,24 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def child(params_file: str, executor_kind: str, specs: list[str]) -> int:
-    """The prototype's process: every node of ``specs`` ('executable:src=dst,...') in this one."""
-    import importlib
-    import signal
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from unicycle_control.nodes.common import make_executor
-
-    args = ["unicycle_nodes", "--ros-args", "--params-file", params_file]
-    classes = []
-    for entry in specs:
-        executable, _, remaps = entry.partition(":")
-        for remap in filter(None, remaps.split(",")):
-            src, dst = remap.split("=")
-            args += ["-r", f"{executable}:{src}:={dst}"]
-        module = importlib.import_module(f"unicycle_control.nodes.{executable}")
-        classes.append(next(v for v in vars(module).values()
-                            if isinstance(v, type) and getattr(v, "TABLE", None) == executable))
-    stop = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    nodes = [cls() for cls in classes]
-    executor = SingleThreadedExecutor() if executor_kind == "single" else make_executor()
-    for node in nodes:
-        executor.add_node(node)
-    while rclpy.ok() and not stop:
-        executor.spin_once(timeout_sec=0.02)
-    for node in reversed(nodes):
-        node.on_shutdown()
-    executor.shutdown(timeout_sec=1.0)
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown()
-    os._exit(0)
-
-
-def one_run(one_process: bool, executor_kind: str, env: dict[str, str]) -> dict:
+def one_run(one_process: bool, env: dict[str, str]) -> dict:
     """One Case III lockstep run without a bag, through unicycle-run's own phases."""
     from unicycle_control.tools import run_graph as RG
     from unicycle_control.tools.options import load_experiment
-    from unicycle_control.tools.processes import Child, StopSignals
+    from unicycle_control.tools.processes import StopSignals
 
-    def start_one_process(run) -> None:
-        specs = [f"{s.executable}:" + ",".join(f"{a}={b}" for a, b in s.remappings) for s in run.specs]
-        log = open(run.run_dir / "nodes.log", "w")
-        proc = subprocess.Popen([sys.executable, __file__, "--child", str(run.params_file), executor_kind, *specs],
-                                stdout=log, stderr=subprocess.STDOUT, env=dict(run.env, PYTHONPATH=str(ROOT)),
-                                start_new_session=True)
-        for spec in run.specs:  # one process behind every node's entry
-            run.children.append(Child(spec, proc, run.run_dir / "nodes.log"))
+    def start_per_node(run) -> None:
+        """Every node forked on its own (the chain's too), as before the chain shared a process."""
+        import gc
+        import importlib
+
+        for spec in run.specs:
+            importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
+        RG.load_type_supports()
+        gc.freeze()
+        for spec in run.specs:
+            RG.start_node(run, spec, fork=True)
+        gc.unfreeze()
 
     with tempfile.TemporaryDirectory(prefix="bench-one-") as tmp:
         t0 = time.perf_counter()
@@ -99,8 +64,8 @@ def one_run(one_process: bool, executor_kind: str, env: dict[str, str]) -> dict:
             wait_for_end(run, monitor)
             marks["end"] = time.monotonic()  # (the print of the last step, and the reference's last message)
 
-        if one_process:
-            RG.start_lockstep_nodes = start_one_process
+        if not one_process:
+            RG.start_lockstep_nodes = start_per_node
         RG.wait_for_end = timed_wait_for_end
         try:
             status, monitor = RG.run_graph(run)
@@ -118,13 +83,13 @@ def one_run(one_process: bool, executor_kind: str, env: dict[str, str]) -> dict:
                 "iae": summary["iae"]}
 
 
-def run_in_fresh_process(one_process: bool, executor_kind: str, env: dict[str, str]) -> dict:
+def run_in_fresh_process(one_process: bool, env: dict[str, str]) -> dict:
     """:func:`one_run` in a fresh interpreter: unicycle-run forks its nodes
     before any DDS participant exists in the process, which a second run in
     this one would not give."""
     import json
 
-    proc = subprocess.run([sys.executable, __file__, "--one-run", str(int(one_process)), executor_kind],
+    proc = subprocess.run([sys.executable, __file__, "--one-run", str(int(one_process))],
                           env=dict(env, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=600)
     if proc.returncode != 0:
         raise SystemExit(f"run failed: {proc.stderr.strip()[-800:]}")
@@ -132,14 +97,12 @@ def run_in_fresh_process(one_process: bool, executor_kind: str, env: dict[str, s
 
 
 def main() -> int:
-    if sys.argv[1:2] == ["--child"]:
-        return child(sys.argv[2], sys.argv[3], sys.argv[4:])
     if sys.argv[1:2] == ["--one-run"]:
         import json
 
         import resource
 
-        result = one_run(sys.argv[2] == "1", sys.argv[3], dict(os.environ))
+        result = one_run(sys.argv[2] == "1", dict(os.environ))
         result["cpu"] = sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
                                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
         print(json.dumps(result))
@@ -152,15 +115,17 @@ def main() -> int:
     from unicycle_control.tools.isolation import reserved_domain, ros_environment
 
     env = ros_environment()
+    if args.executor == "single":
+        env["UNICYCLE_EXECUTOR"] = "single"  # nodes/common.make_executor
     load0 = os.getloadavg()[0]
     results: dict[str, list[dict]] = {"a process per node": [], "one process": []}
     with reserved_domain(env):
         for i in range(args.repeat):
             for label, one in (("a process per node", False), ("one process", True)):
-                results[label].append(run_in_fresh_process(one, args.executor, env))
+                results[label].append(run_in_fresh_process(one, env))
             print(f"run {i + 1}/{args.repeat} done (load average {os.getloadavg()[0]:.1f})", file=sys.stderr)
     print(f"load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end ({os.cpu_count()} cores); "
-          f"one process: the {args.executor} executor")
+          f"the {args.executor} executor")
     for label, runs in results.items():
         med = {k: statistics.median(r[k] for r in runs) for k in ("wall", "rtf", "startup", "whole", "cpu")}
         print(f"  {label:20} lockstep {med['wall']:5.2f} s ({med['rtf']:4.0f}x real time), start-up "

@@ -134,11 +134,11 @@ def run_once(tree: Path, record: bool, env: dict[str, str]) -> dict:
         args = ["--log-dir", f"{tmp}/log"] + (["--bag", f"{tmp}/bag"] if record else ["--no-record"])
         run = run_launcher(tree, args, run_env)
         launch, timeline = read_timeline(tl)
-    step0 = launch + timeline["robot_sim"]["step0"]
+    step0 = launch + next(iter(timeline.values()))["step0"]
     cpu = cpu_between(run["cpu"], step0, step0 + run["wall"])
     per_step = {name: c / run["steps"] * 1e6 for name, c in cpu.items()}
     return {"whole": run["whole"], "tail": run["tail"], "rtf": run["steps"] * PERIOD / run["wall"],
-            "startup": timeline["robot_sim"]["step0"],
+            "startup": next(iter(timeline.values()))["step0"],
             "timeline": timeline, "iae": run["summary"]["iae"], "cpu_per_step": per_step,
             "wall_per_step": run["wall"] / run["steps"] * 1e6}
 
@@ -155,11 +155,12 @@ def read_timeline(tl: Path) -> tuple[float, dict[str, dict[str, float]]]:
     t0 = min(t for t, e, _ in raw[launcher] if e == "python")
     names = {int(d[1]): d[0] for _, e, d in raw[launcher] if e == "spawn"}
     spawned = {d[0]: t for t, e, d in raw[launcher] if e == "spawn"}
-    for t, e, d in raw[launcher]:  # forked nodes: named by their own 'node' event
+    for t, e, d in raw[launcher]:  # forked nodes: named by their own 'node' event (several: the lockstep chain's)
         if e == "fork" and int(d[0]) in raw:
-            name = next((dd[0] for _, ee, dd in raw[int(d[0])] if ee == "node"), d[0])
+            made = [dd[0] for _, ee, dd in raw[int(d[0])] if ee == "node"]
+            name = "lockstep_nodes" if len(made) > 1 else made[0] if made else d[0]
             names[int(d[0])], spawned[name] = name, t
-    step0 = min(t for pid, ev in raw.items() if names.get(pid) == "robot_sim" for t, e, d in ev
+    step0 = min(t for ev in raw.values() if ["robot_sim"] in [d for _, e, d in ev if e == "node"] for t, e, d in ev
                 if e == "publish" and d == ["/clock"])
     out = {}
     for pid, ev in raw.items():

@@ -99,3 +99,30 @@ def assert_same_indexes(graph: dict, offline: dict, rel: float = 1e-9, keys: tup
         assert graph[key] == pytest.approx(offline[key], rel=rel, abs=1e-12), key
     assert graph["theta_hat_final"] == pytest.approx(offline["theta_hat_final"], rel=rel, abs=1e-12)
 
+
+#: [ns] the step of the graph tests' runs (Case I-III: 0.1 s).
+PERIOD_NS = 100_000_000
+
+
+def missing_steps(bag: Path, steps: int) -> dict[str, list[int]]:
+    """Per topic, the steps of the run missing from the bag: the states
+    0..N (``/clock``, ``/odom``, ``/ground_truth``), the references and
+    commands of the steps 0..N-1, and N estimates (``/theta_hat`` has no
+    stamp: counted)."""
+    from rosbags.highlevel import AnyReader
+
+    seen: dict[str, set[int]] = {}
+    with AnyReader([bag]) as reader:
+        for c, _, raw in reader.messages():
+            if c.topic == "/reference_path":
+                continue
+            if c.topic == "/theta_hat":  # no header: counted
+                seen.setdefault(c.topic, set()).add(len(seen.get(c.topic, ())))
+                continue
+            m = reader.deserialize(raw, c.msgtype)
+            s = m.clock if c.topic == "/clock" else m.header.stamp
+            seen.setdefault(c.topic, set()).add((s.sec * 1_000_000_000 + s.nanosec) // PERIOD_NS)
+    want = {t: range(steps + 1) for t in ("/clock", "/odom", "/ground_truth")}
+    want.update({t: range(steps) for t in ("/reference", "/cmd_vel_desired", "/cmd_vel", "/theta_hat")})
+    return {t: [k for k in ks if k not in seen.get(t, set())] for t, ks in want.items()
+            if any(k not in seen.get(t, set()) for k in ks)}

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from graphutil import ROOT, processes_mentioning, run_tool, run_tools
+from graphutil import PERIOD_NS, ROOT, missing_steps, processes_mentioning, run_tool, run_tools
 from helpers.procs import wait_for
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
@@ -95,7 +95,8 @@ def test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag
         wait_for(lambda: (log_dir / "reference_trajectory.log").exists()
                  and "trajectory time 0" in (log_dir / "reference_trajectory.log").read_text(), 60.0,
                  "the experiment to start")
-        assert len(node_pids(log_dir)) == 5
+        logs = stdout_logs(node_pids(log_dir))  # real time: a process per node, each with its own log
+        assert sorted(logs.values()) == sorted(f"{n}.log" for n in ("bag_recorder", *CHAIN)), logs
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
         # The kernel's SIGTERM (PR_SET_PDEATHSIG): each node stops by itself.
@@ -108,26 +109,93 @@ def test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag
         assert "Traceback" not in (log_dir / f"{name}.log").read_text()
 
 
-def test_lockstep_nodes_are_processes_of_their_own_that_stop_when_the_launcher_is_killed(tmp_path):
-    """Lockstep nodes are forked from the launcher (processes.fork_node): four
-    processes beside it, each stopped by the kernel's SIGTERM when it dies."""
-    log_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "600",
-                             "--no-record", "--log-dir", str(log_dir)],
-                            cwd=ROOT, env=os.environ.copy(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+def stdout_logs(pids: list[int]) -> dict[int, str]:
+    """Per process, the name of the file its stdout goes to (a node's log)."""
+    return {pid: Path(os.readlink(f"/proc/{pid}/fd/1")).name for pid in pids}
+
+
+CHAIN = ("reference_trajectory", "kinematic_controller", "dynamic_compensator", "robot_sim")
+
+
+def lockstep_run(log_dir: Path, *args: str) -> subprocess.Popen:
+    """A lockstep Case III run of 600 s (stopped by the test), started, not waited for."""
+    return subprocess.Popen([sys.executable, "-m", "unicycle_control.tools.run_graph", "--case", "3", "--duration", "600",
+                             "--log-dir", str(log_dir), *args],
+                            cwd=ROOT, env=os.environ.copy(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_the_lockstep_chain_is_one_process_that_stops_when_the_launcher_is_killed(tmp_path):
+    """Lockstep: the four nodes of the step chain share one process (one
+    PID, one log that each node's log links to, one stack dump on SIGUSR1),
+    the recorder is a process of its own; both stop by the kernel's SIGTERM
+    when the launcher dies, the recorder closing the bag. (Real time: a
+    process per node, test_sigkill_of_the_launcher_stops_its_nodes_and_the_recorder_closes_the_bag.)"""
+    from types import SimpleNamespace
+
+    from unicycle_control.tools.processes import stack_of
+
+    log_dir, bag = tmp_path / "run", tmp_path / "bag"
+    proc = lockstep_run(log_dir, "--bag", str(bag))
     sim_log = log_dir / "robot_sim.log"
     try:
         wait_for(lambda: sim_log.exists() and "starting step 0" in sim_log.read_text(), 60.0, "step 0")
         nodes = [pid for pid in processes_mentioning(str(log_dir)) if pid != proc.pid]
-        assert len(nodes) == 4 and proc.poll() is None
+        logs = stdout_logs(nodes)
+        assert sorted(logs.values()) == ["bag_recorder.log", "lockstep_nodes.log"] and proc.poll() is None, logs
+        chain_pid = next(pid for pid, name in logs.items() if name == "lockstep_nodes.log")
+        for name in CHAIN:
+            assert os.readlink(log_dir / f"{name}.log") == "lockstep_nodes.log"
+            assert f"[{name}]: lockstep: " in (log_dir / f"{name}.log").read_text()
+        where = stack_of(SimpleNamespace(proc=SimpleNamespace(pid=chain_pid), log=sim_log), timeout=10.0)
+        assert "spin_until_stopped (common.py:" in where and "run_nodes (common.py:" in where, where
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
-        wait_for(lambda: not processes_mentioning(str(log_dir)), 5.0, "no process of the run left")
+        wait_for(lambda: not processes_mentioning(str(log_dir)), 10.0, "no process of the run left")
     finally:
         if proc.poll() is None:
             proc.kill()
-    for name in ("robot_sim", "kinematic_controller", "dynamic_compensator", "reference_trajectory"):
-        assert "Traceback" not in (log_dir / f"{name}.log").read_text(), name
+        proc.communicate()
+    assert (bag / "metadata.yaml").is_file(), "the recorder did not close the bag"
+    assert "Traceback" not in (log_dir / "lockstep_nodes.log").read_text()
+
+
+@pytest.mark.parametrize("signame, status", [("TERM", 143)])
+def test_a_signal_to_a_lockstep_run_stops_the_chain_then_the_recorder_and_loses_no_step(tmp_path, signame, status):
+    """A stop signal in the middle of a lockstep run: the chain's process
+    stops first, each node's messages acknowledged by the recorder, then the
+    recorder: the bag holds every step up to the last state, none missing."""
+    log_dir, bag = tmp_path / "run", tmp_path / "bag"
+    proc = lockstep_run(log_dir, "--bag", str(bag))
+    sim_log = log_dir / "robot_sim.log"
+    try:
+        wait_for(lambda: sim_log.exists() and "starting step 0" in sim_log.read_text(), 60.0, "step 0")
+        proc.send_signal(getattr(signal, f"SIG{signame}"))
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == status, err
+    assert "interrupted" in err and "Traceback" not in err + (log_dir / "lockstep_nodes.log").read_text()
+    wait_for(lambda: not processes_mentioning(str(log_dir)), 10.0, "no process of the run left")
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        truth = [reader.deserialize(raw, c.msgtype).header.stamp for c, _, raw in reader.messages()
+                 if c.topic == "/ground_truth"]
+    last = max(s.sec * 1_000_000_000 + s.nanosec for s in truth) // PERIOD_NS if truth else 0
+    assert missing_steps(bag, last) == {}
+
+
+def test_the_container_names_the_node_a_bad_parameter_is_for(tmp_path):
+    """The lockstep chain's process (nodes/container.py): a parameter one of
+    its nodes refuses is one line naming that node, exit status 2."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("kinematic_controller:\n  ros__parameters:\n    kz: 1.0\n")
+    proc = subprocess.run([sys.executable, "-m", "unicycle_control.nodes.container", "reference_trajectory",
+                           "kinematic_controller", "--ros-args", "--params-file", str(bad)],
+                          cwd=ROOT, env=os.environ.copy(), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "kinematic_controller: error: unknown parameter 'kz'" in proc.stderr, proc.stderr
 
 
 #: Forks twice in an interpreter with rcl (and so liblttng-ust) loaded, once

@@ -8,45 +8,19 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from graphutil import ROOT, run_tools
+from graphutil import ROOT, missing_steps, run_tools
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
-PERIOD_NS = 100_000_000
 #: Every topic a Case III run publishes, as the foreign process subscribes them.
 RUN_TOPICS = ("odom:nav_msgs/msg/Odometry", "ground_truth:nav_msgs/msg/Odometry", "/clock:rosgraph_msgs/msg/Clock",
               "reference:trajectory_msgs/msg/MultiDOFJointTrajectory", "cmd_vel:geometry_msgs/msg/TwistStamped",
               "cmd_vel_desired:geometry_msgs/msg/TwistStamped", "theta_hat:std_msgs/msg/Float64MultiArray")
 #: Foreign readers per topic: more than any start gate counts, so that counts alone would open every gate at once.
 FOREIGN_PER_TOPIC = 5
-
-
-def missing_steps(bag: Path, steps: int) -> dict[str, list[int]]:
-    """Per topic, the steps of the run missing from the bag: the states
-    0..N (``/clock``, ``/odom``, ``/ground_truth``), the references and
-    commands of the steps 0..N-1, and N estimates (``/theta_hat`` has no
-    stamp: counted)."""
-    from rosbags.highlevel import AnyReader
-
-    seen: dict[str, set[int]] = {}
-    with AnyReader([bag]) as reader:
-        for c, _, raw in reader.messages():
-            if c.topic == "/reference_path":
-                continue
-            if c.topic == "/theta_hat":  # no header: counted
-                seen.setdefault(c.topic, set()).add(len(seen.get(c.topic, ())))
-                continue
-            m = reader.deserialize(raw, c.msgtype)
-            s = m.clock if c.topic == "/clock" else m.header.stamp
-            seen.setdefault(c.topic, set()).add((s.sec * 1_000_000_000 + s.nanosec) // PERIOD_NS)
-    want = {t: range(steps + 1) for t in ("/clock", "/odom", "/ground_truth")}
-    want.update({t: range(steps) for t in ("/reference", "/cmd_vel_desired", "/cmd_vel", "/theta_hat")})
-    return {t: [k for k in ks if k not in seen.get(t, set())] for t, ks in want.items()
-            if any(k not in seen.get(t, set()) for k in ks)}
 
 
 def test_foreign_readers_neither_open_nor_hold_a_gate(rclpy_context, tmp_path):

@@ -7,7 +7,8 @@ DIR/<pid>.tl, one ``<unix time [s]> <event> <detail>`` line each:
 ``python`` (the interpreter runs this file), ``spawn NODE PID`` (the launcher
 starts a node's interpreter), ``fork PID`` (the launcher forks a node),
 ``imported`` (rclpy.init is called: the imports are done),
-``node`` (the node object exists, its endpoints created), ``matched TOPIC N``
+``node NAME`` (the node object exists, its endpoints created; a process of
+several nodes has one each), ``matched TOPIC N``
 (a publisher or subscription matched its N-th peer), ``publish TOPIC`` (a
 publisher's first message), ``exit``.
 
@@ -88,15 +89,29 @@ def _patch_rclpy(rclpy) -> None:
     Node.create_publisher, Node.create_subscription = publisher, subscription
 
 
+def _timed(factory):
+    def timed_factory():
+        node = factory()
+        _log("node", node.get_name())
+        return node
+    return timed_factory
+
+
 def _patch_common(common) -> None:
+    """A ``node NAME`` event per node made: through ``run_nodes`` (one or
+    several nodes in a process), or ``run`` in a tree without it."""
+    if hasattr(common, "run_nodes"):
+        run_nodes = common.run_nodes
+
+        def timed_run_nodes(factories, *a, **kw):
+            return run_nodes({name: _timed(f) for name, f in factories.items()}, *a, **kw)
+
+        common.run_nodes = timed_run_nodes
+        return
     run = common.run
 
     def timed_run(factory, *a, **kw):
-        def timed_factory():
-            node = factory()
-            _log("node", node.get_name())
-            return node
-        return run(timed_factory, *a, **kw)
+        return run(_timed(factory), *a, **kw)
 
     common.run = timed_run
 

@@ -11,7 +11,7 @@ import os
 import signal
 import sys
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -191,14 +191,16 @@ class _StopRequest:
         cls.signum = signum
 
 
-def spin_until_stopped(node: ParameterizedNode, stopping: Callable[[], bool]) -> int:
-    """The default body of :func:`run`: spin the node until SIGINT/SIGTERM.
+def spin_until_stopped(nodes: ParameterizedNode | Sequence[ParameterizedNode], stopping: Callable[[], bool]) -> int:
+    """The default body of :func:`run`: spin the node (or the nodes, all on
+    one executor) until SIGINT/SIGTERM.
 
     spin_once with a timeout, not spin(): the wait must return now and then
     so that the Python signal handlers can run while the context is still
     valid (on_shutdown publishes a stop)."""
     executor = make_executor()
-    executor.add_node(node)
+    for node in [nodes] if isinstance(nodes, Node) else nodes:
+        executor.add_node(node)
     while rclpy.ok() and not stopping():
         executor.spin_once(timeout_sec=SIGNAL_POLL)
     return 0
@@ -216,6 +218,19 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     one line on stderr and exit status 2.
     """
     prog = prog or (sys.argv[0].rsplit("/", 1)[-1] if sys.argv else "node")
+    return run_nodes({prog: factory}, args, prog, body)
+
+
+def run_nodes(factories: dict[str, Callable[[], ParameterizedNode]], args: list[str] | None = None,
+              prog: str = "nodes", body: Callable[[Any, Callable[[], bool]], int | None] | None = None) -> int:
+    """:func:`run` for one or several nodes in this process, on one context:
+    ``factories`` maps each node's name (for its error lines) to what makes
+    it, in start order; ``prog`` names the process in its own error lines.
+    ``body`` gets the node (one factory) or the list of nodes; by default
+    they all spin on one executor. At the stop each node, the last made
+    first, publishes its stop and waits for its subscribers' acknowledgements
+    (on_shutdown, :func:`deliver_published`), then the executor lets go of
+    them and they are destroyed."""
     _StopRequest.signum = None
     signal.signal(signal.SIGINT, _StopRequest.handler)
     signal.signal(signal.SIGTERM, _StopRequest.handler)
@@ -233,29 +248,36 @@ def run(factory: Callable[[], ParameterizedNode], args: list[str] | None = None,
     except Exception as exc:  # e.g. a params file rcl cannot parse
         print(f"{prog}: error: cannot initialise ROS: {_one_line(exc)}", file=sys.stderr)
         return 2
-    node = None
+    nodes: list[ParameterizedNode] = []
     status = 0
+    name = prog
     try:
-        if _StopRequest.signum is None:
-            node = factory()
-            status = (body or spin_until_stopped)(node, lambda: _StopRequest.signum is not None) or 0
+        for name, factory in factories.items():
+            if _StopRequest.signum is not None:
+                break
+            nodes.append(factory())
+        if len(nodes) == len(factories):
+            status = (body or spin_until_stopped)(nodes[0] if len(nodes) == 1 else nodes,
+                                                  lambda: _StopRequest.signum is not None) or 0
     except ConfigError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        status = 2 if node is None else 1
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        status = 2 if len(nodes) < len(factories) else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if node is not None:
+        for node in reversed(nodes):
             try:
                 code = node.on_shutdown()
             except Exception as exc:  # shutting down anyway: report, don't mask
-                print(f"{prog}: warning: during shutdown: {_one_line(exc)}", file=sys.stderr)
+                who = prog if len(factories) == 1 else node.get_name()
+                print(f"{who}: warning: during shutdown: {_one_line(exc)}", file=sys.stderr)
                 code = None
             if code is not None and status == 0:
                 status = code
             deliver_published(node)
+        for node in reversed(nodes):
             release_executor(node)
             node.destroy_node()
         rclpy.try_shutdown()

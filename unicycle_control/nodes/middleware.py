@@ -13,9 +13,10 @@ the new one.
    callback with an infinite timeout in a loop that retakes the
    participant's mutex; a discovery callback of a peer that is leaving needs
    that mutex to finish, so both spin. Peers that leave together make exactly
-   those callbacks. Hence: the launchers stop the nodes **one at a time**,
-   each gone before the next is told (unicycle-run's ``stop_graph`` and
-   tracking.launch.py, in ``graph.stop_order``), nodes poll for a stop
+   those callbacks. Hence: the launchers stop the node processes **one at a
+   time**, each gone before the next is told (unicycle-run's ``stop_graph``
+   and tracking.launch.py, in ``graph.stop_order``; unicycle-run's lockstep
+   chain is one process, one participant, stopped as one), nodes poll for a stop
    request every :data:`SIGNAL_POLL` (the stop is sequential, so each poll is
    paid once per node), and unicycle-run's own monitor is destroyed only once
    the nodes' endpoints have left the graph (:func:`wait_departed`).

@@ -82,9 +82,19 @@ def die_with_parent(parent: int):
 
 @dataclass
 class Child:
+    """One node of a run: its spec, its process and its log. ``shared``: the
+    nodes of the process when it runs several (the lockstep chain), each a
+    Child with the same ``proc``."""
+
     spec: NodeSpec
     proc: subprocess.Popen | ForkedNode
     log: Path
+    shared: tuple[str, ...] = ()
+
+    @property
+    def what(self) -> str:
+        """The node, or the process of the nodes it shares, as a message names it."""
+        return f"the process of {', '.join(self.shared)}" if self.shared else self.spec.name
 
 
 class ForkedNode:
@@ -171,8 +181,9 @@ def fork_traced() -> int:
     return pid
 
 
-def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -> ForkedNode:
-    """Start a node as a fork of this process, its modules imported here
+def fork_node(executable: str, argv: list[str], env: dict[str, str], log: Path) -> ForkedNode:
+    """Start ``unicycle_control.nodes.<executable>`` (a node, or the
+    container of several) as a fork of this process, its modules imported here
     first (once for all nodes: rclpy, numpy and the core cost ~0.3 s of CPU
     per fresh interpreter, most of a lockstep start-up on two cores).
 
@@ -193,7 +204,7 @@ def fork_node(spec: NodeSpec, argv: list[str], env: dict[str, str], log: Path) -
     threads of its own."""
     import importlib
 
-    module = importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
+    module = importlib.import_module(f"unicycle_control.nodes.{executable}")
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     sys.stdout.flush()
     sys.stderr.flush()
@@ -263,7 +274,7 @@ def stop_child(c: Child, timeout: float) -> int:
         where = stack_of(c)
         os.killpg(c.proc.pid, signal.SIGKILL)
         code = c.proc.wait()
-        print(f"unicycle-run: warning: {c.spec.name} was still running {timeout:g} s after SIGINT and was killed"
+        print(f"unicycle-run: warning: {c.what} was still running {timeout:g} s after SIGINT and was killed"
               + (f"; it was in {where}" if where else ""), file=sys.stderr)
         return code
 

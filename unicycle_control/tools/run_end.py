@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..graph import run_topics, stop_order
 from ..nodes.middleware import FOREIGN_SETTLE
+from .one_process import processes
 from .processes import STOP_TIMEOUT, stop_child
 
 if TYPE_CHECKING:
@@ -20,11 +21,13 @@ if TYPE_CHECKING:
 
 
 def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
-    """Stop every node one at a time, in :func:`~unicycle_control.graph.stop_order`
-    (the reverse of the start: the recorder last): SIGINT, then wait until it
-    has gone (:func:`stop_child`). Returns the exit statuses in start order."""
-    codes = {id(c): stop_child(c, timeout) for c in stop_order(run.children)}
-    return [codes[id(c)] for c in run.children]
+    """Stop every process one at a time, in :func:`~unicycle_control.graph.stop_order`
+    of its nodes (the reverse of the start: the lockstep chain's process at
+    its plant, first; the recorder last): SIGINT, then wait until it has
+    gone (:func:`stop_child`). Returns the exit statuses of the nodes in
+    start order (a process's for each of its nodes)."""
+    codes = {id(c.proc): stop_child(c, timeout) for c in processes(stop_order(run.children))}
+    return [codes[id(c.proc)] for c in run.children]
 
 
 def prepare_summary() -> threading.Thread:

@@ -1,4 +1,4 @@
-"""``unicycle-run``: the experiment as a ROS 2 graph of separate processes.
+"""``unicycle-run``: the experiment as a ROS 2 graph of node processes.
 
 Starts the nodes of :mod:`unicycle_control.graph` (the same nodes and
 remappings as ``launch/tracking.launch.py``) with a generated parameters
@@ -15,10 +15,11 @@ clock, as on a robot.
 One run goes through four phases (:func:`run_graph`): :func:`setup` (the
 parameters of the run, its parameters file), :func:`start_graph` (the
 processes, in order, each behind the gates that make the run complete;
-lockstep: all at once, forked from this one), :func:`wait_for_end` and
-:func:`~.run_end.stop_graph` (SIGINT to the nodes one at a time in
-``graph.stop_order``, then SIGKILL after a timeout). The processes are
-:mod:`.processes`', this process's own node :mod:`.monitor`'s, the run's
+lockstep: all at once, forked from this one, the step chain's four nodes
+in one process), :func:`wait_for_end` and :func:`~.run_end.stop_graph`
+(SIGINT to the processes one at a time in ``graph.stop_order``, then
+SIGKILL after a timeout). The processes are :mod:`.processes`' (the
+chain's :mod:`.one_process`'s), this process's own node :mod:`.monitor`'s, the run's
 domain and environment :mod:`.isolation`'s, what follows the last step
 :mod:`.run_end`'s.
 
@@ -48,6 +49,7 @@ from ..graph import (LIVE_NODE, VIEW_NODE, NodeSpec, clock_subscribers, run_para
 from ..nodes.middleware import foreign_possible
 from .isolation import check_domain_id, reserved_domain, ros_environment
 from .monitor import Monitor, monitor_topics
+from .one_process import chain_specs, fork_chain
 from .options import ArgumentParser, add_experiment_args, fail, load_experiment, print_summary
 from .processes import (Child, Interrupted, StopSignals, die_with_parent, fork_node, load_type_supports, log_tail,
                         node_command)
@@ -161,7 +163,7 @@ def start_node(run: Run, spec: NodeSpec, *, fork: bool = False) -> Child:
     cmd = node_command(spec, run.params_file)
     try:
         if fork:
-            proc = fork_node(spec, cmd[3:], run.env, log)
+            proc = fork_node(spec.executable, cmd[3:], run.env, log)
         else:
             with open(log, "w") as fh:
                 proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=run.env,
@@ -191,7 +193,7 @@ def check_running(run: Run, monitor: Monitor, *, force: bool = False, final: boo
     run.signals.check()
     for c in run.children:
         if c.proc.poll() is not None:
-            raise RunError(f"{c.spec.name} exited with status {c.proc.returncode}: {log_tail(c.log)}")
+            raise RunError(f"{c.what} exited with status {c.proc.returncode}: {log_tail(c.log)}")
     if not run.realtime and (force or time.monotonic() - run.t_foreign_check > FOREIGN_CHECK_PERIOD):
         run.t_foreign_check = time.monotonic()
         foreign = monitor.foreign_publisher({c.spec.executable for c in run.children}, final)
@@ -201,20 +203,29 @@ def check_running(run: Run, monitor: Monitor, *, force: bool = False, final: boo
 
 
 def start_lockstep_nodes(run: Run) -> None:
-    """Lockstep: start every node at once, each forked from this process
+    """Lockstep: start every node at once, forked from this process
     (:func:`fork_node`) before its Monitor (and so any thread) exists, with
-    the node modules and their message types' C support loaded here first."""
+    the node modules and their message types' C support loaded here first:
+    the recorder and the observers each a process of its own, the step
+    chain together in one (:mod:`.one_process`)."""
     import importlib
 
     for spec in run.specs:
         importlib.import_module(f"unicycle_control.nodes.{spec.executable}")
+    importlib.import_module("unicycle_control.nodes.container")
     load_type_supports()
+    chain = chain_specs(run.specs, run.case)
     # What is here now, the children's start, the children's garbage
     # collector leaves alone (no pass over it, no copy of its pages).
     gc.freeze()
     try:
         for spec in run.specs:
-            start_node(run, spec, fork=True)
+            if spec not in chain:
+                start_node(run, spec, fork=True)
+        try:
+            run.children += fork_chain(chain, run.params_file, run.env, run.run_dir)
+        except OSError as exc:
+            raise RunError(f"cannot write the logs in {run.run_dir}: {exc.strerror}") from None
     finally:
         gc.unfreeze()
     _print_started(run)
@@ -339,7 +350,7 @@ def run_graph(run: Run) -> tuple[int, Monitor | None]:
             codes = stop_graph(run)
     for child, code in zip(run.children, codes):
         if code not in (0, None) and status == 0:
-            print(f"unicycle-run: error: {child.spec.name} ended with status {code}: {log_tail(child.log)}", file=sys.stderr)
+            print(f"unicycle-run: error: {child.what} ended with status {code}: {log_tail(child.log)}", file=sys.stderr)
             status = 1
     if status != 0 and monitor is not None:
         monitor.close(run_topics(run.case))
