@@ -12,6 +12,7 @@ import sys
 import pytest
 
 from graphutil import ROOT, missing_steps, run_tools
+from helpers.procs import wait_for
 
 pytest.importorskip("rclpy", reason="the graph tests need rclpy (pip install 'ros-jazzy-rclpy[fastrtps]')")
 
@@ -33,7 +34,6 @@ def test_foreign_readers_neither_open_nor_hold_a_gate(rclpy_context, tmp_path):
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from helpers.procs import wait_for
     from unicycle_control.nodes.common import LATCHED, RELIABLE_DEEP
     from unicycle_control.nodes.gate import SubscriberGate
 
@@ -75,7 +75,9 @@ def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messag
                          ("tools.simulate", "--case", "3", "--duration", "3", "--json"), timeout=120)
     assert run.returncode == 0, run.stderr
     assert missing_steps(bag, 30) == {}
-    assert (tmp_path / "foreign.txt").stat().st_size > 0  # it was matched: the run's writers served it too
+    # It was matched: the run's writers served it too (what they sent before
+    # they went; the foreign process takes it whenever it gets the core).
+    wait_for(lambda: (tmp_path / "foreign.txt").stat().st_size > 0, 30.0, "the foreign subscriber's first message")
     assert sim.returncode == 0, sim.stderr
     got, want = json.loads(run.stdout), json.loads(sim.stdout)
     for key in ("iae", "ise", "itae", "energy"):
