@@ -97,6 +97,28 @@ def test_a_template_writes_the_numbers_where_rclpy_reads_them():
 
 
 @pytest.mark.parametrize("frames", [("odom", "base_link"), ("o", "b"), ("map_frame", "base_footprint_x")])
+@pytest.mark.parametrize("count", [0, 1, 5])
+def test_the_path_read_from_its_bytes_is_rclpys(frames, count):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    from rclpy.serialization import serialize_message
+
+    from unicycle_control.nodes.view_cdr import path_numbers
+
+    msg = Path()
+    msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec = frames[0], 3, 45
+    for i in range(count):  # frame ids of every length, so that every alignment of the poses occurs
+        ps = PoseStamped()
+        ps.header.frame_id = frames[i % 2] * (i + 1)
+        ps.pose.position.x, ps.pose.position.y, ps.pose.orientation.w = 0.5 * i, -1.0 - i, 1.0
+        msg.poses.append(ps)
+    stamp, points = path_numbers(serialize_message(msg))
+    assert stamp == 3_000_000_045
+    assert points.shape == (count, 2)
+    assert points.tolist() == [[p.pose.position.x, p.pose.position.y] for p in msg.poses]
+
+
+@pytest.mark.parametrize("frames", [("odom", "base_link"), ("o", "b"), ("map_frame", "base_footprint_x")])
 def test_the_inputs_read_from_their_bytes_are_rclpys(frames):
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message

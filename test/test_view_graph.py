@@ -1,10 +1,10 @@
 """The view of a run in the graph (nodes/view_publisher.py, served live by
 nodes/foxglove_server.py): one lockstep run with the view and the Foxglove
 server on, recorded, shared by the tests of this module. A WebSocket client
-speaking the Foxglove protocol gets every step's markers, paths and
-odometry while the run runs, in step order; the bag holds every view topic,
-one message per step in step order; and the run computes what it computes
-without the view (the offline loop's indexes)."""
+speaking the Foxglove protocol gets every view's markers and paths and
+every step's odometry while the run runs, in step order; the bag holds every
+view topic, one message per view in step order; and the run computes what
+it computes without the view (the offline loop's indexes)."""
 from __future__ import annotations
 
 import json
@@ -28,13 +28,16 @@ STEPS = int(round(DURATION / PERIOD))
 ARGS = ("--case", "3", "--duration", str(DURATION), "--json")
 
 
-PATH_PERIOD = 1.0  # view_publisher's default path_period
+VIEW_PERIOD = 0.5  # view_publisher's default lockstep_view_period
+PATH_PERIOD = 1.0  # its default path_period
 PATHS = ("/view/reference_ahead", "/view/trail_truth", "/view/trail_odom", "/view/limits")  # sent every path_period
 
 
 def expected_stamps(topic: str) -> list[int]:
-    """The stamps [ns] of a view topic's messages in a run: every step, the paths and limits every PATH_PERIOD."""
-    every = round(PATH_PERIOD / PERIOD) if topic in PATHS else 1
+    """The stamps [ns] of a topic's messages in a run: the odometry every step, the view's markers and error
+    every VIEW_PERIOD, its paths and limits every PATH_PERIOD."""
+    period = PATH_PERIOD if topic in PATHS else VIEW_PERIOD if topic.startswith("/view/") else PERIOD
+    every = round(period / PERIOD)
     return [round(k * PERIOD * 1e9) for k in range(0, STEPS + 1, every)]
 
 
@@ -78,7 +81,7 @@ def view_run(tmp_path_factory):
                   "--foxglove-wait", "--bag", bag, "--log-dir", logs)
     try:
         url = _server_url(logs / "foxglove_server.log", graph)
-        # The run waits for this client (--foxglove-wait): every step reaches it, the last one included.
+        # The run waits for this client (--foxglove-wait): every message reaches it, the last step's included.
         channels, received = collect(url, lambda got: all(
             sum(t == topic for t, _, _ in got) >= len(expected_stamps(topic)) for topic in LIVE), timeout=90.0)
         out, err = graph.communicate(timeout=90)
@@ -132,7 +135,7 @@ def test_the_view_changes_nothing_of_the_run(view_run):
     assert_same_indexes(graph, offline)
 
 
-def test_the_bag_holds_every_view_topic_in_step_order_the_paths_and_limits_every_path_period(view_run):
+def test_the_bag_holds_every_view_topic_in_step_order_at_its_period(view_run):
     _, _, bag, *_ = view_run
     topics = [f"/{name}" for name in VIEW_TOPICS]
     messages = bag_messages(bag, topics)

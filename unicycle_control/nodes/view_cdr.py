@@ -154,6 +154,7 @@ _STAMP = struct.Struct("<iI")
 _U32 = struct.Struct("<I")
 _POSE = struct.Struct("<7d")
 _D = struct.Struct("<d")
+_XY = struct.Struct("<2d")
 
 
 def _skip_string(data: bytes, o: int) -> int:
@@ -199,6 +200,26 @@ def reference_numbers(data: bytes) -> tuple[int, float, float] | None:
     o = _align(o + 4, 8)
     x, y = struct.unpack_from("<2d", body, o)
     return sec * 1_000_000_000 + nsec, x, y
+
+
+def path_numbers(data: bytes) -> tuple[int, np.ndarray] | None:
+    """(stamp [ns], the poses' positions (N, 2)) of a serialized nav_msgs/Path,
+    or None if it is not little-endian CDR. (Deserialized, a reference path of
+    two thousand poses is twelve thousand Python objects: about 0.1 s.)"""
+    if data[:2] != b"\x00\x01":
+        return None
+    body = memoryview(data)[4:]
+    sec, nsec = _STAMP.unpack_from(body, 0)
+    o = _align(_skip_string(body, 8), 4)  # header.frame_id, then the pose count
+    count = _U32.unpack_from(body, o)[0]
+    o += 4
+    points = np.empty((count, 2))
+    unpack, skip = _XY.unpack_from, _skip_string
+    for i in range(count):  # each PoseStamped: header (stamp, frame_id), then the pose (x, y first)
+        o = _align(skip(body, o + 8), 8)
+        points[i] = unpack(body, o)
+        o += 56
+    return sec * 1_000_000_000 + nsec, points
 
 
 def odom_from_cdr(data: bytes) -> OdomState:

@@ -24,13 +24,21 @@ limits every ``path_period`` (by the stamps): a path is hundreds of poses
 limits are constants, and every message of a view costs CPU in this node
 and in each reader (the recorder), beside the control loop's processes.
 
-Lockstep: one view per step, when the step's three stamped inputs have
-come (and, from the first step on, reference_path), stamped with the step;
-until each view topic has ``wait_for_subscribers`` matched, the views are
-queued, so a recorder gets every one. Real time: every ``view_period`` of
-wall time, from the latest inputs, from the first tick at which those
-subscribers are matched. The node is an observer: nothing of the
-control loop waits for it, and a run without it computes the same.
+Lockstep: a view of the first step of each ``lockstep_view_period`` of
+the stamps (simulated time), made when the step's three stamped inputs have come (and, from the
+first step on, reference_path), stamped with the step; until each view
+topic has ``wait_for_subscribers`` matched, the views are queued, so a
+recorder gets every one. A lockstep run goes tens of times faster than
+real time: a view of every step would be hundreds a second of wall time,
+more than a viewer shows, and each costs CPU the run's processes share.
+The inputs of a step that gets no view are dropped by their stamp, read
+from their bytes, undecoded, and the node takes its inputs in batches (every input
+queued on a subscription in one callback, then a pause of TAKE_PAUSE),
+as the recorder does: a wake-up per message would cost more than the
+view. Real time: every ``view_period`` of wall time, from the latest
+inputs, from the first tick at which those subscribers are matched. The
+node is an observer: nothing of the control loop waits for it, and a run
+without it computes the same.
 
 The math (outline, trails, the stretch ahead, the error) is core/view.py's;
 the inputs are read from their CDR bytes and the messages go out as CDR
@@ -39,11 +47,13 @@ bytes written from arrays and templates (nodes/view_cdr.py).
 from __future__ import annotations
 
 import os
+import struct
 import time
 from typing import Any
 
 import numpy as np
 import rclpy
+from rclpy.serialization import deserialize_message
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -55,12 +65,15 @@ from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage
 from .gate import SubscriberGate, when_open
 from .lockstep import StampJoin
-from .view_cdr import PathEncoder, Template, odom_from_cdr, reference_from_cdr
+from .view_cdr import PathEncoder, Template, odom_from_cdr, path_numbers, reference_from_cdr
 
 try:  # a ROS install has it; the PyPI message wheels do not
     from tf2_msgs.msg import TFMessage
 except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
+
+TAKE_PAUSE = 0.01  # [s] lockstep: the pause after each callback; what arrives meanwhile is taken at once
+_LE_STAMP = struct.Struct("<iI")  # header.stamp right after the 4-byte CDR encapsulation (little-endian)
 
 #: (r, g, b, a) of the markers: true footprint, measured footprint, h, reference
 COLOURS = ((0.1, 0.4, 0.9, 1.0), (0.9, 0.5, 0.1, 0.8), (0.1, 0.4, 0.9, 1.0), (0.9, 0.1, 0.1, 1.0))
@@ -78,6 +91,8 @@ class ViewPublisher(ParameterizedNode):
         self._trails = (Trail(p["trail_length"], p["trail_spacing"]), Trail(p["trail_length"], p["trail_spacing"]))
         self._ahead = PathAhead(p["ahead_length"])
         self._have_path = False
+        self._view_ns = round(p["lockstep_view_period"] * 1e9)  # [ns] lockstep: a view per this long of the stamps
+        self._before: list[int | None] = [None, None, None]  # lockstep: each topic's previous stamp [ns]
         self._last_paths: int | None = None  # [ns] stamp of the last paths sent
         self.last_input = time.monotonic()  # [s] monotonic time of the last input (lockstep)
         self._ahead_records = self._paths.records(np.zeros((0, 3)), 0)
@@ -107,15 +122,17 @@ class ViewPublisher(ParameterizedNode):
         self._queue: list[tuple[Any, bytes]] = []  # lockstep: (publisher, CDR) held until the gate opens
         self._waiting: list[tuple[int, Any, Any, Any]] = []  # lockstep: steps before reference_path came
         self._latest: list[Any] = [None, None, None]  # real time: ground truth, odometry, reference
-        self.create_subscription(Path, "reference_path", self._on_path, LATCHED)
+        self.create_subscription(Path, "reference_path", self._on_path, LATCHED, raw=True)
         if p["lockstep"]:
             self._join = StampJoin(self._on_step, lambda: None, inputs=3)
-            self.create_subscription(Odometry, "ground_truth", lambda m: self._offer(0, m), RELIABLE_DEEP, raw=True)
-            self.create_subscription(Odometry, "odom", lambda m: self._offer(1, m), RELIABLE_DEEP, raw=True)
-            self.create_subscription(MultiDOFJointTrajectory, "reference", lambda m: self._offer(2, m), RELIABLE_DEEP,
-                                     raw=True)
+            self._subs = [self.create_subscription(kind, topic, lambda m, i=i: self._take(i, m), RELIABLE_DEEP, raw=True)
+                          for i, (kind, topic) in enumerate(((Odometry, "ground_truth"), (Odometry, "odom"),
+                                                             (MultiDOFJointTrajectory, "reference")))]
             when_open(self, self._gate, self._flush)
-            self.get_logger().info(f"lockstep: one view per step; held until {self._gate.describe()} (matched)")
+            every = p["lockstep_view_period"]
+            self.get_logger().info(f"lockstep: a view every {every:g} s by the stamps" if every > 0 else
+                                   "lockstep: a view of every step")
+            self.get_logger().info(f"lockstep: the views held until {self._gate.describe()} (matched)")
         else:
             self.create_subscription(Odometry, "ground_truth", lambda m: self._keep(0, m), RELIABLE_DEEP, raw=True)
             self.create_subscription(Odometry, "odom", lambda m: self._keep(1, m), RELIABLE_DEEP, raw=True)
@@ -134,15 +151,46 @@ class ViewPublisher(ParameterizedNode):
         conversions reject (non-finite numbers, a quaternion that is not unit)."""
         return reference_from_cdr(data) if which == 2 else odom_from_cdr(data)
 
-    def _offer(self, which: int, msg: Any) -> None:
+    def _take(self, which: int, data: bytes) -> None:
+        """Lockstep: offer ``data`` and every input already queued on its
+        subscription (the module docstring: taken in batches)."""
+        self._offer(which, data)
+        take = self._subs[which].handle.take_message
+        kind = self._subs[which].msg_type
+        while (item := take(kind, True)) is not None:
+            self._offer(which, item[0])
+
+    def _offer(self, which: int, msg: bytes) -> None:
         self.last_input = time.monotonic()
+        value = None
         try:
-            value = self._decode(which, msg)
+            if msg[:2] == b"\x00\x01":  # little-endian CDR: a step that gets no view needs no decoding
+                sec, nsec = _LE_STAMP.unpack_from(msg, 4)
+                stamp = sec * 1_000_000_000 + nsec
+            else:
+                value = self._decode(which, msg)
+                stamp = value[0] if which == 2 else value.stamp_ns
+            if not self._due(which, stamp):
+                return
+            if value is None:
+                value = self._decode(which, msg)
         except InvalidMessage as exc:
             self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=1.0)
             return
-        stamp = value[0] if which == 2 else value.stamp_ns
         self._join.offer(which, stamp, value)
+
+    def _due(self, which: int, stamp: int) -> bool:
+        """Lockstep: whether the step stamped ``stamp`` [ns] gets a view: the
+        first step of each ``lockstep_view_period`` by the stamps (the first
+        input, and each whose stamp is in a later period than the one before
+        on its topic). A function of the stamps alone: the three topics carry
+        the same steps, so they choose the same ones, and a step missing on
+        one topic shifts only the view of that period."""
+        period = self._view_ns
+        if period <= 0:
+            return True
+        before, self._before[which] = self._before[which], stamp
+        return before is None or stamp // period != before // period
 
     def _keep(self, which: int, msg: Any) -> None:
         try:
@@ -150,10 +198,14 @@ class ViewPublisher(ParameterizedNode):
         except InvalidMessage as exc:
             self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=1.0)
 
-    def _on_path(self, msg: Path) -> None:
-        points = np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2)
+    def _on_path(self, data: bytes) -> None:
+        numbers = path_numbers(data)
+        if numbers is None:  # not little-endian CDR
+            msg = deserialize_message(data, Path)
+            numbers = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                       np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]))
+        stamp, points = numbers[0], numbers[1].reshape(-1, 2)
         self._ahead.set_path(points)
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._ahead_records = self._paths.records(np.column_stack([points, heading_along(points)]), stamp)
         self._have_path = True
         waiting, self._waiting = self._waiting, []
@@ -161,7 +213,7 @@ class ViewPublisher(ParameterizedNode):
             self._view(*step)
 
     def _on_step(self, stamp: int, truth, odom, reference) -> None:
-        if self.p["lockstep"] and not self._have_path:
+        if not self._have_path:
             self._waiting.append((stamp, truth, odom, reference))  # the first steps wait for reference_path
             return
         self._view(stamp, truth, odom, reference)
@@ -277,10 +329,14 @@ def spin_then_drain(node: ViewPublisher, stopping) -> int:
     already in its readers' queues."""
     from .common import SIGNAL_POLL, make_executor
 
+    lockstep = node.p["lockstep"]
+    # lockstep: each callback takes its subscription's queue, the pause lets the next batch gather
     executor = make_executor()
     executor.add_node(node)
     while rclpy.ok() and not stopping():
         executor.spin_once(timeout_sec=SIGNAL_POLL)
+        if lockstep:
+            time.sleep(TAKE_PAUSE)
     before = node.views
     end = time.monotonic() + DRAIN_LIMIT
     while rclpy.ok() and time.monotonic() < end and time.monotonic() - node.last_input < DRAIN_QUIET:
