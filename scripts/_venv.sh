@@ -7,6 +7,11 @@
 # packages on every machine and on every day; it is set up again when
 # setup.py, the lock or this file changed (a new venv that does not come out
 # exactly as the lock says is an error: the lock is out of date with setup.py).
+# uv installs them (faster than pip; it compiles the bytecode on every core
+# as it installs): the version below, put into .venv/.uv by the venv's own pip
+# from the package index. uv reads its own configuration (UV_DEFAULT_INDEX,
+# uv.toml), not pip's; UNICYCLE_INSTALLER=pip installs the lock with pip
+# instead (pip's index and configuration, the same versions).
 # scripts/lock refreshes the lock.
 # UNICYCLE_UNLOCKED=1: the newest versions that setup.py's ranges allow, into
 # .venv-latest, upgraded at every use, and what differs from the lock is
@@ -40,7 +45,8 @@ _unicycle_locked() {
 
 # pip installs without compiling; _unicycle_compile compiles the venv
 # afterwards on every core at once (pip compiles one file at a time), and
-# also what an install that skipped an already present package left out.
+# also what an install that skipped an already present package left out
+# (uv's --compile-bytecode compiles all of site-packages so).
 # The bytecode has to be there before the first import: where
 # PYTHONDONTWRITEBYTECODE is set (as on many CI machines), Python never
 # writes it, and every process would compile numpy, rclpy and the package
@@ -49,6 +55,18 @@ _UNICYCLE_PIP=(-m pip install --quiet --no-compile)
 _unicycle_compile() {
   "$VENV/bin/python" -m compileall -q -j 0 "$@" >/dev/null \
     || echo "note: some modules of $* did not compile (see python -m compileall)" >&2
+}
+
+# uv, the one version this file names (a new one is a change of this file,
+# so every venv is set up again with it); in the venv, not on PATH.
+_UNICYCLE_UV_VERSION=0.13.15
+_unicycle_uv() {
+  UV=$VENV/.uv/bin/uv
+  if [ "$("$UV" --version 2>/dev/null)" != "uv $_UNICYCLE_UV_VERSION" ]; then
+    rm -rf "$VENV/.uv"
+    "$VENV/bin/python" -m pip install --quiet --no-compile --target "$VENV/.uv" "uv==$_UNICYCLE_UV_VERSION" >&2 \
+      || { echo "cannot install uv $_UNICYCLE_UV_VERSION from the package index (UNICYCLE_INSTALLER=pip installs with pip)" >&2; exit 2; }
+  fi
 }
 
 _unicycle_make_venv() {
@@ -87,9 +105,17 @@ else
     rm -f "$stamp"
     fresh=0; [ -x "$VENV/bin/python" ] || fresh=1
     _unicycle_make_venv
-    # The lock pins pip and setuptools too (setuptools < 80: colcon-core needs it).
-    "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" pip setuptools >&2
-    "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
+    # The lock pins pip and setuptools too (setuptools < 80: colcon-core needs
+    # it); uv also builds the package's editable install with the lock's
+    # setuptools (--build-constraint).
+    if [ "${UNICYCLE_INSTALLER:-uv}" = pip ]; then
+      "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" pip setuptools >&2
+      "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
+    else
+      _unicycle_uv
+      "$UV" pip install --quiet --python "$VENV/bin/python" --compile-bytecode \
+        -c "$LOCK" --build-constraint "$LOCK" pip setuptools -e "$ROOT[$EXTRAS]" >&2
+    fi
     drift=$(diff <(_unicycle_locked) <(_unicycle_freeze) || true)
     if [ -n "$drift" ]; then
       echo "$VENV does not hold exactly requirements/lock.txt (< lock, > installed):" >&2
@@ -100,7 +126,9 @@ else
       fi
       echo "note: left from before; remove $VENV to set up exactly the lock" >&2
     fi
-    _unicycle_compile "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
+    if [ "${UNICYCLE_INSTALLER:-uv}" = pip ]; then
+      _unicycle_compile "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
+    fi
     echo "$want" > "$stamp"
   fi
 fi
