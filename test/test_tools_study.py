@@ -22,6 +22,7 @@ DATA = DOC.parent / "figures" / "study" / "study_data.json"
 ROMAN = {"I": 1, "II": 2, "III": 3}
 PNG = b"\x89PNG\r\n\x1a\n"
 REGENERATE = "regenerate: python -m unicycle_control.tools.study --out docs"
+PUBLISHED = {sat: {} for sat in study.SATURATIONS}  # each saturation at the published gains
 
 
 @pytest.fixture(scope="module")
@@ -81,48 +82,74 @@ def cell_rows(doc: str) -> dict[int, list[str]]:
     return rows
 
 
-def test_some_cells_of_the_doc_are_what_the_code_computes(doc, client):
-    """The first, a middle and the last cell of each case, run again with and
-    without the perturbed gain: the figures of a cell to the digits the page
-    prints, a cell near instability by its mark (the last cells of Cases I and
-    II are near instability)."""
+def tuned_gains(doc: str) -> dict[int, dict[str, dict]]:
+    """Case -> saturation -> the tuned gains the page lists."""
+    gains: dict[int, dict[str, dict]] = {}
+    for case, sat, text in re.findall(r"^\| (I|II|III) \| (sinatan|tanh) \| `(\{.*\})` \|$", doc, re.M):
+        gains.setdefault(ROMAN[case], {})[sat] = json.loads(text)
+    return gains
+
+
+@pytest.fixture(scope="module")
+def recomputed(doc, client) -> dict[int, dict]:
+    """What the two tests below check, per case from one sweep
+    (:func:`study.sweep_together`): the first, a middle and the last cell of
+    the case's table, each with its gain perturbed too; the held-out IAE at
+    the page's tuned gains and at the published ones, each perturbed too."""
     settings = study.Settings()
-    marked = 0
+    gains = tuned_gains(doc)
+    out = {}
     for case, lines in cell_rows(doc).items():
         grid_a = settings.ku_grid if case == 3 else settings.k_grid
         grid_b = settings.lu_grid if case == 3 else settings.l_grid
         assert len(lines) == len(grid_a) * len(grid_b), case
         picks = [0, len(lines) // 2, len(lines) - 1]
         cells = [(grid_a[i // len(grid_b)], grid_b[i % len(grid_b)]) for i in picks]
-        iae = study.run_cells(client, case, settings, cells)
-        moved = study.run_cells(client, case, settings, study.perturbed(cells, settings.perturbation))
-        for n, i in enumerate(picks):
-            grid = study.Grid(case, (cells[n][0],), (cells[n][1],),
+        chosen = {"own": gains.get(case, PUBLISHED), "published": PUBLISHED}
+        groups = [study.grid_runs(case, settings, cells),
+                  study.grid_runs(case, settings, study.perturbed(cells, settings.perturbation))]
+        for name in ("own", "published"):
+            moved = {sat: study.perturbed_gains(case, chosen[name][sat], settings.perturbation) for sat in study.SATURATIONS}
+            groups += [study.tuned_runs(case, settings, chosen[name]), study.tuned_runs(case, settings, moved)]
+        iae = study.sweep_together(client, case, groups)
+        shape = (len(cells), len(settings.seeds))
+        out[case] = {"lines": [lines[i] for i in picks], "cells": cells,
+                     "iae": study.by_saturation(iae[0], *shape), "moved": study.by_saturation(iae[1], *shape),
+                     "tuned": {name: (study.by_saturation(iae[2 + 2 * n]), study.by_saturation(iae[3 + 2 * n]))
+                               for n, name in enumerate(("own", "published"))}}
+    return out
+
+
+def test_some_cells_of_the_doc_are_what_the_code_computes(recomputed):
+    """The first, a middle and the last cell of each case, run again with and
+    without the perturbed gain: the figures of a cell to the digits the page
+    prints, a cell near instability by its mark (the last cells of Cases I and
+    II are near instability)."""
+    settings = study.Settings()
+    marked = 0
+    for case, got in recomputed.items():
+        iae, moved = got["iae"], got["moved"]
+        for n, (line, cell) in enumerate(zip(got["lines"], got["cells"])):
+            grid = study.Grid(case, (cell[0],), (cell[1],),
                               {k: v[n].reshape(1, 1, -1) for k, v in iae.items()},
                               {k: v[n].reshape(1, 1, -1) for k, v in moved.items()}, settings.sensitive)
             marked += bool(grid.unstable()[0, 0])
-            assert same(lines[i], lambda: study.cell_line(grid, 0, 0)) == [], REGENERATE
+            assert same(line, lambda: study.cell_line(grid, 0, 0)) == [], REGENERATE
     assert marked >= 2, "the cells near instability are compared by their mark"
 
 
-def test_the_tuned_gains_of_the_doc_give_its_held_out_figures(doc, client):
+def test_the_tuned_gains_of_the_doc_give_its_held_out_figures(doc, recomputed):
     """The tuned rows to the digits they print; and none of them is near
     instability (so their digits are comparable)."""
     settings = study.Settings()
-    gains: dict[int, dict[str, dict]] = {}
-    for case, sat, text in re.findall(r"^\| (I|II|III) \| (sinatan|tanh) \| `(\{.*\})` \|$", doc, re.M):
-        gains.setdefault(ROMAN[case], {})[sat] = json.loads(text)
+    gains = tuned_gains(doc)
     assert set(gains) == {1, 2, 3}
     section = doc.split("## Each saturation at its own tuned gains")[1].split("Tuned gains")[0]
     rows = {ROMAN[line.split("|")[1].strip()]: line for line in section.splitlines() if re.match(r"^\| I+ \| ", line)}
-    published = {sat: {} for sat in study.SATURATIONS}
     for case, own in gains.items():
-        tuned = study.Tuned(case, own, study.evaluate_tuned(client, case, settings, own),
-                            study.evaluate_tuned(client, case, settings, published))
+        (iae, iae_moved), (published, published_moved) = (recomputed[case]["tuned"][name] for name in ("own", "published"))
+        tuned = study.Tuned(case, own, iae, published)
         assert same(rows[case], lambda: study.tuned_line(tuned)) == [], f"Case {case}: {REGENERATE}"
-        for chosen, iae in ((own, tuned.iae), (published, tuned.iae_published)):
-            moved = study.evaluate_tuned(client, case, settings,
-                                         {sat: study.perturbed_gains(case, chosen[sat], settings.perturbation)
-                                          for sat in study.SATURATIONS})
+        for chosen, at, moved in ((own, iae, iae_moved), (PUBLISHED, published, published_moved)):
             for sat in study.SATURATIONS:
-                assert pages.relative_change(moved[sat], iae[sat]) <= settings.sensitive, (case, sat, chosen[sat])
+                assert pages.relative_change(moved[sat], at[sat]) <= settings.sensitive, (case, sat, chosen[sat])

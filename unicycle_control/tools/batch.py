@@ -56,7 +56,7 @@ class Task:
         return len(self.per_run["seeds"])
 
 
-def _structure_key(params: Params) -> str:
+def structure_key(params: Params) -> str:
     """JSON of a point's parameters without the per-run entries."""
     rest = {node: {k: v for k, v in values.items() if (node, k) not in PER_RUN.values()} for node, values in params.items()}
     return json.dumps(rest, sort_keys=True)
@@ -70,7 +70,7 @@ def make_tasks(case: int, runs: Sequence[Run], batch_size: int) -> list[Task]:
 
     def key(run: Run) -> str:
         if run.point not in keys:
-            keys[run.point] = _structure_key(run.params)
+            keys[run.point] = structure_key(run.params)
         return keys[run.point]
 
     tasks: list[Task] = []

@@ -27,14 +27,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from ..extras import pyplot
-from .batch import RESULT_KEYS
+from .batch import RESULT_KEYS, structure_key
 from .options import add_cluster_args
 from .cluster import open_client
 from .pages import PERTURBATION, SENSITIVE, Checksummed, base_params, change, figure, mean_std, paired, perturbed_gains
@@ -144,8 +144,7 @@ def grid_runs(case: int, settings: Settings, cells: Sequence[tuple[float, float]
 def run_cells(client, case: int, settings: Settings, cells: Sequence[tuple[float, float]]) -> dict[str, np.ndarray]:
     """IAE (len(cells), seeds) per saturation."""
     result = sweep(case, grid_runs(case, settings, cells), client=client, batch_size=max(1, 2000), progress=False)
-    iae = result.results["iae"].reshape(len(SATURATIONS), len(cells), len(settings.seeds))
-    return {sat: iae[s] for s, sat in enumerate(SATURATIONS)}
+    return by_saturation(result.results["iae"], len(cells), len(settings.seeds))
 
 
 def run_grid(client, case: int, settings: Settings) -> Grid:
@@ -183,14 +182,44 @@ def run_tuned(client, case: int, settings: Settings, log=None) -> Tuned:
                  evaluate_tuned(client, case, settings, {sat: {} for sat in SATURATIONS}))
 
 
-def evaluate_tuned(client, case: int, settings: Settings, gains: dict[str, dict[str, float]]) -> dict[str, np.ndarray]:
-    """Held-out IAE of each saturation at the given gains (the doc's check)."""
+def tuned_runs(case: int, settings: Settings, gains: dict[str, dict[str, float]]) -> list[Run]:
+    """Runs of each saturation at its gains on the held-out seeds: saturation, seed."""
     runs = []
     for s, sat in enumerate(SATURATIONS):
         params = apply_gains(base_params(case, saturation=sat, duration=settings.duration), gains[sat])
         runs.extend(Run(params, seed, (), s) for seed in settings.holdout)
-    iae = sweep(case, runs, client=client, progress=False).results["iae"].reshape(len(SATURATIONS), -1)
+    return runs
+
+
+def evaluate_tuned(client, case: int, settings: Settings, gains: dict[str, dict[str, float]]) -> dict[str, np.ndarray]:
+    """Held-out IAE of each saturation at the given gains (the doc's check)."""
+    iae = sweep(case, tuned_runs(case, settings, gains), client=client, progress=False).results["iae"]
+    return by_saturation(iae)
+
+
+def by_saturation(iae: np.ndarray, *shape: int) -> dict[str, np.ndarray]:
+    """The IAE of :func:`grid_runs` or :func:`tuned_runs` per saturation, each of ``shape``."""
+    iae = iae.reshape(len(SATURATIONS), *(shape or (-1,)))
     return {sat: iae[s] for s, sat in enumerate(SATURATIONS)}
+
+
+def sweep_together(client, case: int, groups: Sequence[Sequence[Run]]) -> list[np.ndarray]:
+    """The IAE of each list of runs in ``groups`` (in its order), from one sweep:
+    the runs of one structure (here: one saturation) of all the lists in one
+    batch, not one batch per list and structure. A batch of Case II or III
+    costs little more than one of its runs, so the lists together cost about
+    what one of them does alone. A run's figures do not depend on the other
+    runs of its batch (the batch is the single run's arithmetic on arrays)."""
+    # A point of its own for each run: make_tasks looks the structure up once a point.
+    runs = [replace(run, point=i) for i, run in enumerate(r for group in groups for r in group)]
+    first: dict[str, int] = {}
+    rank = [first.setdefault(structure_key(run.params), len(first)) for run in runs]
+    order = sorted(range(len(runs)), key=rank.__getitem__)
+    iae = np.empty(len(runs))
+    iae[order] = sweep(case, [runs[i] for i in order], client=client, batch_size=max(1, len(runs)),
+                       progress=False).results["iae"]
+    bounds = np.cumsum([0] + [len(group) for group in groups])
+    return [iae[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def plot_grid(grid: Grid, path: Path) -> None:
