@@ -152,7 +152,7 @@ SLOW = {
                    "test_sigint_to_the_launcher_stops_every_node_and_leaves_no_orphans"},
     "test_identify_cli": {"test_json_out_and_plots", "test_a_run_recorded_by_unicycle_run_identifies_as_offline"},
     "test_laws_graph": {"test_lockstep_run_of_each_law_equals_its_offline_run",
-                        "test_each_law_drives_the_simulated_base_in_real_time"},
+                        "test_each_law_drives_the_simulated_and_the_physics_base_in_real_time"},
     "test_path_topic": {"test_a_path_replaced_mid_run_is_followed_without_a_jump_and_a_path_in_another_frame_stops"},
     "test_physics_graph": {"test_lockstep_graph_on_the_physics_plant_equals_the_offline_run"},
     "test_real_robot_kinematic": {"test_the_real_time_loop_runs_at_100_hz"},
