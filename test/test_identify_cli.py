@@ -127,19 +127,15 @@ def test_a_bag_without_excitation_is_refused(tmp_path, capsys):
     assert_one_line_error(capsys, [path], "no excitation")
 
 
-def test_rate_odometry_fits_the_lags_sample_by_sample(tmp_path, capsys):
-    params = excitation_params(180.0)
-    params["robot_sim"].update(du_max=100.0, dw_max=100.0)  # the output-error fit has no acceleration limit
-    path = str(sim_bag(tmp_path / "free", params)[0])
+def test_rate_odometry_keeps_the_lags_the_regression_resolves(excitation_bag, capsys):
+    path = str(excitation_bag[0])
     assert main([path, "--json"]) == 0
     plain = json.loads(capsys.readouterr().out)
     assert main([path, "--json", "--rate", "odometry"]) == 0
     got = json.loads(capsys.readouterr().out)
-    true = P.spec("robot_sim", "theta").default
-    for i in (0, 1):  # the model's lags (0.26 s, 0.25 s) by output error at this bag's 100 ms odometry
-        assert got["theta"][i] == pytest.approx(true[i], rel=0.1) and got["theta"][i] != plain["theta"][i]
-    assert got["theta"][2:] == plain["theta"][2:]
-    assert any("odometry's period (100 ms)" in n for n in got["notes"])
+    assert got["theta"] == plain["theta"] and got["delay_s"] == plain["delay_s"]  # the model's 0.26 s lags are resolved
+    kept = [n for n in got["notes"] if "the regression resolves it and it stands" in n]
+    assert [n.split(":")[0] for n in kept] == ["theta1", "theta2"]
 
 
 def test_no_such_bag_and_bad_options(tmp_path, capsys):

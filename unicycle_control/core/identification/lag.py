@@ -177,12 +177,15 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
     delay taken out read as the odometry's rolling mean of N = 2 delay / Ts updates (the
     README's ``--delay`` N / (2 f); none: the velocity itself, as the regression reads it).
 
-    An axis whose lag this fit determines (standard error at most REL_STD_MAX
+    An axis whose lag the regression holds unresolved (at T/10, standard
+    error NaN) and this fit determines (standard error at most REL_STD_MAX
     of it) gets theta1 = tau_u theta4 (theta2 = tau_w theta6) with its
-    standard error, replacing what the regression found (a lag held at T/10
-    included); an axis it does not determine keeps the regression's. A delay
-    found beyond the one taken out, on the determined axes, is added to
-    ``delay`` (the predictor's). Each change is a note.
+    standard error; an axis this fit does not determine keeps the
+    regression's, and so does one whose lag the regression resolves: there
+    the period's fit is the one the compensator's period sees, and on the
+    family of physics bases replacing it tracked worse (docs/identify.md).
+    A delay found beyond the one taken out, on the axes replaced, is added
+    to ``delay`` (the predictor's). Each axis gets a note.
     """
     if len(records) != 1:
         raise ValueError("refine_lags takes the one record of the run at the odometry's rate")
@@ -193,7 +196,10 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
     changed = []
     for i, gain_i, name, fit in ((0, 3, "theta1", lags.linear), (1, 5, "theta2", lags.angular)):
         rel = fit.tau_std / fit.tau
-        if rel <= REL_STD_MAX:
+        if math.isfinite(std[i]):
+            notes.append(f"{name}: the regression resolves it and it stands (at the odometry's rate: a lag of "
+                         f"{1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms)")
+        elif rel <= REL_STD_MAX:
             theta[i], std[i] = fit.tau * theta[gain_i], fit.tau_std * theta[gain_i]
             notes = [n for n in notes if not n.startswith(f"{name}:")]
             changed.append(name)
