@@ -32,10 +32,10 @@ recorder gets every one. A lockstep run goes tens of times faster than
 real time: a view of every step would be hundreds a second of wall time,
 more than a viewer shows, and each costs CPU the run's processes share.
 The inputs of a step that gets no view are dropped by their stamp, read
-from their bytes, undecoded, and the node takes its inputs in batches (every input
-queued on a subscription in one callback, then a pause of TAKE_PAUSE),
-as the recorder does: a wake-up per message would cost more than the
-view. Real time: every ``view_period`` of wall time, from the latest
+from their bytes, undecoded, and the node takes its inputs in batches
+(every input queued on the three subscriptions in one callback, then a
+pause of TAKE_PAUSE), as the recorder does: a wake-up per message would
+cost more than the view. Real time: every ``view_period`` of wall time, from the latest
 inputs, from the first tick at which those subscribers are matched. The
 node is an observer: nothing of the control loop waits for it, and a run
 without it computes the same.
@@ -72,7 +72,7 @@ try:  # a ROS install has it; the PyPI message wheels do not
 except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
 
-TAKE_PAUSE = 0.01  # [s] lockstep: the pause after each callback; what arrives meanwhile is taken at once
+TAKE_PAUSE = 0.03  # [s] lockstep: the pause after each callback (a viewer's 30 Hz); what arrives meanwhile is taken at once
 _LE_STAMP = struct.Struct("<iI")  # header.stamp right after the 4-byte CDR encapsulation (little-endian)
 
 #: (r, g, b, a) of the markers: true footprint, measured footprint, h, reference
@@ -152,13 +152,14 @@ class ViewPublisher(ParameterizedNode):
         return reference_from_cdr(data) if which == 2 else odom_from_cdr(data)
 
     def _take(self, which: int, data: bytes) -> None:
-        """Lockstep: offer ``data`` and every input already queued on its
-        subscription (the module docstring: taken in batches)."""
+        """Lockstep: offer ``data`` and every input already queued on the
+        three subscriptions (the module docstring: taken in batches; a step's
+        view needs all three, so one wake-up takes them all)."""
         self._offer(which, data)
-        take = self._subs[which].handle.take_message
-        kind = self._subs[which].msg_type
-        while (item := take(kind, True)) is not None:
-            self._offer(which, item[0])
+        for i, sub in enumerate(self._subs):
+            take, kind = sub.handle.take_message, sub.msg_type
+            while (item := take(kind, True)) is not None:
+                self._offer(i, item[0])
 
     def _offer(self, which: int, msg: bytes) -> None:
         self.last_input = time.monotonic()
