@@ -234,7 +234,7 @@ def plot(data: dict[str, Any], out: Path) -> None:
                           if best_config(cells, law, plant, r, figure) else np.full(1, np.nan) for r in refs]
                 ax.bar(np.arange(len(refs)) + (i - 1) * width, [v.mean() for v in values], width,
                        yerr=[v.std() for v in values], label=law)
-            ax.set_xticks(np.arange(len(refs)), refs)
+            ax.set_xticks(np.arange(len(refs)), refs, rotation=20, ha="right")
             ax.set_yscale("log")
             ax.set_ylabel(label)
             ax.grid(True, axis="y", which="both", alpha=0.3)
