@@ -164,7 +164,7 @@ def run(args) -> int:
     data = {"seeds": list(seeds), "settle": args.settle, "tuned": tuned, "tuned_from": tuned_from,
             "identified": identified, "commands": old.get("commands", []) if keep else [],
             "bench": [*(old.get("bench", []) if keep else []), record], "cells": cells}
-    save(data, DATA)
+    data = save(data, DATA)
     (DOCS / "comparison.md").write_text(render(data))
     plot(data, DOCS)
     print(f"ran {record['runs']} runs ({physics_runs} on physics) in {record['cpu_seconds']:.0f} s of CPU, "

@@ -370,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out and args.add:
         data = added(load(Path(args.out, "figures", "comparison.json")), data)
     if args.out:
-        save(data, Path(args.out, "figures", "comparison.json"))
+        data = save(data, Path(args.out, "figures", "comparison.json"))
         Path(args.out, "comparison.md").write_text(render(data))
         plot(data, Path(args.out))
         print(f"wrote {Path(args.out, 'comparison.md')}", file=sys.stderr)

@@ -23,9 +23,13 @@ PLANT_NAMES = {"model": "the paper's model (Case III's dynamics)", "light": "phy
 HEADLINE = "figure_eight"
 
 
-def save(data: dict[str, Any], path: Path) -> None:
+def save(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    """Write ``data`` to ``path``; return it as stored (keys sorted, JSON types): what a page renders from, so
+    that a page written now and one rendered from the file later are the same text."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=None, sort_keys=True) + "\n")
+    text = json.dumps(data, indent=None, sort_keys=True)
+    path.write_text(text + "\n")
+    return json.loads(text)
 
 
 def load(path: Path) -> dict[str, Any]:
@@ -43,6 +47,13 @@ def _axis(cells, i: int) -> list[str]:
 
     order = (LAWS, PLANTS, tuple(REFERENCES), GAINS_SETS, COMPENSATOR)[i]
     return sorted({key[i] for key in cells}, key=lambda v: (order.index(v) if v in order else len(order), v))
+
+
+def _by_plant(per_plant: dict[str, Any]) -> list[tuple[str, Any]]:
+    """``per_plant``'s items in the tool's order of the plants (the stored JSON sorts its keys)."""
+    from .compare import PLANTS
+
+    return sorted(per_plant.items(), key=lambda kv: (PLANTS.index(kv[0]) if kv[0] in PLANTS else len(PLANTS), kv[0]))
 
 
 def _ordered(cells) -> dict:
@@ -123,7 +134,7 @@ def render(data: dict[str, Any]) -> str:
                   "recommendation the `on` cells run:", "",
                   "| base | theta | adapt | measurement delay [s] |", "|---|---|---|---|"]
         lines += [f"| {p} | {', '.join(f'{v:.4g}' for v in c['theta_hat0'])} | {c['adapt']} | "
-                  f"{c.get('measurement_delay', 0.0):g} |" for p, c in data["identified"].items()]
+                  f"{c.get('measurement_delay', 0.0):g} |" for p, c in _by_plant(data["identified"])]
         lines.append("")
     if data.get("tuned"):
         lines += ["Tuned gains (unicycle-tune's parameters files):", "", "| law | gains |", "|---|---|"]
