@@ -65,8 +65,13 @@ _unicycle_uv() {
   if [ "$("$UV" --version 2>/dev/null)" != "uv $_UNICYCLE_UV_VERSION" ]; then
     rm -rf "$VENV/.uv"
     "$VENV/bin/python" -m pip install --quiet --no-compile --target "$VENV/.uv" "uv==$_UNICYCLE_UV_VERSION" >&2 \
-      || { echo "cannot install uv $_UNICYCLE_UV_VERSION from the package index (UNICYCLE_INSTALLER=pip installs with pip)" >&2; exit 2; }
+      || { echo "note: cannot install uv $_UNICYCLE_UV_VERSION from the package index" >&2; return 1; }
   fi
+}
+_unicycle_pip_lock() {
+  "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" pip setuptools >&2
+  "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
+  _unicycle_compile "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 }
 
 _unicycle_make_venv() {
@@ -108,13 +113,14 @@ else
     # The lock pins pip and setuptools too (setuptools < 80: colcon-core needs
     # it); uv also builds the package's editable install with the lock's
     # setuptools (--build-constraint).
+    # Where uv cannot install (e.g. an index that only pip's configuration
+    # names), pip installs the same lock.
     if [ "${UNICYCLE_INSTALLER:-uv}" = pip ]; then
-      "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" pip setuptools >&2
-      "$VENV/bin/python" "${_UNICYCLE_PIP[@]}" -c "$LOCK" -e "$ROOT[$EXTRAS]" >&2
-    else
-      _unicycle_uv
-      "$UV" pip install --quiet --python "$VENV/bin/python" --compile-bytecode \
-        -c "$LOCK" --build-constraint "$LOCK" pip setuptools -e "$ROOT[$EXTRAS]" >&2
+      _unicycle_pip_lock
+    elif ! { _unicycle_uv && "$UV" pip install --quiet --python "$VENV/bin/python" --compile-bytecode \
+               -c "$LOCK" --build-constraint "$LOCK" pip setuptools -e "$ROOT[$EXTRAS]" >&2; }; then
+      echo "note: uv could not install the lock; installing it with pip (UNICYCLE_INSTALLER=pip skips uv)" >&2
+      _unicycle_pip_lock
     fi
     drift=$(diff <(_unicycle_locked) <(_unicycle_freeze) || true)
     if [ -n "$drift" ]; then
@@ -125,9 +131,6 @@ else
         exit 2
       fi
       echo "note: left from before; remove $VENV to set up exactly the lock" >&2
-    fi
-    if [ "${UNICYCLE_INSTALLER:-uv}" = pip ]; then
-      _unicycle_compile "$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
     fi
     echo "$want" > "$stamp"
   fi
