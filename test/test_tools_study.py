@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from unicycle_control.tools import pages, study
+from unicycle_control.tools import pages, study, sweep
 from unicycle_control.tools.cluster import open_client
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,7 +93,7 @@ def tuned_gains(doc: str) -> dict[int, dict[str, dict]]:
 @pytest.fixture(scope="module")
 def recomputed(doc, client) -> dict[int, dict]:
     """What the two tests below check, per case from one sweep
-    (:func:`study.sweep_together`): the first, a middle and the last cell of
+    (:func:`sweep.sweep_together`): the first, a middle and the last cell of
     the case's table, each with its gain perturbed too; the held-out IAE at
     the page's tuned gains and at the published ones, each perturbed too."""
     settings = study.Settings()
@@ -111,7 +111,7 @@ def recomputed(doc, client) -> dict[int, dict]:
         for name in ("own", "published"):
             moved = {sat: study.perturbed_gains(case, chosen[name][sat], settings.perturbation) for sat in study.SATURATIONS}
             groups += [study.tuned_runs(case, settings, chosen[name]), study.tuned_runs(case, settings, moved)]
-        iae = study.sweep_together(client, case, groups)
+        iae = sweep.sweep_together(client, case, groups)
         shape = (len(cells), len(settings.seeds))
         out[case] = {"lines": [lines[i] for i in picks], "cells": cells,
                      "iae": study.by_saturation(iae[0], *shape), "moved": study.by_saturation(iae[1], *shape),

@@ -34,12 +34,12 @@ from typing import Sequence
 import numpy as np
 
 from ..extras import pyplot
-from .batch import RESULT_KEYS, structure_key
+from .batch import RESULT_KEYS
 from .options import add_cluster_args
 from .cluster import open_client
 from .pages import PERTURBATION, SENSITIVE, Checksummed, base_params, change, figure, mean_std, paired, perturbed_gains
 from .plan import Params, Run
-from .sweep import sweep
+from .sweep import sweep, sweep_together
 from .tune import apply_gains, tune
 
 SATURATIONS = ("sinatan", "tanh")
@@ -201,25 +201,6 @@ def by_saturation(iae: np.ndarray, *shape: int) -> dict[str, np.ndarray]:
     """The IAE of :func:`grid_runs` or :func:`tuned_runs` per saturation, each of ``shape``."""
     iae = iae.reshape(len(SATURATIONS), *(shape or (-1,)))
     return {sat: iae[s] for s, sat in enumerate(SATURATIONS)}
-
-
-def sweep_together(client, case: int, groups: Sequence[Sequence[Run]]) -> list[np.ndarray]:
-    """The IAE of each list of runs in ``groups`` (in its order), from one sweep:
-    the runs of one structure (here: one saturation) of all the lists in one
-    batch, not one batch per list and structure. A batch of Case II or III
-    costs little more than one of its runs, so the lists together cost about
-    what one of them does alone. A run's figures do not depend on the other
-    runs of its batch (the batch is the single run's arithmetic on arrays)."""
-    # A point of its own for each run: make_tasks looks the structure up once a point.
-    runs = [replace(run, point=i) for i, run in enumerate(r for group in groups for r in group)]
-    first: dict[str, int] = {}
-    rank = [first.setdefault(structure_key(run.params), len(first)) for run in runs]
-    order = sorted(range(len(runs)), key=rank.__getitem__)
-    iae = np.empty(len(runs))
-    iae[order] = sweep(case, [runs[i] for i in order], client=client, batch_size=max(1, len(runs)),
-                       progress=False).results["iae"]
-    bounds = np.cumsum([0] + [len(group) for group in groups])
-    return [iae[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def plot_grid(grid: Grid, path: Path) -> None:

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numpy as np
 
 from .. import params as P
 from .options import ArgumentParser, add_cluster_args, add_experiment_args, check_durations, experiment_params, fail
-from .batch import RESULT_KEYS, make_tasks, summaries
+from .batch import RESULT_KEYS, make_tasks, structure_key, summaries
 from .cluster import ClusterError, concat, open_client, run_tasks
 from .plan import Axis, Params, Run, describe, expand, parse_seeds, parse_set
 
@@ -54,6 +54,26 @@ def sweep(case: int, runs: Sequence[Run], *, scheduler: str | None = None, worke
         with open_client(scheduler, workers=workers) as own:
             return _run(case, runs, tasks, own, start, progress)
     return _run(case, runs, tasks, client, start, progress)
+
+
+
+def sweep_together(client, case: int, groups: Sequence[Sequence[Run]]) -> list[np.ndarray]:
+    """The IAE of each list of runs in ``groups`` (in its order), from one sweep:
+    the runs of one structure of all the lists in one batch, not one batch per
+    list and structure. A batch (e.g. of Case II or III) costs little more than
+    one of its runs, so the lists together cost about what one of them does
+    alone. A run's figures do not depend on the other runs of its batch (the
+    batch is the single run's arithmetic on arrays)."""
+    # A point of its own for each run: make_tasks looks the structure up once a point.
+    runs = [replace(run, point=i) for i, run in enumerate(r for group in groups for r in group)]
+    first: dict[str, int] = {}
+    rank = [first.setdefault(structure_key(run.params), len(first)) for run in runs]
+    order = sorted(range(len(runs)), key=rank.__getitem__)
+    iae = np.empty(len(runs))
+    iae[order] = sweep(case, [runs[i] for i in order], client=client, batch_size=max(1, len(runs)),
+                       progress=False).results["iae"]
+    bounds = np.cumsum([0] + [len(group) for group in groups])
+    return [iae[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def _run(case, runs, tasks, client, start, progress) -> SweepResult:
