@@ -150,7 +150,7 @@ view_publisher:
   ros__parameters:
     lockstep: true
     view_period: 0.1
-    lockstep_view_period: 0.5
+    lockstep_view_period: 1.0
     a: 0.2
     frame_id: odom
     base_frame_id: base_link

@@ -28,7 +28,7 @@ STEPS = int(round(DURATION / PERIOD))
 ARGS = ("--case", "3", "--duration", str(DURATION), "--json")
 
 
-VIEW_PERIOD = 0.5  # view_publisher's default lockstep_view_period
+VIEW_PERIOD = 1.0  # view_publisher's default lockstep_view_period
 PATH_PERIOD = 1.0  # its default path_period
 PATHS = ("/view/reference_ahead", "/view/trail_truth", "/view/trail_odom", "/view/limits")  # sent every path_period
 

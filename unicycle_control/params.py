@@ -288,7 +288,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
     "view_publisher": (
         _LOCKSTEP,
         _p("view_period", 0.1, "Real time: publish the view this often (a viewer's rate), by the wall clock.", "s", min=0.01, max=10.0),
-        _p("lockstep_view_period", 0.5, "Lockstep: publish the view of the first step of each such period of the stamps (simulated time): a lockstep run goes tens of times faster than real time, a viewer shows tens of frames a second, and each view costs the run CPU; 0 = every step.", "s", min=0.0, max=3600.0),
+        _p("lockstep_view_period", 1.0, "Lockstep: publish the view of the first step of each such period of the stamps (simulated time; the paths' path_period): a lockstep run goes tens of times faster than real time, a viewer shows tens of frames a second, and each view costs the run CPU; 0 = every step.", "s", min=0.0, max=3600.0),
         _A,
         _p("frame_id", "odom", "Frame of everything the view publishes (the odometry's frame)."),
         _p("base_frame_id", "base_link", "Child frame of the odom -> base transform on /tf (with tf2_msgs, a ROS install)."),
