@@ -113,7 +113,7 @@ _KIND_TYPES = {"odometry": G.TOPIC_TYPES["odom"], "twist_stamped": G.TOPIC_TYPES
 
 
 @lru_cache(maxsize=1)
-def _typestore():
+def typestore():
     """The rosbags Jazzy type store (it holds every type the analysis reads)."""
     from rosbags.typesys import Stores, get_typestore
 
@@ -148,7 +148,7 @@ def decode(items: Sequence[tuple[str, bytes]], topic: str, kind: str, start: int
     message's index on it (NaN would make every index NaN); ``items`` start
     at message ``start`` of the topic."""
     msgtype = _KIND_TYPES[kind]
-    deserialize = _typestore().deserialize_cdr
+    deserialize = typestore().deserialize_cdr
     out = []
     for index, (t, raw) in enumerate(items, start):
         if t != msgtype:
@@ -414,7 +414,7 @@ def write_simulation_bag(path: str | Path, result, params: Mapping[str, Mapping[
 
     path = Path(path)
     exp, s = result.experiment, result.series
-    ts = _typestore()
+    ts = typestore()
     T = ts.types
     Time, Duration = T["builtin_interfaces/msg/Time"], T["builtin_interfaces/msg/Duration"]
     Header, Vector3, Point = T["std_msgs/msg/Header"], T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Point"]

@@ -39,9 +39,9 @@ def prepare_summary() -> threading.Thread:
     (a daemon: nothing waits for it; a summary that comes first takes the
     import lock after it)."""
     def load() -> None:
-        from ..analysis.bag import _typestore
+        from ..analysis.bag import typestore
 
-        _typestore()
+        typestore()
 
     thread = threading.Thread(target=load, name="prepare-summary", daemon=True)
     thread.start()
