@@ -28,7 +28,7 @@ import struct
 from typing import Any
 
 import numpy as np
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -220,6 +220,26 @@ def path_numbers(data: bytes) -> tuple[int, np.ndarray] | None:
         points[i] = unpack(body, o)
         o += 56
     return sec * 1_000_000_000 + nsec, points
+
+
+def stamp_of_cdr(data: bytes) -> int | None:
+    """header.stamp [ns] of a serialized stamped message whose header comes
+    first, read from its bytes; None if it is not little-endian CDR."""
+    if data[:2] != b"\x00\x01":
+        return None
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def path_from_cdr(data: bytes) -> tuple[int, np.ndarray]:
+    """(stamp [ns], the poses' positions (N, 2)) of a serialized nav_msgs/Path
+    (read from its bytes, deserialized when it is not little-endian CDR)."""
+    numbers = path_numbers(data)
+    if numbers is not None:
+        return numbers
+    msg = deserialize_message(data, Path)
+    return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+            np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2))
 
 
 def odom_from_cdr(data: bytes) -> OdomState:

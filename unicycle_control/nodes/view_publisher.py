@@ -47,13 +47,11 @@ bytes written from arrays and templates (nodes/view_cdr.py).
 from __future__ import annotations
 
 import os
-import struct
 import time
 from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy.serialization import deserialize_message
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -65,7 +63,7 @@ from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage
 from .gate import SubscriberGate, when_open
 from .lockstep import StampJoin
-from .view_cdr import PathEncoder, Template, odom_from_cdr, path_numbers, reference_from_cdr
+from .view_cdr import PathEncoder, Template, odom_from_cdr, path_from_cdr, reference_from_cdr, stamp_of_cdr
 
 try:  # a ROS install has it; the PyPI message wheels do not
     from tf2_msgs.msg import TFMessage
@@ -73,7 +71,6 @@ except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
 
 TAKE_PAUSE = 0.03  # [s] lockstep: the pause after each callback (a viewer's 30 Hz); what arrives meanwhile is taken at once
-_LE_STAMP = struct.Struct("<iI")  # header.stamp right after the 4-byte CDR encapsulation (little-endian)
 
 #: (r, g, b, a) of the markers: true footprint, measured footprint, h, reference
 COLOURS = ((0.1, 0.4, 0.9, 1.0), (0.9, 0.5, 0.1, 0.8), (0.1, 0.4, 0.9, 1.0), (0.9, 0.1, 0.1, 1.0))
@@ -165,10 +162,8 @@ class ViewPublisher(ParameterizedNode):
         self.last_input = time.monotonic()
         value = None
         try:
-            if msg[:2] == b"\x00\x01":  # little-endian CDR: a step that gets no view needs no decoding
-                sec, nsec = _LE_STAMP.unpack_from(msg, 4)
-                stamp = sec * 1_000_000_000 + nsec
-            else:
+            stamp = stamp_of_cdr(msg)  # a step that gets no view needs no decoding
+            if stamp is None:
                 value = self._decode(which, msg)
                 stamp = value[0] if which == 2 else value.stamp_ns
             if not self._due(which, stamp):
@@ -200,12 +195,7 @@ class ViewPublisher(ParameterizedNode):
             self.get_logger().warning(f"input rejected: {exc}", throttle_duration_sec=1.0)
 
     def _on_path(self, data: bytes) -> None:
-        numbers = path_numbers(data)
-        if numbers is None:  # not little-endian CDR
-            msg = deserialize_message(data, Path)
-            numbers = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                       np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]))
-        stamp, points = numbers[0], numbers[1].reshape(-1, 2)
+        stamp, points = path_from_cdr(data)
         self._ahead.set_path(points)
         self._ahead_records = self._paths.records(np.column_stack([points, heading_along(points)]), stamp)
         self._have_path = True
