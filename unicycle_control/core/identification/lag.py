@@ -155,10 +155,14 @@ def fit_lags(rec: Record, u_max: float = math.inf, w_max: float = math.inf, wind
     su, sw = smooth(rec.u, steps), smooth(rec.w, steps)
     uc = np.clip(rec.u_cmd, -u_max, u_max)
     wc = np.clip(rec.w_cmd, -w_max, w_max)
+
+    def inputs(m: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each axis's inputs with the commands ``m`` samples late: (u_cmd, w^2), (w_cmd, u w)."""
+        return np.column_stack((_shifted(uc, m), sw * sw)), np.column_stack((_shifted(wc, m), su * sw))
+
     best = None
     for m in range(0, int(math.floor(max_delay / step + 1e-9)) + 1, max(1, int(round(DELAY_STEP / step)))):
-        fits = [_search(rec.u, np.column_stack((_shifted(uc, m), sw * sw)), step, window),
-                _search(rec.w, np.column_stack((_shifted(wc, m), su * sw)), step, window)]
+        fits = [_search(y, x, step, window) for y, x in zip((rec.u, rec.w), inputs(m))]
         if best is None:
             base = [f[1] for f in fits]
         score = sum(f[1] / b for f, b in zip(fits, base))
@@ -166,8 +170,7 @@ def fit_lags(rec: Record, u_max: float = math.inf, w_max: float = math.inf, wind
             best = (score, m)
     m = best[1]
     nl = max(1, int(round(lags / step)))
-    lin = fit_axis(rec.u, np.column_stack((_shifted(uc, m), sw * sw)), step, nl, window)
-    ang = fit_axis(rec.w, np.column_stack((_shifted(wc, m), su * sw)), step, nl, window)
+    lin, ang = (fit_axis(y, x, step, nl, window) for y, x in zip((rec.u, rec.w), inputs(m)))
     return Lags(lin, ang, m * step)
 
 
