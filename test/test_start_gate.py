@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -22,6 +23,8 @@ RUN_TOPICS = ("odom:nav_msgs/msg/Odometry", "ground_truth:nav_msgs/msg/Odometry"
               "cmd_vel_desired:geometry_msgs/msg/TwistStamped", "theta_hat:std_msgs/msg/Float64MultiArray")
 #: Foreign readers per topic: more than any start gate counts, so that counts alone would open every gate at once.
 FOREIGN_PER_TOPIC = 5
+#: Runs of the foreign-subscriber test at most, until the foreign process has matched one.
+FOREIGN_RUNS = 3
 
 
 def test_foreign_readers_neither_open_nor_hold_a_gate(rclpy_context, tmp_path):
@@ -66,22 +69,35 @@ def test_a_gated_lockstep_node_says_what_it_waits_for(tmp_path):
 def test_a_foreign_subscriber_neither_stalls_a_lockstep_run_nor_takes_its_messages(procs, tmp_path):
     """Another process with more readers on every topic of the run than any
     gate counts, up before the run on its domain: the run ends, every step
-    is in the bag and the indexes are the offline run's."""
+    is in the bag and the indexes are the offline run's.
+
+    The foreign process must have matched the run's writers for this to
+    test anything, and a lockstep run of 3 s is over in about a second,
+    within what discovering a new participant can take (bench/
+    bench_discovery.py): a run it did not match (nothing in its file) is
+    run again, up to FOREIGN_RUNS times, each run held to all of the above."""
     foreign = procs.helper("echo_subscriber.py", str(tmp_path / "foreign.txt"),
                            *[t for t in RUN_TOPICS for _ in range(FOREIGN_PER_TOPIC)])
     foreign.wait_line("subscribed")
-    bag = tmp_path / "bag"
-    run, sim = run_tools(("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", bag),
-                         ("tools.simulate", "--case", "3", "--duration", "3", "--json"), timeout=120)
-    assert run.returncode == 0, run.stderr
-    assert missing_steps(bag, 30) == {}
-    # It was matched: the run's writers served it too (what they sent before
-    # they went; the foreign process takes it whenever it gets the core).
-    wait_for(lambda: (tmp_path / "foreign.txt").stat().st_size > 0, 30.0, "the foreign subscriber's first message")
-    assert sim.returncode == 0, sim.stderr
-    got, want = json.loads(run.stdout), json.loads(sim.stdout)
-    for key in ("iae", "ise", "itae", "energy"):
-        assert got[key] == pytest.approx(want[key], rel=1e-9), key
+    received = (tmp_path / "foreign.txt").stat
+    for attempt in range(FOREIGN_RUNS):
+        bag = tmp_path / f"bag{attempt}"
+        run, sim = run_tools(("tools.run_graph", "--case", "3", "--duration", "3", "--json", "--bag", bag),
+                             ("tools.simulate", "--case", "3", "--duration", "3", "--json"), timeout=120)
+        assert run.returncode == 0, run.stderr
+        assert missing_steps(bag, 30) == {}
+        assert sim.returncode == 0, sim.stderr
+        got, want = json.loads(run.stdout), json.loads(sim.stdout)
+        for key in ("iae", "ise", "itae", "energy"):
+            assert got[key] == pytest.approx(want[key], rel=1e-9), key
+        # Matched, the run's writers served it too (what they sent before
+        # they went; the foreign process takes it whenever it gets the core).
+        deadline = time.monotonic() + 10.0
+        while received().st_size == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if received().st_size > 0:
+            return
+    pytest.fail(f"the foreign subscriber matched the writers of none of {FOREIGN_RUNS} runs: nothing was tested")
 
 
 def test_quick_lockstep_runs_without_a_margin_each_have_every_message_in_their_bag(tmp_path):
