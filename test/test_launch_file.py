@@ -53,7 +53,8 @@ def test_arguments_convert_and_empty_means_the_parameters_files(tmp_path):
                                 "realtime": "false", "record": "FALSE", "bag": str(tmp_path / "new"), "json": "true"})
     assert values == {"case": 1, "saturation": "tanh", "noise": True, "seed": 7, "duration": 12.5, "realtime": False,
                       "record": False, "bag": str(tmp_path / "new"), "params_file": None, "json": True,
-                      "plant": None, "physics_preset": None, "trajectory": None, "waypoints": None, "view": False}
+                      "plant": None, "physics_preset": None, "trajectory": None, "waypoints": None, "view": False,
+                      "law": None}
     assert L.parse_arguments({})["saturation"] is None and L.parse_arguments({})["case"] == 3
 
 
@@ -91,6 +92,14 @@ def test_the_physics_plant_is_chosen_by_argument(tmp_path):
     run = L.plan({"physics_preset": "heavy", "record": "false"}, ROOT, tmp_path)
     assert run.params["robot_sim"]["model"] == "physics" and run.params["robot_sim"]["physics_preset"] == "heavy"
     assert L.plan({"case": "1", "record": "false"}, ROOT, tmp_path).params["robot_sim"]["model"] == "kinematic"
+
+
+def test_the_law_is_chosen_by_argument(tmp_path):
+    run = L.plan({"law": "kanayama", "record": "false"}, ROOT, tmp_path)
+    assert run.params["kinematic_controller"]["law"] == "kanayama"
+    assert L.plan({"record": "false"}, ROOT, tmp_path).params["kinematic_controller"]["law"] == "point_h"
+    with pytest.raises(L.LaunchArgumentError, match="^law:=stanley is not valid: law takes "):
+        L.parse_arguments({"law": "stanley"})
 
 
 def test_a_waypoints_file_is_chosen_by_argument(tmp_path):

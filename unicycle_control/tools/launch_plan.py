@@ -24,6 +24,7 @@ from typing import Any, Callable, Collection, Mapping
 from .. import graph as G
 from .. import params as P
 from ..core.compensator import compensates
+from ..core.laws import LAWS
 from ..core.saturation import SATURATIONS
 from ..core.simulation import CASES
 from ..core.trajectory import TRAJECTORIES
@@ -52,6 +53,7 @@ def _one_of(choices: Collection[str]) -> Callable[[str], str]:
 
 
 _saturation = _one_of(SATURATIONS)
+_law = _one_of(LAWS)
 _plant = _one_of(("model", "physics"))
 _physics_preset = _one_of(P.PHYSICS_PRESETS)
 _trajectory = _one_of(TRAJECTORIES)
@@ -112,6 +114,9 @@ ARGUMENTS: tuple[Argument, ...] = (
              "1, 2 or 3", _case),
     Argument("saturation", "", "saturation of eq. 7 and of T(), the paper's sinatan = sin(arctan) or "
              "[16]'s tanh; empty: the parameters file's (sinatan in config/)", "sinatan or tanh", _saturation),
+    Argument("law", "", "tracking law of kinematic_controller: the paper's point_h (eq. 7), kanayama (Kanayama "
+             "et al. 1990) or pure_pursuit (Nav2's Regulated Pure Pursuit); empty: the parameters file's (point_h "
+             "in config/)", " or ".join(LAWS), _law),
     Argument("noise", "", "add the reference model's measurement noise (seeded); empty: the parameters "
              "file's (false in config/)", "true or false", _bool),
     Argument("seed", "", "noise seed; empty: the parameters file's (0 in config/)", "an integer >= 0", _seed),
@@ -202,7 +207,8 @@ def plan(values: Mapping[str, str], share_dir: str | Path, run_dir: str | Path, 
     params = apply_reference(params, args["waypoints"], args["trajectory"])
     try:
         params = apply_case(params, case, saturation=args["saturation"], noise=args["noise"], seed=args["seed"],
-                            duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"])
+                            duration=args["duration"], plant=args["plant"], physics_preset=args["physics_preset"],
+                            law=args["law"] or None)
         from ..core.simulation import Experiment
 
         check_durations(params, option="duration:=S")
