@@ -1,7 +1,8 @@
 """The view's math (core/view.py): the outline, the trails, the stretch of
 the path ahead and the error; the Path bytes the view writes itself and
-the inputs it reads from their bytes (nodes/view_cdr.py) against rclpy's
-own serialization and the conversions' checks; its lowered priority."""
+the inputs it and the lockstep nodes read from their bytes
+(nodes/view_cdr.py) against rclpy's own serialization and the conversions'
+checks; its lowered priority."""
 from __future__ import annotations
 
 import math
@@ -124,8 +125,8 @@ def test_the_inputs_read_from_their_bytes_are_rclpys(frames):
     from rclpy.serialization import serialize_message
 
     from unicycle_control.core.trajectory import RefSample
-    from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg
-    from unicycle_control.nodes.view_cdr import odom_numbers, reference_numbers
+    from unicycle_control.nodes.conversions import odom_to_msg, reference_from_msg, reference_to_msg, twist_stamped
+    from unicycle_control.nodes.view_cdr import odom_numbers, reference_numbers, twist_stamped_numbers
 
     odom = odom_to_msg(12_000_000_345, *frames, 1.5, -2.25, 0.7, 0.31, -0.12, msg=Odometry())
     odom.pose.covariance[0] = odom.twist.covariance[35] = 9.0  # the covariances lie between pose and twist
@@ -133,12 +134,22 @@ def test_the_inputs_read_from_their_bytes_are_rclpys(frames):
     o = odom.pose.pose
     assert (stamp, u, w) == (12_000_000_345, 0.31, -0.12)
     assert pose == (o.position.x, o.position.y, 0.0, o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w)
-    ref = reference_to_msg(7, frames[0], 0.5, RefSample(3.0, -4.0, 1.0, 2.0, 0.0, 0.0))
+    ref = reference_to_msg(7, frames[0], 0.5, RefSample(3.0, -4.0, 1.0, 2.0, 0.5, -0.25))
     ref.joint_names = ["h", frames[1]]
-    assert reference_numbers(serialize_message(ref)) == (7, 3.0, -4.0)
+    assert reference_numbers(serialize_message(ref)) == reference_from_msg(ref) == (7, (3.0, -4.0, 1.0, 2.0, 0.5, -0.25))
+    point = ref.points[0]
+    for empty in ("accelerations", "velocities", "accelerations"):  # a sample without them reads 0 there
+        setattr(point, empty, [])
+        assert reference_numbers(serialize_message(ref)) == reference_from_msg(ref)
+    point.transforms = []
+    with pytest.raises(ValueError):
+        reference_numbers(serialize_message(ref))
     ref.points = []
     with pytest.raises(ValueError):
         reference_numbers(serialize_message(ref))
+    twist = twist_stamped(12_000_000_345, frames[1], 0.31, -0.12)
+    twist.twist.linear.y, twist.twist.angular.x = 5.0, 6.0  # neither is read
+    assert twist_stamped_numbers(serialize_message(twist)) == (12_000_000_345, 0.31, -0.12)
 
 
 def test_the_inputs_read_from_their_bytes_pass_the_checks_of_every_nodes_conversions():
@@ -146,13 +157,21 @@ def test_the_inputs_read_from_their_bytes_pass_the_checks_of_every_nodes_convers
     from rclpy.serialization import serialize_message
 
     from unicycle_control.core.trajectory import RefSample
-    from unicycle_control.nodes.conversions import InvalidMessage, odom_from_msg, odom_to_msg, reference_to_msg
-    from unicycle_control.nodes.view_cdr import odom_from_cdr, reference_from_cdr
+    from unicycle_control.nodes.conversions import (InvalidMessage, odom_from_msg, odom_to_msg, reference_from_msg,
+                                                    reference_to_msg, twist_stamped)
+    from unicycle_control.nodes.view_cdr import odom_from_cdr, odom_input_from_cdr, reference_from_cdr, twist_stamped_from_cdr
 
     odom = odom_to_msg(5, "odom", "base_link", 1.0, 2.0, 0.3, 0.4, -0.5, msg=Odometry())
     assert odom_from_cdr(serialize_message(odom)) == odom_from_msg(odom)
-    assert reference_from_cdr(serialize_message(reference_to_msg(7, "odom", 0.0, RefSample(3.0, 4.0, 1, 1, 1, 1)))) \
-        == (7, RefSample(3.0, 4.0, 0.0, 0.0, 0.0, 0.0))  # the view reads where h_d is, nothing more
+    assert odom_input_from_cdr(serialize_message(odom)) == (odom_from_msg(odom), "base_link")
+    odom.child_frame_id = ""
+    assert odom_input_from_cdr(serialize_message(odom)) == (odom_from_msg(odom), "")
+    ref = reference_to_msg(7, "odom", 0.0, RefSample(3.0, 4.0, 1.0, -1.0, 0.5, 2.0))
+    assert reference_from_cdr(serialize_message(ref)) == reference_from_msg(ref)
+    with pytest.raises(InvalidMessage):  # cut short
+        odom_input_from_cdr(serialize_message(odom)[:60])
+    with pytest.raises(InvalidMessage):
+        twist_stamped_from_cdr(serialize_message(twist_stamped(5, "base_link", 0.1, 0.2))[:30])
     bad = []
     for field, value in (("x", math.nan), ("u", math.inf), ("qw", 0.5)):
         msg = odom_to_msg(5, "odom", "base_link", 1.0, 2.0, 0.3, 0.4, -0.5, msg=Odometry())

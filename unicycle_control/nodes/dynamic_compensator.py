@@ -70,10 +70,11 @@ from ..core.compensator import (DEFAULT_THETA_HAT0, CompensatorGains, Compensato
 from ..core.geometry import seconds_to_ns
 from ..core.numeric import NonFiniteError
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, params_file_of, run
-from .conversions import OdomState, stamp_ns
+from .conversions import InvalidMessage, OdomState, stamp_ns
 from .lockstep import LockstepMode
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
+from .view_cdr import twist_stamped_from_cdr
 
 DESIRED_QOS_DEPTH = 10
 #: The start-up line of a compensator asked to compensate without a theta of the robot.
@@ -175,13 +176,18 @@ class LockstepCompensation(LockstepMode):
         super().__init__(node, output, [(output.cmd.publisher, node.p["wait_for_subscribers"]),
                                         (self.pub_theta, node.p["wait_for_theta_subscribers"])], odom_input=1)
         self.origin_ns: int | None = None  # stamp of t = 0
-        node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP)
+        node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP, raw=True)
         self.announce(f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
                       "stamped with the same simulated step (from kinematic_controller and robot_sim)")
 
-    def _take_desired(self, msg: TwistStamped) -> None:
-        tw = msg.twist
-        self.join.offer(0, stamp_ns(msg.header.stamp), (tw.linear.x, tw.angular.z))
+    def _take_desired(self, data: bytes) -> None:
+        """A desired command, as its CDR bytes (raw: read by view_cdr.twist_stamped_from_cdr)."""
+        try:
+            stamp, ud, wd = twist_stamped_from_cdr(data)
+        except InvalidMessage as exc:
+            self._node.get_logger().warning(f"desired command rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.join.offer(0, stamp, (ud, wd))
 
     def _step(self, stamp: int, vd: tuple[float, float], odom: OdomState) -> None:
         if self.origin_ns is None:

@@ -58,6 +58,7 @@ from .conversions import InvalidMessage, OdomState, reference_from_msg
 from .lockstep import LockstepMode
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
+from .view_cdr import reference_from_cdr
 
 REFERENCE_QOS_DEPTH = 10
 WATCHDOG_RATE = 20.0  # [Hz] most frequent check for stale inputs (trigger: odom)
@@ -130,13 +131,14 @@ class LockstepTracking(LockstepMode):
                                 stamped=node.p["enable_stamped_cmd_vel"])
         super().__init__(node, output, [(output.cmd.publisher, node.p["wait_for_subscribers"])], odom_input=0)
         self._held = None  # (stamp, odom, ref) of a pure pursuit step waiting for its path
-        node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP)
+        node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference, RELIABLE_DEEP, raw=True)
         self.announce(f"{node.resolve_topic_name('odom')} and {node.resolve_topic_name('reference')} "
                       "stamped with the same simulated step (from robot_sim and reference_trajectory)")
 
-    def _take_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def _take_reference(self, data: bytes) -> None:
+        """A reference, as its CDR bytes (raw: read by view_cdr.reference_from_cdr)."""
         try:
-            stamp, ref = reference_from_msg(msg)
+            stamp, ref = reference_from_cdr(data)
         except InvalidMessage as exc:
             self._node.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
             return

@@ -16,8 +16,9 @@ from typing import Any, Callable, Sequence
 from nav_msgs.msg import Odometry
 
 from .common import RELIABLE_DEEP, announce_lockstep
-from .conversions import InvalidMessage, odom_from_msg
+from .conversions import InvalidMessage
 from .gate import SubscriberGate
+from .view_cdr import odom_input_from_cdr
 
 
 class StampJoin:
@@ -53,10 +54,11 @@ class StampJoin:
 
 class OdomInput:
     """Odometry messages as input ``which`` of a :class:`StampJoin` (call it
-    with each message): converted to ``OdomState``, a message that fails is
-    logged (throttled) and dropped. ``child_frame`` is the last message's
-    ``child_frame_id``: the frame commands are stamped in when the node's
-    ``base_frame_id`` is empty."""
+    with each message's CDR bytes: the subscription is raw, read by
+    view_cdr.odom_input_from_cdr): converted to ``OdomState``, a message
+    that fails is logged (throttled) and dropped. ``child_frame`` is the
+    last message's ``child_frame_id``: the frame commands are stamped in
+    when the node's ``base_frame_id`` is empty."""
 
     def __init__(self, logger: Any, join: StampJoin, which: int) -> None:
         self._logger = logger
@@ -64,13 +66,13 @@ class OdomInput:
         self._which = which
         self.child_frame = "base_link"
 
-    def __call__(self, msg: Any) -> None:
+    def __call__(self, data: bytes) -> None:
         try:
-            odom = odom_from_msg(msg)
+            odom, child_frame = odom_input_from_cdr(data)
         except InvalidMessage as exc:
             self._logger.warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self.child_frame = msg.child_frame_id or self.child_frame
+        self.child_frame = child_frame or self.child_frame
         self._join.offer(self._which, odom.stamp_ns, odom)
 
 
@@ -90,7 +92,7 @@ class LockstepMode:
         output.hold_until(self._gate)
         self.join = StampJoin(self._step, output.resend)
         self.odom = OdomInput(node.get_logger(), self.join, odom_input)
-        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP)
+        node.create_subscription(Odometry, "odom", self.odom, RELIABLE_DEEP, raw=True)
 
     def _step(self, stamp: int, first: Any, second: Any) -> None:
         raise NotImplementedError

@@ -33,8 +33,9 @@ from ..core.model import Limits, PlantState, RobotParams, make_plant
 from ..core.noise import MeasurementNoise
 from ..core.simulation import physics_params
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
-from .conversions import odom_to_msg, stamp_ns
+from .conversions import InvalidMessage, odom_to_msg
 from .gate import SubscriberGate, when_open
+from .view_cdr import twist_stamped_from_cdr
 
 COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
 
@@ -62,7 +63,10 @@ class RobotSim(ParameterizedNode):
         self.pub_odom = self.create_publisher(Odometry, "odom", RELIABLE_DEEP)
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", RELIABLE_DEEP)
         cmd_type = TwistStamped if p["enable_stamped_cmd_vel"] else Twist
-        self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, RELIABLE_DEEP)
+        if p["lockstep"]:  # raw: the command's stamp and numbers read from its bytes
+            self.create_subscription(cmd_type, "cmd_vel", self._on_lockstep_cmd, RELIABLE_DEEP, raw=True)
+        else:
+            self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, RELIABLE_DEEP)
         wants = [(self.pub_odom, p["wait_for_subscribers"]), (self.pub_truth, p["wait_for_truth_subscribers"])]
         if p["lockstep"]:
             self.pub_clock = self.create_publisher(Clock, "/clock", RELIABLE_DEEP)
@@ -147,17 +151,18 @@ class RobotSim(ParameterizedNode):
             self.get_logger().debug(f"no command for step {self._k} yet: republishing it")
             self._send(self._pending)
 
-    def _on_cmd(self, msg) -> None:
-        if not self.p["lockstep"]:
-            tw = msg.twist if isinstance(msg, TwistStamped) else msg
-            self._cmd = (tw.linear.x, tw.angular.z)
-            self._cmd_wall = time.monotonic()
-            return
+    def _on_lockstep_cmd(self, data: bytes) -> None:
+        """The command of a step, as its CDR bytes (view_cdr.twist_stamped_from_cdr)."""
         if self._pending is None or self._finished:
             return
-        if stamp_ns(msg.header.stamp) != self._k * self._period_ns:
+        try:
+            stamp, u_ref, w_ref = twist_stamped_from_cdr(data)
+        except InvalidMessage as exc:
+            self.get_logger().warning(f"command rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        if stamp != self._k * self._period_ns:
             return  # an answer to an older (resent) step
-        self._plant.step(msg.twist.linear.x, msg.twist.angular.z, self.p["period"])
+        self._plant.step(u_ref, w_ref, self.p["period"])
         self._k += 1
         self._pending = self._messages(self._k * self._period_ns)
         self._send(self._pending)
@@ -167,6 +172,11 @@ class RobotSim(ParameterizedNode):
                                    f"({self._k} steps)")
 
     # -- real time --------------------------------------------------------------
+    def _on_cmd(self, msg) -> None:
+        tw = msg.twist if isinstance(msg, TwistStamped) else msg
+        self._cmd = (tw.linear.x, tw.angular.z)
+        self._cmd_wall = time.monotonic()
+
     def _realtime_step(self) -> None:
         if self._finished:
             return

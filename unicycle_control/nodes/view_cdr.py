@@ -15,7 +15,11 @@ every step, so it writes the bytes itself:
 
 It reads its inputs from their bytes too (:func:`odom_from_cdr`,
 :func:`reference_from_cdr`), checked by the same rules as every node's
-(nodes/conversions.py).
+(nodes/conversions.py), and so do the lockstep nodes of the step chain
+(:func:`odom_input_from_cdr`, :func:`twist_stamped_from_cdr`): an Odometry
+deserialized into a Python message costs about 55 us here, a
+MultiDOFJointTrajectory 45 us, a TwistStamped 20 us, against 2-4 us read
+from the bytes, and a lockstep step takes five of them.
 
 The layout is plain XCDR1 little endian, as rmw_fastrtps writes it (a 4-byte
 encapsulation header, then each field aligned to its size counted from
@@ -28,12 +32,14 @@ import struct
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.trajectory import RefSample
-from .conversions import InvalidMessage, OdomState, odom_from_msg, odom_state, reference_from_msg, reference_sample
+from .conversions import (InvalidMessage, OdomState, odom_from_msg, odom_state, reference_from_msg, reference_sample,
+                          stamp_ns)
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian
 
@@ -163,24 +169,45 @@ def _skip_string(data: bytes, o: int) -> int:
     return o + 4 + _U32.unpack_from(data, o)[0]
 
 
-def odom_numbers(data: bytes) -> tuple[int, tuple[float, ...], float, float] | None:
-    """(stamp [ns], position x y z and orientation x y z w, u, w) of a
-    serialized nav_msgs/Odometry, or None if it is not little-endian CDR."""
+def _string(data: bytes, o: int) -> tuple[str, int]:
+    """The CDR string at ``o`` (aligned to 4 first; its length counts the
+    closing NUL) and the offset after it."""
+    o = _align(o, 4)
+    n = _U32.unpack_from(data, o)[0]
+    if o + 4 + n > len(data):
+        raise struct.error("string past the end of the message")
+    return bytes(data[o + 4:o + 3 + n]).decode(), o + 4 + n
+
+
+def _odom_fields(data: bytes) -> tuple[int, str, tuple[float, ...], float, float] | None:
+    """(stamp [ns], child_frame_id, position x y z and orientation x y z w,
+    u, w) of a serialized nav_msgs/Odometry, or None if it is not
+    little-endian CDR."""
     if data[:2] != b"\x00\x01":
         return None
     body = memoryview(data)[4:]
     sec, nsec = _STAMP.unpack_from(body, 0)
     o = _skip_string(body, 8)  # header.frame_id
-    o = _align(_skip_string(body, o), 8)  # child_frame_id, then pose.pose
+    child, o = _string(body, o)
+    o = _align(o, 8)  # pose.pose
     pose = _POSE.unpack_from(body, o)
     twist = o + 56 + 36 * 8  # after the pose's covariance
-    return sec * 1_000_000_000 + nsec, pose, _D.unpack_from(body, twist)[0], _D.unpack_from(body, twist + 40)[0]
+    return sec * 1_000_000_000 + nsec, child, pose, _D.unpack_from(body, twist)[0], _D.unpack_from(body, twist + 40)[0]
 
 
-def reference_numbers(data: bytes) -> tuple[int, float, float] | None:
-    """(stamp [ns], x, y of points[0].transforms[0].translation) of a
-    serialized trajectory_msgs/MultiDOFJointTrajectory; None if it is not
-    little-endian CDR; ValueError if it has no point with a transform."""
+def odom_numbers(data: bytes) -> tuple[int, tuple[float, ...], float, float] | None:
+    """(stamp [ns], position x y z and orientation x y z w, u, w) of a
+    serialized nav_msgs/Odometry, or None if it is not little-endian CDR."""
+    fields = _odom_fields(data)
+    return None if fields is None else (fields[0], *fields[2:])
+
+
+def reference_numbers(data: bytes) -> tuple[int, RefSample] | None:
+    """(stamp [ns], the sample of points[0]: x, y of its transforms[0].translation,
+    of its velocities[0].linear and its accelerations[0].linear, 0 where it has
+    none) of a serialized trajectory_msgs/MultiDOFJointTrajectory, as
+    conversions.reference_from_msg reads it; None if it is not little-endian
+    CDR; ValueError if it has no point with a transform."""
     if data[:2] != b"\x00\x01":
         return None
     body = memoryview(data)[4:]
@@ -194,12 +221,32 @@ def reference_numbers(data: bytes) -> tuple[int, float, float] | None:
     o = _align(o, 4)
     points = _U32.unpack_from(body, o)[0]
     o = _align(o + 4, 4)
-    transforms = _U32.unpack_from(body, o)[0] if points else 0
-    if not transforms:
+    numbers = []
+    # points[0]: transforms (7 doubles each), velocities and accelerations (6 each)
+    for size in (56, 48, 48) if points else ():
+        count = _U32.unpack_from(body, o)[0]
+        o += 4
+        if count:
+            o = _align(o, 8)
+            numbers.append(_XY.unpack_from(body, o))
+            o = _align(o + count * size, 4)
+        else:
+            numbers.append(None)
+    if not numbers or numbers[0] is None:
         raise ValueError("reference has no point with a transform")
-    o = _align(o + 4, 8)
-    x, y = struct.unpack_from("<2d", body, o)
-    return sec * 1_000_000_000 + nsec, x, y
+    (x, y), vel, acc = numbers[0], numbers[1] or (0.0, 0.0), numbers[2] or (0.0, 0.0)
+    return sec * 1_000_000_000 + nsec, RefSample(x, y, vel[0], vel[1], acc[0], acc[1])
+
+
+def twist_stamped_numbers(data: bytes) -> tuple[int, float, float] | None:
+    """(stamp [ns], twist.linear.x, twist.angular.z) of a serialized
+    geometry_msgs/TwistStamped, or None if it is not little-endian CDR."""
+    if data[:2] != b"\x00\x01":
+        return None
+    body = memoryview(data)[4:]
+    sec, nsec = _STAMP.unpack_from(body, 0)
+    o = _align(_skip_string(body, 8), 8)  # header.frame_id, then twist.linear
+    return sec * 1_000_000_000 + nsec, _D.unpack_from(body, o)[0], _D.unpack_from(body, o + 40)[0]
 
 
 def path_numbers(data: bytes) -> tuple[int, np.ndarray] | None:
@@ -242,31 +289,50 @@ def path_from_cdr(data: bytes) -> tuple[int, np.ndarray]:
             np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2))
 
 
-def odom_from_cdr(data: bytes) -> OdomState:
-    """The OdomState of a serialized nav_msgs/Odometry (read from its bytes,
-    deserialized when it is not little-endian CDR), checked as every node
-    checks odometry (conversions.odom_state): InvalidMessage if it fails."""
+def odom_input_from_cdr(data: bytes) -> tuple[OdomState, str]:
+    """The OdomState and the child_frame_id of a serialized nav_msgs/Odometry
+    (read from its bytes, deserialized when it is not little-endian CDR),
+    checked as every node checks odometry (conversions.odom_state):
+    InvalidMessage if it fails."""
     try:
-        numbers = odom_numbers(data)
-    except struct.error as exc:
+        fields = _odom_fields(data)
+    except (struct.error, UnicodeDecodeError) as exc:
         raise InvalidMessage(f"odometry does not decode: {exc}") from None
-    if numbers is None:
-        return odom_from_msg(deserialize_message(data, Odometry))
-    stamp, (x, y, _, qx, qy, qz, qw), u, w = numbers
-    return odom_state(stamp, x, y, qx, qy, qz, qw, u, w)
+    if fields is None:
+        msg = deserialize_message(data, Odometry)
+        return odom_from_msg(msg), msg.child_frame_id
+    stamp, child, (x, y, _, qx, qy, qz, qw), u, w = fields
+    return odom_state(stamp, x, y, qx, qy, qz, qw, u, w), child
+
+
+def odom_from_cdr(data: bytes) -> OdomState:
+    """The OdomState of :func:`odom_input_from_cdr`."""
+    return odom_input_from_cdr(data)[0]
 
 
 def reference_from_cdr(data: bytes) -> tuple[int, RefSample]:
-    """(stamp [ns], RefSample) of a serialized trajectory_msgs/MultiDOFJointTrajectory:
-    its position read from the bytes (the velocities and accelerations 0:
-    the view draws only where h_d is), deserialized when it is not
-    little-endian CDR, checked as every node checks a reference
-    (conversions.reference_sample): InvalidMessage if it fails."""
+    """(stamp [ns], RefSample) of a serialized trajectory_msgs/MultiDOFJointTrajectory
+    (read from its bytes, deserialized when it is not little-endian CDR),
+    checked as every node checks a reference (conversions.reference_sample):
+    InvalidMessage if it fails."""
     try:
         numbers = reference_numbers(data)
     except (ValueError, struct.error) as exc:
         raise InvalidMessage(str(exc)) from None
     if numbers is None:
         return reference_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
-    stamp, x, y = numbers
-    return reference_sample(stamp, RefSample(x, y, 0.0, 0.0, 0.0, 0.0))
+    return reference_sample(*numbers)
+
+
+def twist_stamped_from_cdr(data: bytes) -> tuple[int, float, float]:
+    """(stamp [ns], twist.linear.x, twist.angular.z) of a serialized
+    geometry_msgs/TwistStamped (read from its bytes, deserialized when it is
+    not little-endian CDR); InvalidMessage if it does not decode."""
+    try:
+        numbers = twist_stamped_numbers(data)
+    except struct.error as exc:
+        raise InvalidMessage(f"command does not decode: {exc}") from None
+    if numbers is None:
+        msg = deserialize_message(data, TwistStamped)
+        return stamp_ns(msg.header.stamp), msg.twist.linear.x, msg.twist.angular.z
+    return numbers
