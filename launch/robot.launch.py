@@ -32,10 +32,10 @@ def _controllers(context):
     values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in launch_plan.ROBOT_ARGUMENTS}
     run = launch_plan.robot_plan(values)
     parameters = run.parameters_files + [dict(launch_plan.REAL_TIME)]
-    return [LogInfo(msg=run.note)] * bool(run.note) + [
-        Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
-             parameters=parameters, remappings=list(spec.remappings), output="screen")
-        for spec in run.nodes]
+    nodes = [Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
+                  parameters=parameters, remappings=list(spec.remappings), output="screen")
+             for spec in run.nodes]
+    return nodes + [LogInfo(msg=run.note)] * bool(run.note)  # the note after: the nodes start as without it
 
 
 def generate_launch_description():
