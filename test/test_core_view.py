@@ -1,7 +1,7 @@
 """The view's math (core/view.py): the outline, the trails, the stretch of
-the path ahead and the error; the Path bytes the view writes itself and
-the inputs it and the lockstep nodes read from their bytes
-(nodes/view_cdr.py) against rclpy's own serialization and the conversions'
+the path ahead and the error; the Path bytes the view writes itself, the
+lockstep chain's messages written from templates, and the inputs the view
+and the lockstep nodes read from their bytes (nodes/view_cdr.py) against rclpy's own serialization and the conversions'
 checks; its lowered priority."""
 from __future__ import annotations
 
@@ -189,6 +189,38 @@ def test_the_inputs_read_from_their_bytes_pass_the_checks_of_every_nodes_convers
     with pytest.raises(InvalidMessage):
         reference_from_cdr(serialize_message(reference_to_msg(7, "odom", 0.0, RefSample(math.nan, 4.0, 0, 0, 0, 0))))
 
+
+
+@pytest.mark.parametrize("frames", [("odom", "base_link"), ("o", "b"), ("map_frame", "base_footprint_x")])
+def test_the_lockstep_messages_written_from_templates_are_the_conversions(frames):
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from unicycle_control.core.trajectory import RefSample
+    from unicycle_control.nodes.conversions import odom_to_msg, reference_to_msg, twist_stamped
+    from unicycle_control.nodes.dynamic_compensator import theta_msg
+    from unicycle_control.nodes.view_cdr import OdometryEncoder, ReferenceEncoder, Template, TwistStampedEncoder
+
+    odom, twist, reference = OdometryEncoder(), TwistStampedEncoder(), ReferenceEncoder()
+    for stamp, x, psi in ((0, 0.0, 0.0), (12_345_678_901, -2.5, 2.9), (200_000_000_000, 1e-300, -math.pi)):
+        assert deserialize_message(odom.encode(stamp, *frames, x, 0.75, psi, 0.3, -0.7), Odometry) \
+            == odom_to_msg(stamp, *frames, x, 0.75, psi, 0.3, -0.7)
+        assert deserialize_message(twist.encode(stamp, frames[1], x, -0.2), TwistStamped) \
+            == twist_stamped(stamp, frames[1], x, -0.2)
+        for tau in (-1.0, 0.0, 123.456789):
+            ref = RefSample(x, -2.0, 0.3, 0.4, -0.01, psi)
+            assert deserialize_message(reference.encode(stamp, frames[0], tau, ref), MultiDOFJointTrajectory) \
+                == reference_to_msg(stamp, frames[0], tau, ref)
+    theta = Template(theta_msg([0.0] * 6), [f"data[{i}]" for i in range(6)])
+    values = np.array([0.1, 0.2, -3.0, 4e-9, 1e3, 0.5])
+    assert deserialize_message(theta.bytes(*values), Float64MultiArray) == theta_msg(values)
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 7, 100
+    assert deserialize_message(Template(Clock(), ["clock.sec", "clock.nanosec"]).bytes(7, 100), Clock) == clock
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="niceness per thread is Linux's")
 def test_lowering_the_priority_reaches_every_thread_and_never_raises_it():

@@ -74,7 +74,7 @@ from .conversions import InvalidMessage, OdomState, stamp_ns
 from .lockstep import LockstepMode
 from .output import LockstepOutput
 from .realtime import RealtimeLoop, limits_from, monotonic_ns, qos_from
-from .view_cdr import twist_stamped_from_cdr
+from .view_cdr import Template, twist_stamped_from_cdr
 
 DESIRED_QOS_DEPTH = 10
 #: The start-up line of a compensator asked to compensate without a theta of the robot.
@@ -176,6 +176,8 @@ class LockstepCompensation(LockstepMode):
         super().__init__(node, output, [(output.cmd.publisher, node.p["wait_for_subscribers"]),
                                         (self.pub_theta, node.p["wait_for_theta_subscribers"])], odom_input=1)
         self.origin_ns: int | None = None  # stamp of t = 0
+        # The estimate's CDR bytes from a template (theta_msg's message; view_cdr.Template).
+        self._theta_bytes = Template(theta_msg([0.0] * 6), [f"data[{i}]" for i in range(6)])
         node.create_subscription(TwistStamped, "cmd_vel_desired", self._take_desired, RELIABLE_DEEP, raw=True)
         self.announce(f"{node.resolve_topic_name('cmd_vel_desired')} and {node.resolve_topic_name('odom')} "
                       "stamped with the same simulated step (from kinematic_controller and robot_sim)")
@@ -196,9 +198,10 @@ class LockstepCompensation(LockstepMode):
         frame = self._node.p["base_frame_id"] or self.odom.child_frame
         if fault is not None:
             self._node.comp.reset_derivative()  # a stop (real time: the loop's on_stop)
-            self.output.report_fault(stamp, frame, fault, ((self.pub_theta, theta_msg(self._node.comp.theta_hat)),))
+            self.output.report_fault(stamp, frame, fault,
+                                     ((self.pub_theta, self._theta_bytes.bytes(*self._node.comp.theta_hat)),))
             return
-        self.output.answer(stamp, frame, out.u_ref, out.w_ref, ((self.pub_theta, theta_msg(out.theta_hat)),))
+        self.output.answer(stamp, frame, out.u_ref, out.w_ref, ((self.pub_theta, self._theta_bytes.bytes(*out.theta_hat)),))
 
 
 class RealtimeCompensation:

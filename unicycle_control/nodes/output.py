@@ -25,6 +25,7 @@ from ..core.limits import clip_velocity, limit_command
 from ..core.numeric import all_finite
 from .conversions import twist, twist_stamped
 from .gate import when_open
+from .view_cdr import TwistStampedEncoder
 
 STOP_ACK_TIMEOUT = 0.5  # [s] at shutdown: wait this long for the zero command to be acknowledged
 LIMIT_LOG_PERIOD = 5.0  # [s] throttle of the "limits bind" report
@@ -43,6 +44,7 @@ class CommandPublisher:
         self.last = None  # the last message published
         self.last_was_zero = False
         self.after_publish: Callable[[], None] | None = None
+        self._encoder: TwistStampedEncoder | None = None  # build_cdr's, made at its first call
 
     @property
     def topic_name(self) -> str:
@@ -53,6 +55,18 @@ class CommandPublisher:
         msg = twist_stamped(stamp, frame, u, w) if self.stamped else twist(u, w)
         self.last, self.last_was_zero = msg, (u == 0.0 and w == 0.0)
         return msg
+
+    def build_cdr(self, stamp: int, frame: str, u: float, w: float):
+        """:meth:`build` as the TwistStamped's CDR bytes, written from a
+        template (view_cdr.TwistStampedEncoder: the same bytes, a fifth of
+        the cost; a Twist is built as a message)."""
+        if not self.stamped:
+            return self.build(stamp, frame, u, w)
+        if self._encoder is None:
+            self._encoder = TwistStampedEncoder()
+        data = self._encoder.encode(stamp, frame, u, w)
+        self.last, self.last_was_zero = data, (u == 0.0 and w == 0.0)
+        return data
 
     def publish(self, stamp: int, frame: str, u: float, w: float) -> None:
         self.publisher.publish(self.build(stamp, frame, u, w))
@@ -188,8 +202,10 @@ class LockstepOutput:
     """The cmd_vel output of a controller in lockstep: one answer per step,
     stamped with the step; the same answer again for a resent step.
 
-    :meth:`answer` publishes (u, w) and the node's other messages of the step
-    (``extra``: (publisher, message) pairs, e.g. the estimate); a non-finite
+    :meth:`answer` publishes (u, w) (as the message's CDR bytes,
+    :meth:`CommandPublisher.build_cdr`) and the node's other messages of the
+    step (``extra``: (publisher, message or its bytes) pairs, e.g. the
+    estimate); a non-finite
     command is a fault: the first one of an episode answers with a zero
     command (and ``extra``), later ones with nothing (the plant then waits:
     the run stalls and says so rather than compute on with a wrong command).
@@ -234,7 +250,7 @@ class LockstepOutput:
             self._answer = None  # quiet
 
     def _send(self, stamp: int, frame: str, u: float, w: float, extra: Sequence[tuple[Any, Any]]) -> None:
-        self._answer = (self.cmd.build(stamp, frame, u, w), extra)
+        self._answer = (self.cmd.build_cdr(stamp, frame, u, w), extra)
         if self._gate is None or self._gate.is_open:
             self._publish_answer()
 

@@ -50,8 +50,9 @@ from ..core.path.timing import PathSettings, TimedPath, load_path, settings_from
 from ..core.path.waypoints import MAX_POINTS, PathError
 from ..core.trajectory import Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, own_parameter_names, run
-from .conversions import reference_to_msg, stamp_ns
+from .conversions import stamp_ns
 from .gate import SubscriberGate, when_open
+from .view_cdr import ReferenceEncoder
 
 PATH_POINTS_MAX = REFERENCE_PATH_POINTS
 
@@ -105,6 +106,7 @@ class ReferenceTrajectory(ParameterizedNode):
             raise
         self._traj = trajectory_from(self.p)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", RELIABLE_DEEP)
+        self._reference_bytes = ReferenceEncoder()  # what reference_to_msg builds, as CDR from a template
         self.pub_path = self.create_publisher(Path, "reference_path", LATCHED)
         self._origin_ns: int | None = self._time_origin_ns()
         self._ended = False
@@ -199,7 +201,7 @@ class ReferenceTrajectory(ParameterizedNode):
             ref, tau = self._paths.take(t), t - self._paths.t0
         if ref is None:
             return False
-        self.pub.publish(reference_to_msg(stamp, self.p["frame_id"], tau, ref))
+        self.pub.publish(self._reference_bytes.encode(stamp, self.p["frame_id"], tau, ref))
         return True
 
     def _on_clock(self, msg: Clock) -> None:

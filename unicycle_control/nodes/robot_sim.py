@@ -33,9 +33,9 @@ from ..core.model import Limits, PlantState, RobotParams, make_plant
 from ..core.noise import MeasurementNoise
 from ..core.simulation import physics_params
 from .common import RELIABLE_DEEP, ConfigError, ParameterizedNode, run
-from .conversions import InvalidMessage, odom_to_msg
+from .conversions import InvalidMessage
 from .gate import SubscriberGate, when_open
-from .view_cdr import twist_stamped_from_cdr
+from .view_cdr import OdometryEncoder, Template, twist_stamped_from_cdr
 
 COMMAND_TIMEOUT = 0.5  # [s] real time: a command older than this counts as zero
 
@@ -57,8 +57,9 @@ class RobotSim(ParameterizedNode):
         self._finished = False
         self._cmd = (0.0, 0.0)
         self._cmd_wall = None
-        self._pending: tuple[Clock, Odometry, Odometry] | None = None
-        self._msgs = (Clock(), Odometry(), Odometry())  # filled in place each step (_messages)
+        self._pending: tuple[bytes, bytes, bytes] | None = None
+        self._odom_bytes = OdometryEncoder()
+        self._clock_bytes = Template(Clock(), ["clock.sec", "clock.nanosec"])
         self._last_sent = 0.0
         self.pub_odom = self.create_publisher(Odometry, "odom", RELIABLE_DEEP)
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", RELIABLE_DEEP)
@@ -109,21 +110,23 @@ class RobotSim(ParameterizedNode):
             self._steps = int(round(self.p["duration"] / self.p["period"])) if self.p["duration"] > 0 else None
 
     # -- messages of one step ---------------------------------------------------
-    def _messages(self, stamp: int) -> tuple[Clock, Odometry, Odometry]:
+    def _messages(self, stamp: int) -> tuple[bytes, bytes, bytes]:
+        """The step's /clock, odom and ground_truth, as their CDR bytes
+        (view_cdr: the messages conversions.odom_to_msg fills, written from
+        templates; publishers take serialized messages as they are)."""
         p = self.p
         x, y, psi, u, w = self._plant.measured
         nx, ny, nu, nw = self._noise.draw()
         a = p["a"]
         xb, yb = base_from_h(x + nx, y + ny, psi, a)
-        clock, odom, truth = self._msgs
-        odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xb, yb, psi, u + nu, w + nw, msg=odom)
+        frames = p["odom_frame_id"], p["base_frame_id"]
+        odom = self._odom_bytes.encode(stamp, *frames, xb, yb, psi, u + nu, w + nw)
         x, y, psi, u, w = self._plant.state
         xt, yt = base_from_h(x, y, psi, a)
-        odom_to_msg(stamp, p["odom_frame_id"], p["base_frame_id"], xt, yt, psi, u, w, msg=truth)
-        clock.clock.sec, clock.clock.nanosec = divmod(stamp, 1_000_000_000)
-        return self._msgs
+        truth = self._odom_bytes.encode(stamp, *frames, xt, yt, psi, u, w)
+        return self._clock_bytes.bytes(*divmod(stamp, 1_000_000_000)), odom, truth
 
-    def _send(self, msgs: tuple[Clock, Odometry, Odometry]) -> None:
+    def _send(self, msgs: tuple[bytes, bytes, bytes]) -> None:
         """odom first: the controllers wait for it (the reference answers
         /clock one step ahead, the ground truth only goes to observers)."""
         clock, odom, truth = msgs

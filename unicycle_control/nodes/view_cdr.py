@@ -13,6 +13,11 @@ every step, so it writes the bytes itself:
   numbers that change (stamps, poses) written into a copy of its bytes at
   the offsets found for them.
 
+The nodes of the lockstep chain write their messages of every step from
+templates too (:class:`OdometryEncoder`, :class:`TwistStampedEncoder`,
+:class:`ReferenceEncoder`: the bytes of the messages nodes/conversions.py
+builds).
+
 It reads its inputs from their bytes too (:func:`odom_from_cdr`,
 :func:`reference_from_cdr`), checked by the same rules as every node's
 (nodes/conversions.py), and so do the lockstep nodes of the step chain
@@ -37,9 +42,10 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from ..core.geometry import seconds_to_ns, yaw_to_quaternion
 from ..core.trajectory import RefSample
-from .conversions import (InvalidMessage, OdomState, odom_from_msg, odom_state, reference_from_msg, reference_sample,
-                          stamp_ns)
+from .conversions import (InvalidMessage, OdomState, odom_from_msg, odom_state, odom_to_msg, reference_from_msg,
+                          reference_sample, reference_to_msg, stamp_ns, twist_stamped)
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian
 
@@ -149,7 +155,84 @@ def _set(msg: Any, path: str, value: Any) -> None:
         msg = getattr(msg, name)
         if index:
             msg = msg[int(index.rstrip("]"))]
-    setattr(msg, leaf, value)
+    name, _, index = leaf.partition("[")
+    if index:  # an element of an array field, e.g. data[2]
+        getattr(msg, name)[int(index.rstrip("]"))] = value
+    else:
+        setattr(msg, leaf, value)
+
+
+# -- writing the lockstep chain's messages ----------------------------------------------
+# Filling a Python message and publishing it costs its conversion and
+# serialization (an Odometry about 17 us here, a reference 35 us, a
+# TwistStamped 16 us); the same bytes from a template, 2-4 us. The encoders
+# give exactly the bytes of the message the conversions build.
+class _Encoder:
+    """One message type as CDR bytes from its numbers: a :class:`Template`
+    of ``FIELDS`` over the message :meth:`_make` builds from its strings
+    (the frame ids), one per set of strings (a node has one or two)."""
+
+    FIELDS: tuple[str, ...] = ()
+    KEEP = 8  # templates kept; more sets of strings than that start afresh
+
+    def __init__(self) -> None:
+        self._templates: dict[tuple[str, ...], Template] = {}
+
+    def _make(self, *strings: str) -> Any:
+        raise NotImplementedError
+
+    def _bytes(self, strings: tuple[str, ...], *values) -> bytes:
+        template = self._templates.get(strings)
+        if template is None:
+            if len(self._templates) >= self.KEEP:
+                self._templates.clear()
+            template = self._templates[strings] = Template(self._make(*strings), list(self.FIELDS))
+        return template.bytes(*values)
+
+
+class OdometryEncoder(_Encoder):
+    """The bytes of conversions.odom_to_msg's nav_msgs/Odometry."""
+
+    FIELDS = ("header.stamp.sec", "header.stamp.nanosec", "pose.pose.position.x", "pose.pose.position.y",
+              "pose.pose.orientation.z", "pose.pose.orientation.w", "twist.twist.linear.x", "twist.twist.angular.z")
+
+    def _make(self, frame_id: str, child_frame_id: str) -> Any:
+        return odom_to_msg(0, frame_id, child_frame_id, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def encode(self, stamp: int, frame_id: str, child_frame_id: str, xb: float, yb: float, psi: float, u: float,
+               w: float) -> bytes:
+        _, _, qz, qw = yaw_to_quaternion(psi)  # x and y are 0, as in the template
+        return self._bytes((frame_id, child_frame_id), *divmod(stamp, 1_000_000_000), xb, yb, qz, qw, u, w)
+
+
+class TwistStampedEncoder(_Encoder):
+    """The bytes of conversions.twist_stamped's geometry_msgs/TwistStamped."""
+
+    FIELDS = ("header.stamp.sec", "header.stamp.nanosec", "twist.linear.x", "twist.angular.z")
+
+    def _make(self, frame_id: str) -> Any:
+        return twist_stamped(0, frame_id, 0.0, 0.0)
+
+    def encode(self, stamp: int, frame_id: str, u: float, w: float) -> bytes:
+        return self._bytes((frame_id,), *divmod(stamp, 1_000_000_000), u, w)
+
+
+class ReferenceEncoder(_Encoder):
+    """The bytes of conversions.reference_to_msg's trajectory_msgs/MultiDOFJointTrajectory."""
+
+    FIELDS = ("header.stamp.sec", "header.stamp.nanosec", "points[0].transforms[0].translation.x",
+              "points[0].transforms[0].translation.y", "points[0].velocities[0].linear.x",
+              "points[0].velocities[0].linear.y", "points[0].accelerations[0].linear.x",
+              "points[0].accelerations[0].linear.y", "points[0].time_from_start.sec",
+              "points[0].time_from_start.nanosec")
+
+    def _make(self, frame_id: str) -> Any:
+        return reference_to_msg(0, frame_id, 0.0, RefSample(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+    def encode(self, stamp: int, frame_id: str, tau: float, ref: RefSample) -> bytes:
+        tau_ns = max(0, seconds_to_ns(tau))
+        return self._bytes((frame_id,), *divmod(stamp, 1_000_000_000), *ref,
+                           *divmod(tau_ns, 1_000_000_000))
 
 
 # -- reading the inputs ---------------------------------------------------------------
