@@ -30,7 +30,6 @@ loop waits for a path. ``reference_path`` shows the timed path.
 """
 from __future__ import annotations
 
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.srv import GetParameters
 from rosgraph_msgs.msg import Clock
@@ -52,7 +51,7 @@ from ..core.trajectory import Trajectory
 from .common import LATCHED, RELIABLE_DEEP, ConfigError, ParameterizedNode, announce_lockstep, own_parameter_names, run
 from .conversions import stamp_ns
 from .gate import SubscriberGate, when_open
-from .view_cdr import ReferenceEncoder
+from .view_cdr import PathEncoder, ReferenceEncoder
 
 PATH_POINTS_MAX = REFERENCE_PATH_POINTS
 
@@ -163,16 +162,12 @@ class ReferenceTrajectory(ParameterizedNode):
             sample = self._traj.sample
             start, span = reference_path_window(p["trajectory"], p["start_time"], p["duration"], p["omega"],
                                                 self._traj.path.duration if p["trajectory"] == "waypoints" else None)
-        path = Path()
-        path.header.frame_id = p["frame_id"]
-        path.header.stamp = self.get_clock().now().to_msg()
-        for x, y in reference_path_points(sample, start, span, p["period"], PATH_POINTS_MAX).tolist():
-            pose = PoseStamped()
-            pose.header.frame_id = p["frame_id"]
-            pose.pose.position.x, pose.pose.position.y = x, y
-            pose.pose.orientation.w = 1.0
-            path.poses.append(pose)
-        self.pub_path.publish(path)
+        # The Path's CDR bytes from the arrays (view_cdr.PathEncoder): each pose
+        # in frame_id, unstamped, its orientation the identity; as Python
+        # messages its thousands of poses cost tens of milliseconds at start-up.
+        xy = reference_path_points(sample, start, span, p["period"], PATH_POINTS_MAX)
+        poses = np.column_stack([xy, np.zeros(len(xy))])
+        self.pub_path.publish(PathEncoder(p["frame_id"]).encode(self.get_clock().now().nanoseconds, poses, stamps=0))
 
     def _on_path(self, msg: Path) -> None:
         """A new path replaces the current one from the present reference (module docstring)."""
