@@ -12,7 +12,6 @@ that needs a missing one says which in one line and exits with status 2:
 from __future__ import annotations
 
 import importlib
-import importlib.metadata
 import re
 import sys
 from pathlib import Path
@@ -63,9 +62,11 @@ def _prog() -> str:
 def _install(extra: str, module: str) -> str:
     """What to install for ``extra``: its requirements of the package's
     metadata, quoted for a shell (the module's name when that is not found)."""
+    from importlib import metadata  # here: reading it costs every command ~25 ms of imports
+
     try:
-        requires = importlib.metadata.requires("unicycle_control") or []
-    except importlib.metadata.PackageNotFoundError:
+        requires = metadata.requires("unicycle_control") or []
+    except metadata.PackageNotFoundError:
         requires = []
     pattern = re.compile(rf"""extra\s*==\s*["']{re.escape(extra)}["']""")
     specs = [r.split(";")[0].strip().replace(" ", "") for r in requires if pattern.search(r)]

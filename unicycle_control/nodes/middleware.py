@@ -51,7 +51,6 @@ the new one.
 from __future__ import annotations
 
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Collection
 
@@ -92,6 +91,8 @@ DEPARTURE_TIMEOUT = 5.0
 def installed_fastdds_version() -> str | None:
     """The version of the Fast DDS wheel installed here (None: not from the
     PyPI wheels, e.g. a ROS install, where the version is the distribution's)."""
+    from importlib import metadata  # here: only the middleware test asks, and the import costs ~25 ms
+
     try:
         return metadata.version(FASTDDS_DISTRIBUTION)
     except metadata.PackageNotFoundError:
