@@ -120,6 +120,15 @@ def typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+def load_decoders() -> None:
+    """Make the type store and the decoders of every type :func:`decode`
+    reads: rosbags generates a type's code at its first use (about 45 ms of
+    CPU here for the four, nested types included)."""
+    store = typestore()
+    for msgtype in _KIND_TYPES.values():
+        store.get_msgdef(msgtype)
+
+
 def _stamp(msg) -> int:
     s = msg.header.stamp
     return int(s.sec) * 1_000_000_000 + int(s.nanosec)

@@ -31,17 +31,18 @@ def stop_graph(run: Run, timeout: float = STOP_TIMEOUT) -> list[int | None]:
 
 
 def prepare_summary() -> threading.Thread:
-    """Import what :func:`summarize` needs and load the message types it
-    decodes with, on a thread of its own while the run
-    goes, once every node process has started (no fork or exec follows): in
+    """Import what :func:`summarize` needs and make the decoders of the
+    message types it reads (analysis.bag.load_decoders), on a thread of its
+    own while the run goes, once every node process has started (no fork or
+    exec follows): in
     lockstep the run's chain of nodes keeps about one core busy, and this
     work is then not left for after the last step. Returns the thread
     (a daemon: nothing waits for it; a summary that comes first takes the
     import lock after it)."""
     def load() -> None:
-        from ..analysis.bag import typestore
+        from ..analysis.bag import load_decoders
 
-        typestore()
+        load_decoders()
 
     thread = threading.Thread(target=load, name="prepare-summary", daemon=True)
     thread.start()
