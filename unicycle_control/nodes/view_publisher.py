@@ -254,6 +254,14 @@ class ViewPublisher(ParameterizedNode):
             self._queue.extend(out)
         # (real time, before the gate opens: not sent, as the controllers' commands)
 
+    @property
+    def held(self) -> int:
+        """Lockstep: the messages held until the gate opens (0 once it has)."""
+        return len(self._queue)
+
+    def describe_gate(self) -> str:
+        return self._gate.describe()
+
     def _flush(self) -> None:
         queue, self._queue = self._queue, []
         for pub, data in queue:
@@ -317,7 +325,10 @@ def spin_then_drain(node: ViewPublisher, stopping) -> int:
     """Spin until stopped, then take what is still queued: in lockstep the
     view may be some steps behind the plant when the run ends, and the nodes
     upstream stop first (graph.stop_order), so everything it is missing is
-    already in its readers' queues."""
+    already in its readers' queues. Views held for the start gate are held
+    until it opens (at most DRAIN_LIMIT in all): a short run can be over
+    before this node's writers have matched the observers' readers, and
+    those readers, stopped after this node, are still there."""
     from .common import SIGNAL_POLL, make_executor
 
     lockstep = node.p["lockstep"]
@@ -330,10 +341,11 @@ def spin_then_drain(node: ViewPublisher, stopping) -> int:
             time.sleep(TAKE_PAUSE)
     before = node.views
     end = time.monotonic() + DRAIN_LIMIT
-    while rclpy.ok() and time.monotonic() < end and time.monotonic() - node.last_input < DRAIN_QUIET:
+    while rclpy.ok() and time.monotonic() < end and (time.monotonic() - node.last_input < DRAIN_QUIET or node.held):
         executor.spin_once(timeout_sec=0.01)
     # how far behind the view was when the run stopped (0 or a few: it kept up)
-    node.get_logger().info(f"stop: {node.views} views made, {node.views - before} of them after the stop request")
+    node.get_logger().info(f"stop: {node.views} views made, {node.views - before} of them after the stop request"
+                           + (f"; {node.held} messages not sent: {node.describe_gate()} not matched" if node.held else ""))
     return 0
 
 
