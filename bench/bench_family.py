@@ -202,8 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bases", type=int, default=100, help="how many bases (default 100)")
     parser.add_argument("--first", type=int, default=0, help="seed of the first base (default 0)")
     parser.add_argument("--workers", type=int, default=2, help="Dask LocalCluster worker processes (default 2)")
-    parser.add_argument("--rate", choices=("period", "odometry"), default="period",
-                        help="odometry: the owner's fit takes its lags from the odometry's own rate (default period)")
+    parser.add_argument("--rate", choices=("period", "odometry"), default="odometry",
+                        help="odometry (default, as unicycle-identify on one bag): the lags from the odometry's own rate; "
+                             "period: the regression's only")
     parser.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
                         help="only these bases (instead of --first, --bases)")
     parser.add_argument("--out", metavar="FILE.jsonl", default=None, help="append one JSON object per base here")

@@ -11,7 +11,7 @@ import pytest
 from scipy.signal import lfilter
 
 from unicycle_control.core import identification as I
-from unicycle_control.core.identification.lag import fit_lags, refine_lags
+from unicycle_control.core.identification.lag import LEAD_STDS, fit_lags, refine_lags
 
 PERIOD = 0.1  # [s] control period: the command is held over it
 RATE = 100.0  # [Hz] odometry
@@ -75,7 +75,11 @@ def test_refine_lags_puts_the_odometry_rate_lags_into_the_identification(base):
     coarse, fine = base
     delay = WINDOW / (2.0 * RATE)
     refined = refine_lags(I.identify([coarse], delay=delay), [fine])
-    assert refined.theta[0] == pytest.approx(TAU[0], rel=0.1) and refined.theta[1] == pytest.approx(TAU[1], rel=0.1)
+    lags = fit_lags(fine, window=WINDOW)
+    for i, (fit, tau) in enumerate(((lags.linear, TAU[0]), (lags.angular, TAU[1]))):
+        assert fit.tau == pytest.approx(tau, rel=0.1)
+        lead = refined.theta[i] / refined.theta[3 + 2 * i]  # the lag's lower bound: under the true lag, not zero
+        assert lead == pytest.approx(fit.tau - LEAD_STDS * fit.tau_std, rel=1e-9) and 0.5 * tau < lead < tau
     assert all(math.isfinite(s) for s in refined.theta_std[:2])
     assert refined.delay == delay  # the rolling mean is modelled: no dead time is found beyond it
     assert any("odometry's period (10 ms)" in n for n in refined.notes)

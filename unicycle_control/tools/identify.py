@@ -77,10 +77,11 @@ def build_parser() -> ArgumentParser:
                         help="the odometry's measurement delay [s] to take out of the fit and write as the "
                              "compensator's measurement_delay: known (a rolling mean of N samples at f Hz: "
                              "N / (2 f): each velocity is a difference over one update) or 'estimate' (default 0: none)")
-    parser.add_argument("--rate", choices=("period", "odometry"), default="period",
+    parser.add_argument("--rate", choices=("period", "odometry"), default=None,
                         help="odometry: then fit the lags theta1, theta2 sample by sample at the odometry's own rate "
                              "(output error, the --delay taken as the odometry's rolling mean; one bag), where they "
-                             "are determined (default period: the regression's only)")
+                             "are determined; period: the regression's only (default: odometry for one bag, period "
+                             "for several)")
     parser.add_argument("--holdout", type=float, default=0.25, metavar="F",
                         help="share of each bag (its end) held out of the fit to score the model (default 0.25; 0 = none)")
     for name in LIMIT_NAMES:
@@ -107,6 +108,8 @@ def _check_args(parser: ArgumentParser, args: argparse.Namespace) -> None:
         args.delay = value
     if args.rate == "odometry" and len(args.bags) != 1:
         parser.error(f"--rate odometry takes one bag, got {len(args.bags)}")
+    if args.rate is None:
+        args.rate = "odometry" if len(args.bags) == 1 else "period"
     if not 0.0 <= args.holdout < 1.0:
         parser.error(f"--holdout must be in [0, 1), got {args.holdout:g}")
     for name in LIMIT_NAMES:
@@ -330,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         summary = result.summary()
         summary["bags"] = list(args.bags)
+        summary["rate"] = args.rate
         summary["recommendation"] = {"mode": advice.mode, **advice.params(), "period": period,
                                      "period_source": period_source,
                                      "time_constants": list(advice.time_constants), "reason": advice.reason}

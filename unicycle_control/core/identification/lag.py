@@ -31,7 +31,14 @@ covariance.
 
 :func:`refine_lags` puts the lags this fit determines into an
 :class:`~.fit.Identification` of the same run (the other entries of theta,
-the steady gains theta4, theta6 included, stay the regression's).
+the steady gains theta4, theta6 included, stay the regression's), each at
+its lower bound tau - LEAD_STDS std: the first-order fit reads the time a
+servo takes to approach its command, and a wheel servo with integral
+action (or a torque limit) approaches it in a shape that is not
+first-order: its rise is slower than the lag its velocity carries on
+average (the overshoot of the integral action pays part of it back), and
+a compensator leading by more than that pushes the base ahead of its
+command. The bound is the lead the data are sure of.
 """
 from __future__ import annotations
 
@@ -44,7 +51,7 @@ from scipy.optimize import minimize_scalar
 from scipy.signal import lfilter
 
 from .record import IdentificationError, Record
-from .regression import REL_STD_MAX, least_squares, smooth, window_samples
+from .regression import least_squares, smooth, window_samples
 
 #: Longest time constant the search considers [s], and the shortest as a share of Ts.
 TAU_MAX = 2.0
@@ -52,6 +59,10 @@ TAU_MIN_SHARE = 0.05
 #: Largest extra measurement delay :func:`fit_lags` looks for [s], and its step (at least one sample) [s].
 MAX_EXTRA_DELAY = 0.05
 DELAY_STEP = 0.005
+#: :func:`refine_lags` takes a lag whose standard error is at most this share of it (the fit determines it) ...
+LAG_REL_STD_MAX = 1.0 / 3.0
+#: ... at this many standard errors under the fit (its lower bound: module docstring).
+LEAD_STDS = 2.0
 
 
 @dataclass(frozen=True)
@@ -181,14 +192,16 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
     README's ``--delay`` N / (2 f); none: the velocity itself, as the regression reads it).
 
     An axis whose lag the regression holds unresolved (at T/10, standard
-    error NaN) and this fit determines (standard error at most REL_STD_MAX
-    of it) gets theta1 = tau_u theta4 (theta2 = tau_w theta6) with its
-    standard error; an axis this fit does not determine keeps the
-    regression's, and so does one whose lag the regression resolves: there
-    the period's fit is the one the compensator's period sees, and on the
-    family of physics bases replacing it tracked worse (docs/identify.md).
-    A delay found beyond the one taken out, on the axes replaced, is added
-    to ``delay`` (the predictor's). Each axis gets a note.
+    error NaN) and this fit determines (standard error at most
+    LAG_REL_STD_MAX of it) gets the lag's lower bound, tau_u - LEAD_STDS
+    std (theta1 = that times theta4; theta2 alike with theta6; module
+    docstring), with the fit's standard error; an axis this fit does not
+    determine keeps the regression's, and so does one whose lag the
+    regression resolves: there the period's fit is the one the
+    compensator's period sees, and on the family of physics bases replacing
+    it tracked worse (docs/identify.md). A delay found beyond the one taken
+    out, on the axes replaced, is added to ``delay`` (the predictor's). Each
+    axis gets a note.
     """
     if len(records) != 1:
         raise ValueError("refine_lags takes the one record of the run at the odometry's rate")
@@ -202,12 +215,14 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
         if math.isfinite(std[i]):
             notes.append(f"{name}: the regression resolves it and it stands (at the odometry's rate: a lag of "
                          f"{1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms)")
-        elif rel <= REL_STD_MAX:
-            theta[i], std[i] = fit.tau * theta[gain_i], fit.tau_std * theta[gain_i]
+        elif rel <= LAG_REL_STD_MAX:
+            lead = fit.tau - LEAD_STDS * fit.tau_std
+            theta[i], std[i] = lead * theta[gain_i], fit.tau_std * theta[gain_i]
             notes = [n for n in notes if not n.startswith(f"{name}:")]
             changed.append(name)
             notes.append(f"{name}: fitted sample by sample at the odometry's period ({1000 * rec.period:g} ms): "
-                         f"a lag of {1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms")
+                         f"a lag of {1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms; {1000 * lead:.0f} ms taken, "
+                         f"its lower bound ({LEAD_STDS:g} standard errors under it: the lead the data are sure of)")
         else:
             notes.append(f"{name}: the odometry's rate does not determine it either (lag {1000 * fit.tau:.0f} +- "
                          f"{1000 * fit.tau_std:.0f} ms); the regression's stands")
