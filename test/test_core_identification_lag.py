@@ -28,15 +28,16 @@ def _commands(rng: np.random.Generator, n: int, mean: float, spread: float) -> n
     return mean + slow + 0.5 * spread * rng.standard_normal(n)
 
 
-def _base(seed: int = 0) -> tuple[I.Record, I.Record]:
-    """(the record at the control period, the record at the odometry's rate) of one run."""
+def _base(seed: int = 0, lags: tuple[float, float] = TAU) -> tuple[I.Record, I.Record]:
+    """(the record at the control period, the record at the odometry's rate) of one run of a base
+    with these first-order ``lags`` [s]."""
     rng = np.random.default_rng(seed)
     periods = int(round(DURATION / PERIOD))
     per = int(round(RATE * PERIOD))
     ts = 1.0 / RATE
     cmds = [_commands(rng, periods, 0.25, 0.1), _commands(rng, periods, 0.0, 0.5)]
     twist = []
-    for c_axis, tau in zip(cmds, TAU):
+    for c_axis, tau in zip(cmds, lags):
         held = np.repeat(c_axis, per)  # the command over each odometry update
         a = math.exp(-ts / tau)
         v = lfilter([0.0, 1.0 - a], [1.0, -a], held)  # the velocity at each update's start, from rest
@@ -86,6 +87,14 @@ def test_refine_lags_puts_the_odometry_rate_lags_into_the_identification(base):
     assert not any("T/10" in n for n in refined.notes)  # the unresolved-lag notes are replaced
     again = refine_lags(refined, [fine])  # lags the fit already resolves stand
     assert again.theta == refined.theta and sum("resolves it and it stands" in n for n in again.notes) == 2
+
+
+def test_a_lag_whose_lower_bound_is_no_longer_than_t_over_10_leaves_the_regressions():
+    coarse, fine = _base(lags=(0.005, 0.005))  # well under T/10 = 10 ms
+    fit = I.identify([coarse], delay=WINDOW / (2.0 * RATE))
+    refined = refine_lags(fit, [fine])
+    assert refined.theta == fit.theta and refined.delay == fit.delay
+    assert sum("no longer than the regression's T/10" in n for n in refined.notes) == 2
 
 
 def test_the_physics_plant_keeps_its_odometry_at_its_own_rate():

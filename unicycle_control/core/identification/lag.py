@@ -195,8 +195,9 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
     error NaN) and this fit determines (standard error at most
     LAG_REL_STD_MAX of it) gets the lag's lower bound, tau_u - LEAD_STDS
     std (theta1 = that times theta4; theta2 alike with theta6; module
-    docstring), with the fit's standard error; an axis this fit does not
-    determine keeps the regression's, and so does one whose lag the
+    docstring), with the fit's standard error, where that bound is longer
+    than the regression's T/10; an axis this fit does not determine keeps
+    the regression's, and so does one whose lag the
     regression resolves: there the period's fit is the one the
     compensator's period sees, and on the family of physics bases replacing
     it tracked worse (docs/identify.md). A delay found beyond the one taken
@@ -211,21 +212,22 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
     theta, std, notes = list(result.theta), list(result.theta_std), list(result.notes)
     changed = []
     for i, gain_i, name, fit in ((0, 3, "theta1", lags.linear), (1, 5, "theta2", lags.angular)):
-        rel = fit.tau_std / fit.tau
+        found = f"a lag of {1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms"
+        lead = fit.tau - LEAD_STDS * fit.tau_std  # the lower bound (module docstring)
         if math.isfinite(std[i]):
-            notes.append(f"{name}: the regression resolves it and it stands (at the odometry's rate: a lag of "
-                         f"{1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms)")
-        elif rel <= LAG_REL_STD_MAX:
-            lead = fit.tau - LEAD_STDS * fit.tau_std
+            notes.append(f"{name}: the regression resolves it and it stands (at the odometry's rate: {found})")
+        elif fit.tau_std > LAG_REL_STD_MAX * fit.tau:
+            notes.append(f"{name}: the odometry's rate does not determine it either ({found}); the regression's stands")
+        elif lead * theta[gain_i] <= theta[i]:
+            notes.append(f"{name}: at the odometry's rate {found}, whose lower bound ({LEAD_STDS:g} standard errors "
+                         f"under it) is no longer than the regression's T/10; the regression's stands")
+        else:
             theta[i], std[i] = lead * theta[gain_i], fit.tau_std * theta[gain_i]
             notes = [n for n in notes if not n.startswith(f"{name}:")]
             changed.append(name)
             notes.append(f"{name}: fitted sample by sample at the odometry's period ({1000 * rec.period:g} ms): "
-                         f"a lag of {1000 * fit.tau:.0f} +- {1000 * fit.tau_std:.0f} ms; {1000 * lead:.0f} ms taken, "
-                         f"its lower bound ({LEAD_STDS:g} standard errors under it: the lead the data are sure of)")
-        else:
-            notes.append(f"{name}: the odometry's rate does not determine it either (lag {1000 * fit.tau:.0f} +- "
-                         f"{1000 * fit.tau_std:.0f} ms); the regression's stands")
+                         f"{found}; {1000 * lead:.0f} ms taken, its lower bound ({LEAD_STDS:g} standard errors "
+                         "under it: the lead the data are sure of)")
     delay = result.delay
     if changed and lags.delay > 0.0:
         delay += lags.delay
