@@ -213,14 +213,16 @@ STD = (0.004, 0.004, 0.003, 0.004, 0.01, 0.004)
 @pytest.mark.parametrize("tau_u, tau_w, mode", [
     (0.25, 0.25, "fixed"),  # the Pioneer: lags over more than a period
     (0.1, 0.15, "fixed"),  # exactly one period still compensates
-    (0.05, 0.05, "off"),  # follows within half a period
-    (0.2, 0.06, "off"),  # one axis faster than the period: its terms would overshoot
+    (0.05, 0.05, "fixed"),  # follows within half a period: a short lead
+    (0.2, 0.06, "fixed"),  # one axis faster than the period
 ])
 def test_recommendation_compares_the_time_constants_with_the_period(tau_u, tau_w, mode):
     rec = I.recommend(lagging(tau_u, tau_w), STD, PERIOD)
-    assert rec.mode == mode and rec.compensate == (mode == "fixed") and not rec.adapt
+    assert rec.mode == mode and rec.compensate and not rec.adapt
     assert rec.time_constants == pytest.approx((tau_u, tau_w))
     assert f"{1000 * PERIOD:.0f} ms" in rec.reason
+    over = min(tau_u, tau_w) >= PERIOD
+    assert ("at least the control period" in rec.reason) == over and ("short lag the data are sure of" in rec.reason) != over
     assert rec.params()["compensate"] is rec.compensate
 
 
@@ -235,12 +237,12 @@ def test_with_a_delay_taken_out_the_compensator_is_fixed_and_predicts_over_it(ta
     assert rec.params()["measurement_delay"] == delay
 
 
-def test_a_fast_base_with_a_short_delay_taken_out_passes_the_command_through():
-    """Lag and delay under half the period: what the base shows is nearly on time, and compensating it
-    (the predictor covering only the delay given) made the family's tracking worse."""
+def test_a_fast_base_with_a_short_delay_taken_out_is_compensated_with_its_short_lead():
+    """Lag and delay under half the period, the lags determined: a short lead, the delay predicted
+    (on the family of physics bases passing such a base's command through tracked worse)."""
     rec = I.recommend(lagging(0.01, 0.01), STD, PERIOD, 0.01)
-    assert rec.mode == "off" and rec.measurement_delay == 0.0
-    assert "the 10 ms delay taken out leaves it under half the period" in rec.reason
+    assert rec.mode == "fixed" and rec.measurement_delay == 0.01
+    assert "the lead on its linear and angular axis is the short lag the data are sure of" in rec.reason
 
 
 def test_a_fast_base_whose_lags_the_data_do_not_resolve_is_compensated_for_its_steady_terms():
@@ -251,11 +253,11 @@ def test_a_fast_base_whose_lags_the_data_do_not_resolve_is_compensated_for_its_s
     rec = I.recommend(theta, std, PERIOD, 0.01)
     assert rec.mode == "fixed" and rec.measurement_delay == 0.01
     assert "linear and angular lag is below what the data resolve" in rec.reason
-    # one determined lag under half the period is still passed through
-    assert I.recommend(theta, (math.nan,) + STD[1:], PERIOD, 0.01).mode == "off"
+    # one determined lag under half the period: compensated too, for its short lead
+    assert I.recommend(theta, (math.nan,) + STD[1:], PERIOD, 0.01).mode == "fixed"
 
 
-@pytest.mark.parametrize("tau, delay, mode", [(0.25, 0.0, "fixed"), (0.25, 0.05, "fixed"), (0.05, 0.0, "off")])
+@pytest.mark.parametrize("tau, delay, mode", [(0.25, 0.0, "fixed"), (0.25, 0.05, "fixed"), (0.05, 0.0, "fixed")])
 def test_the_compensator_starts_from_the_identified_theta_with_the_couplings_at_zero(tau, delay, mode):
     theta = lagging(tau, tau)
     rec = I.recommend(theta, STD, PERIOD, delay)

@@ -39,8 +39,8 @@ from typing import Sequence
 BOUND_STDS = 4.0
 #: Smallest half-width of the box of theta1, theta2, theta4, theta6, as a share of the value.
 BOUND_REL = 0.5
-#: A base faster than the period is compensated (with its delay predicted) only when its slower axis's lag
-#: plus the delay taken out is at least this share of the period.
+#: A base faster than the period whose slower axis's lag plus the delay taken out is at least this share of
+#: the period is compensated for its delay (the reason given names it).
 LATE_SHARE = 0.5
 #: theta entries (0-based) the compensator starts at zero instead of their identified value (module docstring).
 HELD_AT_ZERO = (2, 4)
@@ -142,23 +142,17 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       a late velocity, is taken away: the feedback acts on the velocity
       predicted over d, and the lead terms are those of the short lag
       fitted without the delay.
-    * otherwise, when every axis under the period has a lag the data do
-      not resolve (standard error NaN: the fit holds it at T/10,
-      core.identification.regression): ``fixed`` as well (with the
-      predictor over d > 0). The lead on such an axis is a tenth of a
-      period's, no push ahead of the command; what the compensator does
-      there is that lead, its feedback on the (predicted) velocity and the
-      steady gains the data tell from 1, which on the family of physics
-      bases (bench/bench_family.py) made the tracking of such bases
-      better, not worse (docs/identify.md).
-    * otherwise (a lag the data determine under the period, with the
-      delay): ``off``, the desired velocity passed through. Within one
-      period the base reaches more than 1 - 1/e of any command (sampled pole
-      exp(-T/tau) < 0.37): at this period it is a unit gain, which is what
-      the kinematic controller assumes, and the compensator's lead terms
-      theta1 ud', theta2 wd' (a backward difference over the period) and its
-      feedback on the (lagged) odometry push the velocity ahead of the
-      command.
+    * otherwise ``fixed`` as well (with the predictor over d > 0): the base
+      follows its command within a period, and the lead the compensator
+      adds on an axis under the period is short: a tenth of a period's
+      where the data do not resolve the lag (standard error NaN: the fit
+      holds it at T/10, core.identification.regression), or the lag's
+      lower bound where the odometry's own rate determines it
+      (core.identification.lag). What the compensator does there is that
+      lead, its feedback on the (predicted) velocity and the steady gains
+      the data tell from 1; on the family of physics bases
+      (bench/bench_family.py) that tracked such bases better than passing
+      the command through (docs/identify.md).
 
     Whenever it compensates, the estimate starts at the identified theta
     with :data:`HELD_AT_ZERO` at zero and the gains the data do not tell
@@ -186,13 +180,11 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
                   f"the velocity predicted over the delay the compensator no longer pushes it ahead of its command; {held}")
         return Recommendation(True, False, tau, period, lo, hi, reason, delay, start)
     short = [i for i in (0, 1) if tau[i] + delay < period]
+    axes = " and ".join(("linear", "angular")[i] for i in short)
     if all(not math.isfinite(theta_std[i]) for i in short):
-        axes = " and ".join(("linear", "angular")[i] for i in short)
-        reason = (f"{fast}, and its {axes} lag is below what the data resolve (held at T/10: no lead that would "
-                  f"push it ahead of its command): the compensator adds the model's steady terms (gains, coupling) "
-                  f"to the command; {held}")
-        return Recommendation(True, False, tau, period, lo, hi, reason, delay, start)
-    short_text = (f", and the {1000 * delay:.0f} ms delay taken out leaves it under half the period" if delay > 0.0 else "")
-    reason = (f"{fast} (what the kinematic controller assumes){short_text}, and the compensator's lead and velocity "
-              "feedback would only push it ahead of the command; pass the command through (compensate: false)")
-    return Recommendation(False, False, tau, period, lo, hi, reason, 0.0, start)
+        lead = f"its {axes} lag is below what the data resolve (held at T/10)"
+    else:
+        lead = f"the lead on its {axes} axis is the short lag the data are sure of"
+    reason = (f"{fast}, and {lead}: no lead that would push it ahead of its command; the compensator adds the "
+              f"model's steady gains and its feedback to the command; {held}")
+    return Recommendation(True, False, tau, period, lo, hi, reason, delay, start)
