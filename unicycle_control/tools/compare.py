@@ -194,7 +194,9 @@ def identify_base(preset: str, seed: int = 0) -> dict[str, Any]:
     from a 180 s excitation run with noise (the kinematic controller alone,
     as ``unicycle-run --case 2 --trajectory excitation`` records it), and
     what :func:`~unicycle_control.core.identification.recommendation.recommend`
-    gives: the estimate to start from, adapting or not, the delay."""
+    gives: the estimate to start from, adapting or not, the delay. The fit is
+    the regression at the control period alone (``unicycle-identify --rate
+    period``, no ``--delay``), the recipe the comparison's figures were made with."""
     from ..core.identification.fit import identify
     from ..core.identification.recommendation import recommend
     from ..core.identification.record import record_from_simulation

@@ -126,7 +126,9 @@ def render(data: dict[str, Any]) -> str:
         "law's defaults: the same objective and limits for every law; " + _budget(data) + "; then used unchanged "
         "on the physics bases, which no law was tuned on). Compensator `on`: the paper's adaptive compensator from "
         "its start on the model, on a physics base the one identified offline from an excitation run of that base "
-        "as the identification recommends it (the table below); `off`: the law's command passed through.",
+        "as the identification recommends it (the table below; the regression at the control period, without "
+        "--delay and without the lags refitted at the odometry's rate, `unicycle-identify --rate period`); `off`: "
+        "the law's command passed through.",
         "",
     ]
     if data.get("identified"):
