@@ -75,6 +75,9 @@ LIMIT_SHARE = 0.5
 #: A theta the data do not determine is put down to the record's length when this many times the data
 #: would bring its standard error within REL_STD_MAX (the error falls as 1 / sqrt(duration)).
 LONGER_MAX = 4.0
+#: The length a too-short refusal asks for aims at a standard error this many times under REL_STD_MAX: the
+#: 1 / sqrt(duration) law holds on average, and a run of just the length that law gives lands on either side.
+LENGTH_MARGIN = 1.2
 #: What an axis's terms need to vary, for the refusal's advice.
 _VARIES = {0: "the speed's rate of change u'", 1: "the turn rate's rate of change w'", 3: "the speed u",
            5: "the turn rate w"}
@@ -99,7 +102,7 @@ def _undetermined(i: int, theta, std, used: int, total: int, duration: float, de
       limit, so what is left is too little: slow the excitation down.
     * too short: more data would bring the error within REL_STD_MAX (it falls
       as 1 / sqrt(duration)) with at most LONGER_MAX times as much: record longer,
-      by the amount that takes.
+      by the amount that takes with LENGTH_MARGIN to spare.
     * unexcited: anything more: the run does not vary what the term multiplies.
     """
     name, rel = THETA_NAMES[i], std[i] / abs(theta[i])
@@ -112,7 +115,8 @@ def _undetermined(i: int, theta, std, used: int, total: int, duration: float, de
                 "excitation down (excitation_speed) or give the base's limits")
     need = duration * (rel / REL_STD_MAX) ** 2
     if need <= LONGER_MAX * duration:
-        return (f"too short: {what}: {duration:.0f} s of data; record about {math.ceil(need / 10.0) * 10:.0f} s "
+        ask = need * LENGTH_MARGIN ** 2
+        return (f"too short: {what}: {duration:.0f} s of data; record about {math.ceil(ask / 10.0) * 10:.0f} s "
                 "(duration), or fit several bags of the run together")
     return (f"no excitation: {what}, and {LONGER_MAX:g} times the data would not: the run hardly varies "
             f"{_VARIES[i]} against the odometry's noise; drive an excitation run (trajectory: excitation) over a wider excitation_speed")
