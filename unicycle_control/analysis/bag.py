@@ -121,9 +121,7 @@ def typestore():
 
 
 def load_decoders() -> None:
-    """Make the type store and the decoders of every type :func:`decode`
-    reads: rosbags generates a type's code at its first use (about 45 ms of
-    CPU here for the four, nested types included)."""
+    """Make the decoders of every type :func:`decode` reads ahead (rosbags generates them at first use)."""
     store = typestore()
     for msgtype in _KIND_TYPES.values():
         store.get_msgdef(msgtype)
