@@ -62,7 +62,7 @@ def _prog() -> str:
 def _install(extra: str, module: str) -> str:
     """What to install for ``extra``: its requirements of the package's
     metadata, quoted for a shell (the module's name when that is not found)."""
-    from importlib import metadata  # here: reading it costs every command ~25 ms of imports
+    from importlib import metadata  # here, not at the top: its imports would slow every command's start
 
     try:
         requires = metadata.requires("unicycle_control") or []

@@ -91,7 +91,7 @@ DEPARTURE_TIMEOUT = 5.0
 def installed_fastdds_version() -> str | None:
     """The version of the Fast DDS wheel installed here (None: not from the
     PyPI wheels, e.g. a ROS install, where the version is the distribution's)."""
-    from importlib import metadata  # here: only the middleware test asks, and the import costs ~25 ms
+    from importlib import metadata  # here, not at the top: only the middleware test asks, and its imports are slow
 
     try:
         return metadata.version(FASTDDS_DISTRIBUTION)

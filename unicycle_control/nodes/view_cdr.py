@@ -21,10 +21,10 @@ builds).
 It reads its inputs from their bytes too (:func:`odom_from_cdr`,
 :func:`reference_from_cdr`), checked by the same rules as every node's
 (nodes/conversions.py), and so do the lockstep nodes of the step chain
-(:func:`odom_input_from_cdr`, :func:`twist_stamped_from_cdr`): an Odometry
-deserialized into a Python message costs about 55 us here, a
-MultiDOFJointTrajectory 45 us, a TwistStamped 20 us, against 2-4 us read
-from the bytes, and a lockstep step takes five of them.
+(:func:`odom_input_from_cdr`, :func:`twist_stamped_from_cdr`): a Python
+message made from a delivery costs ten times or more what reading the
+numbers from its bytes does, and a lockstep step takes five deliveries
+(docs/architecture.md has the figures).
 
 The layout is plain XCDR1 little endian, as rmw_fastrtps writes it (a 4-byte
 encapsulation header, then each field aligned to its size counted from
@@ -164,9 +164,8 @@ def _set(msg: Any, path: str, value: Any) -> None:
 
 # -- writing the lockstep chain's messages ----------------------------------------------
 # Filling a Python message and publishing it costs its conversion and
-# serialization (an Odometry about 17 us here, a reference 35 us, a
-# TwistStamped 16 us); the same bytes from a template, 2-4 us. The encoders
-# give exactly the bytes of the message the conversions build.
+# serialization, several times what writing the same bytes from a template
+# does. The encoders give exactly the bytes of the message the conversions build.
 class _Encoder:
     """One message type as CDR bytes from its numbers: a :class:`Template`
     of ``FIELDS`` over the message :meth:`_make` builds from its strings
@@ -334,8 +333,8 @@ def twist_stamped_numbers(data: bytes) -> tuple[int, float, float] | None:
 
 def path_numbers(data: bytes) -> tuple[int, np.ndarray] | None:
     """(stamp [ns], the poses' positions (N, 2)) of a serialized nav_msgs/Path,
-    or None if it is not little-endian CDR. (Deserialized, a reference path of
-    two thousand poses is twelve thousand Python objects: about 0.1 s.)"""
+    or None if it is not little-endian CDR (deserialized, a path of thousands
+    of poses is six Python objects a pose)."""
     if data[:2] != b"\x00\x01":
         return None
     body = memoryview(data)[4:]
@@ -368,7 +367,7 @@ def path_from_cdr(data: bytes) -> tuple[int, np.ndarray]:
     if numbers is not None:
         return numbers
     msg = deserialize_message(data, Path)
-    return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+    return (stamp_ns(msg.header.stamp),
             np.array([(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]).reshape(-1, 2))
 
 

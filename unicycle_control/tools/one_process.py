@@ -61,5 +61,7 @@ def fork_chain(specs: list[NodeSpec], params_file: Path, env: dict[str, str], ru
 
 def processes(children: list[Child]) -> list[Child]:
     """One Child per process of ``children``, the first of each in their order."""
-    seen: set[int] = set()
-    return [c for c in children if not (id(c.proc) in seen or seen.add(id(c.proc)))]
+    first: dict[int, Child] = {}
+    for c in children:
+        first.setdefault(id(c.proc), c)
+    return list(first.values())
