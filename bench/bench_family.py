@@ -46,7 +46,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 CONTROL_PERIOD = 0.1  # [s]
-LEVEL_PITCH = 5.0  # [deg] core.physics_family.LEVEL_PITCH
 EXCITATION = {"trajectory": "excitation", "offset": [2.0, 0.0], "excitation_size": [4.0, 2.0],
               "excitation_speed": [0.1, 0.4], "duration": 180.0}
 FIGURE_EIGHTS = ((0.5, 0.2), (1.0, 0.25))  # (r [m], W [rad/s])
@@ -86,12 +85,15 @@ def run_base(seed: int, rate: str = "period") -> dict:
     from unicycle_control.core import identification as I
     from unicycle_control.core.identification.lag import refine_lags
     from unicycle_control.core.model import Limits
-    from unicycle_control.core.physics_family import largest_pitch, sample
+    from unicycle_control.core.physics_family import LEVEL_PITCH, largest_pitch, sample
     from unicycle_control.core.simulation import simulate
 
     start = time.perf_counter()
     physics, design = sample(seed)
     out: dict = {"seed": seed, "design": design, "pitch": largest_pitch(physics), "rate": rate}
+    if out["pitch"] > LEVEL_PITCH:  # outside the envelope: no diff-drive base to identify
+        out["seconds"] = time.perf_counter() - start
+        return out
     exp, params = _experiment(2, physics, seed, EXCITATION["duration"], EXCITATION)
     excitation = simulate(exp, odometry=rate == "odometry")
     rec = I.record_from_simulation(excitation)
@@ -136,10 +138,20 @@ def cause(message: str) -> str:
     return message.split(":", 1)[0]
 
 
+def outside(res: dict) -> bool:
+    """A base that does not stay level (core.physics_family: outside the envelope; not run)."""
+    from unicycle_control.core.physics_family import LEVEL_PITCH
+
+    return res.get("pitch", 0.0) > LEVEL_PITCH
+
+
 def line(res: dict) -> str:
-    d, f = res["design"], res["fits"]["delay"]
+    d = res["design"]
     head = (f"base {res['seed']:3d}: m {d['chassis_mass']:4.1f} kg, a {d['acceleration']:.2f} m/s^2, servo "
             f"{1000 * d['servo_tau']:3.0f} ms, odom {d['odom_rate']:g} Hz x {d['odom_window']} (+{1000 * d['odom_delay_s']:.0f} ms)")
+    if outside(res):
+        return f"{head}: OUTSIDE the envelope (pitches {res['pitch']:.1f} deg: not on its caster)"
+    f = res["fits"]["delay"]
     if "refused" in f:
         return f"{head}: REFUSED ({f['refused']})  [{res['seconds']:.0f} s]"
     plain = res["fits"]["plain"]
@@ -151,12 +163,20 @@ def line(res: dict) -> str:
 
 
 def summary(results: list[dict]) -> None:
-    n = len(results)
+    from unicycle_control.core.physics_family import LEVEL_PITCH
+
+    out = sorted(r["seed"] for r in results if outside(r))
+    results = [r for r in results if not outside(r)]
     refused = [r for r in results if "refused" in r["fits"]["delay"]]
-    print(f"\n{n} bases; refused {len(refused)}")
+    print(f"\n{len(results)} bases; refused {len(refused)}")
+    if out:
+        print(f"outside the envelope (pitch over {LEVEL_PITCH:g} deg: not on its caster; not counted): "
+              f"{len(out)} (bases {', '.join(map(str, out))})")
+    if not results:
+        return
     pitch = max(results, key=lambda r: r.get("pitch", 0.0))
     print(f"largest chassis pitch (core.physics_family.largest_pitch): {pitch.get('pitch', math.nan):.2f} deg "
-          f"(base {pitch['seed']}; a base over {LEVEL_PITCH:g} deg does not stand on its caster)")
+          f"(base {pitch['seed']})")
     causes: dict[str, list[int]] = {}
     for r in refused:
         causes.setdefault(cause(r["fits"]["delay"]["refused"]), []).append(r["seed"])

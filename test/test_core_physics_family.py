@@ -63,6 +63,22 @@ def test_a_base_of_the_family_stays_on_its_caster_and_one_with_its_centre_of_mas
     assert F.largest_pitch(replace(p, chassis_com_x=0.02), hold=1.0) > 45.0
 
 
+def test_a_draw_that_tips_when_it_brakes_is_outside_the_envelope_and_the_benchmark_does_not_run_it(capsys):
+    """Draw 251: its centre of mass 2 cm behind the axle, an 11 cm wheel and a servo that brakes at 2.9 m/s^2."""
+    pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench_family", Path(__file__).parents[1] / "bench" / "bench_family.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    res = bench.run_base(251)
+    assert res["pitch"] > F.LEVEL_PITCH and bench.outside(res) and "runs" not in res
+    assert "OUTSIDE the envelope" in bench.line(res)
+    bench.summary([res])
+    assert "outside the envelope" in capsys.readouterr().out
+
+
 def test_robot_sim_runs_a_base_of_the_family_from_its_file(tmp_path):
     """robot_sim's physics_file: the base as to_yaml wrote it, instead of a preset (core.simulation.physics_params,
     what the node and Experiment.from_params build the plant from)."""

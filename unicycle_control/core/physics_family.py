@@ -33,7 +33,12 @@ The centre of mass stays at least 0.02 m behind the axle because the
 physics base stands on its wheels and one caster behind them: with its
 centre of mass over or ahead of the axle it pitches onto its nose (the
 chassis box has no contact, so it swings under the axle) and is no
-diff-drive base at all. :func:`largest_pitch` checks a base stays level.
+diff-drive base at all. The envelope is the box above *and* a base that
+stays level: the box also holds a few draws that tip forward when they
+brake (a centre of mass near the axle, a large wheel, a servo that brakes
+hard), and a draw that pitches more than :data:`LEVEL_PITCH` in
+:func:`largest_pitch` is outside the envelope (bench/bench_family.py counts
+it as such and does not run it).
 """
 from __future__ import annotations
 
