@@ -85,6 +85,8 @@ def test_refine_lags_puts_the_odometry_rate_lags_into_the_identification(base):
     assert refined.delay == delay  # the rolling mean is modelled: no dead time is found beyond it
     assert any("odometry's period (10 ms)" in n for n in refined.notes)
     assert not any("T/10" in n for n in refined.notes)  # the unresolved-lag notes are replaced
+    assert any(n.startswith("theta1 and theta2: a measurement delay beyond the 50 ms") and "--delay" in n
+               for n in refined.notes)  # no delay found: the lags taken may hold one, and the owner is told
     again = refine_lags(refined, [fine])  # lags the fit already resolves stand
     assert again.theta == refined.theta and sum("resolves it and it stands" in n for n in again.notes) == 2
 

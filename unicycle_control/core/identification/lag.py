@@ -38,7 +38,12 @@ action (or a torque limit) approaches it in a shape that is not
 first-order: its rise is slower than the lag its velocity carries on
 average (the overshoot of the integral action pays part of it back), and
 a compensator leading by more than that pushes the base ahead of its
-command. The bound is the lead the data are sure of.
+command. The bound is the lead the data are sure of. A measurement delay
+beyond the one taken out that :func:`fit_lags` does not find (its search
+compares residuals that the odometry's noise dominates) is read as lag,
+and the notes then say so: from commands and odometry alone a late
+reading and a late base look the same, and only the base's lag is to be
+led.
 """
 from __future__ import annotations
 
@@ -233,4 +238,8 @@ def refine_lags(result, records: Sequence[Record], u_max: float = math.inf, w_ma
         delay += lags.delay
         notes.append(f"the velocities are {1000 * lags.delay:.0f} ms later than the delay taken out, at the odometry's "
                      f"rate: the measurement delay is {1000 * delay:.0f} ms")
+    elif changed:
+        notes.append(f"{' and '.join(changed)}: a measurement delay beyond the {1000 * delay:.0f} ms taken out reads as "
+                     "lag in these data, and leading it pushes the base ahead of its command: if the odometry is later "
+                     "than its rolling mean (driver, transport), give the whole delay with --delay")
     return replace(result, theta=tuple(theta), theta_std=tuple(std), notes=notes, delay=delay)
