@@ -336,32 +336,44 @@ def test_simulation_bag_reads_with_the_mcap_library_too(tmp_path):
     assert truth[5].header.stamp.nanosec == 500_000_000 and truth[5].child_frame_id == "base_link"
 
 
-def test_real_time_bag_matches_by_time_not_by_equal_stamps(tmp_path):
-    """Real time: wall-clock stamps, each node its own. The reference in force
-    (stamped before the odometry) and the commands sent during the step are
-    taken; the indexes are those of the same run."""
+def _wall_bag(path: Path, wall: Path, params, drop_references: int = 0) -> None:
+    """The simulation bag ``path`` as a real-time recording: wall-clock
+    stamps, each node's clock its own (a few ms apart), without /clock and
+    without the first ``drop_references`` references (a recorder that
+    matched the reference late)."""
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    path, result = sim_bag(tmp_path, "run", 3, 10.0, dynamic_compensator__adapt_start=5.0)
     epoch = 1_700_000_000 * 10**9
     skew = {"/reference": -3_000_000, "/cmd_vel_desired": 4_000_000, "/cmd_vel": 5_000_000}
-    wall = tmp_path / "wall"
     with AnyReader([path]) as reader, Writer(wall, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         ts = reader.typestore
         keep = [c for c in reader.connections if c.topic != "/clock"]
         conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in keep}
+        references = 0
         for c, t, raw in reader.messages(connections=keep):
+            if c.topic == "/reference":
+                references += 1
+                if references <= drop_references:
+                    continue
             if c.topic != "/theta_hat":
                 msg = ts.deserialize_cdr(raw, c.msgtype)
                 ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec + epoch + skew.get(c.topic, 0)
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
                 raw = ts.serialize_cdr(msg, c.msgtype)
             writer.write(conns[c.id], t + epoch, raw)
-    params = run_params(3, 10.0, dynamic_compensator__adapt_start=5.0)
     for values in params.values():
         values["lockstep"] = False
     (wall / B.PARAMS_FILE).write_text(P.render_params_yaml(params))
+
+
+def test_real_time_bag_matches_by_time_not_by_equal_stamps(tmp_path):
+    """Real time: wall-clock stamps, each node its own. The reference in force
+    (stamped before the odometry) and the commands sent during the step are
+    taken; the indexes are those of the same run."""
+    path, result = sim_bag(tmp_path, "run", 3, 10.0, dynamic_compensator__adapt_start=5.0)
+    wall = tmp_path / "wall"
+    _wall_bag(path, wall, run_params(3, 10.0, dynamic_compensator__adapt_start=5.0))
     run = B.analyze(wall)
     want = result.summary()
     for key in INDEX_KEYS:
@@ -370,6 +382,23 @@ def test_real_time_bag_matches_by_time_not_by_equal_stamps(tmp_path):
     for key in ("t", "xd", "ud", "wd", "u_ref", "w_ref"):
         assert np.allclose(run.series[key], result.series[key], rtol=1e-12, atol=1e-12), key
     assert np.allclose(run.series["theta_hat"], result.series["theta_hat"])
+
+
+def test_a_real_time_recording_that_missed_the_first_references_keeps_the_run_s_t0(tmp_path):
+    """A recorder discovered by the reference late misses its first
+    messages: each reference's trajectory time dates the start, so t = 0
+    and every step's t stay the run's, and the steps before the first
+    recorded reference are left out (a note says so)."""
+    path, result = sim_bag(tmp_path, "run", 1, 10.0)
+    full, late = tmp_path / "full", tmp_path / "late"
+    _wall_bag(path, full, run_params(1, 10.0))
+    _wall_bag(path, late, run_params(1, 10.0), drop_references=20)
+    whole, missed = B.analyze(full, window=(3.0, 10.0)), B.analyze(late, window=(3.0, 10.0))
+    for key in ("t", "d", "xd"):
+        assert np.array_equal(missed.series[key], whole.series[key]), key
+    assert missed.summary["iae"] == whole.summary["iae"]
+    assert B.analyze(late).series["t"][0] == pytest.approx(2.0)
+    assert any("have no reference before them" in note for note in B.analyze(late).notes)
 
 
 def _rewrite(src: Path, dst: Path, topic: str, index: int, change) -> None:

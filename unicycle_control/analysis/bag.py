@@ -143,8 +143,8 @@ def _fields(msg, kind: str):
     if kind == "reference":
         if not msg.points or not msg.points[0].transforms:
             raise ValueError("no point with a transform")
-        tr = msg.points[0].transforms[0].translation
-        return _stamp(msg), (float(tr.x), float(tr.y))
+        tr, d = msg.points[0].transforms[0].translation, msg.points[0].time_from_start
+        return _stamp(msg), (float(tr.x), float(tr.y), int(d.sec) * 1_000_000_000 + int(d.nanosec))
     return tuple(float(v) for v in msg.data)
 
 
@@ -254,7 +254,7 @@ def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params
     # clock, so messages are matched in time (series.tracking_series).
     lockstep = is_sim_time(min(truth))
     try:
-        origin = time_origin(truth, refs)
+        origin = time_origin(truth, refs, [k - v[2] for k, v in refs.items() if v[2] > 0])  # stamp - trajectory time
     except SeriesError as exc:
         raise BagError(f"bag {path}: {exc}") from None
     duration = run_duration(params) if run_params is not None else 0.0
@@ -263,7 +263,7 @@ def analyze_topics(topics: Mapping[str, Sequence[tuple[str, bytes]]], run_params
         notes.append(f"duration taken from the last {source} stamp: {duration:g} s")
     candidates = [s_ for s_ in truth if 0.0 <= ns_to_seconds(s_ - origin) < duration - 1e-12]
     try:
-        series = tracking_series(((k, *v) for k, v in refs.items()), ((k, *v) for k, v in truth.items()), a=a,
+        series = tracking_series(((k, v[0], v[1]) for k, v in refs.items()), ((k, *v) for k, v in truth.items()), a=a,
                                  duration=duration, exact=lockstep, start_ns=origin)
     except SeriesError:
         raise BagError(f"bag {path}: no step has both {source} and reference "

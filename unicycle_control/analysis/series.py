@@ -31,15 +31,19 @@ def is_sim_time(stamp_ns: int) -> bool:
     return int(stamp_ns) < SIM_TIME_LIMIT_NS
 
 
-def time_origin(truth_stamps: Iterable[int], ref_stamps: Iterable[int]) -> int:
+def time_origin(truth_stamps: Iterable[int], ref_stamps: Iterable[int], ref_starts: Iterable[int] = ()) -> int:
     """The stamp of t = 0 of a run, for every tool that rebuilds one
     (``unicycle-run``'s summary and ``unicycle-analyze``; docs/bags.md):
 
     * lockstep (sim-time stamps): 0, the plant's step 0 (sim time counts
       from the start of the experiment);
     * real time (wall-clock stamps): the first odometry stamp at or after the
-      first reference stamp, i.e. the first step at which a reference is in
+      start of the reference, i.e. the first step at which a reference is in
       force (the plant runs, standing still, before the reference starts).
+      The start is the first reference stamp, or an earlier start that a
+      reference gives (``ref_starts``: its stamp less its trajectory time),
+      so that a recording that missed the first references (a reader
+      discovered late) keeps the run's t = 0.
     """
     truth_stamps = sorted(int(s) for s in truth_stamps)
     ref_stamps = [int(s) for s in ref_stamps]
@@ -49,7 +53,7 @@ def time_origin(truth_stamps: Iterable[int], ref_stamps: Iterable[int]) -> int:
         raise SeriesError("no reference samples")
     if is_sim_time(truth_stamps[0]):
         return 0
-    i = bisect.bisect_left(truth_stamps, min(ref_stamps))
+    i = bisect.bisect_left(truth_stamps, min(ref_stamps + [int(s) for s in ref_starts]))
     if i == len(truth_stamps):
         raise SeriesError("no odometry sample after the first reference")
     return truth_stamps[i]
