@@ -63,6 +63,7 @@ kinematic_controller:
     autostart: true
     odom_timeout: 0.5
     reference_timeout: 0.5
+    reference_advance: true
     u_max: 0.75
     w_max: 1.745
     du_max: 0.3

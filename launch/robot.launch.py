@@ -12,6 +12,9 @@ The compensator compensates from the theta of ``theta_file`` (what
 recommends no compensation) it would only pass the kinematic controller's
 command through, so it is not started and the launch says so in one line.
 ``view:=true`` adds view_publisher (docs/view.md).
+The reference's t = 0 is when the kinematic controller, holding the base's
+odometry, subscribes it (``wait_for_subscribers``), so the robot does not
+start behind the reference by however long discovery takes.
 Runs until Ctrl-C: each controller then sends one zero command and stops.
 A bad argument ends the launch at once with one line naming it and the
 values it takes. Guide: docs/real_robot.md.
@@ -31,9 +34,8 @@ PACKAGE = "unicycle_control"
 def _controllers(context):
     values = {arg.name: LaunchConfiguration(arg.name).perform(context) for arg in launch_plan.ROBOT_ARGUMENTS}
     run = launch_plan.robot_plan(values)
-    parameters = run.parameters_files + [dict(launch_plan.REAL_TIME)]
     nodes = [Node(package=PACKAGE, executable=spec.executable, name=spec.name, namespace=run.namespace,
-                  parameters=parameters, remappings=list(spec.remappings), output="screen")
+                  parameters=run.parameters(spec.name), remappings=list(spec.remappings), output="screen")
              for spec in run.nodes]
     return nodes + [LogInfo(msg=run.note)] * bool(run.note)  # the note after: the nodes start as without it
 

@@ -116,3 +116,21 @@ def test_the_excitation_is_centred_on_the_offset_where_it_starts():
 def test_bad_trajectory_parameters_are_refused(kwargs, needle):
     with pytest.raises(ValueError, match=needle):
         Trajectory(**kwargs)
+
+
+def test_a_sample_moved_on_follows_the_trajectory_to_second_order_and_never_past_its_interval():
+    from unicycle_control.core.trajectory import advance_span, advanced
+
+    traj = Trajectory()
+    for t, dt in ((3.0, 0.05), (17.0, 0.02)):
+        moved, exact = advanced(traj.sample(t), dt), traj.sample(t + dt)
+        assert moved.xd == pytest.approx(exact.xd, abs=1e-4) and moved.vyd == pytest.approx(exact.vyd, abs=1e-3)
+    assert advanced(traj.sample(3.0), 0.0) == traj.sample(3.0)
+    at_rest = Trajectory(end_time=5.0).sample(6.0)  # an ended reference: held, so moving it on keeps it
+    assert advanced(at_rest, 0.05) == at_rest
+    huge = traj.sample(3.0)._replace(xd=1.7e308, vxd=1e308)
+    assert advanced(huge, 0.5) == huge  # moving it on would overflow: as it came
+    assert advance_span(1_000, 50, 1_020) == 20  # its age within the interval
+    assert advance_span(1_000, 50, 9_000) == 50  # never more than the interval
+    assert advance_span(1_000, 50, 900) == 0  # a step before the stamp: as it came
+    assert advance_span(1_000, 0, 1_020) == 0  # interval not known yet (the first sample)

@@ -345,9 +345,32 @@ def test_robot_launch_starts_the_controllers_on_the_bases_topics_in_real_time(ro
         assert remaps["kinematic_controller"] == {"cmd_vel": "/diff_drive_controller/cmd_vel",
                                                   "odom": "/diff_drive_controller/odom"}
     assert remaps["reference_trajectory"] == {}
-    for node in nodes:  # the user's file, then real time on top of it
-        assert node.kwargs["parameters"] == [str(user), {"lockstep": False, "use_sim_time": False}]
+    names = " ".join(remaps)
+    for node in nodes:  # the user's file, then real time on top of it, then the reference's start gate
+        start = [{"wait_for_subscribers": 1, "run_nodes": names}] if node.kwargs["name"] == "reference_trajectory" else []
+        assert node.kwargs["parameters"] == [str(user), {"lockstep": False, "use_sim_time": False}] + start
         assert node.kwargs["namespace"] == "robot1"
+
+
+@pytest.mark.parametrize("values, nodes, readers", [
+    ({}, "reference_trajectory kinematic_controller", 1),
+    ({"view": "true"}, "reference_trajectory kinematic_controller view_publisher", 2),
+])
+def test_robot_plan_starts_the_reference_once_the_launch_s_readers_listen(values, nodes, readers, tmp_path):
+    """The reference's t = 0 waits for the kinematic controller (which
+    subscribes once it holds odometry) and the view, the launch's own
+    readers (run_nodes: any other reader is foreign to the gate); the
+    other nodes get nothing beyond real time."""
+    run = L.robot_plan(values)
+    assert run.node_parameters == {"reference_trajectory": {"wait_for_subscribers": readers, "run_nodes": nodes}}
+    assert run.parameters("reference_trajectory") == [dict(L.REAL_TIME), run.node_parameters["reference_trajectory"]]
+    assert run.parameters("kinematic_controller") == [dict(L.REAL_TIME)]
+    theta = tmp_path / "robot_theta.yaml"
+    theta.write_text(P.render_params_yaml({"dynamic_compensator": {"theta_hat0": [0.2, 0.2, 0.0, 1.0, 0.0, 1.0],
+                                                                   "theta_source": "identified"}}))
+    with_compensator = L.robot_plan({"compensator": "true", "theta_file": str(theta)})
+    assert with_compensator.node_parameters["reference_trajectory"]["run_nodes"] == (
+        "reference_trajectory kinematic_controller dynamic_compensator")
 
 
 def test_robot_launch_without_a_theta_does_not_start_the_compensator_and_says_so(robot_module, tmp_path):
@@ -395,7 +418,7 @@ def test_robot_launch_gives_the_identified_theta_after_the_users_file(robot_modu
     function = robot_module.generate_launch_description().args[0][-1].kwargs["function"]
     nodes = function({"params_file": str(user), "compensator": "true", "theta_file": str(theta)})
     for node in nodes:  # the user's file, the identified theta over it, real time on top
-        assert node.kwargs["parameters"] == [str(user), str(theta), {"lockstep": False, "use_sim_time": False}]
+        assert node.kwargs["parameters"][:3] == [str(user), str(theta), {"lockstep": False, "use_sim_time": False}]
     with pytest.raises(L.LaunchArgumentError, match=r"^theta_file:=.* is not valid with compensator:=false"):
         function({"theta_file": str(theta)})
     bad = tmp_path / "bad.yaml"

@@ -4,9 +4,12 @@ odometry, invalid and ended references, the enable service, output limits,
 runtime parameter changes, the loop-timing report.
 
 The fake base holds the robot still at the origin and publishes a reference
-whose position is fixed but whose velocity is not zero: every command of the
-control law is then the same value K (eq. 7), and a controller that
-extrapolated the reference while it is missing would change its command.
+whose position is fixed but whose velocity is not zero: with
+``reference_advance: false`` every command of the control law is then the
+same value K (eq. 7), and a controller that extrapolated the reference
+while it is missing would change its command; with it (the default) each
+command is the law at the sample moved on by its age, by at most its
+interval (test_the_reference_is_moved_on_to_the_step_by_at_most_its_interval).
 
 "Quiet" is checked over an observation window (QUIET_WINDOW, several
 periods) after the zero command; synchronisation is always a wait on a
@@ -40,11 +43,11 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-def law(kx=0.1, ky=0.1, lx=0.1, ly=0.1, a=0.2, saturation="sinatan") -> tuple[float, float]:
-    """Eq. 7 for the fake base's robot (base at the origin, heading 0) and REF."""
+def law(kx=0.1, ky=0.1, lx=0.1, ly=0.1, a=0.2, saturation="sinatan", ref: RefSample = REF) -> tuple[float, float]:
+    """Eq. 7 for the fake base's robot (base at the origin, heading 0) and ``ref``."""
     gains = KinematicGains(kx=kx, ky=ky, lx=lx, ly=ly, a=a, saturation=saturation)
     xh, yh = h_from_base(0.0, 0.0, 0.0, a)
-    return kinematic_control(gains, REF.xd, REF.yd, REF.vxd, REF.vyd, xh, yh, 0.0)
+    return kinematic_control(gains, ref.xd, ref.yd, ref.vxd, ref.vyd, xh, yh, 0.0)
 
 
 class FakeBase:
@@ -101,7 +104,7 @@ def controller(base, tmp_path_factory):
     log = tmp_path_factory.mktemp("kin") / "kinematic_controller.log"
     node = NodeProcess("kinematic_controller", log, {
         "lockstep": False, "use_sim_time": False, "period": PERIOD, "odom_timeout": TIMEOUT,
-        "reference_timeout": TIMEOUT, "report_period": 1.0, **BIG_LIMITS})
+        "reference_timeout": TIMEOUT, "reference_advance": False, "report_period": 1.0, **BIG_LIMITS})
     try:
         wait_for(lambda: len(base.cmd) > 0 or not node.alive(), 60.0, "the first command of the controller")
         assert node.alive(), node.text()
@@ -194,7 +197,7 @@ def test_missing_reference_stops_at_the_last_point_without_extrapolation(trackin
     base.ref_mode = "paused"
     t_zero = wait_zero_after(base.cmd, t0, "reference ended")
     before_zero = [m for ta, m in base.cmd.timed_since(t0) if ta < t_zero]
-    # Until the timeout the last point is used as it came (its velocity too); it is never moved on.
+    # reference_advance false: until the timeout the last point is used as it came (its velocity too).
     assert all(uw(m) == pytest.approx(law(), abs=1e-12) for m in before_zero)
     assert_quiet_after(base.cmd, t_zero, "reference ended")
     assert "reference ended or lost" in tracking.text()
@@ -301,7 +304,8 @@ def test_odometry_and_reference_at_opposite_ends_of_the_float_range_never_give_a
     huge.odom_mode = huge.ref_mode = "paused"  # this test's own ticker publishes
     ticker = Ticker(PERIOD, tick)
     node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log",
-                       {"period": PERIOD, "odom_timeout": 5.0, "reference_timeout": 5.0}, remap=[("__ns", ns)])
+                       {"period": PERIOD, "odom_timeout": 5.0, "reference_timeout": 5.0, "reference_advance": False},
+                       remap=[("__ns", ns)])
     try:
         wait_for(lambda: len(huge.cmd) >= 10 or not node.alive(), 60.0, "ten commands from the extreme inputs")
         n = ticks[0]
@@ -407,7 +411,7 @@ def test_the_real_time_loop_runs_at_100_hz(probe, tmp_path, trigger):
     fast = FakeBase(probe, period=0.01, ns=ns)
     node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log", {
         "lockstep": False, "use_sim_time": False, "period": 0.01, "trigger": trigger, "report_period": 1.0,
-        **BIG_LIMITS}, remap=[("__ns", ns)])
+        "reference_advance": False, **BIG_LIMITS}, remap=[("__ns", ns)])
     try:
         wait_for(lambda: len(fast.cmd) >= 300 or not node.alive(), 60.0, "300 commands at 100 Hz")
         assert node.alive(), node.text()
@@ -416,4 +420,37 @@ def test_the_real_time_loop_runs_at_100_hz(probe, tmp_path, trigger):
         assert f"real time at 100 Hz on {trigger}" in node.text()
     finally:
         fast.close()
+        assert node.stop() == 0, node.text()
+
+
+def test_the_reference_is_moved_on_to_the_step_by_at_most_its_interval(probe, tmp_path):
+    """reference_advance (the default): each command is eq. 7 at the last sample moved on along its
+    velocity by its age; once the reference stops coming, by no more than the interval between its
+    last two samples (PERIOD; bounded here by 4 PERIOD for a loaded machine's ticks), not up to the
+    timeout (6 PERIOD), and then one zero command."""
+    from unicycle_control.core.trajectory import advanced
+
+    ns = "/advance"
+    moving = FakeBase(probe, ns=ns)
+    node = NodeProcess("kinematic_controller", tmp_path / "kinematic_controller.log", {
+        "lockstep": False, "use_sim_time": False, "period": PERIOD, "odom_timeout": TIMEOUT,
+        "reference_timeout": TIMEOUT, "report_period": 1.0, **BIG_LIMITS}, remap=[("__ns", ns)])
+    spans = [4.0 * PERIOD * k / 400 for k in range(401)]
+    envelope = [law(ref=advanced(REF, dt)) for dt in spans]
+    low = [min(v[i] for v in envelope) - 1e-9 for i in (0, 1)]
+    high = [max(v[i] for v in envelope) + 1e-9 for i in (0, 1)]
+    try:
+        wait_for(lambda: len(moving.cmd) >= 20 or not node.alive(), 60.0, "20 commands")
+        assert node.alive(), node.text()
+        flowing = [uw(m) for m in moving.cmd.since(0.0) if not is_zero(m)]
+        assert all(low[i] <= c[i] <= high[i] for c in flowing for i in (0, 1)), (flowing, low, high)
+        assert any(c != pytest.approx(law(), abs=1e-12) for c in flowing)  # moved on, not as it came
+        t0 = time.monotonic()
+        moving.ref_mode = "paused"
+        t_zero = wait_zero_after(moving.cmd, t0, "reference ended")
+        held = [uw(m) for ta, m in moving.cmd.timed_since(t0) if ta < t_zero]
+        assert all(low[i] <= c[i] <= high[i] for c in held for i in (0, 1)), (held, low, high)
+        assert "reference ended or lost" in node.text()
+    finally:
+        moving.close()
         assert node.stop() == 0, node.text()

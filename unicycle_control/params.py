@@ -128,7 +128,7 @@ _LOCKSTEP = _p("lockstep", False, "Simulated-time lockstep: act on each step's m
 _SAT = _p("saturation", "sinatan", "Saturation S(x): 'sinatan' = sin(arctan(x)) (seed paper) or 'tanh' (reference [16]).", choices=SATURATIONS)
 #: Lockstep: the names of the run's nodes (every node that publishes in lockstep has it); see nodes/gate.py.
 _WAIT_CMD = _p("wait_for_subscribers", 0, "Publish no command before cmd_vel has this many subscribers matched (the launcher sets it): lockstep holds an answer computed before and sends it then; real time sends nothing before (its subscriber, the base, would not get it either).", "", min=0, max=1000)
-_RUN_NODES = _p("run_nodes", "", "Lockstep: names of the run's nodes, separated by spaces (the launcher sets them); then a subscriber of any other node does not count towards the wait_for_* counts, and every such subscriber that the graph shows must have matched too (nodes/gate.py). Empty: counts only.")
+_RUN_NODES = _p("run_nodes", "", "Names of the run's nodes, separated by spaces (the launcher sets them); then a subscriber of any other node does not count towards the wait_for_* counts, and every such subscriber that the graph shows must have matched too (nodes/gate.py). Empty: counts only.")
 _A = _p("a", 0.2, "Distance from the wheel-axis midpoint B (base_link) to the controlled point h.", "m", min=0.0, min_exclusive=True, max=10.0)
 
 
@@ -221,6 +221,7 @@ NODE_PARAMS: Mapping[str, tuple[ParamSpec, ...]] = {
         _p("autostart", True, "Real time: track from start-up; false waits for the ~/enable service (std_srvs/SetBool)."),
         _ODOM_TIMEOUT,
         _p("reference_timeout", 0.5, "Real time: a reference that has not arrived for this long (ended or lost) stops the robot at the last point (one zero command, no extrapolation).", "s", min=0.0, min_exclusive=True, max=60.0),
+        _p("reference_advance", True, "Real time: use the latest reference sample at each step's time, moved on along its own velocity and acceleration by its age, but by no more than the interval between its last two samples (a reference slower than the steps is otherwise up to one of its periods late); false: use each sample as it came."),
         *_output_limits(),
         *_ODOM_QOS,
         *_CMD_QOS,

@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+from .numeric import all_finite
+
 #: The curves defined by their parameters alone (``waypoints`` also needs a path).
 BUILT_IN = ("figure_eight", "circle", "line", "fixed_point", "excitation")
 TRAJECTORIES = (*BUILT_IN, "waypoints")
@@ -37,6 +39,28 @@ class RefSample(NamedTuple):
     vyd: float
     axd: float
     ayd: float
+
+
+def advanced(ref: RefSample, dt: float) -> RefSample:
+    """The sample ``dt`` [s] later along its own velocity and acceleration (the acceleration held);
+    the sample as it is where moving it on would overflow (values near the float range's ends)."""
+    moved = RefSample(ref.xd + (ref.vxd + 0.5 * ref.axd * dt) * dt, ref.yd + (ref.vyd + 0.5 * ref.ayd * dt) * dt,
+                      ref.vxd + ref.axd * dt, ref.vyd + ref.ayd * dt, ref.axd, ref.ayd)
+    return moved if all_finite(*moved) else ref
+
+
+def advance_span(stamp: int, interval: int, now: int) -> int:
+    """How far [ns] to move on a reference sample stamped ``stamp`` to use it at ``now``: its age,
+    but never before its stamp and never by more than ``interval`` (the spacing of the samples,
+    0 when unknown): the sample stands for the reference until the next one is due, not beyond."""
+    return min(max(now - stamp, 0), max(interval, 0))
+
+
+def sample_at(ref: RefSample, stamp: int, interval: int, now: int) -> tuple[RefSample, int]:
+    """(the sample, its stamp [ns]) of ``ref`` (stamped ``stamp``) moved on to ``now`` within
+    ``interval`` (:func:`advance_span`, :func:`advanced`)."""
+    span = advance_span(stamp, interval, now)
+    return (advanced(ref, span * 1e-9), stamp + span) if span else (ref, stamp)
 
 
 @dataclass(frozen=True)

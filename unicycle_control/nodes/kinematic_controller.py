@@ -26,9 +26,17 @@ and the core computes eq. 7 finite for every valid gain (kx = 100, lx =
 
 Real time (``lockstep: false``), on the wall clock:
 
+* ``reference`` is subscribed once the first valid odometry is in: a
+  reference_trajectory that waits for its subscriber (``wait_for_subscribers``,
+  as the launchers set it) then starts its t = 0 when the controller can
+  act on it, not when DDS discovery happens to deliver the first odometry
+  (0-3 s after start-up), so the robot does not start behind the reference;
 * a step runs when odometry arrives (``trigger: odom``, at most once per
   ``period``) or on a timer at ``period`` (``trigger: timer``), with the
-  latest odometry and reference; the command is limited (``u_max``, ``w_max``,
+  latest odometry and reference, the reference's sample moved on to the
+  step's time (``reference_advance``: along its velocity and acceleration,
+  by at most the interval between its last two samples, so a 20 Hz
+  reference is not up to 50 ms late in a 50 Hz loop); the command is limited (``u_max``, ``w_max``,
   ``du_max``, ``dw_max``, after the control law) and stamped with the node
   clock and the base frame;
 * the robot is stopped -- one zero command, then nothing, so a twist_mux can
@@ -53,6 +61,7 @@ from ..core.kinematic import KinematicGains, kinematic_control_from_base
 from ..core.laws import (KanayamaGains, KanayamaTracker, PurePursuitGains, PurePursuitTracker, law_gains,
                          make_tracker)
 from ..core.timing import RateGate
+from ..core.trajectory import sample_at
 from .common import LATCHED, RELIABLE_DEEP, ParameterizedNode, run
 from .conversions import InvalidMessage, OdomState, reference_from_msg
 from .lockstep import LockstepMode
@@ -180,10 +189,10 @@ class RealtimeTracking:
         self.ref = None  # the latest valid reference sample
         self.ref_arrival = 0  # [ns, monotonic]
         self.ref_stamp = 0  # [ns] header stamp of the latest reference (the sample's time)
+        self.ref_interval = 0  # [ns] between the stamps of the last two references (0: not known yet)
         self.ref_frame = ""
         self._frames_warned = False
-        node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference,
-                                 qos_from("reliable", REFERENCE_QOS_DEPTH))
+        self._reference_sub = None  # made at the first valid odometry (module docstring)
         node.create_service(SetBool, "~/enable", self._on_enable)
         # The timer steps (trigger: timer) or only watches for stale inputs (trigger: odom; then at most
         # at WATCHDOG_RATE, so that it does not compete with the steps at high rates).
@@ -202,6 +211,11 @@ class RealtimeTracking:
                 f"tracking {'enabled' if self.enabled else 'disabled until ~/enable'}")
 
     def _on_odom(self, arrival: int) -> None:
+        if self._reference_sub is None:
+            node = self._node
+            self._reference_sub = node.create_subscription(MultiDOFJointTrajectory, "reference", self._take_reference,
+                                                           qos_from("reliable", REFERENCE_QOS_DEPTH))
+            node.get_logger().info(f"odometry in: subscribed to {node.resolve_topic_name('reference')}")
         if self._p["trigger"] == "odom" and self.gate.due(arrival):
             self._step(arrival)
 
@@ -213,6 +227,7 @@ class RealtimeTracking:
             self._node.get_logger().warning(f"reference rejected: {exc}", throttle_duration_sec=1.0)
             self.loop.stop(f"invalid reference: {exc}", fault=True)
             return
+        self.ref_interval = stamp - self.ref_stamp if self.ref is not None and stamp > self.ref_stamp else 0
         self.ref, self.ref_arrival, self.ref_frame = ref, monotonic_ns(), msg.header.frame_id
         self.ref_stamp = stamp
 
@@ -260,7 +275,10 @@ class RealtimeTracking:
             self._node.get_logger().warning(
                 f"the reference is in frame {self.ref_frame!r} but odometry in {self.loop.odom_frame!r}: without tf2 "
                 "the reference is used as if it were in the odometry frame (set reference_trajectory frame_id)")
-        ud, wd = law(self._node.gains, odom, ref, self._node.tracker, self.ref_stamp)
+        stamp = self.ref_stamp
+        if self._p["reference_advance"]:  # the sample at the step's time, within its interval (parameter table)
+            ref, stamp = sample_at(ref, stamp, self.ref_interval, self._node.get_clock().now().nanoseconds)
+        ud, wd = law(self._node.gains, odom, ref, self._node.tracker, stamp)
         self.loop.send(ud, wd, arrival, lambda: inputs_text(odom, ref))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:

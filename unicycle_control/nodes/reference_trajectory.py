@@ -6,12 +6,16 @@ latched) for RViz or Foxglove.
 Lockstep: answers each ``/clock`` message with the reference at that time
 (stamped with it); nothing before ``reference`` has ``wait_for_subscribers``
 subscribers matched on the writer's side (nodes/gate.py): a clock that comes
-earlier is answered then. Real time: a timer at ``period``; t = 0 is the first tick,
-or the node-clock time ``time_origin`` when set (so several nodes agree on
-t = 0); the trajectory starts at t = ``start_time`` (before it: the first
-point, held). With ``duration`` > 0 the reference ends at t = start_time +
-duration: the last point is published once more (held, zero velocity) and
-then nothing, so a controller stops at the last point (it never extrapolates).
+earlier is answered then. Real time: a timer at ``period``; t = 0 is the
+first tick once ``reference`` has ``wait_for_subscribers`` subscribers
+matched (the launchers set it; the kinematic controller subscribes once it
+holds odometry, so t = 0 is when the robot can follow), or the node-clock
+time ``time_origin`` when set (so several nodes agree on t = 0); the
+trajectory starts at t = ``start_time`` (before it: the first point, held).
+With ``duration`` > 0 the reference ends at t = start_time + duration: the
+last point is published once more (held, zero velocity) and then nothing,
+so a controller stops at the last point (the held point is at rest: moving
+it on keeps it there).
 
 Paths (core/path/): ``trajectory: waypoints`` follows the file
 ``waypoints`` (untimed points timed within ``limit_margin`` x the limits
@@ -126,7 +130,10 @@ class ReferenceTrajectory(ParameterizedNode):
         else:
             self.create_timer(self.p["period"], self._on_timer)
         self._publish_path()
-        self.get_logger().info(f"{self.p['trajectory']} reference, {'lockstep on /clock' if self.p['lockstep'] else 'real time'}")
+        mode = "lockstep on /clock" if self.p["lockstep"] else "real time"
+        if not (self.p["lockstep"] or self._origin_ns is not None or self._gate.is_open):
+            mode += f"; t = 0 once {self._gate.describe()} (matched)"
+        self.get_logger().info(f"{self.p['trajectory']} reference, {mode}")
 
     def _refuse_legacy_names(self) -> None:
         """Raise ConfigError saying what to write instead when the node is

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Collection, Mapping
 
@@ -295,11 +295,33 @@ class RobotPlan:
     theta_file: str | None = None
     #: What the launch says at start-up about the nodes it chose (one line), or "".
     note: str = ""
+    #: Node name -> the parameters the launch sets on top of the files (:func:`start_parameters`).
+    node_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def parameters_files(self) -> list[str]:
         """The nodes' parameters files in order: the user's, then the identified theta's."""
         return [f for f in (self.params_file, self.theta_file) if f]
+
+    def parameters(self, name: str) -> list[Any]:
+        """The ``parameters`` of node ``name``: the files, real time over
+        them, then what the launch sets for that node."""
+        own = self.node_parameters.get(name)
+        return self.parameters_files + [dict(REAL_TIME)] + ([dict(own)] if own else [])
+
+
+def start_parameters(nodes: list[G.NodeSpec]) -> dict[str, dict[str, Any]]:
+    """What robot.launch.py sets for its ``nodes`` on top of the user's file:
+    the reference's t = 0 waits for the kinematic controller, which
+    subscribes ``reference`` once it holds odometry (nodes/kinematic_controller.py),
+    so the robot does not start behind the reference by however long DDS
+    discovery takes. ``run_nodes`` names the launch's nodes: another reader of
+    ``reference`` (a bag_recorder, ``ros2 topic echo``) neither opens the
+    gate nor misses the first reference (nodes/gate.py); the view, one of
+    the launch's readers, is counted with the controller."""
+    names = [n.name for n in nodes]
+    readers = 1 + (G.VIEW_NODE in names)
+    return {"reference_trajectory": {"wait_for_subscribers": readers, "run_nodes": " ".join(names)}}
 
 
 def _load(argument: str, path: str, nodes: tuple[str, ...] = P.NODES) -> dict[str, dict[str, Any]]:
@@ -354,7 +376,7 @@ def robot_plan(values: Mapping[str, str]) -> RobotPlan:
     if args["view"]:
         nodes.append(G.NodeSpec(G.VIEW_NODE, (("odom", args["odom"]),) if args["odom"] != "odom" else ()))
     return RobotPlan(nodes=nodes, params_file=args["params_file"], namespace=args["namespace"] or "",
-                     theta_file=args["theta_file"], note=note)
+                     theta_file=args["theta_file"], note=note, node_parameters=start_parameters(nodes))
 
 
 def middleware_variables(env: Mapping[str, str], *, local: bool) -> dict[str, str]:
