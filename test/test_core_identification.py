@@ -262,25 +262,32 @@ def test_the_compensator_starts_from_the_identified_theta_with_the_couplings_at_
     theta = lagging(tau, tau)
     rec = I.recommend(theta, STD, PERIOD, delay)
     start = rec.params()["theta_hat0"]
-    assert rec.mode == mode and start == [0.0 if i in (2, 4) else v for i, v in enumerate(theta)]
+    lead = I.LEAD_SHARE
+    assert rec.mode == mode and start == [0.0 if i in (2, 4) else lead * v if i < 2 else v for i, v in enumerate(theta)]
     assert all(a <= v <= b for a, v, b in zip(rec.theta_min, start, rec.theta_max))  # a start the compensator accepts
     if rec.compensate:
         assert "theta3, theta5 at zero" in rec.reason
 
 
-def test_gains_the_data_do_not_tell_from_one_start_at_one():
-    """theta4, theta6 within GAIN_STDS standard errors of 1 start at 1 (the unit gain the kinematic controller
-    assumes); beyond, or without a standard error, as identified; the twin's theta is not changed."""
+def test_gains_near_one_start_at_one():
+    """theta4, theta6 within GAIN_REL of 1, or within GAIN_STDS standard errors, start at 1 (the unit gain
+    of a speed loop with integral action, which the kinematic controller assumes), with or without a
+    standard error; beyond both, as identified; the twin's theta is not changed."""
     theta = (0.02, 0.02, 0.01, 0.997, 0.1, 0.985)
-    std = (math.nan, math.nan, 0.006, 0.002, 0.09, 0.01)
-    assert I.compensator_start(theta, std) == (0.02, 0.02, 0.0, 1.0, 0.0, 1.0)
+    std = (math.nan, math.nan, 0.006, 0.0002, 0.09, 0.001)  # 15 standard errors off 1: within GAIN_REL still
+    assert I.GAIN_REL == 0.05
+    lead = 0.02 * I.LEAD_SHARE
+    assert I.compensator_start(theta, std) == (lead, lead, 0.0, 1.0, 0.0, 1.0)
     rec = I.recommend(theta, std, PERIOD, 0.05)
-    assert rec.mode == "fixed" and rec.params()["theta_hat0"] == [0.02, 0.02, 0.0, 1.0, 0.0, 1.0]
+    assert rec.mode == "fixed" and rec.params()["theta_hat0"] == [lead, lead, 0.0, 1.0, 0.0, 1.0]
     assert "theta4 at 1, theta6 at 1" in rec.reason
     assert all(a <= v <= b for a, v, b in zip(rec.theta_min, rec.theta_hat0, rec.theta_max))
-    beyond = (0.02, 0.02, 0.01, 0.99, 0.1, 0.97)  # 5 and 3 standard errors below 1
-    assert I.compensator_start(beyond, std) == (0.02, 0.02, 0.0, 0.99, 0.0, 0.97)
-    assert I.compensator_start(theta, std[:3] + (math.nan,) + std[4:])[3] == 0.997
+    assert I.compensator_start(theta, std[:3] + (math.nan,) + std[4:])[3] == 1.0
+    beyond = (0.02, 0.02, 0.01, 0.93, 0.1, 1.08)  # over 5 % off 1 and over 2 standard errors
+    assert I.compensator_start(beyond, (math.nan, math.nan, 0.006, 0.01, 0.09, 0.02)) == (lead, lead, 0.0, 0.93, 0.0, 1.08)
+    wide = (math.nan, math.nan, 0.006, 0.04, 0.09, 0.05)  # 1.75 and 1.6 standard errors off 1
+    assert I.compensator_start(beyond, wide) == (lead, lead, 0.0, 1.0, 0.0, 1.0)
+    assert I.compensator_start(beyond, wide[:3] + (math.nan,) + wide[4:])[3] == 0.93
 
 
 def test_projection_box_holds_theta_with_the_physical_signs():

@@ -79,7 +79,7 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     # tell from 1 at 1 (core.identification.recommendation)
     std = [math.nan if v is None else v for v in summary["theta_std"]]
     start = list(I.compensator_start(summary["theta"], std))
-    assert start[2] == start[4] == 0.0 and start[0] == summary["theta"][0]
+    assert start[2] == start[4] == 0.0 and start[0] == pytest.approx(I.LEAD_SHARE * summary["theta"][0], rel=1e-12)
     assert loaded["dynamic_compensator"]["theta_hat0"] == pytest.approx(start, rel=1e-12)
     assert summary["recommendation"]["theta_hat0"] == pytest.approx(start, rel=1e-12)
     assert loaded["dynamic_compensator"]["theta_source"] == "identified"  # the compensator runs from it

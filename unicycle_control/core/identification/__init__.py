@@ -33,8 +33,8 @@ from .delay import (DELAY_SIGNIFICANCE, DELAY_STEP, MAX_DELAY, DelayEstimate, de
                     estimate_delay)
 from .validation import held_out_vaf, replay, vaf
 from .fit import MIN_DURATION, THETA_NAMES, Identification, identify
-from .recommendation import (BOUND_REL, BOUND_STDS, GAIN_STDS, Recommendation, compensator_start, projection_box,
-                             recommend)
+from .recommendation import (BOUND_REL, BOUND_STDS, GAIN_REL, GAIN_STDS, LEAD_SHARE, Recommendation,
+                             compensator_start, projection_box, recommend)
 
 __all__ = [
     "IdentificationError", "Record", "hold_average", "record_at_odometry_rate", "record_from_simulation", "resample",
@@ -44,5 +44,6 @@ __all__ = [
     "estimate_delay",
     "held_out_vaf", "replay", "vaf",
     "MIN_DURATION", "THETA_NAMES", "Identification", "identify",
-    "BOUND_REL", "BOUND_STDS", "GAIN_STDS", "Recommendation", "compensator_start", "projection_box", "recommend",
+    "BOUND_REL", "BOUND_STDS", "GAIN_REL", "GAIN_STDS", "LEAD_SHARE", "Recommendation", "compensator_start",
+    "projection_box", "recommend",
 ]

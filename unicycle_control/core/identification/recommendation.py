@@ -18,15 +18,31 @@ zero it tracked none of them more than about 5 % worse, at the price of
 part of the gain where the identified couplings were right
 (docs/identify.md has the figures).
 
-The steady gains theta4 and theta6 start at 1 where the data do not tell
-them from 1 (within :data:`GAIN_STDS` standard errors): 1 is the unit gain
-the kinematic controller assumes, and what every base with a speed loop of
-integral action has in steady state. On a base whose lags the data do not
-resolve, the fit (its lag held at T/10) can put theta6 a little below 1,
-within one or two standard errors; started from that, the compensator
-commands less turn rate than the kinematic controller asked for, which its
-position loop turns into more error than the kinematic controller alone
-(the family's figures, with and without this rule: docs/identify.md).
+The steady gains theta4 and theta6 start at 1 where the data do not put
+them farther from it than :data:`GAIN_REL` (or :data:`GAIN_STDS` standard
+errors, where that is wider): 1 is the unit gain the kinematic controller
+assumes, and what every base with a speed loop of integral action has in
+steady state. An excitation run puts such a base's gains off 1 by a per
+cent or so, more than their standard errors say (the velocities are
+regressors with noise, and the model's first-order shape is not the
+servo's): so it does on the family of physics bases, whose servos all
+have integral action. Started from such a gain, the compensator commands a per cent
+less speed or turn rate than the kinematic controller asked for, which
+its gentle position loop integrates into centimetres of error: on the
+family, more error than with the gains at 1 (docs/identify.md).
+
+The lags theta1 and theta2 start at :data:`LEAD_SHARE` of their
+identified value, so the compensator leads the base by that share of its
+fitted lag. The fitted lag is the time the odometry takes to follow the
+command: the base's own lag and any measurement delay beyond the one
+taken out (a driver's, a transport's), which commands and odometry alone
+do not tell apart (core.identification.lag); and on a servo with integral
+action the rise that the first-order fit reads is longer than the lag its
+velocity carries on average. Led by the whole of it, a base with either
+is pushed ahead of its command; led by a share, it is not while the part
+that is not its own lag stays under 1 - LEAD_SHARE of the fitted one,
+and a base whose lag is all its own gives up part of its gain
+(docs/identify.md has both on the family of physics bases).
 """
 from __future__ import annotations
 
@@ -46,7 +62,12 @@ LATE_SHARE = 0.5
 HELD_AT_ZERO = (2, 4)
 #: theta entries (0-based) of the steady gains, which start at 1 when within GAIN_STDS standard errors of it.
 GAINS = (3, 5)
-#: A gain within this many standard errors of 1 is not told from 1 by the data (module docstring).
+#: theta entries (0-based) of the lags, which start at LEAD_SHARE of their identified value (module docstring).
+LAGS = (0, 1)
+#: Share of the identified lags the compensator leads by.
+LEAD_SHARE = 0.7
+#: A gain within this share of 1, or within GAIN_STDS standard errors of it, starts at 1 (module docstring).
+GAIN_REL = 0.05
 GAIN_STDS = 2.0
 
 
@@ -101,16 +122,17 @@ def projection_box(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[
 def compensator_start(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[float, ...]:
     """Where the compensator's estimate starts (dynamic_compensator theta_hat0) from an identified theta.
 
-    The identified theta, with the couplings :data:`HELD_AT_ZERO` at zero and
-    each steady gain (:data:`GAINS`) at 1 when it is within
-    :data:`GAIN_STDS` standard errors of 1 (module docstring). A gain
-    without a standard error is kept as identified.
+    The identified theta, with the couplings :data:`HELD_AT_ZERO` at zero, the
+    lags :data:`LAGS` at :data:`LEAD_SHARE` of theirs and each steady gain (:data:`GAINS`) at 1 when it is within :data:`GAIN_REL`
+    of 1, or within :data:`GAIN_STDS` standard errors (module docstring).
     """
     start = []
     for i, (v, s) in enumerate(zip(theta, theta_std)):
         if i in HELD_AT_ZERO:
             start.append(0.0)
-        elif i in GAINS and math.isfinite(s) and abs(v - 1.0) <= GAIN_STDS * s:
+        elif i in LAGS:
+            start.append(LEAD_SHARE * float(v))
+        elif i in GAINS and abs(v - 1.0) <= max(GAIN_REL, GAIN_STDS * s if math.isfinite(s) else 0.0):
             start.append(1.0)
         else:
             start.append(float(v))
@@ -155,8 +177,9 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
       the command through (docs/identify.md).
 
     Whenever it compensates, the estimate starts at the identified theta
-    with :data:`HELD_AT_ZERO` at zero and the gains the data do not tell
-    from 1 at 1 (:func:`compensator_start`, module docstring). The rule uses no
+    with the lags at :data:`LEAD_SHARE` of theirs, :data:`HELD_AT_ZERO` at
+    zero and the gains near 1 at 1 (:func:`compensator_start`, module
+    docstring). The rule uses no
     tracking figure of the base it is given. The box (for switching
     adaptation on, e.g. for a payload) is :func:`projection_box`.
     """
@@ -164,7 +187,8 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
     lo, hi = projection_box(theta, theta_std)
     start = compensator_start(theta, theta_std)
     tau_min = min(tau)
-    held = ("compensate with the identified theta held (adapt: false; theta3, theta5 at zero" +
+    held = (f"compensate with the identified theta held (adapt: false; theta1, theta2 at {100 * LEAD_SHARE:.0f} % "
+            "(the lead), theta3, theta5 at zero" +
             "".join(f", theta{i + 1} at 1" for i in GAINS if start[i] == 1.0 and theta[i] != 1.0) + ")" +
             (", the velocities predicted over the delay (measurement_delay)" if delay > 0.0 else ""))
     if tau_min + delay >= period:
