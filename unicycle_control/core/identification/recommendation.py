@@ -65,7 +65,7 @@ GAINS = (3, 5)
 #: theta entries (0-based) of the lags, which start at LEAD_SHARE of their identified value (module docstring).
 LAGS = (0, 1)
 #: Share of the identified lags the compensator leads by.
-LEAD_SHARE = 0.7
+LEAD_SHARE = 0.75
 #: A gain within this share of 1, or within GAIN_STDS standard errors of it, starts at 1 (module docstring).
 GAIN_REL = 0.05
 GAIN_STDS = 2.0
