@@ -75,8 +75,8 @@ def test_json_out_and_plots(excitation_bag, tmp_path):
     # the parameters file: standard ROS 2 YAML that the nodes' table accepts
     loaded = P.load_params_file(out)
     assert loaded["robot_sim"]["theta"] == pytest.approx(summary["theta"], rel=1e-12)
-    # the compensator starts from it with the couplings theta3, theta5 at zero and the gains the data do not
-    # tell from 1 at 1 (core.identification.recommendation)
+    # the compensator starts from it with the lags at LEAD_SHARE, the couplings theta3, theta5 at zero and the
+    # gains near 1 at 1 (core.identification.recommendation)
     std = [math.nan if v is None else v for v in summary["theta_std"]]
     start = list(I.compensator_start(summary["theta"], std))
     assert start[2] == start[4] == 0.0 and start[0] == pytest.approx(I.LEAD_SHARE * summary["theta"][0], rel=1e-12)

@@ -22,7 +22,7 @@ it spans a factor):
     servo_ki              kp times 0.5 - 3 /s (log)
     odom_rate             20, 50, 100 or 200 Hz
     odom_window           1 - 20 updates, spanning at most 0.2 s (at 20 Hz: 1 - 4)
-    odom_delay            0 - 40 ms extra, in whole updates
+    odom_delay            0 - 40 ms extra, rounded to whole updates (0 or 50 ms at 20 Hz)
     wheel_friction        0.5 - 1.2 (floor)
     caster_friction       0.005 - 0.05
     wheel_damping         0.001 - 0.02 N m s/rad (log)

@@ -14,8 +14,9 @@ whether dynamic compensation helps this base
 (:func:`~unicycle_control.core.identification.recommendation.recommend`:
 its time constants and the delay taken out against the control period);
 ``--out`` writes a parameters file for robot_sim (theta) and dynamic_compensator
-(the recommendation's theta_hat0, the identified theta with the couplings
-theta3, theta5 at zero, with ``theta_source: identified``, which lets the
+(the recommendation's theta_hat0: the identified theta with the lags at
+LEAD_SHARE of theirs, the couplings theta3, theta5 at zero and the gains
+near 1 at 1; with ``theta_source: identified``, which lets the
 compensator run from it, and the recommended compensate, adapt,
 measurement_delay, theta_min, theta_max).
 """
