@@ -80,8 +80,10 @@ def _compensated(physics, seed: int, traj: dict, fit: dict) -> float:
     return _error(simulate(exp))
 
 
-def run_base(seed: int, rate: str = "period") -> dict:
-    """The owner's flow on base ``seed`` (module docstring; ``rate``: "period" or "odometry"); a JSON-ready dict."""
+def run_base(seed: int, rate: str = "period", excitation: float = EXCITATION["duration"], track: bool = True) -> dict:
+    """The owner's flow on base ``seed`` (module docstring; ``rate``: "period" or "odometry"); a JSON-ready dict.
+    ``excitation``: the excitation run's length [s] (what a too-short refusal asks for); ``track``: false
+    stops after the recommendation (no figure eights)."""
     from unicycle_control.core import identification as I
     from unicycle_control.core.identification.lag import refine_lags
     from unicycle_control.core.model import Limits
@@ -94,7 +96,7 @@ def run_base(seed: int, rate: str = "period") -> dict:
     if out["pitch"] > LEVEL_PITCH:  # outside the envelope: no diff-drive base to identify
         out["seconds"] = time.perf_counter() - start
         return out
-    exp, params = _experiment(2, physics, seed, EXCITATION["duration"], EXCITATION)
+    exp, params = _experiment(2, physics, seed, excitation, dict(EXCITATION, duration=excitation))
     excitation = simulate(exp, odometry=rate == "odometry")
     rec = I.record_from_simulation(excitation)
     sim = params["robot_sim"]
@@ -117,7 +119,7 @@ def run_base(seed: int, rate: str = "period") -> dict:
                        "tau": list(advice.time_constants)}
     out["fits"] = fits
     chosen = fits["delay"]
-    if "refused" not in chosen:
+    if track and "refused" not in chosen:
         runs = []
         for r, w in FIGURE_EIGHTS:
             traj = {"radius": r, "omega": w}

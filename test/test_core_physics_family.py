@@ -63,15 +63,21 @@ def test_a_base_of_the_family_stays_on_its_caster_and_one_with_its_centre_of_mas
     assert F.largest_pitch(replace(p, chassis_com_x=0.02), hold=1.0) > 45.0
 
 
-def test_a_draw_that_tips_when_it_brakes_is_outside_the_envelope_and_the_benchmark_does_not_run_it(capsys):
-    """Draw 251: its centre of mass 2 cm behind the axle, an 11 cm wheel and a servo that brakes at 2.9 m/s^2."""
-    pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
+def _bench_family():
+    """bench/bench_family.py as a module (the owner's flow on a base of the family)."""
     import importlib.util
     from pathlib import Path
 
     spec = importlib.util.spec_from_file_location("bench_family", Path(__file__).parents[1] / "bench" / "bench_family.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_a_draw_that_tips_when_it_brakes_is_outside_the_envelope_and_the_benchmark_does_not_run_it(capsys):
+    """Draw 251: its centre of mass 2 cm behind the axle, an 11 cm wheel and a servo that brakes at 2.9 m/s^2."""
+    pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
+    bench = _bench_family()
     res = bench.run_base(251)
     assert res["pitch"] > F.LEVEL_PITCH and bench.outside(res) and "runs" not in res
     assert "OUTSIDE the envelope" in bench.line(res)
@@ -97,3 +103,15 @@ def test_robot_sim_runs_a_base_of_the_family_from_its_file(tmp_path):
     path.write_text("physics:\n  mass: 3\n")
     with pytest.raises(ValueError, match="unknown physics parameter 'mass'"):
         physics_params(sim)
+
+
+@pytest.mark.parametrize("seed, asked", [(592, 320), (403, 380)])
+def test_a_family_base_refused_as_too_short_identifies_at_the_length_the_refusal_asks(seed, asked):
+    """The family's refusals of the README's 180 s excitation run are `too short` (docs/identify.md);
+    that cause is true of the base: the excitation run at the length the message asks identifies it."""
+    pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
+    bench = _bench_family()
+    refused = bench.run_base(seed, "odometry", track=False)["fits"]["delay"]
+    assert refused["refused"].startswith("too short: ") and f"record about {asked} s" in refused["refused"], refused
+    longer = bench.run_base(seed, "odometry", excitation=float(asked), track=False)["fits"]["delay"]
+    assert "refused" not in longer and longer["mode"] == "fixed", longer
