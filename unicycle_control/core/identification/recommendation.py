@@ -26,10 +26,11 @@ steady state. An excitation run puts such a base's gains off 1 by a per
 cent or so, more than their standard errors say (the velocities are
 regressors with noise, and the model's first-order shape is not the
 servo's): so it does on the family of physics bases, whose servos all
-have integral action. Started from such a gain, the compensator commands a per cent
-less speed or turn rate than the kinematic controller asked for, which
-its gentle position loop integrates into centimetres of error: on the
-family, more error than with the gains at 1 (docs/identify.md).
+have integral action. Started from such a gain, the compensator commands
+a per cent less speed or turn rate than the kinematic controller asked
+for, which its gentle position loop integrates into centimetres of
+error: on the family, more error than with the gains at 1
+(docs/identify.md).
 
 The lags theta1 and theta2 start at :data:`LEAD_SHARE` of their
 identified value, so the compensator leads the base by that share of its
@@ -60,7 +61,7 @@ BOUND_REL = 0.5
 LATE_SHARE = 0.5
 #: theta entries (0-based) the compensator starts at zero instead of their identified value (module docstring).
 HELD_AT_ZERO = (2, 4)
-#: theta entries (0-based) of the steady gains, which start at 1 when within GAIN_STDS standard errors of it.
+#: theta entries (0-based) of the steady gains, which start at 1 when near it (GAIN_REL, GAIN_STDS).
 GAINS = (3, 5)
 #: theta entries (0-based) of the lags, which start at LEAD_SHARE of their identified value (module docstring).
 LAGS = (0, 1)
@@ -122,9 +123,10 @@ def projection_box(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[
 def compensator_start(theta: Sequence[float], theta_std: Sequence[float]) -> tuple[float, ...]:
     """Where the compensator's estimate starts (dynamic_compensator theta_hat0) from an identified theta.
 
-    The identified theta, with the couplings :data:`HELD_AT_ZERO` at zero, the
-    lags :data:`LAGS` at :data:`LEAD_SHARE` of theirs and each steady gain (:data:`GAINS`) at 1 when it is within :data:`GAIN_REL`
-    of 1, or within :data:`GAIN_STDS` standard errors (module docstring).
+    The identified theta, with the couplings :data:`HELD_AT_ZERO` at zero,
+    the lags :data:`LAGS` at :data:`LEAD_SHARE` of theirs and each steady
+    gain (:data:`GAINS`) at 1 when it is within :data:`GAIN_REL` of 1, or
+    within :data:`GAIN_STDS` standard errors (module docstring).
     """
     start = []
     for i, (v, s) in enumerate(zip(theta, theta_std)):
@@ -179,8 +181,7 @@ def recommend(theta: Sequence[float], theta_std: Sequence[float], period: float,
     Whenever it compensates, the estimate starts at the identified theta
     with the lags at :data:`LEAD_SHARE` of theirs, :data:`HELD_AT_ZERO` at
     zero and the gains near 1 at 1 (:func:`compensator_start`, module
-    docstring). The rule uses no
-    tracking figure of the base it is given. The box (for switching
+    docstring). The rule uses no tracking figure of the base it is given. The box (for switching
     adaptation on, e.g. for a payload) is :func:`projection_box`.
     """
     tau = (theta[0] / theta[3], theta[1] / theta[5])
