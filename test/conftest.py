@@ -137,6 +137,7 @@ SLOW = {
                           "test_bad_input_gets_one_line_naming_what_is_wrong"},
     "test_core_identification": {"test_a_measurement_delay_is_estimated_and_taken_out"},
     "test_core_is_pure": {"test_core_runs_without_rclpy_or_matplotlib"},
+    "test_core_physics_family": {"test_a_family_base_refused_as_too_short_identifies_at_the_length_the_refusal_asks"},
     "test_core_path": {"test_unicycle_sim_runs_a_waypoints_file_and_refuses_a_bad_one"},
     "test_docs": {"test_every_long_option_of_a_tool_in_the_docs_is_in_its_help"},
     "test_bag_signals": {"test_a_signal_at_any_moment_loses_nothing_received_before_it",

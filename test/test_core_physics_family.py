@@ -105,10 +105,11 @@ def test_robot_sim_runs_a_base_of_the_family_from_its_file(tmp_path):
         physics_params(sim)
 
 
-@pytest.mark.parametrize("seed, asked", [(592, 320), (403, 380)])
+@pytest.mark.parametrize("seed, asked", [(537, 360), (592, 320), (656, 280), (403, 380)])
 def test_a_family_base_refused_as_too_short_identifies_at_the_length_the_refusal_asks(seed, asked):
-    """The family's refusals of the README's 180 s excitation run are `too short` (docs/identify.md);
-    that cause is true of the base: the excitation run at the length the message asks identifies it."""
+    """The family's refusals of the README's 180 s excitation run are `too short` (docs/identify.md:
+    every refusal of the fresh seeds 500-699, and one of 400-499); that cause is true of the base: the
+    excitation run at the length the message asks identifies it."""
     pytest.importorskip("mujoco", reason="the physics plant needs MuJoCo (pip install mujoco)")
     bench = _bench_family()
     refused = bench.run_base(seed, "odometry", track=False)["fits"]["delay"]
