@@ -127,24 +127,24 @@ def load_decoders() -> None:
         store.get_msgdef(msgtype)
 
 
-def _stamp(msg) -> int:
-    s = msg.header.stamp
-    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+def _ns(t) -> int:
+    """Integer nanoseconds of a decoded builtin_interfaces Time or Duration."""
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
 
 
 def _fields(msg, kind: str):
     """The fields the analysis needs of one decoded message."""
     if kind == "odometry":
         p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
-        return _stamp(msg), (float(p.x), float(p.y), quaternion_to_yaw(q.x, q.y, q.z, q.w),
+        return _ns(msg.header.stamp), (float(p.x), float(p.y), quaternion_to_yaw(q.x, q.y, q.z, q.w),
                              float(tw.linear.x), float(tw.angular.z))
     if kind == "twist_stamped":
-        return _stamp(msg), (float(msg.twist.linear.x), float(msg.twist.angular.z))
+        return _ns(msg.header.stamp), (float(msg.twist.linear.x), float(msg.twist.angular.z))
     if kind == "reference":
         if not msg.points or not msg.points[0].transforms:
             raise ValueError("no point with a transform")
-        tr, d = msg.points[0].transforms[0].translation, msg.points[0].time_from_start
-        return _stamp(msg), (float(tr.x), float(tr.y), int(d.sec) * 1_000_000_000 + int(d.nanosec))
+        tr = msg.points[0].transforms[0].translation
+        return _ns(msg.header.stamp), (float(tr.x), float(tr.y), _ns(msg.points[0].time_from_start))
     return tuple(float(v) for v in msg.data)
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Collection, Mapping
 
@@ -295,8 +295,11 @@ class RobotPlan:
     theta_file: str | None = None
     #: What the launch says at start-up about the nodes it chose (one line), or "".
     note: str = ""
-    #: Node name -> the parameters the launch sets on top of the files (:func:`start_parameters`).
-    node_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def node_parameters(self) -> dict[str, dict[str, Any]]:
+        """Node name -> the parameters the launch sets on top of the files (:func:`start_parameters`)."""
+        return start_parameters(self.nodes)
 
     @property
     def parameters_files(self) -> list[str]:
@@ -376,7 +379,7 @@ def robot_plan(values: Mapping[str, str]) -> RobotPlan:
     if args["view"]:
         nodes.append(G.NodeSpec(G.VIEW_NODE, (("odom", args["odom"]),) if args["odom"] != "odom" else ()))
     return RobotPlan(nodes=nodes, params_file=args["params_file"], namespace=args["namespace"] or "",
-                     theta_file=args["theta_file"], note=note, node_parameters=start_parameters(nodes))
+                     theta_file=args["theta_file"], note=note)
 
 
 def middleware_variables(env: Mapping[str, str], *, local: bool) -> dict[str, str]:
